@@ -1,0 +1,254 @@
+"""Excitation signals h_i(t) >= 0: the only design freedom of the paper's law.
+
+Each design is a small frozen value object with
+- ``value(t)``: the scalar h at integer iteration ``t`` (used by member daemons,
+  whose replay must be bit-exact, so this is the one reference formula);
+- ``batch(signals)``: a vectorised evaluator for many members of the same class,
+  used by the simulator so that a step has no Python loop over members;
+- ``to_dict`` / ``from_dict``: the TOML/JSON description ``{kind = "...", ...}``;
+- ``is_identically_zero()``: periodic designs that never switch on deserve a
+  warning (the paper's agent 6 in Scenario 1 is one).
+
+The square wave is on (value A) iff ``(t mod T) >= (1 - rho) T`` with
+``t mod T = t - T floor(t / T)``. The paper prints mod as
+``s - max{n : n (T+1) <= s}``, which is garbled (it is not periodic in T);
+we use the standard definition, as ../shared/DESIGN.md says.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass, fields
+from typing import Any, ClassVar
+
+import numpy as np
+
+from .errors import ParameterError
+
+BatchEvaluator = Callable[[int], np.ndarray]
+
+
+def _finite(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(f"excitation {name} must be a number, got {value!r}")
+    number = float(value)
+    if not math.isfinite(number):
+        raise ParameterError(f"excitation {name} must be finite, got {value!r}")
+    return number
+
+
+def _non_negative(name: str, value: float) -> None:
+    if value < 0:
+        raise ParameterError(f"excitation {name} = {value!r} is negative, so h_i(t) < 0 (paper requires h_i >= 0)")
+
+
+def _positive(name: str, value: float) -> None:
+    if value <= 0:
+        raise ParameterError(f"excitation {name} = {value!r} must be > 0")
+
+
+@dataclass(frozen=True)
+class Excitation:
+    """Base of all designs; subclasses set ``kind`` and their numeric fields."""
+
+    kind: ClassVar[str] = ""
+    periodic: ClassVar[bool] = False
+
+    def value(self, t: int) -> float:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    @classmethod
+    def batch(cls, signals: Sequence[Excitation]) -> BatchEvaluator:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def is_identically_zero(self) -> bool:
+        """True when h is 0 at every iteration (checked over one period)."""
+        return False
+
+    def is_constant(self) -> bool:
+        return False
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, **asdict(self)}
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+    def to_toml(self) -> str:
+        """An inline TOML table, e.g. ``{ kind = "constant", amplitude = 0.001 }``."""
+        items = [f'kind = "{self.kind}"'] + [f"{k} = {v!r}" for k, v in asdict(self).items()]
+        return "{ " + ", ".join(items) + " }"
+
+    def describe(self) -> str:
+        params = ", ".join(f"{k}={v!r}" for k, v in asdict(self).items())
+        return f"{self.kind}({params})"
+
+
+@dataclass(frozen=True)
+class Constant(Excitation):
+    """h(t) = A. Uniformly exciting when A > 0 (paper Sec. 4.3, design 1)."""
+
+    amplitude: float
+    kind: ClassVar[str] = "constant"
+    periodic: ClassVar[bool] = True
+
+    def __post_init__(self) -> None:
+        _non_negative("amplitude", _finite("amplitude", self.amplitude))
+
+    def value(self, t: int) -> float:
+        return float(self.amplitude)
+
+    @classmethod
+    def batch(cls, signals: Sequence[Excitation]) -> BatchEvaluator:
+        values = np.array([s.amplitude for s in signals], dtype=float)  # type: ignore[attr-defined]
+        return lambda t: values
+
+    def is_identically_zero(self) -> bool:
+        return self.amplitude == 0
+
+    def is_constant(self) -> bool:
+        return True
+
+
+@dataclass(frozen=True)
+class RectifiedSine(Excitation):
+    """h(t) = A |sin(pi t / T)|, period T (paper design 2a)."""
+
+    amplitude: float
+    period: float
+    kind: ClassVar[str] = "rectified-sine"
+    periodic: ClassVar[bool] = True
+
+    def __post_init__(self) -> None:
+        _non_negative("amplitude", _finite("amplitude", self.amplitude))
+        _positive("period", _finite("period", self.period))
+
+    def value(self, t: int) -> float:
+        return self.amplitude * abs(math.sin(math.pi * t / self.period))
+
+    @classmethod
+    def batch(cls, signals: Sequence[Excitation]) -> BatchEvaluator:
+        a = np.array([s.amplitude for s in signals], dtype=float)  # type: ignore[attr-defined]
+        p = np.array([s.period for s in signals], dtype=float)  # type: ignore[attr-defined]
+        return lambda t: a * np.abs(np.sin(np.pi * t / p))
+
+    def is_identically_zero(self) -> bool:
+        return self.amplitude == 0 or all(self.value(t) == 0 for t in range(_period_span(self.period)))
+
+
+@dataclass(frozen=True)
+class HalfWaveSine(Excitation):
+    """h(t) = A max(0, sin(2 pi t / T)), period T (paper design 2b)."""
+
+    amplitude: float
+    period: float
+    kind: ClassVar[str] = "half-wave-sine"
+    periodic: ClassVar[bool] = True
+
+    def __post_init__(self) -> None:
+        _non_negative("amplitude", _finite("amplitude", self.amplitude))
+        _positive("period", _finite("period", self.period))
+
+    def value(self, t: int) -> float:
+        return self.amplitude * max(0.0, math.sin(2 * math.pi * t / self.period))
+
+    @classmethod
+    def batch(cls, signals: Sequence[Excitation]) -> BatchEvaluator:
+        a = np.array([s.amplitude for s in signals], dtype=float)  # type: ignore[attr-defined]
+        p = np.array([s.period for s in signals], dtype=float)  # type: ignore[attr-defined]
+        return lambda t: a * np.maximum(0.0, np.sin(2 * np.pi * t / p))
+
+    def is_identically_zero(self) -> bool:
+        return self.amplitude == 0 or all(self.value(t) <= 0 for t in range(_period_span(self.period)))
+
+
+@dataclass(frozen=True)
+class SquareWave(Excitation):
+    """h(t) = A if (t mod T) >= (1 - rho) T else 0 (paper eq. d.square_f, mod fixed)."""
+
+    amplitude: float
+    period: float
+    duty: float
+    kind: ClassVar[str] = "square"
+    periodic: ClassVar[bool] = True
+
+    def __post_init__(self) -> None:
+        _non_negative("amplitude", _finite("amplitude", self.amplitude))
+        _positive("period", _finite("period", self.period))
+        duty = _finite("duty", self.duty)
+        if not 0 < duty <= 1:
+            raise ParameterError(f"excitation duty = {duty!r} must be in (0, 1]")
+
+    def value(self, t: int) -> float:
+        phase = t - self.period * math.floor(t / self.period)
+        return float(self.amplitude) if phase >= (1 - self.duty) * self.period else 0.0
+
+    @classmethod
+    def batch(cls, signals: Sequence[Excitation]) -> BatchEvaluator:
+        a = np.array([s.amplitude for s in signals], dtype=float)  # type: ignore[attr-defined]
+        p = np.array([s.period for s in signals], dtype=float)  # type: ignore[attr-defined]
+        threshold = np.array([(1 - s.duty) * s.period for s in signals], dtype=float)  # type: ignore[attr-defined]
+
+        def evaluate(t: int) -> np.ndarray:
+            phase = t - p * np.floor(t / p)
+            return np.where(phase >= threshold, a, 0.0)
+
+        return evaluate
+
+    def is_identically_zero(self) -> bool:
+        return self.amplitude == 0 or all(self.value(t) == 0 for t in range(_period_span(self.period)))
+
+
+@dataclass(frozen=True)
+class Harmonic(Excitation):
+    """h(t) = a / (1 + t): sufficiently but not uniformly exciting; exact convergence."""
+
+    amplitude: float
+    kind: ClassVar[str] = "harmonic"
+
+    def __post_init__(self) -> None:
+        _positive("amplitude", _finite("amplitude", self.amplitude))
+
+    def value(self, t: int) -> float:
+        return self.amplitude / (1 + t)
+
+    @classmethod
+    def batch(cls, signals: Sequence[Excitation]) -> BatchEvaluator:
+        a = np.array([s.amplitude for s in signals], dtype=float)  # type: ignore[attr-defined]
+        return lambda t: a / (1 + t)
+
+
+def _period_span(period: float) -> int:
+    """Integer iterations that cover whole periods of a signal sampled at integer t."""
+    return max(1, math.ceil(period)) * 64 if period != int(period) else int(period)
+
+
+DESIGNS: dict[str, type[Excitation]] = {
+    cls.kind: cls for cls in (Constant, RectifiedSine, HalfWaveSine, SquareWave, Harmonic)
+}
+
+
+def excitation_from_dict(data: Mapping[str, Any]) -> Excitation:
+    """Build a design from its TOML/JSON description; errors name the bad field."""
+    if not isinstance(data, Mapping):
+        example = "{kind = \"constant\", amplitude = 0.001}"
+        raise ParameterError(f"excitation must be a table like {example}, not {data!r}")
+    kind = data.get("kind")
+    if kind not in DESIGNS:
+        raise ParameterError(f"unknown excitation kind {kind!r}; known: {', '.join(sorted(DESIGNS))}")
+    cls = DESIGNS[kind]
+    names = {f.name for f in fields(cls)}
+    given = set(data) - {"kind"}
+    unknown = given - names
+    if unknown:
+        raise ParameterError(f"excitation {kind!r} has unknown field(s) {sorted(unknown)}; expected {sorted(names)}")
+    missing = names - given
+    if missing:
+        raise ParameterError(f"excitation {kind!r} is missing field(s) {sorted(missing)}")
+    return cls(**{name: data[name] for name in names})
+
+
+def excitation_from_json(text: str) -> Excitation:
+    return excitation_from_dict(json.loads(text))

@@ -1,0 +1,170 @@
+"""Vectorised synchronous simulator of a scenario under the excited law or Max-Consensus.
+
+One step is a handful of numpy operations on whole arrays (a sparse or dense
+matrix product for the neighbour sums): there is no Python loop over members.
+The scalar reference law lives in ``law.py``; tests hold the two together.
+
+Absent members are kept as zero in the working vector (so they add nothing to
+any sum, their rows and columns of the adjacency being empty) and are recorded
+as NaN in the trajectory.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import scipy.sparse as sp
+
+from .excitation import Excitation
+from .scenario import Phase, Scenario
+
+Law = Literal["excited", "max-consensus"]
+LAWS: tuple[str, ...] = ("excited", "max-consensus")
+
+#: Below this many members a dense adjacency matrix beats scipy.sparse per step.
+DENSE_LIMIT = 256
+
+
+class ExcitationBank:
+    """Evaluates h for many members at once: one vectorised evaluator per design class."""
+
+    def __init__(self, signals: Sequence[Excitation | None]) -> None:
+        self.size = len(signals)
+        groups: dict[type[Excitation], list[int]] = {}
+        for index, signal in enumerate(signals):
+            if signal is not None:
+                groups.setdefault(type(signal), []).append(index)
+        self._groups: list[tuple[np.ndarray, Callable[[int], np.ndarray]]] = [
+            (np.array(indices), cls.batch([signals[i] for i in indices])) for cls, indices in groups.items()
+        ]
+        self.constant = all(s is None or s.is_constant() for s in signals)
+        self._constant_gain: np.ndarray | None = np.exp(self._evaluate(0)) if self.constant else None
+
+    def _evaluate(self, t: int) -> np.ndarray:
+        h = np.zeros(self.size)
+        for indices, evaluate in self._groups:
+            h[indices] = evaluate(t)
+        return h
+
+    def gain(self, t: int) -> np.ndarray:
+        """exp(h(t)) for every member (cached when every design is constant)."""
+        if self._constant_gain is not None:
+            return self._constant_gain
+        return np.exp(self._evaluate(t))
+
+
+@dataclass
+class NetworkArrays:
+    """The per-phase arrays one step needs. Absent members: mask False, empty rows."""
+
+    present: np.ndarray
+    M: np.ndarray
+    mu: np.ndarray
+    k: np.ndarray
+    adjacency: sp.csr_matrix
+    excitation: ExcitationBank
+
+    def __post_init__(self) -> None:
+        self.degree = np.asarray(self.adjacency.sum(axis=1)).ravel()
+        small = self.adjacency.shape[0] <= DENSE_LIMIT
+        self._product = self.adjacency.toarray() if small else self.adjacency
+        self._rows_with_neighbours = np.flatnonzero(np.diff(self.adjacency.indptr) > 0)
+        self._row_starts = self.adjacency.indptr[:-1][self._rows_with_neighbours]
+
+    def excited_step(self, x: np.ndarray, t: int) -> np.ndarray:
+        """x^{t+1} from x^t by eq. s.xi for every member at once."""
+        neighbour_sum = self._product @ x - self.degree * x
+        y = self.excitation.gain(t) * x + self.k * neighbour_sum
+        return np.where(self.present, np.minimum(np.maximum(y, self.mu), self.M), 0.0)
+
+    def max_consensus_step(self, x: np.ndarray) -> np.ndarray:
+        """x^{t+1} = min(M_i, x_i, min over neighbours of x_j) for every member at once."""
+        best = np.minimum(self.M, x)
+        if self._rows_with_neighbours.size:
+            gathered = x[self.adjacency.indices]
+            neighbour_min = np.minimum.reduceat(gathered, self._row_starts)
+            best[self._rows_with_neighbours] = np.minimum(best[self._rows_with_neighbours], neighbour_min)
+        return np.where(self.present, best, 0.0)
+
+
+def phase_arrays(phase: Phase, index: dict[str, int]) -> NetworkArrays:
+    n = len(index)
+    present = np.zeros(n, dtype=bool)
+    M = np.zeros(n)
+    mu = np.zeros(n)
+    k = np.zeros(n)
+    signals: list[Excitation | None] = [None] * n
+    rows: list[int] = []
+    cols: list[int] = []
+    for name, spec in phase.members.items():
+        i = index[name]
+        present[i] = True
+        M[i], mu[i], k[i] = spec.M, spec.mu, spec.k
+        signals[i] = spec.h
+        for j in sorted(phase.structure[name]):
+            rows.append(i)
+            cols.append(index[j])
+    adjacency = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+    adjacency.sort_indices()
+    return NetworkArrays(present, M, mu, k, adjacency, ExcitationBank(signals))
+
+
+@dataclass
+class Trajectory:
+    """x^t for t = 0 .. horizon-1 (NaN where absent), with M and M* per member and t."""
+
+    names: list[str]
+    networks: list[str]
+    x: np.ndarray
+    M: np.ndarray
+    mstar: np.ndarray
+    law: str
+
+    @property
+    def horizon(self) -> int:
+        return self.x.shape[0]
+
+    @property
+    def present(self) -> np.ndarray:
+        return ~np.isnan(self.x)
+
+
+def simulate(scenario: Scenario, law: Law = "excited", t_offset: int = 0,
+             progress: Callable[[int, int], None] | None = None) -> Trajectory:
+    """Run the scenario; h is evaluated at the global iteration t + t_offset."""
+    if law not in LAWS:
+        raise ValueError(f"unknown law {law!r}; known: {', '.join(LAWS)}")
+    phases = scenario.phases()
+    specs = scenario.all_members()
+    index = {spec.name: i for i, spec in enumerate(specs)}
+    networks = [spec.network for spec in specs]
+    n, horizon = len(specs), scenario.horizon
+    x_hist = np.full((horizon, n), np.nan)
+    m_hist = np.full((horizon, n), np.nan)
+    mstar_hist = np.full((horizon, n), np.nan)
+    x = np.zeros(n)
+    starts = [p.start for p in phases] + [horizon]
+    report_every = max(1, horizon // 100)
+    for number, phase in enumerate(phases):
+        arrays = phase_arrays(phase, index)
+        for name, value in phase.joins.items():
+            x[index[name]] = phase.members[name].M if law == "max-consensus" else value
+        for name in phase.leaves:
+            x[index[name]] = 0.0
+        mstar_row = np.full(n, np.nan)
+        for network in phase.networks():
+            mstar_row[[i for i in range(n) if networks[i] == network and arrays.present[i]]] = phase.mstar(network)
+        end = min(starts[number + 1], horizon)
+        m_row = np.where(arrays.present, arrays.M, np.nan)
+        m_hist[phase.start:end] = m_row
+        mstar_hist[phase.start:end] = mstar_row
+        for t in range(phase.start, end):
+            x_hist[t] = np.where(arrays.present, x, np.nan)
+            if t + 1 < horizon:
+                x = arrays.excited_step(x, t + t_offset) if law == "excited" else arrays.max_consensus_step(x)
+            if progress is not None and t % report_every == 0:
+                progress(t, horizon)
+    return Trajectory([s.name for s in specs], networks, x_hist, m_hist, mstar_hist, law)
