@@ -135,7 +135,7 @@ class RectifiedSine(Excitation):
         return lambda t: a * np.abs(np.sin(np.pi * t / p))
 
     def is_identically_zero(self) -> bool:
-        return self.amplitude == 0 or all(self.value(t) == 0 for t in range(_period_span(self.period)))
+        return _never_on(self, self.period)
 
 
 @dataclass(frozen=True)
@@ -161,7 +161,7 @@ class HalfWaveSine(Excitation):
         return lambda t: a * np.maximum(0.0, np.sin(2 * np.pi * t / p))
 
     def is_identically_zero(self) -> bool:
-        return self.amplitude == 0 or all(self.value(t) <= 0 for t in range(_period_span(self.period)))
+        return _never_on(self, self.period)
 
 
 @dataclass(frozen=True)
@@ -198,7 +198,7 @@ class SquareWave(Excitation):
         return evaluate
 
     def is_identically_zero(self) -> bool:
-        return self.amplitude == 0 or all(self.value(t) == 0 for t in range(_period_span(self.period)))
+        return _never_on(self, self.period)
 
 
 @dataclass(frozen=True)
@@ -220,9 +220,16 @@ class Harmonic(Excitation):
         return lambda t: a / (1 + t)
 
 
-def _period_span(period: float) -> int:
-    """Integer iterations that cover whole periods of a signal sampled at integer t."""
-    return max(1, math.ceil(period)) * 64 if period != int(period) else int(period)
+def _never_on(signal: Excitation, period: float) -> bool:
+    """True when h stays at (numerically) zero over whole periods sampled at integer t.
+
+    sin(pi t) is 1e-16, not 0, at integer t in floating point: such a signal does not
+    excite either, so anything below 1e-12 of the amplitude counts as off. A period that
+    is not an integer never repeats exactly at integer t, so a long span is checked.
+    """
+    amplitude = signal.amplitude  # type: ignore[attr-defined]
+    span = int(period) if period == int(period) else math.ceil(period) * 64
+    return amplitude == 0 or all(signal.value(t) <= 1e-12 * amplitude for t in range(span))
 
 
 DESIGNS: dict[str, type[Excitation]] = {
