@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 import warnings
 from pathlib import Path
 from typing import NoReturn
@@ -79,6 +80,136 @@ def simulate(
     for key in ("csv", "plot"):
         if key in result:
             typer.echo(f"  wrote {result[key]['path'] if key == 'csv' else result[key]}")  # type: ignore[index]
+
+
+@app.command()
+def member(
+    member_id: str | None = typer.Option(None, "--id", help="This member's ID: an integer >= 1 (lowest leads)."),
+    bind: str | None = typer.Option(None, "--bind", help="Endpoint to serve peers and clients, tcp://HOST:PORT."),
+    peer: list[str] = typer.Option([], "--peer", help="A current member to join through (repeatable)."),
+    tick_ms: float | None = typer.Option(None, "--tick-ms", help="Tick period in milliseconds (default 10)."),
+    config: Path | None = typer.Option(None, "--config", help="Member config TOML (services/member.example.toml)."),
+    quiet: bool = typer.Option(False, "--quiet", help="Do not log events to stderr."),
+) -> None:
+    """Run one member daemon until SIGTERM/SIGINT (then BYE to every neighbour, exit 0)."""
+    from .daemon import MemberDaemon
+    from .settings import SettingsError, build_settings, load_config_file
+
+    try:
+        values = load_config_file(config) if config is not None else {}
+        overrides = {"id": member_id, "bind": bind, "tick_ms": tick_ms, "peers": peer or None}
+        values.update({k: v for k, v in overrides.items() if v is not None})
+        settings = build_settings(values)
+    except SettingsError as error:
+        fail(str(error))
+    import zmq
+
+    try:
+        daemon = MemberDaemon(settings.config, settings.bind, settings.peers, settings.tick_ms, quiet=quiet)
+    except zmq.ZMQError as error:
+        fail(f"cannot bind {settings.bind}: {error}", 1)
+    raise typer.Exit(daemon.run())
+
+
+def _control(endpoint: str, message, timeout: float):  # noqa: ANN001, ANN202
+    from .client import Unreachable, request
+    from .settings import SettingsError, check_endpoint
+
+    try:
+        check_endpoint(endpoint, "--connect")
+        return request(endpoint, message, timeout)
+    except SettingsError as error:
+        fail(str(error))
+    except Unreachable as error:
+        fail(str(error), 1)
+
+
+CONNECT = typer.Option(..., "--connect", help="A member's endpoint, tcp://HOST:PORT.")
+TIMEOUT = typer.Option(2.0, "--timeout", help="Seconds to wait for the member's reply.")
+JSON = typer.Option(False, "--json", help="Print JSON.")
+
+
+def _leader_line(view: dict) -> str:
+    leader = view.get("leader")
+    who = f"leader {leader}" if leader is not None else "no leader yet"
+    me = " (this member leads)" if view.get("is_leader") else ""
+    return f"member {view['member']}: {who}, {view['state']}, estimate {view['estimate']:.6g}{me}"
+
+
+@app.command()
+def leader(endpoint: str = CONNECT, as_json: bool = JSON, timeout: float = TIMEOUT) -> None:
+    """Print the leader as the member at ENDPOINT sees it."""
+    from .protocol import LeaderRequest
+
+    view = _control(endpoint, LeaderRequest(), timeout).data
+    typer.echo(json.dumps(view) if as_json else _leader_line(view))
+
+
+@app.command()
+def status(endpoint: str = CONNECT, as_json: bool = JSON, timeout: float = TIMEOUT) -> None:
+    """Neighbours with their last estimates and ages, parameters, message and reject counts."""
+    from .protocol import StatusRequest
+
+    view = _control(endpoint, StatusRequest(), timeout).data
+    if as_json:
+        typer.echo(json.dumps(view, indent=2))
+        return
+    typer.echo(_leader_line(view))
+    typer.echo(f"  endpoint {view['endpoint']}, tick {view['tick']}, uptime {view['uptime_s']:.1f} s")
+    for n in view["neighbours"]:
+        estimate = "-" if n["estimate"] is None else f"{n['estimate']:.6g}"
+        typer.echo(f"  neighbour {n['id']:>6} at {n['endpoint']}: estimate {estimate}, age {n['age_ms']:.0f} ms")
+    p, c = view["parameters"], view["counters"]
+    typer.echo(f"  parameters: h {p['excitation']}, kappa {p['kappa']}, k {p['k']:.4g}, mu {p['mu']}, "
+               f"tick {p['tick_ms']:g} ms, staleness {p['staleness_ticks']} ticks, window {p['window']} ticks")
+    typer.echo(f"  messages in {c['messages_in']}, out {c['messages_out']}, send drops {c['send_drops']}, "
+               f"rejects {c['rejects_total']} {c['rejects'] or ''}")
+
+
+@app.command("set-id")
+def set_id(new_id: str = typer.Argument(..., help="The new ID, an integer >= 1."), endpoint: str = CONNECT,
+           as_json: bool = JSON, timeout: float = TIMEOUT) -> None:
+    """Change the ID of the member at ENDPOINT at run time."""
+    from .protocol import SetIdRequest
+    from .settings import SettingsError, parse_id
+
+    try:
+        value = parse_id(new_id)
+    except SettingsError as error:
+        fail(str(error))
+    reply = _control(endpoint, SetIdRequest(value), timeout)
+    if reply.kind != "ok":
+        fail(reply.data.get("error", "refused"), 1)
+    typer.echo(json.dumps(reply.data) if as_json else f"member at {endpoint} now has id {value}")
+
+
+@app.command()
+def watch(endpoint: str = CONNECT, as_json: bool = JSON, timeout: float = TIMEOUT,
+          count: int = typer.Option(0, "--count", help="Stop after this many changes (0: until interrupted).")) -> None:
+    """Stream leader changes of the member at ENDPOINT until interrupted."""
+    from .client import Unreachable
+    from .client import watch as subscribe
+    from .settings import SettingsError, check_endpoint
+
+    try:
+        check_endpoint(endpoint, "--connect")
+    except SettingsError as error:
+        fail(str(error))
+    seen = 0
+    try:
+        for reply in subscribe(endpoint, timeout):
+            line = json.dumps({"kind": reply.kind, **reply.data}) if as_json else \
+                f"{time.strftime('%H:%M:%S')} {_leader_line(reply.data)}"
+            typer.echo(line)
+            sys.stdout.flush()
+            if reply.kind == "leader-changed":
+                seen += 1
+                if count and seen >= count:
+                    return
+    except Unreachable as error:
+        fail(str(error), 1)
+    except KeyboardInterrupt:
+        return
 
 
 def _with_progress(job, total: int, quiet: bool):  # noqa: ANN001, ANN202

@@ -1,0 +1,84 @@
+"""Control client: one request to a member's endpoint, with a timeout (docs/PROTOCOL.md)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+
+import zmq
+
+from .protocol import LeaderRequest, Message, ProtocolError, Reply, WatchRequest, decode, encode
+
+DEFAULT_TIMEOUT_S = 2.0
+WATCH_RENEW_S = 3.0
+
+
+class Unreachable(RuntimeError):
+    """No valid reply from the member within the timeout."""
+
+
+def _socket(context: zmq.Context, endpoint: str) -> zmq.Socket:
+    socket = context.socket(zmq.DEALER)
+    socket.setsockopt(zmq.LINGER, 0)
+    socket.connect(endpoint)
+    return socket
+
+
+def _receive(socket: zmq.Socket, deadline: float) -> Reply:
+    while True:
+        remaining_ms = (deadline - time.monotonic()) * 1000.0
+        if remaining_ms <= 0 or not socket.poll(remaining_ms):
+            raise TimeoutError
+        try:
+            reply = decode(socket.recv_multipart())
+        except ProtocolError:
+            continue
+        if isinstance(reply, Reply):
+            return reply
+
+
+def request(endpoint: str, message: Message, timeout_s: float = DEFAULT_TIMEOUT_S) -> Reply:
+    """Send one control request and wait for its reply; Unreachable after ``timeout_s``."""
+    context = zmq.Context.instance()
+    socket = _socket(context, endpoint)
+    try:
+        socket.send_multipart(encode(message))
+        return _receive(socket, time.monotonic() + timeout_s)
+    except TimeoutError:
+        raise Unreachable(f"no reply from {endpoint} within {timeout_s:g} s (is a member running there?)") from None
+    finally:
+        socket.close()
+
+
+def leader(endpoint: str, timeout_s: float = DEFAULT_TIMEOUT_S) -> dict:
+    return request(endpoint, LeaderRequest(), timeout_s).data
+
+
+def watch(endpoint: str, timeout_s: float = DEFAULT_TIMEOUT_S) -> Iterator[Reply]:
+    """Yield the subscription reply, then every leader change, renewing the lease as we go."""
+    context = zmq.Context.instance()
+    socket = _socket(context, endpoint)
+    try:
+        socket.send_multipart(encode(WatchRequest()))
+        try:
+            first = _receive(socket, time.monotonic() + timeout_s)
+        except TimeoutError:
+            raise Unreachable(f"no reply from {endpoint} within {timeout_s:g} s (is a member running there?)") from None
+        yield first
+        renew_at = time.monotonic() + WATCH_RENEW_S
+        last_heard = time.monotonic()
+        while True:
+            try:
+                reply = _receive(socket, min(renew_at, time.monotonic() + 0.5))
+                last_heard = time.monotonic()
+                if reply.kind == "leader-changed":
+                    yield reply
+            except TimeoutError:
+                pass
+            if time.monotonic() >= renew_at:
+                socket.send_multipart(encode(WatchRequest()))
+                renew_at = time.monotonic() + WATCH_RENEW_S
+            if time.monotonic() - last_heard > 3 * WATCH_RENEW_S + timeout_s:
+                raise Unreachable(f"{endpoint} stopped answering")
+    finally:
+        socket.close()

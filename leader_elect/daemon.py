@@ -1,0 +1,246 @@
+"""The member daemon: a thin ZeroMQ and timer edge around the pure ``Member``.
+
+One ROUTER socket bound at the member's endpoint serves peers (their DEALERs) and
+control clients (REQ or DEALER). Peer traffic goes out through one DEALER per
+neighbour endpoint. The tick timer runs on ``time.monotonic``, so a jump of the
+wall clock changes nothing. SIGTERM/SIGINT: BYE to every neighbour, exit 0.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+import zmq
+
+from .member import Member, MemberConfig, MemberEvent, Step
+from .protocol import (
+    LeaderRequest,
+    Message,
+    ProtocolError,
+    Reply,
+    SetIdRequest,
+    StatusRequest,
+    WatchRequest,
+    decode,
+    encode,
+)
+
+WATCH_LEASE_S = 10.0
+MAX_WATCHERS = 64
+MAX_DRAIN = 1000  # messages handled between two tick checks, so ticks are never starved
+PEER_SEND_HWM = 64
+BYE_LINGER_MS = 300
+
+
+@dataclass
+class Counters:
+    messages_in: int = 0
+    messages_out: int = 0
+    send_drops: int = 0
+    control_requests: int = 0
+    late_ticks: int = 0
+    rejects: Counter[str] = field(default_factory=Counter)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"messages_in": self.messages_in, "messages_out": self.messages_out, "send_drops": self.send_drops,
+                "control_requests": self.control_requests, "late_ticks": self.late_ticks,
+                "rejects": dict(self.rejects), "rejects_total": sum(self.rejects.values())}
+
+
+def log(member_id: int, text: str) -> None:
+    sys.stderr.write(f"{time.strftime('%H:%M:%S')} member {member_id}: {text}\n")
+    sys.stderr.flush()
+
+
+class MemberDaemon:
+    def __init__(self, config: MemberConfig, bind: str, seeds: tuple[str, ...] = (), tick_ms: float = 10.0,
+                 context: zmq.Context | None = None, quiet: bool = False) -> None:
+        self.member = Member(config, seeds)
+        self.bind = bind
+        self.tick_s = tick_ms / 1000.0
+        self.quiet = quiet
+        self.context = context or zmq.Context.instance()
+        self.context.setsockopt(zmq.LINGER, 0)
+        self.router = self.context.socket(zmq.ROUTER)
+        self.router.setsockopt(zmq.ROUTER_MANDATORY, 1)
+        self.router.setsockopt(zmq.MAXMSGSIZE, 64 * 1024)
+        self.router.bind(bind)
+        self.peers: dict[str, zmq.Socket] = {}
+        self.watchers: dict[bytes, float] = {}
+        self.counters = Counters()
+        self.stopping = False
+        self.started_at = time.monotonic()
+
+    # --- main loop ------------------------------------------------------------
+
+    def request_stop(self, *_: Any) -> None:
+        self.stopping = True
+
+    def run(self) -> int:
+        signal.signal(signal.SIGTERM, self.request_stop)
+        signal.signal(signal.SIGINT, self.request_stop)
+        self._log(f"up at {self.bind} (tick {self.tick_s * 1000:g} ms, seeds {list(self.member.seeds)})")
+        self._dispatch(self.member.start())
+        poller = zmq.Poller()
+        poller.register(self.router, zmq.POLLIN)
+        next_tick = time.monotonic() + self.tick_s
+        try:
+            while not self.stopping:
+                wait_ms = max(0.0, (next_tick - time.monotonic()) * 1000.0)
+                if poller.poll(wait_ms):
+                    self._drain()
+                now = time.monotonic()
+                if now >= next_tick:
+                    self._dispatch(self.member.tick())
+                    next_tick += self.tick_s
+                    if now - next_tick > 5 * self.tick_s:  # far behind (suspended?): skip, do not burst
+                        self.counters.late_ticks += 1
+                        next_tick = now + self.tick_s
+            self._leave()
+        finally:
+            self.close()
+        return 0
+
+    def _leave(self) -> None:
+        step = self.member.leave()
+        self._log(f"leaving: BYE to {len(step.sends)} neighbour(s)")
+        self._dispatch(step)
+        for socket in self.peers.values():
+            socket.setsockopt(zmq.LINGER, BYE_LINGER_MS)
+
+    def close(self) -> None:
+        for socket in self.peers.values():
+            socket.close()
+        self.peers.clear()
+        self.router.close(linger=0)
+
+    # --- input ----------------------------------------------------------------
+
+    def _drain(self) -> None:
+        for _ in range(MAX_DRAIN):
+            try:
+                frames = self.router.recv_multipart(zmq.NOBLOCK, copy=True)
+            except zmq.Again:
+                return
+            self._handle(frames)
+
+    def _handle(self, frames: list[bytes]) -> None:
+        if len(frames) >= 2 and frames[1] == b"":
+            envelope, payload = frames[:2], frames[2:]  # REQ client
+        else:
+            envelope, payload = frames[:1], frames[1:]  # DEALER peer or client
+        try:
+            message = decode(payload)
+        except ProtocolError as error:
+            self._reject(error.reason, str(error))
+            return
+        self.counters.messages_in += 1
+        if message.peer:
+            self._dispatch(self.member.receive(message))
+        elif isinstance(message, Reply):
+            self._reject("unexpected-reply", "a REPLY sent to a member")
+        else:
+            self.counters.control_requests += 1
+            self._reply(envelope, self._control(envelope, message))
+
+    def _reject(self, reason: str, detail: str) -> None:
+        self.counters.rejects[reason] += 1
+        total = sum(self.counters.rejects.values())
+        if total <= 10 or total % 1000 == 0:
+            self._log(f"rejected input ({reason}): {detail[:120]} [{total} rejects so far]")
+
+    def _control(self, envelope: list[bytes], message: Message) -> Reply:
+        if isinstance(message, LeaderRequest):
+            return Reply("leader", self.member.leader_view())
+        if isinstance(message, StatusRequest):
+            return Reply("status", self.status())
+        if isinstance(message, SetIdRequest):
+            try:
+                step = self.member.set_id(message.id)
+            except ValueError as error:
+                return Reply("error", {"error": str(error)})
+            self._dispatch(step)
+            return Reply("ok", {"id": message.id})
+        if isinstance(message, WatchRequest):
+            identity = envelope[0]
+            if identity not in self.watchers and len(self.watchers) >= MAX_WATCHERS:
+                return Reply("error", {"error": f"too many watchers (limit {MAX_WATCHERS})"})
+            self.watchers[identity] = time.monotonic() + WATCH_LEASE_S
+            return Reply("watching", {"lease_s": WATCH_LEASE_S, **self.member.leader_view()})
+        return Reply("error", {"error": f"unsupported request {message.type!r}"})  # pragma: no cover
+
+    def status(self) -> dict[str, Any]:
+        config = self.member.config
+        neighbours = self.member.neighbour_view()
+        for entry in neighbours:
+            entry["age_ms"] = entry["age_ticks"] * self.tick_s * 1000.0
+        return {
+            **self.member.leader_view(),
+            "endpoint": self.bind,
+            "neighbours": neighbours,
+            "parameters": {**config.to_dict(), "tick_ms": self.tick_s * 1000.0,
+                           "k": config.kappa / max(1, len(neighbours))},
+            "counters": self.counters.to_dict(),
+            "uptime_s": time.monotonic() - self.started_at,
+            "watchers": len(self.watchers),
+        }
+
+    # --- output ---------------------------------------------------------------
+
+    def _dispatch(self, step: Step) -> None:
+        for endpoint, message in step.sends:
+            self._send_peer(endpoint, message)
+        for event in step.events:
+            self._on_event(event)
+
+    def _send_peer(self, endpoint: str, message: Message) -> None:
+        socket = self.peers.get(endpoint)
+        if socket is None:
+            socket = self.context.socket(zmq.DEALER)
+            socket.setsockopt(zmq.SNDHWM, PEER_SEND_HWM)
+            socket.setsockopt(zmq.LINGER, 0)
+            socket.connect(endpoint)
+            self.peers[endpoint] = socket
+        try:
+            socket.send_multipart(encode(message), zmq.NOBLOCK)
+            self.counters.messages_out += 1
+        except zmq.Again:
+            self.counters.send_drops += 1
+
+    def _reply(self, envelope: list[bytes], reply: Reply) -> None:
+        try:
+            self.router.send_multipart([*envelope, *encode(reply)], zmq.NOBLOCK)
+            self.counters.messages_out += 1
+        except (zmq.Again, zmq.ZMQError):
+            self.counters.send_drops += 1
+
+    def _on_event(self, event: MemberEvent) -> None:
+        if event.kind in ("neighbour-left", "neighbour-expired"):
+            endpoint = event.data["endpoint"]
+            if endpoint not in self.member.seeds and endpoint in self.peers:
+                self.peers.pop(endpoint).close()
+        if event.kind == "leader-changed":
+            self._push_to_watchers(Reply("leader-changed", {**self.member.leader_view(), **event.data}))
+        self._log(f"{event.kind} {json.dumps(event.data, sort_keys=True)}")
+
+    def _push_to_watchers(self, reply: Reply) -> None:
+        now = time.monotonic()
+        for identity, expiry in list(self.watchers.items()):
+            if expiry < now:
+                del self.watchers[identity]
+                continue
+            try:
+                self.router.send_multipart([identity, *encode(reply)], zmq.NOBLOCK)
+            except (zmq.Again, zmq.ZMQError):
+                del self.watchers[identity]
+
+    def _log(self, text: str) -> None:
+        if not self.quiet:
+            log(self.member.member_id, text)
+

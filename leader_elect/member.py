@@ -1,0 +1,244 @@
+"""The member state machine: sans-I/O, deterministic, replayable.
+
+Inputs: ``start()``, ``tick()``, ``receive(message)``, ``set_id(new)``, ``leave()``.
+Outputs: a ``Step`` with the messages to send (endpoint, message) and the events
+that happened. No sockets, no clocks, no files: time is the member's own tick
+counter, so the same inputs in the same order give the same outputs, bit for bit.
+
+Neighbours are keyed by endpoint (IDs may change at run time). A neighbour is
+added on HELLO or on a first ESTIMATE, removed on BYE, and expires when nothing
+arrived from it for ``staleness_ticks`` of our ticks. Each tick the estimate is
+updated by the paper's law (``law.excited_update``) from the latest estimate of
+every fresh neighbour, with k = kappa / |N_i| and h evaluated at our tick count.
+
+Leader readout (../shared/DESIGN.md section 2; docs/OPERATIONS.md): the candidate is
+floor(x + 1e-9). The member reports ``stable`` with that leader only when, over the
+last ``window`` ticks, the candidate did not change and the estimate moved less than
+half of what the excitation alone would have moved it (0.5 * sum(h) * min x): a
+climb after a leader left always moves at least that much, so a value that is
+nobody's ID is never reported. Otherwise it reports ``electing`` and no leader.
+A member that was given seed peers but hears no neighbour also reports ``electing``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from . import law
+from .excitation import Constant, Excitation
+from .protocol import Bye, Estimate, Hello, Message
+
+STABLE = "stable"
+ELECTING = "electing"
+READOUT_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class MemberConfig:
+    """Everything that fixes a member's behaviour; recorded at start for replay."""
+
+    member_id: int
+    endpoint: str
+    mu: float = 0.5
+    kappa: float = 0.9
+    excitation: Excitation = field(default_factory=lambda: Constant(1e-3))
+    staleness_ticks: int = 25
+    window: int = 40
+    hello_every: int = 20
+    initial_estimate: float | None = None
+
+    def __post_init__(self) -> None:
+        if isinstance(self.member_id, bool) or not isinstance(self.member_id, int) or self.member_id < 1:
+            raise ValueError(f"member id must be an integer >= 1, got {self.member_id!r}")
+        law.check_value_bounds(str(self.member_id), self.member_id, self.mu)
+        if not 0 < self.kappa <= 1:
+            raise ValueError(f"kappa = {self.kappa!r} must be in (0, 1] so that k_i = kappa/|N_i| obeys eq. inq.ki_1")
+        for name in ("staleness_ticks", "window", "hello_every"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        if self.initial_estimate is not None:
+            law.check_estimate(str(self.member_id), self.initial_estimate)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "member_id": self.member_id, "endpoint": self.endpoint, "mu": self.mu, "kappa": self.kappa,
+            "excitation": self.excitation.to_dict(), "staleness_ticks": self.staleness_ticks,
+            "window": self.window, "hello_every": self.hello_every, "initial_estimate": self.initial_estimate,
+        }
+
+
+@dataclass
+class Neighbour:
+    id: int
+    x: float | None
+    last_heard: int
+    since: int
+
+
+@dataclass(frozen=True)
+class Readout:
+    leader: int | None
+    state: str
+    is_leader: bool
+
+
+@dataclass(frozen=True)
+class MemberEvent:
+    """Something that happened: ``kind`` is one of the names below, ``data`` its fields."""
+
+    kind: str  # neighbour-joined | neighbour-left | neighbour-expired | leader-changed | id-changed
+    data: dict[str, Any]
+
+
+@dataclass
+class Step:
+    sends: list[tuple[str, Message]] = field(default_factory=list)
+    events: list[MemberEvent] = field(default_factory=list)
+
+    def extend(self, other: Step) -> None:
+        self.sends.extend(other.sends)
+        self.events.extend(other.events)
+
+
+@dataclass(frozen=True)
+class TickRecord:
+    """The inputs and result of one tick: what replay recomputes and compares."""
+
+    tick: int
+    x_before: float
+    x_after: float
+    M: float
+    mu: float
+    k: float
+    h: float
+    neighbours: tuple[tuple[str, float], ...]
+
+
+class Member:
+    def __init__(self, config: MemberConfig, seeds: tuple[str, ...] = ()) -> None:
+        self.config = config
+        self.member_id = config.member_id
+        self.seeds = tuple(s for s in seeds if s != config.endpoint)
+        self.x = float(config.member_id if config.initial_estimate is None else config.initial_estimate)
+        self.ticks = 0
+        self.neighbours: dict[str, Neighbour] = {}
+        self._history: deque[tuple[float, int, float]] = deque(maxlen=config.window)
+        self.readout = Readout(None, ELECTING, False)
+        self.last_tick: TickRecord | None = None
+
+    # --- inputs ---------------------------------------------------------------
+
+    def start(self) -> Step:
+        """Say hello to the seed peers we were given."""
+        return Step(sends=[(seed, self._hello(reply=True)) for seed in self.seeds])
+
+    def receive(self, message: Message) -> Step:
+        """A decoded peer message. Returns replies and events; ignores our own echo."""
+        step = Step()
+        if not message.peer:
+            raise ValueError(f"{type(message).__name__} is not a peer message")
+        endpoint = message.endpoint  # type: ignore[attr-defined]
+        if endpoint == self.config.endpoint:
+            return step
+        if isinstance(message, Bye):
+            if self.neighbours.pop(endpoint, None) is not None:
+                step.events.append(MemberEvent("neighbour-left", {"endpoint": endpoint, "id": message.id}))
+            return step
+        known = self.neighbours.get(endpoint)
+        if known is None:
+            known = self.neighbours[endpoint] = Neighbour(message.id, None, self.ticks, self.ticks)  # type: ignore[attr-defined]
+            step.events.append(MemberEvent("neighbour-joined", {"endpoint": endpoint, "id": message.id}))  # type: ignore[attr-defined]
+            if isinstance(message, Hello) and message.reply:
+                step.sends.append((endpoint, self._hello(reply=False)))
+        known.last_heard = self.ticks
+        known.id = message.id  # type: ignore[attr-defined]
+        if isinstance(message, Estimate):
+            known.x = message.x
+        return step
+
+    def tick(self) -> Step:
+        """One round: expire silent neighbours, update x by the law, read out, broadcast."""
+        step = Step()
+        for endpoint in sorted(self.neighbours):
+            neighbour = self.neighbours[endpoint]
+            if self.ticks - neighbour.last_heard > self.config.staleness_ticks:
+                del self.neighbours[endpoint]
+                step.events.append(MemberEvent("neighbour-expired", {"endpoint": endpoint, "id": neighbour.id}))
+        heard = tuple((e, n.x) for e, n in sorted(self.neighbours.items()) if n.x is not None)
+        k = self.config.kappa / len(heard) if heard else self.config.kappa
+        h = self.config.excitation.value(self.ticks)
+        before = self.x
+        self.x = law.excited_update(before, [x for _, x in heard], self.member_id, self.config.mu, k, h)
+        self.last_tick = TickRecord(self.ticks, before, self.x, float(self.member_id), self.config.mu, k, h, heard)
+        self._history.append((self.x, self._candidate(self.x), h))
+        self.ticks += 1
+        step.events.extend(self._update_readout())
+        estimate = Estimate(self.member_id, self.config.endpoint, self.ticks, self.x)
+        step.sends.extend((endpoint, estimate) for endpoint in sorted(self.neighbours))
+        if self.ticks % self.config.hello_every == 0:
+            step.sends.extend((s, self._hello(reply=True)) for s in self.seeds if s not in self.neighbours)
+        return step
+
+    def set_id(self, new_id: int) -> Step:
+        """Change M_i at run time; the estimate is clipped into the new [mu, M]."""
+        config = replace(self.config, member_id=new_id)  # validates the new id
+        old = self.member_id
+        self.config, self.member_id = config, new_id
+        self.x = law.clip(self.x, config.mu, float(new_id))
+        self._history.clear()
+        step = Step(events=[MemberEvent("id-changed", {"old": old, "new": new_id})])
+        step.events.extend(self._update_readout())
+        return step
+
+    def leave(self) -> Step:
+        """Graceful leave: BYE to every neighbour."""
+        bye = Bye(self.member_id, self.config.endpoint)
+        return Step(sends=[(endpoint, bye) for endpoint in sorted(self.neighbours)])
+
+    # --- readout --------------------------------------------------------------
+
+    @staticmethod
+    def _candidate(x: float) -> int:
+        return math.floor(x + READOUT_TOLERANCE)
+
+    def _compute_readout(self) -> Readout:
+        window = self._history
+        if len(window) < self.config.window or (self.seeds and not self.neighbours):
+            return Readout(None, ELECTING, False)
+        candidate = window[-1][1]
+        values = [x for x, _, _ in window]
+        low = min(values)
+        allowed = 0.5 * sum(h for _, _, h in window) * low
+        if candidate < 1 or any(c != candidate for _, c, _ in window) or max(values) - low > allowed:
+            return Readout(None, ELECTING, False)
+        return Readout(candidate, STABLE, self.x == self.member_id == candidate)
+
+    def _update_readout(self) -> list[MemberEvent]:
+        new = self._compute_readout()
+        if new == self.readout:
+            return []
+        old, self.readout = self.readout, new
+        return [MemberEvent("leader-changed", {
+            "old_leader": old.leader, "leader": new.leader, "state": new.state, "is_leader": new.is_leader,
+            "tick": self.ticks,
+        })]
+
+    # --- views ----------------------------------------------------------------
+
+    def hello(self) -> Hello:
+        return self._hello(reply=True)
+
+    def _hello(self, reply: bool) -> Hello:
+        return Hello(self.member_id, self.config.endpoint, reply)
+
+    def leader_view(self) -> dict[str, Any]:
+        return {"member": self.member_id, "leader": self.readout.leader, "state": self.readout.state,
+                "estimate": self.x, "is_leader": self.readout.is_leader, "tick": self.ticks}
+
+    def neighbour_view(self) -> list[dict[str, Any]]:
+        return [{"endpoint": e, "id": n.id, "estimate": n.x, "age_ticks": self.ticks - n.last_heard}
+                for e, n in sorted(self.neighbours.items())]

@@ -1,0 +1,191 @@
+"""Wire protocol v1: versioned multipart frames with a strict decoder (docs/PROTOCOL.md).
+
+Every message is three ZeroMQ frames:
+
+    [ b"LE/1", TYPE (ASCII), BODY (UTF-8 JSON object) ]
+
+Decoding is strict: exact frame count, tag and type; size limits; a JSON object
+with exactly the expected fields, of the expected types, finite and in range.
+Anything else raises ``ProtocolError`` with a short reason that the daemon counts
+and logs; a rejected frame never reaches the member state machine.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, fields
+from typing import Any, ClassVar
+
+TAG = b"LE/1"
+MAX_BODY_BYTES = 16 * 1024
+MAX_ENDPOINT_CHARS = 256
+MAX_ID = 2**53  # IDs are exact integers in JSON doubles up to here
+
+
+class ProtocolError(ValueError):
+    """A frame that is not a valid v1 message; ``reason`` is a short stable key."""
+
+    def __init__(self, reason: str, detail: str = "") -> None:
+        self.reason = reason
+        super().__init__(f"{reason}: {detail}" if detail else reason)
+
+
+@dataclass(frozen=True)
+class Message:
+    type: ClassVar[bytes] = b""
+    peer: ClassVar[bool] = False
+
+    def body(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+# --- peer messages -----------------------------------------------------------
+
+@dataclass(frozen=True)
+class Hello(Message):
+    """I am member ``id`` at ``endpoint``; ``reply`` asks the receiver to say hello back."""
+
+    id: int
+    endpoint: str
+    reply: bool
+    type: ClassVar[bytes] = b"HELLO"
+    peer: ClassVar[bool] = True
+
+
+@dataclass(frozen=True)
+class Estimate(Message):
+    """My estimate ``x`` after my tick ``tick``."""
+
+    id: int
+    endpoint: str
+    tick: int
+    x: float
+    type: ClassVar[bytes] = b"ESTIMATE"
+    peer: ClassVar[bool] = True
+
+
+@dataclass(frozen=True)
+class Bye(Message):
+    """I am leaving: drop me now rather than after the staleness timeout."""
+
+    id: int
+    endpoint: str
+    type: ClassVar[bytes] = b"BYE"
+    peer: ClassVar[bool] = True
+
+
+# --- control requests and replies ----------------------------------------------
+
+@dataclass(frozen=True)
+class LeaderRequest(Message):
+    type: ClassVar[bytes] = b"LEADER?"
+
+
+@dataclass(frozen=True)
+class StatusRequest(Message):
+    type: ClassVar[bytes] = b"STATUS?"
+
+
+@dataclass(frozen=True)
+class SetIdRequest(Message):
+    id: int
+    type: ClassVar[bytes] = b"SET-ID"
+
+
+@dataclass(frozen=True)
+class WatchRequest(Message):
+    """Subscribe (or renew) this DEALER identity to leader changes for ``WATCH_LEASE_S``."""
+
+    type: ClassVar[bytes] = b"WATCH"
+
+
+@dataclass(frozen=True)
+class Reply(Message):
+    """A reply or pushed event: ``kind`` says which, ``data`` carries the fields."""
+
+    kind: str
+    data: dict[str, Any]
+    type: ClassVar[bytes] = b"REPLY"
+
+
+MESSAGE_TYPES: dict[bytes, type[Message]] = {
+    cls.type: cls for cls in (Hello, Estimate, Bye, LeaderRequest, StatusRequest, SetIdRequest, WatchRequest, Reply)
+}
+
+
+def encode(message: Message) -> list[bytes]:
+    return [TAG, message.type, json.dumps(message.body(), separators=(",", ":"), allow_nan=False).encode()]
+
+
+def _reject_constant(token: str) -> float:
+    raise ProtocolError("non-finite", token)
+
+
+def decode(frames: list[bytes]) -> Message:
+    """Frames -> Message, or ProtocolError. Never trusts anything from the network."""
+    if len(frames) != 3:
+        raise ProtocolError("frame-count", f"{len(frames)} frames, expected 3")
+    tag, kind, raw = frames
+    if tag != TAG:
+        raise ProtocolError("version", repr(bytes(tag[:16])))
+    cls = MESSAGE_TYPES.get(bytes(kind))
+    if cls is None:
+        raise ProtocolError("type", repr(bytes(kind[:16])))
+    if len(raw) > MAX_BODY_BYTES:
+        raise ProtocolError("size", f"{len(raw)} bytes > {MAX_BODY_BYTES}")
+    try:
+        body = json.loads(bytes(raw).decode("utf-8"), parse_constant=_reject_constant)
+    except ProtocolError:
+        raise
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as error:
+        raise ProtocolError("json", str(error)[:80]) from None
+    if not isinstance(body, dict):
+        raise ProtocolError("json", "body is not an object")
+    expected = {f.name: f.type for f in fields(cls)}
+    if set(body) != set(expected):
+        raise ProtocolError("fields", f"got {sorted(body)[:8]}, expected {sorted(expected)}")
+    values = {name: _field(name, body[name]) for name in expected}
+    if cls is Reply and _depth(values["data"]) > 8:
+        raise ProtocolError("json", "reply data nested too deep")
+    return cls(**values)
+
+
+def _field(name: str, value: Any) -> Any:
+    if name == "id":
+        if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_ID:
+            raise ProtocolError("id", f"{value!r} is not an integer in [1, 2^53]")
+        return value
+    if name == "tick":
+        if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_ID:
+            raise ProtocolError("tick", repr(value)[:40])
+        return value
+    if name == "x":
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ProtocolError("x", repr(value)[:40])
+        return float(value)
+    if name == "endpoint":
+        if not isinstance(value, str) or not value.startswith("tcp://") or len(value) > MAX_ENDPOINT_CHARS:
+            raise ProtocolError("endpoint", repr(value)[:60])
+        return value
+    if name == "reply":
+        if not isinstance(value, bool):
+            raise ProtocolError("reply", repr(value)[:40])
+        return value
+    if name == "kind":
+        if not isinstance(value, str) or len(value) > 64:
+            raise ProtocolError("kind", repr(value)[:40])
+        return value
+    if name == "data":
+        if not isinstance(value, dict):
+            raise ProtocolError("data", "not an object")
+        return value
+    raise ProtocolError("fields", name)  # pragma: no cover - every field is listed above
+
+
+def _depth(value: Any, level: int = 0) -> int:
+    if isinstance(value, dict):
+        return max((_depth(v, level + 1) for v in value.values()), default=level + 1)
+    if isinstance(value, list):
+        return max((_depth(v, level + 1) for v in value), default=level + 1)
+    return level

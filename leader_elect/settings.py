@@ -1,0 +1,106 @@
+"""Member settings: built-in defaults < config file (TOML) < command-line flags.
+
+The defaults are justified by simulation in docs/OPERATIONS.md (``leader-elect tune``
+reproduces them); every value is checked here so a bad setting stops the daemon at
+start with one clear line.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .errors import ParameterError
+from .excitation import Constant, Excitation, excitation_from_dict
+from .member import MemberConfig
+
+DEFAULT_TICK_MS = 10.0
+DEFAULT_EXCITATION: Excitation = Constant(1e-3)
+DEFAULT_KAPPA = 0.9
+DEFAULT_MU = 0.5
+DEFAULT_STALENESS_TICKS = 25
+DEFAULT_WINDOW = 40
+
+CONFIG_KEYS = {"id", "bind", "peers", "tick_ms", "mu", "kappa", "h", "staleness_ticks", "window", "hello_every",
+               "initial_estimate"}
+
+
+class SettingsError(ValueError):
+    """A setting that the daemon refuses at start."""
+
+
+@dataclass(frozen=True)
+class DaemonSettings:
+    config: MemberConfig
+    bind: str
+    peers: tuple[str, ...]
+    tick_ms: float
+
+
+def parse_id(value: Any) -> int:
+    """IDs are integers >= 1; '3' from a command line is fine, '3.5', '0', 'x' are not."""
+    if isinstance(value, str):
+        text = value.strip()
+        if not text.lstrip("+").isdigit():
+            raise SettingsError(f"member id must be an integer >= 1, got {value!r}")
+        value = int(text)
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise SettingsError(f"member id must be an integer >= 1, got {value!r}")
+    return value
+
+
+def check_endpoint(value: Any, what: str) -> str:
+    if not isinstance(value, str) or not value.startswith("tcp://") or ":" not in value[6:]:
+        raise SettingsError(f"{what} must look like tcp://HOST:PORT, got {value!r}")
+    host, _, port = value[6:].rpartition(":")
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise SettingsError(f"{what} must look like tcp://HOST:PORT with a port in 1..65535, got {value!r}")
+    return value
+
+
+def load_config_file(path: str | Path) -> dict[str, Any]:
+    try:
+        with open(path, "rb") as handle:
+            data = tomllib.load(handle)
+    except FileNotFoundError:
+        raise SettingsError(f"{path}: no such file") from None
+    except tomllib.TOMLDecodeError as error:
+        raise SettingsError(f"{path}: TOML syntax error: {error}") from None
+    table = data.get("member", data)
+    unknown = sorted(set(table) - CONFIG_KEYS)
+    if unknown:
+        raise SettingsError(f"{path}: unknown key(s) {unknown}; allowed: {sorted(CONFIG_KEYS)}")
+    return dict(table)
+
+
+def build_settings(values: dict[str, Any]) -> DaemonSettings:
+    """Merge, check and freeze the settings of one member."""
+    if "id" not in values or values["id"] is None:
+        raise SettingsError("a member needs --id (or id in its config file)")
+    if not values.get("bind"):
+        raise SettingsError("a member needs --bind tcp://HOST:PORT (or bind in its config file)")
+    member_id = parse_id(values["id"])
+    bind = check_endpoint(values["bind"], "--bind")
+    peers = tuple(check_endpoint(p, "--peer") for p in values.get("peers") or ())
+    tick_ms = values.get("tick_ms", DEFAULT_TICK_MS)
+    if isinstance(tick_ms, bool) or not isinstance(tick_ms, (int, float)) or not 0.1 <= tick_ms <= 60_000:
+        raise SettingsError(f"tick_ms must be a number in [0.1, 60000], got {tick_ms!r}")
+    try:
+        h = values.get("h", DEFAULT_EXCITATION)
+        excitation = h if isinstance(h, Excitation) else excitation_from_dict(h)
+        config = MemberConfig(
+            member_id=member_id,
+            endpoint=bind,
+            mu=float(values.get("mu", DEFAULT_MU)),
+            kappa=float(values.get("kappa", DEFAULT_KAPPA)),
+            excitation=excitation,
+            staleness_ticks=values.get("staleness_ticks", DEFAULT_STALENESS_TICKS),
+            window=values.get("window", DEFAULT_WINDOW),
+            hello_every=values.get("hello_every", 20),
+            initial_estimate=values.get("initial_estimate"),
+        )
+    except (ParameterError, ValueError, TypeError) as error:
+        raise SettingsError(str(error)) from None
+    return DaemonSettings(config, bind, peers, float(tick_ms))
