@@ -74,8 +74,10 @@ def simulate(
     typer.echo(f"{parsed.name}: {trajectory.horizon} iterations, {len(trajectory.names)} members, law {law}")
     for change in result["changes"]:  # type: ignore[union-attr]
         settle = change["settle_iterations"]
-        settled = f"within 1% after {settle} iterations" if settle is not None else "never within 1%"
-        typer.echo(f"  [{change['network']}] t={change['start']:>7}  M*={change['mstar']:g}  {settled}, "
+        settled = f"within 1% after {settle}" if settle is not None else "never within 1%"
+        readout = change["readout_iterations"]
+        reads = f"readout right after {readout}" if readout is not None else "readout wrong at the end"
+        typer.echo(f"  [{change['network']}] t={change['start']:>7}  M*={change['mstar']:g}  {settled}, {reads}, "
                    f"final error {change['final_error']:.3g}")
     for key in ("csv", "plot"):
         if key in result:
@@ -210,6 +212,79 @@ def watch(endpoint: str = CONNECT, as_json: bool = JSON, timeout: float = TIMEOU
         fail(str(error), 1)
     except KeyboardInterrupt:
         return
+
+
+DEMO_SPEC = Path(__file__).resolve().parent.parent / "services" / "clusters" / "demo.toml"
+
+
+@app.command()
+def cluster(
+    spec: Path = typer.Argument(..., help="Cluster spec: a scenario TOML with time in ticks."),
+    log_dir: Path = typer.Option(Path("logs"), "--log-dir", help="Folder for this run's member configs and logs."),
+    as_json: bool = JSON,
+) -> None:
+    """Start one real member process per member of SPEC, apply its events, print the leader timeline."""
+    from .cluster import ClusterError, default_run_dir, print_summary, run_cluster
+
+    try:
+        parsed = load_scenario(spec)
+    except ScenarioError as error:
+        fail(str(error))
+    echo = (lambda line: typer.echo(line, err=True)) if as_json else typer.echo
+    try:
+        summary = run_cluster(parsed, default_run_dir(parsed.name, log_dir), echo)
+    except ClusterError as error:
+        fail(str(error), 1)
+    except KeyboardInterrupt:
+        typer.echo("interrupted: every member process was stopped", err=True)
+        raise typer.Exit(130) from None
+    if as_json:
+        typer.echo(json.dumps(summary, indent=2))
+    else:
+        print_summary(summary, echo)
+    raise typer.Exit(0 if summary["ok"] else 1)
+
+
+@app.command()
+def demo(
+    log_dir: Path = typer.Option(Path("logs"), "--log-dir", help="Folder for the run's member configs and logs."),
+    as_json: bool = JSON,
+) -> None:
+    """Run services/clusters/demo.toml: 8 real members, a crash, a join, an ID change, a leave."""
+    cluster(DEMO_SPEC, log_dir, as_json)
+
+
+@app.command()
+def tune(
+    members: int = typer.Option(..., "--members", help="Number of members N."),
+    diameter: int = typer.Option(..., "--diameter", help="Largest hop distance between two members."),
+    max_id: int = typer.Option(..., "--max-id", help="Largest member ID in use."),
+    kappa: float = typer.Option(0.9, "--kappa", help="k_i = kappa / |N_i|."),
+    tick_ms: float = typer.Option(10.0, "--tick-ms", help="Tick period, to express failover in seconds."),
+    target: float = typer.Option(0.5, "--target-error", help="Largest settled error allowed, in IDs (< 1)."),
+    as_json: bool = JSON,
+) -> None:
+    """Find by simulation an excitation for a cluster, with its settled error and failover time."""
+    from .tuning import tune as find
+
+    if not 0 < target < 1:
+        fail("--target-error must be in (0, 1): the readout needs an error under one ID")
+    try:
+        result = find(members, diameter, max_id, kappa, target,
+                      progress=None if as_json else (lambda line: typer.echo(f"  {line}", err=True)))
+    except ValueError as error:
+        fail(str(error))
+    data = result.to_dict()
+    data["tick_ms"] = tick_ms
+    data["failover_s"] = None if result.failover_rounds is None else result.failover_rounds * tick_ms / 1000.0
+    if as_json:
+        typer.echo(json.dumps(data, indent=2))
+        return
+    failover = "did not settle in the simulated horizon" if result.failover_rounds is None else \
+        f"{result.failover_rounds} rounds = {data['failover_s']:.1f} s at {tick_ms:g} ms ticks"
+    typer.echo(f"h = {result.excitation}, kappa = {kappa}")
+    typer.echo(f"  settled error {result.settled_error:.3g} IDs (target {target}), failover 1 -> 2: {failover}")
+    typer.echo(f"  config: h = {json.dumps(result.excitation)}")
 
 
 def _with_progress(job, total: int, quiet: bool):  # noqa: ANN001, ANN202

@@ -44,7 +44,7 @@ class MemberConfig:
     endpoint: str
     mu: float = 0.5
     kappa: float = 0.9
-    excitation: Excitation = field(default_factory=lambda: Constant(1e-3))
+    excitation: Excitation = field(default_factory=lambda: Constant(1e-6))
     staleness_ticks: int = 25
     window: int = 40
     hello_every: int = 20

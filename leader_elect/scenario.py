@@ -27,11 +27,11 @@ from . import law, topology
 from .errors import ParameterError, ScenarioError
 from .excitation import Excitation, excitation_from_dict
 
-EVENT_KINDS = ("join", "leave", "set", "topology")
-MEMBER_KEYS = {"name", "M", "mu", "k", "h", "x0", "network"}
-DEFAULT_KEYS = {"mu", "k", "h", "network"}
+EVENT_KINDS = ("join", "leave", "crash", "set", "topology")
+MEMBER_KEYS = {"name", "M", "mu", "k", "kappa", "h", "x0", "network"}
+DEFAULT_KEYS = {"mu", "k", "kappa", "h", "network"}
 SETTABLE_KEYS = {"M", "mu", "k", "h"}
-TOP_KEYS = {"name", "description", "horizon", "defaults", "members", "topology", "events"}
+TOP_KEYS = {"name", "description", "horizon", "defaults", "members", "topology", "events", "cluster"}
 
 
 class ZeroExcitationWarning(UserWarning):
@@ -40,15 +40,20 @@ class ZeroExcitationWarning(UserWarning):
 
 @dataclass(frozen=True)
 class MemberSpec:
-    """One member's parameters; ``x0`` is its initial (or joining) estimate."""
+    """One member's parameters; ``x0`` is its initial (or joining) estimate.
+
+    The gain is either fixed (``k``) or, as in the member daemons, recomputed from the
+    neighbour count of every phase (``kappa``: k = kappa / |N_i|).
+    """
 
     name: str
     M: float
     mu: float
-    k: float
+    k: float | None
     h: Excitation
     x0: float | None = None
     network: str = "main"
+    kappa: float | None = None
 
     @property
     def initial_estimate(self) -> float:
@@ -78,6 +83,14 @@ class Phase:
     joins: Mapping[str, float]
     leaves: frozenset[str]
 
+    def gain(self, name: str) -> float:
+        """k_i in force: the fixed k, or kappa / |N_i| for the neighbours of this phase."""
+        spec = self.members[name]
+        if spec.k is not None:
+            return spec.k
+        assert spec.kappa is not None
+        return spec.kappa / max(1, len(self.structure[name]))
+
     def mstar(self, network: str) -> float:
         return min(m.M for m in self.members.values() if m.network == network)
 
@@ -94,6 +107,7 @@ class Scenario:
     events: tuple[Event, ...] = ()
     description: str = ""
     source: str = "<scenario>"
+    cluster: Mapping[str, Any] = field(default_factory=dict)
 
     def all_members(self) -> list[MemberSpec]:
         """Every member that is ever present, initial ones first, in order of appearance."""
@@ -113,7 +127,9 @@ def check_phase(phase: Phase) -> None:
     for spec in phase.members.values():
         try:
             law.check_value_bounds(spec.name, spec.M, spec.mu)
-            law.check_gain(spec.name, spec.k, len(phase.structure[spec.name]))
+            if spec.kappa is not None and not 0 < spec.kappa <= 1:
+                raise ParameterError(f"kappa = {spec.kappa!r} must be in (0, 1] (k_i = kappa/|N_i|)", spec.name)
+            law.check_gain(spec.name, phase.gain(spec.name), len(phase.structure[spec.name]))
             law.check_estimate(spec.name, spec.initial_estimate)
         except ParameterError as error:
             raise ParameterError(error.rule, error.member, phase.start) from None
@@ -169,7 +185,7 @@ def _apply(event: Event, members: dict[str, MemberSpec], structure: dict[str, fr
             structure[j] = structure[j] | {spec.name}
         joins[spec.name] = spec.initial_estimate
         leaves.discard(spec.name)
-    elif event.kind == "leave":
+    elif event.kind in ("leave", "crash"):
         name = event.member
         if name not in members:
             raise ParameterError("leaves but is not present", name, event.t)
@@ -285,7 +301,14 @@ def _parse(data: Mapping[str, Any], source: str) -> Scenario:
         events=tuple(events),
         description=str(data.get("description", "")),
         source=source,
+        cluster=_table(data.get("cluster", {}), "[cluster]"),
     )
+
+
+def _table(value: Any, where: str) -> dict[str, Any]:
+    if not isinstance(value, Mapping):
+        raise ParameterError(f"{where} must be a table")
+    return dict(value)
 
 
 def _number(value: Any, key: str, member: str | None) -> float:
@@ -312,15 +335,20 @@ def _member(raw: Any, defaults: Mapping[str, Any], where: str, extra: set[str] =
     table = {k: v for k, v in raw.items() if k not in extra}
     _reject_unknown(table, MEMBER_KEYS, where, name)
     merged = {**defaults, **table}
-    for key in ("M", "mu", "k", "h"):
+    for key in ("M", "mu", "h"):
         if key not in merged:
             raise ParameterError(f"missing {key} (give it in the member or in [defaults])", name)
+    gain_source = next((src for src in (table, defaults) if "k" in src or "kappa" in src), None)
+    if gain_source is None:
+        raise ParameterError("missing k (or kappa, for k = kappa/|N_i|) in the member or in [defaults]", name)
+    fixed = "k" in gain_source
     x0 = merged.get("x0")
     return MemberSpec(
         name=name,
         M=_number(merged["M"], "M", name),
         mu=_number(merged["mu"], "mu", name),
-        k=_number(merged["k"], "k", name),
+        k=_number(gain_source["k"], "k", name) if fixed else None,
+        kappa=None if fixed else _number(gain_source["kappa"], "kappa", name),
         h=_excitation(merged["h"], name),
         x0=None if x0 is None else _number(x0, "x0", name),
         network=str(merged.get("network", "main")),
@@ -380,9 +408,9 @@ def _event(raw: Any, defaults: Mapping[str, Any], known: set[str], horizon: int)
         if not isinstance(links, list):
             raise ParameterError("links must be a list of member names", spec.name)
         return Event(t, kind, spec.name, spec=spec, links=tuple(_name(j, "links") for j in links))
-    if kind == "leave":
-        _reject_unknown(raw, {"t", "kind", "member"}, f"leave event at t = {t}")
-        member = _known(_name(raw.get("member"), "leave event"), known, f"leave event at t = {t}")
+    if kind in ("leave", "crash"):
+        _reject_unknown(raw, {"t", "kind", "member"}, f"{kind} event at t = {t}")
+        member = _known(_name(raw.get("member"), f"{kind} event"), known, f"{kind} event at t = {t}")
         return Event(t, kind, member)
     if kind == "set":
         member = _known(_name(raw.get("member"), "set event"), known, f"set event at t = {t}")

@@ -17,7 +17,7 @@ from .excitation import Constant, Excitation, excitation_from_dict
 from .member import MemberConfig
 
 DEFAULT_TICK_MS = 10.0
-DEFAULT_EXCITATION: Excitation = Constant(1e-3)
+DEFAULT_EXCITATION: Excitation = Constant(1e-6)
 DEFAULT_KAPPA = 0.9
 DEFAULT_MU = 0.5
 DEFAULT_STALENESS_TICKS = 25

@@ -102,7 +102,7 @@ def phase_arrays(phase: Phase, index: dict[str, int]) -> NetworkArrays:
     for name, spec in phase.members.items():
         i = index[name]
         present[i] = True
-        M[i], mu[i], k[i] = spec.M, spec.mu, spec.k
+        M[i], mu[i], k[i] = spec.M, spec.mu, phase.gain(name)
         signals[i] = spec.h
         for j in sorted(phase.structure[name]):
             rows.append(i)

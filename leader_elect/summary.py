@@ -24,6 +24,7 @@ class Segment:
     mstar: float
     previous_mstar: float | None
     settle_iterations: int | None
+    readout_iterations: int | None
     final_error: float
 
     def to_dict(self) -> dict[str, object]:
@@ -38,21 +39,25 @@ def segments(trajectory: Trajectory, band: float = BAND) -> list[Segment]:
         x = trajectory.x[:, columns]
         mstar = np.nanmin(trajectory.mstar[:, columns], axis=1)
         error = np.nanmax(np.abs(x - mstar[:, None]), axis=1)
+        misread = np.any((np.floor(x + 1e-9) != mstar[:, None]) & ~np.isnan(x), axis=1)
         changes = np.flatnonzero(np.diff(mstar) != 0) + 1
         bounds = [0, *changes.tolist(), trajectory.horizon]
         previous = None
         for start, end in zip(bounds[:-1], bounds[1:], strict=False):
             level = float(mstar[start])
-            outside = np.flatnonzero(error[start:end] > band * level)
-            if outside.size == 0:
-                settle: int | None = 0
-            elif outside[-1] == end - start - 1:
-                settle = None
-            else:
-                settle = int(outside[-1] + 1)
-            result.append(Segment(network, start, end, level, previous, settle, float(error[end - 1])))
+            settle = _first_good_for_good(error[start:end] > band * level)
+            readout = _first_good_for_good(misread[start:end])
+            result.append(Segment(network, start, end, level, previous, settle, readout, float(error[end - 1])))
             previous = level
     return result
+
+
+def _first_good_for_good(bad: np.ndarray) -> int | None:
+    """Index from which ``bad`` stays False to the end; None if it is bad at the end."""
+    indices = np.flatnonzero(bad)
+    if indices.size == 0:
+        return 0
+    return None if indices[-1] == bad.size - 1 else int(indices[-1] + 1)
 
 
 def summary(trajectory: Trajectory) -> dict[str, object]:

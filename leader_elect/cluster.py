@@ -1,0 +1,280 @@
+"""Local clusters: one real member process per member of a spec, driven by its events.
+
+A cluster spec is a scenario file (docs/SCENARIOS.md) with time in ticks and an
+optional ``[cluster]`` table (tick_ms, staleness_ticks, window, hello_every). Events
+map onto real actions: ``join`` starts a process (a second join of a member that left
+restarts it on the same endpoint), ``crash`` kills it with SIGKILL, ``leave`` stops it
+with SIGTERM (a graceful BYE), ``set`` with ``M`` changes its ID through the control
+API. Members talk ZeroMQ on 127.0.0.1 on ports chosen free at start; every process
+started here is stopped here, also on Ctrl-C or an error.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from . import client
+from .protocol import SetIdRequest
+from .scenario import Event, MemberSpec, Phase, Scenario
+
+CLUSTER_KEYS = {"tick_ms", "staleness_ticks", "window", "hello_every"}
+POLL_INTERVAL_S = 0.1
+POLL_TIMEOUT_S = 0.5
+START_TIMEOUT_S = 30.0
+STOP_TIMEOUT_S = 5.0
+
+
+class ClusterError(RuntimeError):
+    """The spec cannot run as a real cluster, or a member would not start."""
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port free right now on ``host`` (the OS picks it)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.bind((host, 0))
+        return int(probe.getsockname()[1])
+
+
+def member_config_toml(spec: MemberSpec, bind: str, peers: list[str], settings: dict[str, Any]) -> str:
+    """The config file of one member process (the format of services/member.example.toml)."""
+    if spec.kappa is None:
+        raise ClusterError(f"member {spec.name!r}: cluster members use kappa (k = kappa/|N_i|), not a fixed k")
+    if float(spec.M) != int(spec.M) or spec.M < 1:
+        raise ClusterError(f"member {spec.name!r}: M = {spec.M!r} is not an ID (an integer >= 1)")
+    lines = [
+        "[member]",
+        f"id = {int(spec.M)}",
+        f'bind = "{bind}"',
+        "peers = [" + ", ".join(f'"{p}"' for p in peers) + "]",
+        f"mu = {spec.mu!r}",
+        f"kappa = {spec.kappa!r}",
+        f"h = {spec.h.to_toml()}",
+    ]
+    if spec.x0 is not None:
+        lines.append(f"initial_estimate = {spec.x0!r}")
+    lines += [f"{key} = {value!r}" for key, value in sorted(settings.items())]
+    return "\n".join(lines) + "\n"
+
+
+@dataclass
+class Agreement:
+    """One stretch of the timeline: from ``start_s`` the cluster's view was ``view``."""
+
+    start_s: float
+    view: str
+    leader: int | None
+
+
+@dataclass
+class ClusterRun:
+    spec: Scenario
+    run_dir: Path
+    echo: Callable[[str], None] = print
+    python: str = sys.executable
+    processes: dict[str, subprocess.Popen] = field(default_factory=dict)
+    timeline: list[Agreement] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        unknown = sorted(set(self.spec.cluster) - CLUSTER_KEYS)
+        if unknown:
+            raise ClusterError(f"{self.spec.source}: unknown key(s) {unknown} in [cluster]; "
+                               f"allowed {sorted(CLUSTER_KEYS)}")
+        for event in self.spec.events:
+            if event.kind == "topology":
+                raise ClusterError(f"{self.spec.source}: topology events cannot run on a real cluster "
+                                   "(members discover links through HELLO)")
+            if event.kind == "set" and set(event.changes) != {"M"}:
+                raise ClusterError(f"{self.spec.source}: a real cluster can only change M (the ID) at run time")
+        self.tick_s = float(self.spec.cluster.get("tick_ms", 10)) / 1000.0
+        self.settings = {k: v for k, v in self.spec.cluster.items() if k != "tick_ms"} | {
+            "tick_ms": self.tick_s * 1000.0}
+        self.phases = self.spec.phases()
+        self.endpoints = {m.name: f"tcp://127.0.0.1:{free_port()}" for m in self.spec.all_members()}
+        self.current_id: dict[str, int] = {}
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+
+    # --- processes ------------------------------------------------------------
+
+    def start(self, spec: MemberSpec, phase: Phase) -> None:
+        peers = sorted(self.endpoints[j] for j in phase.structure[spec.name])
+        config = self.run_dir / f"{spec.name}.toml"
+        config.write_text(member_config_toml(spec, self.endpoints[spec.name], peers, self.settings))
+        log = open(self.run_dir / f"{spec.name}.log", "ab")  # noqa: SIM115 - handed to the child
+        try:
+            self.processes[spec.name] = subprocess.Popen(
+                [self.python, "-m", "leader_elect", "member", "--config", str(config)],
+                stdout=log, stderr=log, stdin=subprocess.DEVNULL, start_new_session=True)
+        finally:
+            log.close()
+        self.current_id[spec.name] = int(spec.M)
+
+    def stop(self, name: str, graceful: bool) -> int | None:
+        process = self.processes.pop(name, None)
+        if process is None:
+            return None
+        if process.poll() is None:
+            process.send_signal(signal.SIGTERM if graceful else signal.SIGKILL)
+            try:
+                process.wait(STOP_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait(STOP_TIMEOUT_S)
+        return process.returncode
+
+    def stop_all(self) -> None:
+        for name in list(self.processes):
+            self.stop(name, graceful=True)
+
+    def wait_until_up(self, names: list[str]) -> None:
+        deadline = time.monotonic() + START_TIMEOUT_S
+        waiting = set(names)
+        while waiting and time.monotonic() < deadline:
+            for name in sorted(waiting):
+                process = self.processes[name]
+                if process.poll() is not None:
+                    raise ClusterError(f"member {name} exited with {process.returncode}; "
+                                       f"see {self.run_dir / (name + '.log')}")
+                try:
+                    client.leader(self.endpoints[name], POLL_TIMEOUT_S)
+                    waiting.discard(name)
+                except client.Unreachable:
+                    pass
+        if waiting:
+            raise ClusterError(f"members {sorted(waiting)} did not answer within {START_TIMEOUT_S:g} s")
+
+    # --- the run --------------------------------------------------------------
+
+    def apply(self, event: Event, phase: Phase) -> str:
+        name = event.member or (event.spec.name if event.spec else "")
+        if event.kind == "join":
+            assert event.spec is not None
+            self.start(event.spec, phase)
+            return f"start {name} (id {int(event.spec.M)})"
+        if event.kind == "crash":
+            self.stop(name, graceful=False)
+            return f"kill -9 {name} (id {self.current_id.get(name)})"
+        if event.kind == "leave":
+            code = self.stop(name, graceful=True)
+            return f"stop {name} (id {self.current_id.get(name)}, exit {code})"
+        if event.kind == "set":
+            new = int(event.changes["M"])
+            reply = client.request(self.endpoints[name], SetIdRequest(new), 2.0)
+            old, self.current_id[name] = self.current_id.get(name), new
+            return f"set-id {name} {old} -> {new} ({reply.kind})"
+        raise ClusterError(f"cannot apply {event.kind}")  # pragma: no cover - refused in __post_init__
+
+    def views(self) -> dict[str, dict | None]:
+        result: dict[str, dict | None] = {}
+        for name in sorted(self.processes):
+            try:
+                result[name] = client.leader(self.endpoints[name], POLL_TIMEOUT_S)
+            except client.Unreachable:
+                result[name] = None
+        return result
+
+    @staticmethod
+    def describe(views: dict[str, dict | None]) -> tuple[str, int | None]:
+        leaders = {v["leader"] for v in views.values() if v is not None and v["state"] == "stable"}
+        claims = [n for n, v in views.items() if v is not None and v["is_leader"]]
+        all_stable = all(v is not None and v["state"] == "stable" for v in views.values())
+        if views and all_stable and len(leaders) == 1 and len(claims) == 1:
+            leader = leaders.pop()
+            return f"leader {leader} (all {len(views)} agree, {claims[0]} leads)", leader
+        parts = [f"{n}={'?' if v is None else (v['leader'] if v['state'] == 'stable' else '..')}"
+                 for n, v in views.items()]
+        return "electing: " + " ".join(parts), None
+
+    def run(self) -> dict[str, Any]:
+        horizon_s = self.spec.horizon * self.tick_s
+        first = self.phases[0]
+        for spec in first.members.values():
+            self.start(spec, first)
+        self.wait_until_up(list(first.members))
+        started = time.monotonic()
+        self.echo(f"cluster {self.spec.name}: {len(first.members)} members up, run of {horizon_s:g} s "
+                  f"({self.spec.horizon} ticks of {self.tick_s * 1000:g} ms), logs in {self.run_dir}")
+        pending = list(self.phases[1:])
+        marks: list[dict[str, Any]] = [{"t_s": 0.0, "action": "start", "expected_leader": _expected(first)}]
+        while True:
+            elapsed = time.monotonic() - started
+            while pending and pending[0].start * self.tick_s <= elapsed:
+                phase = pending.pop(0)
+                for event in (e for e in self.spec.events if e.t == phase.start):
+                    action = self.apply(event, phase)
+                    self.echo(f"{elapsed:8.2f} s  {action}")
+                    marks.append({"t_s": round(elapsed, 3), "action": action, "expected_leader": _expected(phase)})
+            if elapsed >= horizon_s:
+                break
+            view, leader = self.describe(self.views())
+            if not self.timeline or self.timeline[-1].view != view:
+                self.timeline.append(Agreement(round(elapsed, 3), view, leader))
+                self.echo(f"{elapsed:8.2f} s  {view}")
+            time.sleep(POLL_INTERVAL_S)
+        final_view, final_leader = self.describe(self.views())
+        return self._summary(marks, final_view, final_leader, horizon_s)
+
+    def _summary(self, marks: list[dict[str, Any]], final_view: str, final_leader: int | None,
+                 horizon_s: float) -> dict[str, Any]:
+        led = []
+        for i, stretch in enumerate(self.timeline):
+            end = self.timeline[i + 1].start_s if i + 1 < len(self.timeline) else horizon_s
+            if stretch.leader is not None:
+                led.append({"leader": stretch.leader, "from_s": stretch.start_s, "to_s": round(end, 3)})
+        for i, mark in enumerate(marks):
+            end = marks[i + 1]["t_s"] if i + 1 < len(marks) else horizon_s
+            agreed = next((s["from_s"] for s in led if s["leader"] == mark["expected_leader"]
+                           and mark["t_s"] <= s["from_s"] < end), None)
+            mark["agreed_after_s"] = None if agreed is None else round(agreed - mark["t_s"], 3)
+        expected = marks[-1]["expected_leader"]
+        return {"spec": self.spec.name, "run_dir": str(self.run_dir), "events": marks, "who_led": led,
+                "final": final_view, "final_leader": final_leader, "expected_final_leader": expected,
+                "ok": final_leader == expected}
+
+
+def _expected(phase: Phase) -> int:
+    return int(min(m.M for m in phase.members.values()))
+
+
+def run_cluster(spec: Scenario, run_dir: Path, echo: Callable[[str], None] = print) -> dict[str, Any]:
+    """Run a spec end to end; every process is stopped before this returns or raises."""
+    cluster = ClusterRun(spec, run_dir, echo)
+    previous = signal.getsignal(signal.SIGTERM)
+    signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        return cluster.run()
+    finally:
+        cluster.stop_all()
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _interrupt(*_: Any) -> None:
+    """SIGTERM to the launcher stops the cluster the way Ctrl-C does."""
+    raise KeyboardInterrupt
+
+
+def print_summary(summary: dict[str, Any], echo: Callable[[str], None] = print) -> None:
+    echo("who led when:")
+    for stretch in summary["who_led"]:
+        echo(f"  {stretch['from_s']:8.2f} s .. {stretch['to_s']:8.2f} s  leader {stretch['leader']}")
+    echo("events:")
+    for mark in summary["events"]:
+        agreed = mark["agreed_after_s"]
+        took = f"agreed on {mark['expected_leader']} after {agreed:.2f} s" if agreed is not None else \
+            f"never agreed on {mark['expected_leader']}"
+        echo(f"  {mark['t_s']:8.2f} s  {mark['action']}: {took}")
+    verdict = "all members agree on" if summary["ok"] else "NOT all members agree on"
+    echo(f"end: {verdict} leader {summary['expected_final_leader']} ({summary['final']})")
+
+
+def default_run_dir(spec_name: str, base: str | os.PathLike = "logs") -> Path:
+    return Path(base) / f"{time.strftime('%Y%m%d-%H%M%S')}-{spec_name}-{os.getpid()}"
+
