@@ -14,9 +14,11 @@ every fresh neighbour, with k = kappa / |N_i| and h evaluated at our tick count.
 Leader readout (../shared/DESIGN.md section 2; docs/OPERATIONS.md): the candidate is
 floor(x + 1e-9). The member reports ``stable`` with that leader only when, over the
 last ``window`` ticks, the candidate did not change and the estimate moved less than
-half of what the excitation alone would have moved it (0.5 * sum(h) * min x): a
-climb after a leader left always moves at least that much, so a value that is
-nobody's ID is never reported. Otherwise it reports ``electing`` and no leader.
+both half of what the excitation alone would have moved it (0.5 * sum(h) * min x) and
+FALL_TOLERANCE. A climb after a leader left always moves at least the former (the
+excitation pushes every estimate that nothing holds down), and a fall towards a lower
+leader moves more than the latter until it is within reach of its fixed point, so a
+value that is nobody's ID is not reported. Otherwise it reports ``electing``.
 A member that was given seed peers but hears no neighbour also reports ``electing``.
 """
 
@@ -34,6 +36,9 @@ from .protocol import Bye, Estimate, Hello, Message
 STABLE = "stable"
 ELECTING = "electing"
 READOUT_TOLERANCE = 1e-9
+#: Largest movement (in IDs) over the readout window that still counts as steady. An estimate
+#: falling towards a lower leader moves more than this until it is close to its fixed point.
+FALL_TOLERANCE = 0.01
 
 
 @dataclass(frozen=True)
@@ -212,7 +217,7 @@ class Member:
         candidate = window[-1][1]
         values = [x for x, _, _ in window]
         low = min(values)
-        allowed = 0.5 * sum(h for _, _, h in window) * low
+        allowed = min(FALL_TOLERANCE, 0.5 * sum(h for _, _, h in window) * low)
         if candidate < 1 or any(c != candidate for _, c, _ in window) or max(values) - low > allowed:
             return Readout(None, ELECTING, False)
         return Readout(candidate, STABLE, self.x == self.member_id == candidate)

@@ -1,0 +1,139 @@
+"""Real member processes on 127.0.0.1 for integration tests.
+
+Ports are picked free by the OS; every process is stopped by its own PID when the
+``LocalCluster`` context ends, whatever happened inside it. Waiting is on conditions
+with generous deadlines, never on fixed sleeps.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+from leader_elect import client
+from leader_elect.cluster import free_port
+
+T = TypeVar("T")
+
+FAST_SETTINGS = {
+    "tick_ms": 10,
+    "h": '{ kind = "constant", amplitude = 5e-3 }',
+    "staleness_ticks": 25,
+    "window": 40,
+}
+
+
+def wait_until(condition: Callable[[], T], timeout: float = 60.0, interval: float = 0.05, what: str = "") -> T:
+    """Poll ``condition`` until it returns a truthy value; fail after ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    last: Any = None
+    while time.monotonic() < deadline:
+        try:
+            value = condition()
+        except client.Unreachable as error:
+            last = error  # a member still starting or just stopped: keep waiting
+        else:
+            if value:
+                return value
+            last = value
+        time.sleep(interval)
+    raise AssertionError(f"timed out after {timeout:g} s waiting for {what or condition}: last {last!r}")
+
+
+@dataclass
+class LocalMember:
+    member_id: int
+    port: int
+    peers: list[str]
+    workdir: Path
+    settings: dict[str, Any]
+    process: subprocess.Popen | None = None
+
+    @property
+    def endpoint(self) -> str:
+        return f"tcp://127.0.0.1:{self.port}"
+
+    def start(self) -> None:
+        config = self.workdir / f"member-{self.port}.toml"
+        lines = ["[member]", f"id = {self.member_id}", f'bind = "{self.endpoint}"',
+                 "peers = [" + ", ".join(f'"{p}"' for p in self.peers) + "]"]
+        for key, value in self.settings.items():
+            lines.append(f"{key} = {value}")
+        config.write_text("\n".join(lines) + "\n")
+        log = open(self.workdir / f"member-{self.port}.log", "ab")  # noqa: SIM115 - handed to the child
+        self.process = subprocess.Popen([sys.executable, "-m", "leader_elect", "member", "--config", str(config)],
+                                        stdout=log, stderr=log, stdin=subprocess.DEVNULL)
+        log.close()
+
+    @property
+    def alive(self) -> bool:
+        return self.process is not None and self.process.poll() is None
+
+    def signal(self, signum: int, timeout: float = 10.0) -> int:
+        assert self.process is not None
+        self.process.send_signal(signum)
+        code = self.process.wait(timeout)
+        self.process = None
+        return code
+
+    def view(self) -> dict:
+        return client.leader(self.endpoint, 1.0)
+
+
+@dataclass
+class LocalCluster:
+    workdir: Path
+    settings: dict[str, Any] = field(default_factory=lambda: dict(FAST_SETTINGS))
+    members: list[LocalMember] = field(default_factory=list)
+
+    def add(self, member_id: int, peers: list[LocalMember] = (), start: bool = True) -> LocalMember:  # type: ignore[assignment]
+        member = LocalMember(member_id, free_port(), [p.endpoint for p in peers], self.workdir, self.settings)
+        self.members.append(member)
+        if start:
+            member.start()
+        return member
+
+    def ring(self, ids: list[int]) -> list[LocalMember]:
+        """Members linked in a ring (each names the previous one; the first names the last)."""
+        created: list[LocalMember] = []
+        for member_id in ids:
+            created.append(self.add(member_id, created[-1:], start=False))
+        created[0].peers.append(created[-1].endpoint)
+        for member in created:
+            member.start()
+        return created
+
+    def alive(self) -> list[LocalMember]:
+        return [m for m in self.members if m.alive]
+
+    def views(self) -> dict[int, dict]:
+        return {m.port: m.view() for m in self.alive()}
+
+    def agreed_leader(self) -> int | None:
+        """The leader every live member names as stable, if exactly one of them claims it."""
+        views = self.views().values()
+        leaders = {v["leader"] for v in views}
+        if len(leaders) != 1 or any(v["state"] != "stable" for v in views):
+            return None
+        if sum(1 for v in views if v["is_leader"]) != 1:
+            return None
+        return leaders.pop()
+
+    def wait_for_leader(self, expected: int, timeout: float = 60.0) -> None:
+        wait_until(lambda: self.agreed_leader() == expected, timeout, what=f"all members to agree on {expected}")
+
+    def __enter__(self) -> LocalCluster:
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        for member in self.members:
+            if member.process is not None and member.process.poll() is None:
+                member.process.send_signal(signal.SIGKILL)
+            if member.process is not None:
+                member.process.wait(10)

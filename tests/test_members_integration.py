@@ -1,0 +1,151 @@
+"""Real member processes talking ZeroMQ on 127.0.0.1, driven and queried through the real CLI."""
+
+from __future__ import annotations
+
+import json
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import zmq
+from local_cluster import LocalCluster, wait_until
+
+from leader_elect import client
+from leader_elect.protocol import TAG, StatusRequest
+
+IDS = [3, 6, 4, 8, 5]  # around a ring of five: multi-hop, leader 3
+
+
+def cli(*args: str, timeout: float = 30) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "leader_elect", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def test_five_members_elect_the_minimum_and_exactly_one_claims(tmp_path: Path) -> None:
+    with LocalCluster(tmp_path) as cluster:
+        members = cluster.ring(IDS)
+        cluster.wait_for_leader(3)
+        result = cli("leader", "--connect", members[1].endpoint, "--json")
+        assert result.returncode == 0, result.stderr
+        view = json.loads(result.stdout)
+        assert {"member", "leader", "state", "estimate", "is_leader"} <= set(view)
+        assert view["member"] == 6 and view["leader"] == 3 and view["state"] == "stable" and not view["is_leader"]
+        leader_view = json.loads(cli("leader", "--connect", members[0].endpoint, "--json").stdout)
+        assert leader_view["is_leader"] and leader_view["estimate"] == 3.0
+        status = json.loads(cli("status", "--connect", members[2].endpoint, "--json").stdout)
+        assert sorted(n["id"] for n in status["neighbours"]) == [6, 8]
+        assert status["counters"]["messages_in"] > 0 and status["counters"]["rejects_total"] == 0
+        assert all(n["age_ms"] >= 0 for n in status["neighbours"])
+
+
+def test_kill_9_of_the_leader_elects_the_next_minimum(tmp_path: Path) -> None:
+    with LocalCluster(tmp_path) as cluster:
+        members = cluster.ring(IDS)
+        cluster.wait_for_leader(3)
+        members[0].signal(signal.SIGKILL)
+        cluster.wait_for_leader(4)
+        neighbours = client.request(members[1].endpoint, StatusRequest()).data["neighbours"]
+        assert members[0].endpoint not in [n["endpoint"] for n in neighbours]
+
+
+def test_a_joiner_with_a_lower_id_takes_over_and_a_restart_rejoins(tmp_path: Path) -> None:
+    with LocalCluster(tmp_path) as cluster:
+        members = cluster.ring(IDS)
+        cluster.wait_for_leader(3)
+        joiner = cluster.add(2, [members[3]])
+        cluster.wait_for_leader(2)
+        joiner.signal(signal.SIGKILL)
+        cluster.wait_for_leader(3)
+        joiner.start()  # same ID, same endpoint, same peer: it rejoins and leads again
+        cluster.wait_for_leader(2)
+
+
+def test_set_id_up_and_down_moves_the_leadership(tmp_path: Path) -> None:
+    with LocalCluster(tmp_path) as cluster:
+        members = cluster.ring(IDS)
+        cluster.wait_for_leader(3)
+        result = cli("set-id", "--connect", members[0].endpoint, "9")
+        assert result.returncode == 0, result.stderr
+        cluster.wait_for_leader(4)
+        assert cli("set-id", "--connect", members[3].endpoint, "1").returncode == 0
+        cluster.wait_for_leader(1)
+        refused = cli("set-id", "--connect", members[3].endpoint, "0")
+        assert refused.returncode == 2 and "integer >= 1" in refused.stderr
+
+
+def test_graceful_leave_sends_bye_and_exits_0(tmp_path: Path) -> None:
+    with LocalCluster(tmp_path) as cluster:
+        members = cluster.ring(IDS)
+        cluster.wait_for_leader(3)
+        assert members[0].signal(signal.SIGTERM) == 0
+        # BYE: the neighbours drop it at once, long before the staleness timeout would.
+        wait_until(lambda: all(members[0].endpoint not in [n["endpoint"] for n in
+                                                            client.request(m.endpoint, StatusRequest()).data[
+                                                                "neighbours"]] for m in (members[1], members[4])),
+                   timeout=5, what="neighbours to drop the leaver")
+        cluster.wait_for_leader(4)
+        log = (tmp_path / f"member-{members[0].port}.log").read_text()
+        assert "leaving: BYE to 2 neighbour(s)" in log
+
+
+def test_garbage_is_counted_and_changes_nothing(tmp_path: Path) -> None:
+    with LocalCluster(tmp_path) as cluster:
+        members = cluster.ring(IDS)
+        cluster.wait_for_leader(3)
+        target = members[2]
+        wait_until(lambda: _steady(target), timeout=60, what="a steady estimate")
+        before = client.request(target.endpoint, StatusRequest()).data
+        rng = random.Random(7)
+        garbage = [
+            [b"hello"], [TAG, b"ESTIMATE"], [b"LE/0", b"ESTIMATE", b"{}"], [TAG, b"NOPE", b"{}"],
+            [TAG, b"ESTIMATE", b"not json"], [TAG, b"ESTIMATE", b'{"id": 1, "endpoint": "tcp://x:1", "tick": 1,'
+                                                                 b' "x": NaN}'],
+            [TAG, b"ESTIMATE", b'{"id": 0, "endpoint": "tcp://x:1", "tick": 1, "x": 1.0}'],
+            [TAG, b"ESTIMATE", b'{"id": 1, "endpoint": "tcp://x:1", "tick": 1, "x": 1.0, "extra": 1}'],
+            [TAG, b"HELLO", b'{"id": 1.5, "endpoint": "tcp://x:1", "reply": true}'],
+            [TAG, b"BYE", b"[1, 2]"], [TAG, b"ESTIMATE", b"\xff\xfe"], [TAG, b"ESTIMATE", b"{" * 5000],
+        ]
+        garbage += [[bytes(rng.getrandbits(8) for _ in range(rng.randint(0, 40)))
+                     for _ in range(rng.randint(1, 4))] for _ in range(200)]
+        context = zmq.Context.instance()
+        sender = context.socket(zmq.DEALER)
+        sender.setsockopt(zmq.LINGER, 5000)  # close() must deliver every queued frame first
+        sender.connect(target.endpoint)
+        try:
+            for frames in garbage:
+                sender.send_multipart(frames)
+        finally:
+            sender.close()
+        expected = before["counters"]["rejects_total"] + len(garbage)
+        after = wait_until(lambda: (s := client.request(target.endpoint, StatusRequest()).data)["counters"][
+            "rejects_total"] >= expected and s, timeout=20, what="every garbage frame to be counted")
+        assert after["counters"]["rejects_total"] == expected
+        assert sorted(n["id"] for n in after["neighbours"]) == sorted(n["id"] for n in before["neighbours"])
+        assert after["leader"] == 3 and after["state"] == "stable"
+        assert abs(after["estimate"] - before["estimate"]) < 1e-9
+
+
+def _steady(member) -> bool:  # noqa: ANN001
+    """The estimate moved by less than 1e-12 over half a second (the fixed point is reached)."""
+    first = member.view()["estimate"]
+    time.sleep(0.5)
+    return abs(member.view()["estimate"] - first) < 1e-12
+
+
+def test_unreachable_member_is_a_clear_error_with_exit_1(tmp_path: Path) -> None:
+    from leader_elect.cluster import free_port
+
+    result = cli("leader", "--connect", f"tcp://127.0.0.1:{free_port()}", "--timeout", "0.5")
+    assert result.returncode == 1
+    assert result.stderr.startswith("error: no reply from") and "Traceback" not in result.stderr
+
+
+def test_bad_ids_are_refused_at_start(tmp_path: Path) -> None:
+    from leader_elect.cluster import free_port
+
+    for bad in ("0", "-3", "2.5", "abc"):
+        result = cli("member", "--id", bad, "--bind", f"tcp://127.0.0.1:{free_port()}")
+        assert result.returncode == 2 and "integer >= 1" in result.stderr, (bad, result.stderr)
