@@ -11,6 +11,7 @@ started here is stopped here, also on Ctrl-C or an error.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import socket
@@ -116,6 +117,12 @@ class ClusterRun:
         finally:
             log.close()
         self.current_id[spec.name] = int(spec.M)
+        self._write_pids()
+
+    def _write_pids(self) -> None:
+        """run_dir/pids.json: which process is which member, for operators and tests."""
+        pids = {name: process.pid for name, process in self.processes.items()}
+        (self.run_dir / "pids.json").write_text(json.dumps(pids, sort_keys=True))
 
     def stop(self, name: str, graceful: bool) -> int | None:
         process = self.processes.pop(name, None)

@@ -9,6 +9,7 @@ wall clock changes nothing. SIGTERM/SIGINT: BYE to every neighbour, exit 0.
 from __future__ import annotations
 
 import json
+import math
 import signal
 import sys
 import time
@@ -92,7 +93,9 @@ class MemberDaemon:
         next_tick = time.monotonic() + self.tick_s
         try:
             while not self.stopping:
-                wait_ms = max(0.0, (next_tick - time.monotonic()) * 1000.0)
+                # Whole milliseconds, rounded up: a fractional timeout would be truncated to 0
+                # by zmq_poll and spin the CPU until the tick is due.
+                wait_ms = max(0, math.ceil((next_tick - time.monotonic()) * 1000.0))
                 if poller.poll(wait_ms):
                     self._drain()
                 now = time.monotonic()
@@ -124,11 +127,9 @@ class MemberDaemon:
 
     def _drain(self) -> None:
         for _ in range(MAX_DRAIN):
-            try:
-                frames = self.router.recv_multipart(zmq.NOBLOCK, copy=True)
-            except zmq.Again:
+            if not self.router.get(zmq.EVENTS) & zmq.POLLIN:
                 return
-            self._handle(frames)
+            self._handle(self.router.recv_multipart(zmq.NOBLOCK))
 
     def _handle(self, frames: list[bytes]) -> None:
         if len(frames) >= 2 and frames[1] == b"":

@@ -12,9 +12,10 @@ and logs; a rejected frame never reaches the member state machine.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass, fields
 from typing import Any, ClassVar
 
 TAG = b"LE/1"
@@ -37,7 +38,7 @@ class Message:
     peer: ClassVar[bool] = False
 
     def body(self) -> dict[str, Any]:
-        return asdict(self)
+        return {name: getattr(self, name) for name in field_names(type(self))}
 
 
 # --- peer messages -----------------------------------------------------------
@@ -109,6 +110,12 @@ class Reply(Message):
     type: ClassVar[bytes] = b"REPLY"
 
 
+@functools.cache
+def field_names(cls: type[Message]) -> tuple[str, ...]:
+    """The body fields of a message class (cached: this is on every message's path)."""
+    return tuple(f.name for f in fields(cls))
+
+
 MESSAGE_TYPES: dict[bytes, type[Message]] = {
     cls.type: cls for cls in (Hello, Estimate, Bye, LeaderRequest, StatusRequest, SetIdRequest, WatchRequest, Reply)
 }
@@ -142,8 +149,8 @@ def decode(frames: list[bytes]) -> Message:
         raise ProtocolError("json", str(error)[:80]) from None
     if not isinstance(body, dict):
         raise ProtocolError("json", "body is not an object")
-    expected = {f.name: f.type for f in fields(cls)}
-    if set(body) != set(expected):
+    expected = field_names(cls)
+    if len(body) != len(expected) or not all(name in body for name in expected):
         raise ProtocolError("fields", f"got {sorted(body)[:8]}, expected {sorted(expected)}")
     values = {name: _field(name, body[name]) for name in expected}
     if cls is Reply and _depth(values["data"]) > 8:

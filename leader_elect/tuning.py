@@ -106,6 +106,22 @@ def failover_rounds(n: int, diameter: int, excitation: Excitation, kappa: float 
     return int(wrong[-1]) if wrong.size else 0
 
 
+def largest_amplitude_for(edges: graphs.Edges, ids: list[int], target: float = TARGET_ERROR,
+                          kappa: float = 0.9, mu: float = 0.5,
+                          design: Callable[[float], Excitation] = Constant) -> tuple[Excitation, float]:
+    """Tune for one known topology and ID assignment (member i+1 has ids[i]): largest amplitude under target."""
+    names = graphs.names(len(ids))
+    structure = topology.from_edges(names, edges)
+    mstar = min(ids)
+    for amplitude in CANDIDATES:
+        excitation = design(amplitude)
+        members = _members([float(v) for v in ids], structure, excitation, kappa, mu)
+        error = float(np.max(np.abs(settle(Scenario("tune", 20_000, members, structure)) - mstar)))
+        if error < target:
+            return excitation, error
+    raise ValueError(f"no candidate amplitude down to {CANDIDATES[-1]:g} reaches an error under {target}")
+
+
 def tune(n: int, diameter: int, max_id: int, kappa: float = 0.9, target: float = TARGET_ERROR,
          design: Callable[[float], Excitation] = Constant,
          progress: Callable[[str], None] | None = None) -> Tuning:

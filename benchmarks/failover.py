@@ -1,0 +1,107 @@
+"""Failover of real member processes: kill -9 of the leader until every survivor agrees.
+
+For each N and topology (random connected, ring), tick 10 ms, IDs 1..N: the excitation
+is tuned for that topology by simulation (largest constant amplitude with a settled
+error under 0.5 ID), the cluster is started, and each trial kills the leader (ID 1) with
+SIGKILL and measures the time until every surviving member reports leader 2 as stable
+and exactly one claims it; the killed member is then restarted and the cluster returns
+to leader 1 before the next trial. Prints p50 and p95 in ms and in ticks, and the CPU
+per member (user + system time over the run, from /proc). Asserts nothing.
+
+    python benchmarks/failover.py [--sizes 4 16 32] [--trials 10] [--tick-ms 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+from local_cluster import LocalCluster, wait_until  # noqa: E402
+
+from leader_elect import graphs, topology  # noqa: E402
+from leader_elect.tuning import largest_amplitude_for  # noqa: E402
+
+CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
+
+
+def cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
+
+
+def percentile(values: list[float], q: float) -> float:
+    return float(np.percentile(values, q))
+
+
+def build(n: int, kind: str, rng: np.random.Generator) -> graphs.Edges:
+    """A ring, or a random connected graph that stays connected without member 1 (the leader)."""
+    if kind == "ring":
+        return graphs.ring(n)
+    while True:
+        edges = graphs.random_connected(n, n // 2, rng)
+        rest = topology.from_edges(graphs.names(n)[1:], [e for e in edges if "1" not in e])
+        if topology.is_connected_from(rest, ["2"]):
+            return edges
+
+
+def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int) -> dict:
+    rng = np.random.default_rng(seed)
+    edges = build(n, kind, rng)
+    ids = list(range(1, n + 1))
+    excitation, error = largest_amplitude_for(edges, ids)
+    diameter = topology.diameter(topology.from_edges(graphs.names(n), edges))
+    settings = {"tick_ms": tick_ms, "h": excitation.to_toml(), "staleness_ticks": 25, "window": 40}
+    times_ms: list[float] = []
+    with tempfile.TemporaryDirectory() as workdir, LocalCluster(Path(workdir), settings) as cluster:
+        members = [cluster.add(i, start=False) for i in ids]
+        for a, b in edges:
+            members[int(b) - 1].peers.append(members[int(a) - 1].endpoint)
+        for member in members:
+            member.start()
+        cluster.wait_for_leader(1, timeout=300)
+        started = time.monotonic()
+        cpu_start = {m.port: cpu_seconds(m.process.pid) for m in members[1:]}
+        for _ in range(trials):
+            leader = members[0]
+            killed_at = time.monotonic()
+            leader.signal(9)
+            wait_until(lambda: cluster.agreed_leader() == 2, timeout=300, interval=0.01)
+            times_ms.append((time.monotonic() - killed_at) * 1000.0)
+            leader.start()
+            cluster.wait_for_leader(1, timeout=300)
+        elapsed = time.monotonic() - started
+        cpu = [(cpu_seconds(m.process.pid) - cpu_start[m.port]) / elapsed for m in members[1:]]
+    return {"n": n, "topology": kind, "diameter": diameter, "h": excitation.describe(), "settled_error": error,
+            "p50_ms": percentile(times_ms, 50), "p95_ms": percentile(times_ms, 95),
+            "p50_ticks": percentile(times_ms, 50) / tick_ms, "p95_ticks": percentile(times_ms, 95) / tick_ms,
+            "cpu_per_member": statistics.mean(cpu), "trials": trials}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[4, 16, 32])
+    parser.add_argument("--topologies", nargs="+", default=["random", "ring"])
+    parser.add_argument("--trials", type=int, default=10)
+    parser.add_argument("--tick-ms", type=float, default=10.0)
+    args = parser.parse_args()
+    print(f"{'N':>3} {'topology':>8} {'D':>3} {'h':>22} {'err':>6} {'p50 ms':>8} {'p95 ms':>8} "
+          f"{'p50 tk':>7} {'p95 tk':>7} {'CPU/mem':>8}", flush=True)
+    for n in args.sizes:
+        for kind in args.topologies:
+            row = measure(n, kind, args.trials, args.tick_ms, seed=n)
+            print(f"{row['n']:>3} {row['topology']:>8} {row['diameter']:>3} {row['h']:>22} "
+                  f"{row['settled_error']:>6.3f} {row['p50_ms']:>8.0f} {row['p95_ms']:>8.0f} "
+                  f"{row['p50_ticks']:>7.0f} {row['p95_ticks']:>7.0f} {row['cpu_per_member']:>7.1%}", flush=True)
+
+
+if __name__ == "__main__":
+    main()

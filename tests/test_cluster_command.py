@@ -1,0 +1,110 @@
+"""`leader-elect cluster` and `leader-elect demo`: real processes, real CLI, full clean-up."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+from local_cluster import wait_until
+
+ROOT = Path(__file__).resolve().parents[1]
+
+SMALL_SPEC = """
+name = "small"
+horizon = 900
+[cluster]
+tick_ms = 10
+staleness_ticks = 25
+window = 40
+[defaults]
+mu = 0.5
+kappa = 0.9
+h = { kind = "constant", amplitude = 5e-3 }
+[[members]]
+name = "a"
+M = 4
+[[members]]
+name = "b"
+M = 7
+[[members]]
+name = "c"
+M = 5
+[[members]]
+name = "d"
+M = 9
+[topology]
+edges = [["a", "b"], ["b", "c"], ["c", "d"]]
+[[events]]
+t = 300
+kind = "crash"
+member = "a"
+[[events]]
+t = 600
+kind = "set"
+member = "b"
+M = 2
+"""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def _run_dir(log_dir: Path) -> Path:
+    runs = [p for p in log_dir.iterdir() if p.is_dir()]
+    assert len(runs) == 1, runs
+    return runs[0]
+
+
+def test_cluster_applies_events_and_stops_every_process(tmp_path: Path) -> None:
+    spec = tmp_path / "small.toml"
+    spec.write_text(SMALL_SPEC)
+    result = subprocess.run([sys.executable, "-m", "leader_elect", "cluster", str(spec), "--json",
+                             "--log-dir", str(tmp_path / "logs")], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr[-3000:]
+    summary = json.loads(result.stdout)
+    assert [e["expected_leader"] for e in summary["events"]] == [4, 5, 2]
+    assert all(e["agreed_after_s"] is not None for e in summary["events"]), summary["events"]
+    assert summary["ok"] and summary["final_leader"] == 2
+    pids = json.loads((_run_dir(tmp_path / "logs") / "pids.json").read_text())
+    assert set(pids) == {"a", "b", "c", "d"}
+    assert not any(_alive(pid) for pid in pids.values())
+
+
+def test_ctrl_c_stops_every_member(tmp_path: Path) -> None:
+    spec = tmp_path / "small.toml"
+    spec.write_text(SMALL_SPEC.replace("horizon = 900", "horizon = 100000"))
+    launcher = subprocess.Popen([sys.executable, "-m", "leader_elect", "cluster", str(spec),
+                                 "--log-dir", str(tmp_path / "logs")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True)
+    try:
+        wait_until(lambda: (tmp_path / "logs").exists() and any((p / "pids.json").exists() for p in
+                                                              (tmp_path / "logs").iterdir()), timeout=60)
+        run_dir = _run_dir(tmp_path / "logs")
+        pids = wait_until(lambda: len(p := json.loads((run_dir / "pids.json").read_text())) == 4 and p, timeout=60)
+        launcher.send_signal(signal.SIGINT)
+        launcher.wait(60)
+        assert launcher.returncode == 130
+        assert not any(_alive(pid) for pid in pids.values())
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+            launcher.wait(10)
+
+
+def test_demo_runs_and_ends_with_agreement(tmp_path: Path) -> None:
+    result = subprocess.run([sys.executable, "-m", "leader_elect", "demo", "--json", "--log-dir", str(tmp_path)],
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-3000:]
+    summary = json.loads(result.stdout)
+    assert [e["expected_leader"] for e in summary["events"]] == [3, 5, 2, 5, 7]
+    assert all(e["agreed_after_s"] is not None for e in summary["events"]), summary["events"]
+    assert summary["ok"] and summary["final_leader"] == 7

@@ -1,0 +1,157 @@
+"""Unit tests of the pure member state machine and of the wire codec."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from leader_elect.excitation import Constant
+from leader_elect.member import ELECTING, STABLE, Member, MemberConfig
+from leader_elect.protocol import (
+    TAG,
+    Bye,
+    Estimate,
+    Hello,
+    LeaderRequest,
+    ProtocolError,
+    Reply,
+    SetIdRequest,
+    decode,
+    encode,
+)
+
+A, B, C = "tcp://127.0.0.1:1001", "tcp://127.0.0.1:1002", "tcp://127.0.0.1:1003"
+
+
+def config(member_id: int, endpoint: str, **overrides) -> MemberConfig:  # noqa: ANN003
+    values = {"excitation": Constant(5e-3), "staleness_ticks": 5, "window": 10, "hello_every": 4}
+    values.update(overrides)
+    return MemberConfig(member_id, endpoint, **values)
+
+
+def run_pair(ticks: int) -> tuple[list, Member, Member]:
+    """Two members wired back to back: every send is delivered before the next tick."""
+    a, b = Member(config(4, A), (B,)), Member(config(9, B))
+    by_endpoint = {A: a, B: b}
+    trace = []
+    pending = a.start().sends + b.start().sends
+    for _ in range(ticks):
+        while pending:
+            endpoint, message = pending.pop(0)
+            step = by_endpoint[endpoint].receive(message)
+            trace.append(("recv", endpoint, message, [e.kind for e in step.events]))
+            pending.extend(step.sends)
+        for member in (a, b):
+            step = member.tick()
+            trace.append(("tick", member.config.endpoint, member.x, [e.kind for e in step.events]))
+            pending.extend(step.sends)
+    return trace, a, b
+
+
+def test_two_members_elect_the_lower_and_the_run_is_deterministic() -> None:
+    first, a, b = run_pair(400)
+    second, _, _ = run_pair(400)
+    assert first == second  # bit for bit, event for event
+    assert a.readout.state == STABLE and a.readout.leader == 4 and a.readout.is_leader
+    assert b.readout.state == STABLE and b.readout.leader == 4 and not b.readout.is_leader
+    assert 4 <= b.x < 5 and a.x == 4.0
+
+
+def test_neighbours_join_leave_and_expire() -> None:
+    member = Member(config(7, A))
+    step = member.receive(Hello(3, B, reply=True))
+    assert [e.kind for e in step.events] == ["neighbour-joined"]
+    assert step.sends == [(B, Hello(7, A, reply=False))]
+    assert member.receive(Estimate(5, C, 1, 6.5)).events[0].kind == "neighbour-joined"
+    assert [e.kind for e in member.receive(Bye(3, B)).events] == ["neighbour-left"]
+    kinds = []
+    for _ in range(7):
+        kinds += [e.kind for e in member.tick().events]
+    assert "neighbour-expired" in kinds and member.neighbours == {}
+    assert member.receive(Estimate(7, A, 1, 1.0)).events == []  # our own echo is ignored
+
+
+def test_set_id_clips_the_estimate_and_reports() -> None:
+    member = Member(config(9, A), ())
+    for _ in range(20):
+        member.tick()
+    step = member.set_id(3)
+    assert member.x == 3.0 and member.member_id == 3
+    assert step.events[0].kind == "id-changed" and step.events[0].data == {"old": 9, "new": 3}
+    with pytest.raises(ValueError, match="integer >= 1"):
+        member.set_id(0)
+
+
+def test_a_member_with_seeds_but_no_neighbours_is_electing() -> None:
+    lonely = Member(config(2, A), (B,))
+    for _ in range(50):
+        lonely.tick()
+    assert lonely.readout.state == ELECTING and lonely.readout.leader is None
+    alone = Member(config(2, A), ())
+    for _ in range(50):
+        alone.tick()
+    assert alone.readout.state == STABLE and alone.readout.is_leader
+
+
+def test_readout_stays_electing_while_the_estimate_climbs() -> None:
+    """After the leader is gone the estimate climbs through values that are nobody's ID."""
+    member = Member(config(50, A, excitation=Constant(1e-3), window=40, initial_estimate=2.0), ())
+    states = []
+    for _ in range(5000):
+        member.receive(Estimate(60, B, 1, member.x))  # a neighbour that just follows us up
+        member.tick()
+        states.append((member.readout.state, member.readout.leader, member.x))
+    climbing = [s for s in states if s[2] < 49]
+    assert len(climbing) > 3000 and all(state == ELECTING for state, _, _ in climbing)
+    assert states[-1][:2] == (STABLE, 50)
+
+
+def test_config_refuses_bad_values() -> None:
+    for bad in (0, -1, 2.5, True):
+        with pytest.raises(ValueError):
+            MemberConfig(bad, A)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="kappa"):
+        MemberConfig(3, A, kappa=1.5)
+    with pytest.raises(ValueError, match="mu"):
+        MemberConfig(3, A, mu=0)
+
+
+def test_codec_round_trip() -> None:
+    for message in (Hello(3, A, True), Estimate(3, A, 17, 3.25), Bye(3, A), LeaderRequest(), SetIdRequest(8),
+                    Reply("leader", {"leader": 3, "nested": {"a": [1, 2]}})):
+        frames = encode(message)
+        assert frames[0] == TAG and decode(frames) == message
+
+
+@pytest.mark.parametrize(("frames", "reason"), [
+    ([TAG, b"ESTIMATE"], "frame-count"),
+    ([b"LE/2", b"ESTIMATE", b"{}"], "version"),
+    ([TAG, b"WHAT", b"{}"], "type"),
+    ([TAG, b"ESTIMATE", b"x" * 20000], "size"),
+    ([TAG, b"ESTIMATE", b'{"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": Infinity}'], "non-finite"),
+    ([TAG, b"ESTIMATE", b'{"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1e999}'], "x"),
+    ([TAG, b"ESTIMATE", b'{"id": true, "endpoint": "tcp://a:1", "tick": 1, "x": 1}'], "id"),
+    ([TAG, b"HELLO", b'{"id": 1, "endpoint": "udp://a:1", "reply": false}'], "endpoint"),
+    ([TAG, b"BYE", b'{"id": 1}'], "fields"),
+    ([TAG, b"BYE", b"[]"], "json"),
+    ([TAG, b"BYE", b"\xff"], "json"),
+])
+def test_strict_decoding(frames: list[bytes], reason: str) -> None:
+    with pytest.raises(ProtocolError) as error:
+        decode(frames)
+    assert error.value.reason == reason
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.binary(max_size=64), min_size=0, max_size=5))
+def test_decoder_never_raises_anything_but_protocol_error(frames: list[bytes]) -> None:
+    try:
+        message = decode(frames)
+    except ProtocolError:
+        return
+    body = json.loads(encode(message)[2])
+    assert all(not isinstance(v, float) or math.isfinite(v) for v in body.values())
