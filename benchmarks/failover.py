@@ -57,7 +57,10 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int) -> dict:
     rng = np.random.default_rng(seed)
     edges = build(n, kind, rng)
     ids = list(range(1, n + 1))
-    excitation, error = largest_amplitude_for(edges, ids)
+    everyone = {str(i): i for i in ids}
+    survivors = {str(i): i for i in ids if i != 1}
+    excitation, error = largest_amplitude_for([(edges, everyone),
+                                               ([e for e in edges if "1" not in e], survivors)])
     diameter = topology.diameter(topology.from_edges(graphs.names(n), edges))
     settings = {"tick_ms": tick_ms, "h": excitation.to_toml(), "staleness_ticks": 25, "window": 40}
     times_ms: list[float] = []

@@ -91,6 +91,11 @@ def member(
     peer: list[str] = typer.Option([], "--peer", help="A current member to join through (repeatable)."),
     tick_ms: float | None = typer.Option(None, "--tick-ms", help="Tick period in milliseconds (default 10)."),
     config: Path | None = typer.Option(None, "--config", help="Member config TOML (services/member.example.toml)."),
+    log_dir: Path = typer.Option(Path("logs"), "--log-dir", help="Record to LOG_DIR/RUN_ID/NAME.NNNN.mcap."),
+    no_record: bool = typer.Option(False, "--no-record", help="Do not record (recording is on by default)."),
+    run_id: str | None = typer.Option(None, "--run-id", help="Run id shared by a cluster's members (default: "
+                                      "start time and member id)."),
+    name: str | None = typer.Option(None, "--name", help="Member name in file names (default: member-ID)."),
     quiet: bool = typer.Option(False, "--quiet", help="Do not log events to stderr."),
 ) -> None:
     """Run one member daemon until SIGTERM/SIGINT (then BYE to every neighbour, exit 0)."""
@@ -106,11 +111,31 @@ def member(
         fail(str(error))
     import zmq
 
+    factory = None
+    if not no_record:
+        from .recording import Recorder
+
+        member_name = name or f"member-{settings.config.member_id}"
+        run = run_id or f"{time.strftime('%Y%m%d-%H%M%S')}-{member_name}"
+        _check_name(member_name, "--name")
+        _check_name(run, "--run-id")
+
+        def factory(header: dict) -> Recorder:
+            return Recorder(log_dir / run, member_name, run, header)
     try:
-        daemon = MemberDaemon(settings.config, settings.bind, settings.peers, settings.tick_ms, quiet=quiet)
+        daemon = MemberDaemon(settings.config, settings.bind, settings.peers, settings.tick_ms, quiet=quiet,
+                              recorder_factory=factory)
     except zmq.ZMQError as error:
         fail(f"cannot bind {settings.bind}: {error}", 1)
+    except OSError as error:
+        fail(f"cannot record to {log_dir}: {error}", 1)
     raise typer.Exit(daemon.run())
+
+
+def _check_name(value: str, option: str) -> None:
+    """File-name parts: letters, digits, '-', '_' and '.', so a run's files sort and stay put."""
+    if not value or not all(c.isalnum() or c in "-_." for c in value) or value.startswith("."):
+        fail(f"{option} {value!r} may hold only letters, digits, '-', '_' and '.'")
 
 
 def _control(endpoint: str, message, timeout: float):  # noqa: ANN001, ANN202
@@ -285,6 +310,54 @@ def tune(
     typer.echo(f"h = {result.excitation}, kappa = {kappa}")
     typer.echo(f"  settled error {result.settled_error:.3g} IDs (target {target}), failover 1 -> 2: {failover}")
     typer.echo(f"  config: h = {json.dumps(result.excitation)}")
+
+
+logs_app = typer.Typer(no_args_is_help=True, help="Inspect and mend MCAP recordings.")
+app.add_typer(logs_app, name="logs")
+
+
+@logs_app.command("recover")
+def logs_recover(
+    path: Path = typer.Argument(..., help="A (possibly truncated) recording."),
+    out: Path | None = typer.Option(None, "--out", help="Where to write (default: PATH with .recovered.mcap)."),
+    as_json: bool = JSON,
+) -> None:
+    """Rewrite a truncated recording as a valid indexed MCAP with every complete message."""
+    from .mcaplog import recover
+
+    if not path.is_file():
+        fail(f"{path}: no such file")
+    target = out or path.with_name(path.name.removesuffix(".mcap") + ".recovered.mcap")
+    try:
+        result = recover(path, target)
+    except Exception as error:  # noqa: BLE001 - a file we cannot read at all
+        fail(f"{path}: cannot recover: {error}", 1)
+    typer.echo(json.dumps(result) if as_json else
+               f"wrote {result['out']}: {result['messages']} messages ({result['note']})")
+
+
+@app.command()
+def replay(path: Path = typer.Argument(..., help="A run folder or one member's .mcap file."),
+           as_json: bool = JSON) -> None:
+    """Re-run every recorded member from its inputs; exit 0 only if every output matches bit for bit."""
+    from .replay import replay as run
+
+    if not path.exists():
+        fail(f"{path}: no such file or folder")
+    try:
+        result = run(path)
+    except FileNotFoundError as error:
+        fail(str(error))
+    if as_json:
+        typer.echo(json.dumps(result, indent=2))
+    else:
+        for member in result["members"]:
+            verdict = "matches" if member["match"] else f"DIFFERS: {member['first_difference']}"
+            typer.echo(f"{member['member']}: {member['ticks_replayed']} ticks, {member['inputs']} inputs, "
+                       f"{member['messages_compared']} sent messages compared: {verdict}")
+            for note in member["notes"]:
+                typer.echo(f"  note: {note}")
+    raise typer.Exit(0 if result["match"] else 1)
 
 
 def _with_progress(job, total: int, quiet: bool):  # noqa: ANN001, ANN202

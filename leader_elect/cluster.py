@@ -81,6 +81,7 @@ class ClusterRun:
     run_dir: Path
     echo: Callable[[str], None] = print
     python: str = sys.executable
+    record: bool = True
     processes: dict[str, subprocess.Popen] = field(default_factory=dict)
     timeline: list[Agreement] = field(default_factory=list)
 
@@ -112,7 +113,9 @@ class ClusterRun:
         log = open(self.run_dir / f"{spec.name}.log", "ab")  # noqa: SIM115 - handed to the child
         try:
             self.processes[spec.name] = subprocess.Popen(
-                [self.python, "-m", "leader_elect", "member", "--config", str(config)],
+                [self.python, "-m", "leader_elect", "member", "--config", str(config), "--name", spec.name,
+                 "--run-id", self.run_dir.name, "--log-dir", str(self.run_dir.parent)]
+                + (["--no-record"] if not self.record else []),
                 stdout=log, stderr=log, stdin=subprocess.DEVNULL, start_new_session=True)
         finally:
             log.close()

@@ -10,16 +10,18 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import signal
 import sys
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import zmq
 
-from .member import Member, MemberConfig, MemberEvent, Step
+from .member import Member, MemberConfig, MemberEvent, Step, tick_fields
 from .protocol import (
     LeaderRequest,
     Message,
@@ -31,6 +33,7 @@ from .protocol import (
     decode,
     encode,
 )
+from .recording import MAX_RAW_BYTES, Recorder, b64
 
 WATCH_LEASE_S = 10.0
 MAX_WATCHERS = 64
@@ -61,8 +64,10 @@ def log(member_id: int, text: str) -> None:
 
 class MemberDaemon:
     def __init__(self, config: MemberConfig, bind: str, seeds: tuple[str, ...] = (), tick_ms: float = 10.0,
-                 context: zmq.Context | None = None, quiet: bool = False) -> None:
+                 context: zmq.Context | None = None, quiet: bool = False,
+                 recorder_factory: Callable[[dict[str, Any]], Recorder] | None = None) -> None:
         self.member = Member(config, seeds)
+        self.input_seq = 0
         self.bind = bind
         self.tick_s = tick_ms / 1000.0
         self.quiet = quiet
@@ -77,6 +82,9 @@ class MemberDaemon:
         self.counters = Counters()
         self.stopping = False
         self.started_at = time.monotonic()
+        header = {"config": config.to_dict(), "seeds": list(self.member.seeds), "tick_ms": tick_ms, "bind": bind,
+                  "process": f"{os.getpid()}-{time.time_ns()}"}
+        self.recorder = recorder_factory(header) if recorder_factory is not None else None
 
     # --- main loop ------------------------------------------------------------
 
@@ -87,7 +95,7 @@ class MemberDaemon:
         signal.signal(signal.SIGTERM, self.request_stop)
         signal.signal(signal.SIGINT, self.request_stop)
         self._log(f"up at {self.bind} (tick {self.tick_s * 1000:g} ms, seeds {list(self.member.seeds)})")
-        self._dispatch(self.member.start())
+        self._feed("start", self.member.start)
         poller = zmq.Poller()
         poller.register(self.router, zmq.POLLIN)
         next_tick = time.monotonic() + self.tick_s
@@ -100,7 +108,9 @@ class MemberDaemon:
                     self._drain()
                 now = time.monotonic()
                 if now >= next_tick:
-                    self._dispatch(self.member.tick())
+                    self._feed("tick", self.member.tick)
+                    if self.recorder is not None:
+                        self.recorder.maybe_flush()
                     next_tick += self.tick_s
                     if now - next_tick > 5 * self.tick_s:  # far behind (suspended?): skip, do not burst
                         self.counters.late_ticks += 1
@@ -111,9 +121,8 @@ class MemberDaemon:
         return 0
 
     def _leave(self) -> None:
-        step = self.member.leave()
+        step = self._feed("leave", self.member.leave)
         self._log(f"leaving: BYE to {len(step.sends)} neighbour(s)")
-        self._dispatch(step)
         for socket in self.peers.values():
             socket.setsockopt(zmq.LINGER, BYE_LINGER_MS)
 
@@ -122,6 +131,9 @@ class MemberDaemon:
             socket.close()
         self.peers.clear()
         self.router.close(linger=0)
+        if self.recorder is not None:
+            self.recorder.close()
+            self.recorder = None
 
     # --- input ----------------------------------------------------------------
 
@@ -139,19 +151,28 @@ class MemberDaemon:
         try:
             message = decode(payload)
         except ProtocolError as error:
-            self._reject(error.reason, str(error))
+            self._reject(error.reason, str(error), payload)
             return
         self.counters.messages_in += 1
         if message.peer:
-            self._dispatch(self.member.receive(message))
+            self._feed("receive", lambda: self.member.receive(message), {
+                "type": message.type.decode(), "message": message.body(),
+                "frames_b64": [b64(f) for f in payload], "sender_b64": b64(envelope[0])})
         elif isinstance(message, Reply):
             self._reject("unexpected-reply", "a REPLY sent to a member")
         else:
             self.counters.control_requests += 1
-            self._reply(envelope, self._control(envelope, message))
+            reply = self._control(envelope, message)
+            if self.recorder is not None:
+                self.recorder.write("/control", {"request_type": message.type.decode(), "request": message.body(),
+                                                 "reply_kind": reply.kind, "reply": reply.data})
+            self._reply(envelope, reply)
 
-    def _reject(self, reason: str, detail: str) -> None:
+    def _reject(self, reason: str, detail: str, frames: list[bytes] = ()) -> None:  # type: ignore[assignment]
         self.counters.rejects[reason] += 1
+        if self.recorder is not None:
+            self.recorder.write("/rejects", {"reason": reason, "detail": detail[:200],
+                                             "frames_b64": [b64(f, MAX_RAW_BYTES) for f in list(frames)[:8]]})
         total = sum(self.counters.rejects.values())
         if total <= 10 or total % 1000 == 0:
             self._log(f"rejected input ({reason}): {detail[:120]} [{total} rejects so far]")
@@ -163,10 +184,9 @@ class MemberDaemon:
             return Reply("status", self.status())
         if isinstance(message, SetIdRequest):
             try:
-                step = self.member.set_id(message.id)
+                self._feed("set-id", lambda: self.member.set_id(message.id), {"new_id": message.id})
             except ValueError as error:
                 return Reply("error", {"error": str(error)})
-            self._dispatch(step)
             return Reply("ok", {"id": message.id})
         if isinstance(message, WatchRequest):
             identity = envelope[0]
@@ -191,6 +211,34 @@ class MemberDaemon:
             "uptime_s": time.monotonic() - self.started_at,
             "watchers": len(self.watchers),
         }
+
+    # --- the one door into the state machine -------------------------------------
+
+    def _feed(self, kind: str, call: Callable[[], Step], details: dict[str, Any] | None = None) -> Step:
+        """Record an input, run it through the member, record and carry out its outputs.
+
+        Every input passes here in the order it happened, so ``leader-elect replay`` can
+        feed the recorded inputs to a fresh Member and compare every output.
+        """
+        self.input_seq += 1
+        seq = self.input_seq
+        recorder = self.recorder
+        if recorder is not None:
+            recorder.write("/input", {"seq": seq, "kind": kind, **(details or {})})
+        step = call()
+        if recorder is not None:
+            record = self.member.last_tick
+            if kind == "tick" and record is not None:
+                readout = self.member.readout
+                recorder.write("/tick", {"input_seq": seq, **tick_fields(record), "leader": readout.leader,
+                                         "state": readout.state})
+            for endpoint, message in step.sends:
+                recorder.write("/sent", {"input_seq": seq, "to": endpoint, "type": message.type.decode(),
+                                         "body": message.body()})
+            for event in step.events:
+                recorder.write("/events", {"input_seq": seq, "kind": event.kind, "data": event.data})
+        self._dispatch(step)
+        return step
 
     # --- output ---------------------------------------------------------------
 

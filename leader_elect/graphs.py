@@ -46,3 +46,56 @@ def random_connected(n: int, extra_edges: int, rng: np.random.Generator) -> Edge
         if a != b:
             chosen.add((min(a, b), max(a, b)))
     return [(str(a + 1), str(b + 1)) for a, b in sorted(chosen)]
+
+
+def random_geometric(n: int, rng: np.random.Generator, radius: float | None = None) -> Edges:
+    """Points uniform in the unit square, linked within ``radius``; redrawn until connected."""
+    radius = radius if radius is not None else 1.6 * np.sqrt(np.log(n) / (np.pi * n))
+    for _ in range(1000):
+        points = rng.random((n, 2))
+        distance = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2)
+        pairs = [(i, j) for i in range(n) for j in range(i + 1, n) if distance[i, j] <= radius]
+        edges = [(str(i + 1), str(j + 1)) for i, j in pairs]
+        if _connected(n, edges):
+            return edges
+    raise ValueError(f"no connected geometric graph with n={n}, radius={radius}")
+
+
+def random_regular(n: int, degree: int, rng: np.random.Generator) -> Edges:
+    """A connected simple random ``degree``-regular graph (configuration model with retries)."""
+    if n * degree % 2:
+        raise ValueError("n * degree must be even")
+    for _ in range(1000):
+        stubs = rng.permutation(np.repeat(np.arange(n), degree))
+        pairs = {(min(a, b), max(a, b)) for a, b in zip(stubs[::2], stubs[1::2], strict=True)}
+        if len(pairs) == n * degree // 2 and all(a != b for a, b in pairs):
+            edges = [(str(a + 1), str(b + 1)) for a, b in sorted(pairs)]
+            if _connected(n, edges):
+                return edges
+    raise ValueError(f"no simple connected {degree}-regular graph on {n} nodes found")
+
+
+def star_of_paths(arms: int, length: int) -> Edges:
+    """A hub (member 1) with ``arms`` paths of ``length`` members each: diameter 2 * length."""
+    edges = []
+    for arm in range(arms):
+        previous = "1"
+        for step in range(length):
+            node = str(2 + arm * length + step)
+            edges.append((previous, node))
+            previous = node
+    return edges
+
+
+def _connected(n: int, edges: Edges) -> bool:
+    neighbours: dict[str, set[str]] = {str(i + 1): set() for i in range(n)}
+    for a, b in edges:
+        neighbours[a].add(b)
+        neighbours[b].add(a)
+    seen, stack = {"1"}, ["1"]
+    while stack:
+        for nxt in neighbours[stack.pop()]:
+            if nxt not in seen:
+                seen.add(nxt)
+                stack.append(nxt)
+    return len(seen) == n

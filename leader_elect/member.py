@@ -30,7 +30,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from . import law
-from .excitation import Constant, Excitation
+from .excitation import Constant, Excitation, excitation_from_dict
 from .protocol import Bye, Estimate, Hello, Message
 
 STABLE = "stable"
@@ -67,6 +67,11 @@ class MemberConfig:
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
         if self.initial_estimate is not None:
             law.check_estimate(str(self.member_id), self.initial_estimate)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> MemberConfig:
+        """Inverse of to_dict: how replay rebuilds a member from its recorded configuration."""
+        return cls(**{**data, "excitation": excitation_from_dict(data["excitation"])})
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -121,6 +126,12 @@ class TickRecord:
     k: float
     h: float
     neighbours: tuple[tuple[str, float], ...]
+
+
+def tick_fields(record: TickRecord) -> dict[str, Any]:
+    """A TickRecord as JSON-ready fields (floats round-trip exactly through JSON)."""
+    return {"tick": record.tick, "x_before": record.x_before, "x_after": record.x_after, "M": record.M,
+            "mu": record.mu, "k": record.k, "h": record.h, "neighbours": [list(n) for n in record.neighbours]}
 
 
 class Member:

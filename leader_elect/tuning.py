@@ -106,19 +106,27 @@ def failover_rounds(n: int, diameter: int, excitation: Excitation, kappa: float 
     return int(wrong[-1]) if wrong.size else 0
 
 
-def largest_amplitude_for(edges: graphs.Edges, ids: list[int], target: float = TARGET_ERROR,
+def largest_amplitude_for(configurations: list[tuple[graphs.Edges, dict[str, int]]], target: float = TARGET_ERROR,
                           kappa: float = 0.9, mu: float = 0.5,
                           design: Callable[[float], Excitation] = Constant) -> tuple[Excitation, float]:
-    """Tune for one known topology and ID assignment (member i+1 has ids[i]): largest amplitude under target."""
-    names = graphs.names(len(ids))
-    structure = topology.from_edges(names, edges)
-    mstar = min(ids)
+    """Largest amplitude whose settled error is under ``target`` in every configuration.
+
+    A configuration is a topology and an ID per member name; give one for the cluster as
+    it is and one for each state it must also read right in (after the leader left, ...).
+    """
     for amplitude in CANDIDATES:
         excitation = design(amplitude)
-        members = _members([float(v) for v in ids], structure, excitation, kappa, mu)
-        error = float(np.max(np.abs(settle(Scenario("tune", 20_000, members, structure)) - mstar)))
-        if error < target:
-            return excitation, error
+        worst = 0.0
+        for edges, ids in configurations:
+            structure = topology.from_edges(sorted(ids, key=int), edges)
+            names = sorted(structure, key=int)
+            members = _members([float(ids[n]) for n in names], structure, excitation, kappa, mu)
+            state = settle(Scenario("tune", 20_000, members, structure))
+            worst = max(worst, float(np.max(np.abs(state - min(ids.values())))))
+            if worst >= target:
+                break
+        if worst < target:
+            return excitation, worst
     raise ValueError(f"no candidate amplitude down to {CANDIDATES[-1]:g} reaches an error under {target}")
 
 

@@ -1,0 +1,143 @@
+"""MCAP recording of everything a member does: the I/O edge that makes replay possible.
+
+One file chain per member per run: ``DIR/<run-id>/<member>.<seq>.mcap`` (seq 0000,
+0001, ... in order: a rotation or a restart of the member in the same run continues
+the chain). Messages are JSON with a JSON Schema per channel, in zstd chunks, so
+Foxglove and any MCAP reader open them. Channels:
+
+- ``/config``   the configuration at start (once per file);
+- ``/input``    every input to the state machine, in order: start, tick, receive (with the
+                raw frames, the decoded fields and the sender's routing id), set-id, leave;
+- ``/tick``     every tick's update with its inputs (x before and after, M, mu, k, h, the
+                neighbour values used);
+- ``/sent``     every message sent (to whom, type, body), tagged with the input that caused it;
+- ``/events``   membership events, leader changes, ID changes;
+- ``/control``  control requests and their replies;
+- ``/rejects``  rejected inputs with the reason and the raw frames.
+
+Log time is the local time of receipt or computation; publish time is the sender's
+stamp where there is one (v1 messages carry none, so it equals log time); every
+channel has its own sequence numbers. The writer is flushed every ``flush_ms`` (a
+member killed with -9 loses at most that tail) and rotated by size. The mcap Writer is
+not thread-safe; the daemon is single-threaded and owns its Recorder.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+from mcap.writer import CompressionType, Writer
+
+PROFILE = "leader-elect/1"
+DEFAULT_FLUSH_MS = 200
+DEFAULT_ROTATE_BYTES = 64 * 1024 * 1024
+
+_NUMBER = {"type": "number"}
+_INT = {"type": "integer"}
+_STR = {"type": "string"}
+_OBJ = {"type": "object"}
+
+SCHEMAS: dict[str, dict[str, Any]] = {
+    "/config": {"title": "leader_elect.Config", "type": "object",
+                "properties": {"member": _STR, "run_id": _STR, "file_seq": _INT, "config": _OBJ,
+                               "seeds": {"type": "array", "items": _STR}, "tick_ms": _NUMBER, "bind": _STR},
+                "required": ["member", "config", "seeds"]},
+    "/input": {"title": "leader_elect.Input", "type": "object",
+               "properties": {"seq": _INT, "kind": {"enum": ["start", "tick", "receive", "set-id", "leave"]},
+                              "message": _OBJ, "type": _STR, "frames_b64": {"type": "array", "items": _STR},
+                              "sender_b64": _STR, "new_id": _INT},
+               "required": ["seq", "kind"]},
+    "/tick": {"title": "leader_elect.Tick", "type": "object",
+              "properties": {"input_seq": _INT, "tick": _INT, "x_before": _NUMBER, "x_after": _NUMBER, "M": _NUMBER,
+                             "mu": _NUMBER, "k": _NUMBER, "h": _NUMBER,
+                             "neighbours": {"type": "array", "items": {"type": "array"}},
+                             "leader": {"type": ["integer", "null"]}, "state": _STR},
+              "required": ["tick", "x_before", "x_after", "M", "mu", "k", "h", "neighbours"]},
+    "/sent": {"title": "leader_elect.Sent", "type": "object",
+              "properties": {"input_seq": _INT, "to": _STR, "type": _STR, "body": _OBJ},
+              "required": ["input_seq", "to", "type", "body"]},
+    "/events": {"title": "leader_elect.Event", "type": "object",
+                "properties": {"input_seq": _INT, "kind": _STR, "data": _OBJ}, "required": ["kind", "data"]},
+    "/control": {"title": "leader_elect.Control", "type": "object",
+                 "properties": {"request_type": _STR, "request": _OBJ, "reply_kind": _STR, "reply": _OBJ},
+                 "required": ["request_type", "reply_kind"]},
+    "/rejects": {"title": "leader_elect.Reject", "type": "object",
+                 "properties": {"reason": _STR, "detail": _STR, "frames_b64": {"type": "array", "items": _STR}},
+                 "required": ["reason"]},
+}
+CHANNELS = tuple(SCHEMAS)
+MAX_RAW_BYTES = 4096  # per rejected frame: enough to see what it was, bounded against floods
+
+
+def b64(data: bytes, limit: int | None = None) -> str:
+    return base64.b64encode(bytes(data[:limit] if limit else data)).decode("ascii")
+
+
+def chain_path(directory: Path, member: str, seq: int) -> Path:
+    return directory / f"{member}.{seq:04d}.mcap"
+
+
+def next_seq(directory: Path, member: str) -> int:
+    existing = sorted(directory.glob(f"{member}.[0-9][0-9][0-9][0-9].mcap"))
+    return int(existing[-1].name.rsplit(".", 2)[-2]) + 1 if existing else 0
+
+
+class Recorder:
+    """Writes one member's channels; call ``write`` for every record, ``tick`` often."""
+
+    def __init__(self, directory: Path, member: str, run_id: str, header: dict[str, Any],
+                 flush_ms: float = DEFAULT_FLUSH_MS, rotate_bytes: int = DEFAULT_ROTATE_BYTES) -> None:
+        self.directory = directory
+        self.member = member
+        self.run_id = run_id
+        self.header = header
+        self.flush_s = flush_ms / 1000.0
+        self.rotate_bytes = rotate_bytes
+        self.sequences = dict.fromkeys(CHANNELS, 0)
+        self.bytes_written = 0
+        directory.mkdir(parents=True, exist_ok=True)
+        self._open(next_seq(directory, member))
+
+    def _open(self, seq: int) -> None:
+        self.seq = seq
+        self.path = chain_path(self.directory, self.member, seq)
+        self._stream = open(self.path, "wb")  # noqa: SIM115 - closed in close()
+        self._writer = Writer(self._stream, compression=CompressionType.ZSTD, chunk_size=256 * 1024)
+        self._writer.start(profile=PROFILE, library="leader_elect")
+        self._channels = {}
+        for topic, schema in SCHEMAS.items():
+            schema_id = self._writer.register_schema(schema["title"], "jsonschema", json.dumps(schema).encode())
+            self._channels[topic] = self._writer.register_channel(topic, "json", schema_id)
+        self._last_flush = time.monotonic()
+        self.write("/config", {**self.header, "member": self.member, "run_id": self.run_id, "file_seq": seq})
+
+    def write(self, topic: str, record: dict[str, Any], log_ns: int | None = None,
+              publish_ns: int | None = None) -> None:
+        now = time.time_ns() if log_ns is None else log_ns
+        data = json.dumps(record, separators=(",", ":"), allow_nan=False).encode()
+        self.sequences[topic] += 1
+        self._writer.add_message(self._channels[topic], log_time=now, data=data,
+                                 publish_time=now if publish_ns is None else publish_ns,
+                                 sequence=self.sequences[topic])
+        self.bytes_written += len(data)
+
+    def maybe_flush(self) -> None:
+        """Flush every flush_ms (bounding what a kill -9 loses); rotate when the file is big."""
+        if time.monotonic() - self._last_flush < self.flush_s:
+            return
+        self._writer.flush()
+        self._last_flush = time.monotonic()
+        if self._stream.tell() >= self.rotate_bytes:
+            self._finish()
+            self._open(self.seq + 1)
+
+    def _finish(self) -> None:
+        self._writer.finish()
+        self._stream.close()
+
+    def close(self) -> None:
+        self._finish()

@@ -1,0 +1,137 @@
+"""Replay: rebuild each member from its recorded configuration, feed it the recorded
+inputs in their recorded order, and compare every recomputed output with the record.
+
+A member's recording is split into processes (a restart writes a new ``/config`` with a
+new ``process`` id; a rotation continues the same process). For every input the replayed
+Member must produce the same tick record (bit-exact floats) and the same sent messages.
+The first difference is reported with its tick. An input whose outputs were cut off by a
+kill -9 (the tail after the last flush) is not counted as a difference.
+"""
+
+from __future__ import annotations
+
+import base64
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .mcaplog import Entry, member_files, read_file
+from .member import Member, MemberConfig, tick_fields
+from .protocol import decode
+
+TICK_KEYS = ("tick", "x_before", "x_after", "M", "mu", "k", "h", "neighbours")
+
+
+@dataclass
+class MemberReplay:
+    member: str
+    processes: int = 0
+    ticks: int = 0
+    inputs: int = 0
+    messages_compared: int = 0
+    difference: dict[str, Any] | None = None
+    notes: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"member": self.member, "processes": self.processes, "ticks_replayed": self.ticks,
+                "inputs": self.inputs, "messages_compared": self.messages_compared,
+                "match": self.difference is None, "first_difference": self.difference, "notes": self.notes}
+
+
+def _processes(entries: list[Entry]) -> list[tuple[dict[str, Any], list[Entry]]]:
+    """Split a member's entries into (config, entries) per process, in order."""
+    result: list[tuple[dict[str, Any], list[Entry]]] = []
+    for entry in entries:
+        if entry.topic == "/config":
+            if not result or result[-1][0].get("process") != entry.data.get("process"):
+                result.append((entry.data, []))
+            continue
+        if result:
+            result[-1][1].append(entry)
+    return result
+
+
+def replay_member(member: str, files: list[Path]) -> MemberReplay:
+    report = MemberReplay(member)
+    entries: list[Entry] = []
+    cut = False
+    for file in files:
+        read = read_file(file)
+        entries.extend(read.entries)
+        if not read.complete:
+            cut = True
+            report.notes.append(f"{file.name}: {read.note}")
+    for header, body in _processes(entries):
+        report.processes += 1
+        if not _replay_process(report, header, body, allow_cut_tail=cut):
+            break
+    return report
+
+
+def _replay_process(report: MemberReplay, header: dict[str, Any], body: list[Entry], allow_cut_tail: bool) -> bool:
+    member = Member(MemberConfig.from_dict(header["config"]), tuple(header["seeds"]))
+    ticks: dict[int, dict[str, Any]] = {}
+    sends: dict[int, list[tuple[str, str, dict]]] = defaultdict(list)
+    inputs: list[dict[str, Any]] = []
+    for entry in body:
+        if entry.topic == "/input":
+            inputs.append(entry.data)
+        elif entry.topic == "/tick":
+            ticks[entry.data["input_seq"]] = entry.data
+        elif entry.topic == "/sent":
+            sends[entry.data["input_seq"]].append((entry.data["to"], entry.data["type"], entry.data["body"]))
+    last_seq = max([*ticks, *sends, 0])
+    for record in inputs:
+        seq, kind = record["seq"], record["kind"]
+        if allow_cut_tail and seq > last_seq:
+            report.notes.append(f"stopped at input {seq}: its outputs were after the last flush")
+            break
+        try:
+            step = _apply(member, record)
+        except ValueError:
+            step = None  # e.g. a refused set-id: it was refused when recorded too
+        report.inputs += 1
+        if kind == "tick":
+            report.ticks += 1
+            recorded = ticks.get(seq)
+            replayed = tick_fields(member.last_tick) if member.last_tick is not None else None
+            if recorded is None or replayed is None or any(recorded[k] != replayed[k] for k in TICK_KEYS):
+                key = next((k for k in TICK_KEYS if recorded and replayed and recorded[k] != replayed[k]), "tick")
+                report.difference = {"input_seq": seq, "tick": replayed["tick"] if replayed else None,
+                                     "field": key, "recorded": recorded.get(key) if recorded else None,
+                                     "replayed": replayed.get(key) if replayed else None}
+                return False
+        out = [] if step is None else [(e, m.type.decode(), m.body()) for e, m in step.sends]
+        report.messages_compared += len(out)
+        if out != sends.get(seq, []):
+            report.difference = {"input_seq": seq, "tick": member.ticks, "field": "sent",
+                                 "recorded": sends.get(seq, [])[:3], "replayed": out[:3]}
+            return False
+    return True
+
+
+def _apply(member: Member, record: dict[str, Any]):  # noqa: ANN202
+    kind = record["kind"]
+    if kind == "start":
+        return member.start()
+    if kind == "tick":
+        return member.tick()
+    if kind == "receive":
+        message = decode([base64.b64decode(f) for f in record["frames_b64"]])
+        return member.receive(message)
+    if kind == "set-id":
+        return member.set_id(record["new_id"])
+    if kind == "leave":
+        return member.leave()
+    raise ValueError(f"unknown input kind {kind!r}")
+
+
+def replay(path: str | Path) -> dict[str, Any]:
+    chains = member_files(path)
+    if not chains:
+        raise FileNotFoundError(f"no .mcap files at {path}")
+    reports = [replay_member(member, files) for member, files in sorted(chains.items())]
+    return {"path": str(path), "members": [r.to_dict() for r in reports],
+            "match": all(r.difference is None for r in reports),
+            "ticks_replayed": sum(r.ticks for r in reports)}
