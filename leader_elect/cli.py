@@ -47,6 +47,8 @@ def simulate(
     out: Path | None = typer.Option(None, "--out", help="Write the trajectory as CSV (t,member,x,M,mstar)."),
     plot: Path | None = typer.Option(None, "--plot", help="Write a PNG of the estimates with M* dashed."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
+    mcap: Path | None = typer.Option(None, "--mcap", help="Write the trajectory as MCAP /tick records "
+                                     "(iteration t at t * 10 ms) for leader-elect analyze."),
 ) -> None:
     """Run a scenario in the synchronous simulator."""
     from .output import write_csv, write_plot
@@ -68,6 +70,10 @@ def simulate(
     if plot is not None:
         write_plot(trajectory, plot, parsed.name)
         result["plot"] = str(plot)
+    if mcap is not None:
+        from .recording import write_trajectory
+
+        result["mcap"] = {"path": str(mcap), "messages": write_trajectory(trajectory, parsed, mcap)}
     if as_json:
         typer.echo(json.dumps(result, indent=2))
         return
@@ -358,6 +364,45 @@ def replay(path: Path = typer.Argument(..., help="A run folder or one member's .
             for note in member["notes"]:
                 typer.echo(f"  note: {note}")
     raise typer.Exit(0 if result["match"] else 1)
+
+
+@app.command()
+def analyze(
+    path: Path = typer.Argument(..., help="A run folder, one member's .mcap, or a simulate --mcap file."),
+    plot: Path | None = typer.Option(None, "--plot", help="PNG of every estimate over time, M* dashed."),
+    csv_out: Path | None = typer.Option(None, "--csv", help="Long CSV: t_s,member,x,M,mstar,leader,stable."),
+    as_json: bool = JSON,
+) -> None:
+    """Merge a run's members on one time axis: leader timeline, time to agree, errors, counts."""
+    from .analysis import analyze as run
+    from .analysis import write_csv, write_plot
+
+    if not path.exists():
+        fail(f"{path}: no such file or folder")
+    try:
+        result = run(path)
+    except ValueError as error:
+        fail(str(error))
+    if plot is not None:
+        write_plot(result, plot)
+    if csv_out is not None:
+        write_csv(result, csv_out)
+    result.pop("_series")
+    if as_json:
+        typer.echo(json.dumps(result, indent=2))
+        return
+    typer.echo(f"{result['path']}: {len(result['members'])} members over {result['duration_s']:.1f} s, "
+               f"all agreed on the right leader {result['agreed_fraction']:.1%} of the time")
+    for change in result["changes"]:
+        agreed = change["agreed_after_s"]
+        took = f"all agreed after {agreed:.2f} s, residual error {change['residual_error']:.3g}" \
+            if agreed is not None else "never all agreed"
+        typer.echo(f"  {change['t_s']:8.2f} s  M* = {change['mstar']:g}: {took}")
+    for member, counts in result["counts"].items():
+        typer.echo(f"  {member}: {counts['ticks']} ticks, {counts['received']} received, {counts['sent']} sent, "
+                   f"{counts['rejects']} rejects")
+    for note in result["notes"]:
+        typer.echo(f"  note: {note}")
 
 
 def _with_progress(job, total: int, quiet: bool):  # noqa: ANN001, ANN202

@@ -141,3 +141,35 @@ class Recorder:
 
     def close(self) -> None:
         self._finish()
+
+
+def write_trajectory(trajectory: Any, scenario: Any, path: Path, tick_ms: float = 10.0) -> int:
+    """simulate --mcap: one file, /tick records per member and iteration (t -> t * tick_ms)."""
+    import math
+
+    specs = {m.name: m for m in scenario.all_members()}
+    count = 0
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "wb") as stream:
+        writer = Writer(stream, compression=CompressionType.ZSTD)
+        writer.start(profile=PROFILE, library="leader_elect simulate")
+        schema = SCHEMAS["/tick"]
+        channel = writer.register_channel("/tick", "json", writer.register_schema(
+            schema["title"], "jsonschema", json.dumps(schema).encode()))
+        for t in range(trajectory.horizon):
+            for i, name in enumerate(trajectory.names):
+                x = trajectory.x[t, i]
+                if math.isnan(x):
+                    continue
+                spec = specs[name]
+                h = spec.h.value(t)
+                previous = trajectory.x[t - 1, i] if t else x
+                record = {"member": name, "tick": t, "x_before": float(x if math.isnan(previous) else previous),
+                          "x_after": float(x), "M": float(trajectory.M[t, i]), "mu": spec.mu,
+                          "k": spec.k if spec.k is not None else -1.0, "h": h, "neighbours": [],
+                          "leader": math.floor(x + 1e-9), "state": "stable"}
+                stamp = int(t * tick_ms * 1e6)
+                writer.add_message(channel, stamp, json.dumps(record, separators=(",", ":")).encode(), stamp, count)
+                count += 1
+        writer.finish()
+    return count

@@ -67,8 +67,9 @@ class LocalMember:
             lines.append(f"{key} = {value}")
         config.write_text("\n".join(lines) + "\n")
         log = open(self.workdir / f"member-{self.port}.log", "ab")  # noqa: SIM115 - handed to the child
-        self.process = subprocess.Popen([sys.executable, "-m", "leader_elect", "member", "--config", str(config)],
-                                        stdout=log, stderr=log, stdin=subprocess.DEVNULL)
+        command = [sys.executable, "-m", "leader_elect", "member", "--config", str(config),
+                   "--log-dir", str(self.workdir), "--run-id", "run", "--name", f"m{self.port}"]
+        self.process = subprocess.Popen(command, stdout=log, stderr=log, stdin=subprocess.DEVNULL)
         log.close()
 
     @property
