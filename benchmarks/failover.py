@@ -14,7 +14,6 @@ per member (user + system time over the run, from /proc). Asserts nothing.
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import sys
 import tempfile
@@ -25,17 +24,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from local_cluster import LocalCluster, wait_until  # noqa: E402
+from local_cluster import LocalCluster, cpu_seconds, wait_until  # noqa: E402
 
 from leader_elect import graphs, topology  # noqa: E402
 from leader_elect.tuning import largest_amplitude_for  # noqa: E402
-
-CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
-
-
-def cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
 
 
 def percentile(values: list[float], q: float) -> float:

@@ -7,6 +7,7 @@ with generous deadlines, never on fixed sleeps.
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -46,6 +47,12 @@ def wait_until(condition: Callable[[], T], timeout: float = 60.0, interval: floa
     raise AssertionError(f"timed out after {timeout:g} s waiting for {what or condition}: last {last!r}")
 
 
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process so far, from /proc (Linux)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 @dataclass
 class LocalMember:
     member_id: int
@@ -64,11 +71,14 @@ class LocalMember:
         lines = ["[member]", f"id = {self.member_id}", f'bind = "{self.endpoint}"',
                  "peers = [" + ", ".join(f'"{p}"' for p in self.peers) + "]"]
         for key, value in self.settings.items():
-            lines.append(f"{key} = {value}")
+            if not key.startswith("__"):
+                lines.append(f"{key} = {value}")
         config.write_text("\n".join(lines) + "\n")
         log = open(self.workdir / f"member-{self.port}.log", "ab")  # noqa: SIM115 - handed to the child
         command = [sys.executable, "-m", "leader_elect", "member", "--config", str(config),
                    "--log-dir", str(self.workdir), "--run-id", "run", "--name", f"m{self.port}"]
+        if self.settings.get("__no_record__"):
+            command.append("--no-record")
         self.process = subprocess.Popen(command, stdout=log, stderr=log, stdin=subprocess.DEVNULL)
         log.close()
 

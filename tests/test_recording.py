@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from local_cluster import LocalCluster, wait_until
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
@@ -22,8 +23,10 @@ def cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
                           timeout=timeout)
 
 
-def _recorded_run(tmp_path: Path) -> tuple[Path, list]:
-    """Five members, the leader killed with -9, the rest stopped gracefully: a recorded run."""
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list]:
+    """Five members, the leader killed with -9, the rest stopped gracefully: one recorded run for the module."""
+    tmp_path = tmp_path_factory.mktemp("recorded")
     with LocalCluster(tmp_path) as cluster:
         members = cluster.ring([3, 6, 4, 8, 5])
         cluster.wait_for_leader(3)
@@ -34,8 +37,8 @@ def _recorded_run(tmp_path: Path) -> tuple[Path, list]:
     return tmp_path / "run", members
 
 
-def test_recorded_run_replays_and_files_agree(tmp_path: Path) -> None:
-    run, members = _recorded_run(tmp_path)
+def test_recorded_run_replays_and_files_agree(tmp_path: Path, recorded: tuple[Path, list]) -> None:
+    run, members = recorded
     chains = member_files(run)
     assert len(chains) == 5
     # Cleanly stopped members: a valid summary and index that the summary-based reader accepts.
@@ -63,8 +66,8 @@ def test_recorded_run_replays_and_files_agree(tmp_path: Path) -> None:
     assert report["match"] and all(m["ticks_replayed"] > 50 for m in report["members"])
 
 
-def test_killed_member_file_is_readable_and_recoverable(tmp_path: Path) -> None:
-    run, members = _recorded_run(tmp_path)
+def test_killed_member_file_is_readable_and_recoverable(tmp_path: Path, recorded: tuple[Path, list]) -> None:
+    run, members = recorded
     killed = run / f"m{members[0].port}.0000.mcap"
     read = read_file(killed)
     assert not read.complete and "cut at byte" in read.note
@@ -85,8 +88,8 @@ def test_killed_member_file_is_readable_and_recoverable(tmp_path: Path) -> None:
         assert sum(1 for _ in reader.iter_messages()) == len(read.entries)
 
 
-def test_replay_points_at_an_altered_estimate(tmp_path: Path) -> None:
-    run, members = _recorded_run(tmp_path)
+def test_replay_points_at_an_altered_estimate(tmp_path: Path, recorded: tuple[Path, list]) -> None:
+    run, members = recorded
     original = run / f"m{members[2].port}.0000.mcap"
     read = read_file(original)
     ticks = read.topic("/tick")
