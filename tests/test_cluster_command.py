@@ -108,3 +108,17 @@ def test_demo_runs_and_ends_with_agreement(tmp_path: Path) -> None:
     assert [e["expected_leader"] for e in summary["events"]] == [3, 5, 2, 5, 7]
     assert all(e["agreed_after_s"] is not None for e in summary["events"]), summary["events"]
     assert summary["ok"] and summary["final_leader"] == 7
+    # Its recording replays bit for bit and its analysis finds the demo's changes of leader.
+    run_dir = Path(summary["run_dir"])
+    replayed = subprocess.run([sys.executable, "-m", "leader_elect", "replay", str(run_dir), "--json"],
+                              capture_output=True, text=True, timeout=300)
+    assert replayed.returncode == 0, replayed.stdout[-2000:]
+    assert len(json.loads(replayed.stdout)["members"]) == 9
+    plot = tmp_path / "demo.png"
+    analysed = subprocess.run([sys.executable, "-m", "leader_elect", "analyze", str(run_dir), "--json", "--plot",
+                               str(plot)], capture_output=True, text=True, timeout=300)
+    assert analysed.returncode == 0, analysed.stderr[-2000:]
+    levels = [c["mstar"] for c in json.loads(analysed.stdout)["changes"] if c["agreed_after_s"] is not None]
+    expected = [3, 5, 2, 5, 7]  # start-up and shut-down stretches may add levels before and after
+    assert any(levels[i:i + 5] == expected for i in range(len(levels))), levels
+    assert plot.stat().st_size > 10_000
