@@ -103,6 +103,9 @@ def member(
                                       "start time and member id)."),
     name: str | None = typer.Option(None, "--name", help="Member name in file names (default: member-ID)."),
     quiet: bool = typer.Option(False, "--quiet", help="Do not log events to stderr."),
+    drop_probability: float | None = typer.Option(None, "--drop-probability",
+                                                  help="Fault injection: drop each outgoing peer message with P."),
+    delay_ms: float | None = typer.Option(None, "--delay-ms", help="Fault injection: delay outgoing peer messages."),
 ) -> None:
     """Run one member daemon until SIGTERM/SIGINT (then BYE to every neighbour, exit 0)."""
     from .daemon import MemberDaemon
@@ -110,7 +113,8 @@ def member(
 
     try:
         values = load_config_file(config) if config is not None else {}
-        overrides = {"id": member_id, "bind": bind, "tick_ms": tick_ms, "peers": peer or None}
+        overrides = {"id": member_id, "bind": bind, "tick_ms": tick_ms, "peers": peer or None,
+                     "drop_probability": drop_probability, "delay_ms": delay_ms}
         values.update({k: v for k, v in overrides.items() if v is not None})
         settings = build_settings(values)
     except SettingsError as error:
@@ -130,7 +134,7 @@ def member(
             return Recorder(log_dir / run, member_name, run, header)
     try:
         daemon = MemberDaemon(settings.config, settings.bind, settings.peers, settings.tick_ms, quiet=quiet,
-                              recorder_factory=factory)
+                              recorder_factory=factory, faults=settings.faults)
     except zmq.ZMQError as error:
         fail(f"cannot bind {settings.bind}: {error}", 1)
     except OSError as error:

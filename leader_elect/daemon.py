@@ -21,6 +21,7 @@ from typing import Any
 
 import zmq
 
+from .faults import FaultInjector
 from .member import Member, MemberConfig, MemberEvent, Step, tick_fields
 from .protocol import (
     LeaderRequest,
@@ -65,8 +66,10 @@ def log(member_id: int, text: str) -> None:
 class MemberDaemon:
     def __init__(self, config: MemberConfig, bind: str, seeds: tuple[str, ...] = (), tick_ms: float = 10.0,
                  context: zmq.Context | None = None, quiet: bool = False,
-                 recorder_factory: Callable[[dict[str, Any]], Recorder] | None = None) -> None:
+                 recorder_factory: Callable[[dict[str, Any]], Recorder] | None = None,
+                 faults: FaultInjector | None = None) -> None:
         self.member = Member(config, seeds)
+        self.faults = faults if faults is not None and faults.active else None
         self.input_seq = 0
         self.bind = bind
         self.tick_s = tick_ms / 1000.0
@@ -103,10 +106,16 @@ class MemberDaemon:
             while not self.stopping:
                 # Whole milliseconds, rounded up: a fractional timeout would be truncated to 0
                 # by zmq_poll and spin the CPU until the tick is due.
-                wait_ms = max(0, math.ceil((next_tick - time.monotonic()) * 1000.0))
+                wake = next_tick
+                if self.faults is not None and self.faults.next_due() is not None:
+                    wake = min(wake, self.faults.next_due())  # type: ignore[type-var]
+                wait_ms = max(0, math.ceil((wake - time.monotonic()) * 1000.0))
                 if poller.poll(wait_ms):
                     self._drain()
                 now = time.monotonic()
+                if self.faults is not None:
+                    for endpoint, frames in self.faults.due(now):
+                        self._transmit(endpoint, frames)
                 if now >= next_tick:
                     self._feed("tick", self.member.tick)
                     if self.recorder is not None:
@@ -207,7 +216,9 @@ class MemberDaemon:
             "neighbours": neighbours,
             "parameters": {**config.to_dict(), "tick_ms": self.tick_s * 1000.0,
                            "k": config.kappa / max(1, len(neighbours))},
-            "counters": self.counters.to_dict(),
+            "counters": {**self.counters.to_dict(),
+                         "injected_drops": self.faults.dropped if self.faults is not None else 0},
+            "duplicate_ids": sorted(self.member.duplicates),
             "uptime_s": time.monotonic() - self.started_at,
             "watchers": len(self.watchers),
         }
@@ -249,6 +260,14 @@ class MemberDaemon:
             self._on_event(event)
 
     def _send_peer(self, endpoint: str, message: Message) -> None:
+        frames = encode(message)
+        if self.faults is None:
+            self._transmit(endpoint, frames)
+            return
+        for target, ready in self.faults.submit(time.monotonic(), endpoint, frames):
+            self._transmit(target, ready)
+
+    def _transmit(self, endpoint: str, frames: list[bytes]) -> None:
         socket = self.peers.get(endpoint)
         if socket is None:
             socket = self.context.socket(zmq.DEALER)
@@ -257,7 +276,7 @@ class MemberDaemon:
             socket.connect(endpoint)
             self.peers[endpoint] = socket
         try:
-            socket.send_multipart(encode(message), zmq.NOBLOCK)
+            socket.send_multipart(frames, zmq.NOBLOCK)
             self.counters.messages_out += 1
         except zmq.Again:
             self.counters.send_drops += 1
@@ -274,6 +293,9 @@ class MemberDaemon:
             endpoint = event.data["endpoint"]
             if endpoint not in self.member.seeds and endpoint in self.peers:
                 self.peers.pop(endpoint).close()
+        if event.kind == "duplicate-id":
+            self._log(f"WARNING: neighbour {event.data['endpoint']} has our id {event.data['id']}: "
+                      "two members claim one ID; see docs/OPERATIONS.md")
         if event.kind == "leader-changed":
             self._push_to_watchers(Reply("leader-changed", {**self.member.leader_view(), **event.data}))
         self._log(f"{event.kind} {json.dumps(event.data, sort_keys=True)}")

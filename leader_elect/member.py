@@ -100,7 +100,7 @@ class Readout:
 class MemberEvent:
     """Something that happened: ``kind`` is one of the names below, ``data`` its fields."""
 
-    kind: str  # neighbour-joined | neighbour-left | neighbour-expired | leader-changed | id-changed
+    kind: str  # neighbour-joined | neighbour-left | neighbour-expired | leader-changed | id-changed | duplicate-id
     data: dict[str, Any]
 
 
@@ -145,6 +145,7 @@ class Member:
         self._history: deque[tuple[float, int, float]] = deque(maxlen=config.window)
         self.readout = Readout(None, ELECTING, False)
         self.last_tick: TickRecord | None = None
+        self.duplicates: set[str] = set()
 
     # --- inputs ---------------------------------------------------------------
 
@@ -161,6 +162,7 @@ class Member:
         if endpoint == self.config.endpoint:
             return step
         if isinstance(message, Bye):
+            self.duplicates.discard(endpoint)
             if self.neighbours.pop(endpoint, None) is not None:
                 step.events.append(MemberEvent("neighbour-left", {"endpoint": endpoint, "id": message.id}))
             return step
@@ -172,9 +174,20 @@ class Member:
                 step.sends.append((endpoint, self._hello(reply=False)))
         known.last_heard = self.ticks
         known.id = message.id  # type: ignore[attr-defined]
+        step.events.extend(self._check_duplicate(endpoint, known.id))
         if isinstance(message, Estimate):
             known.x = message.x
         return step
+
+    def _check_duplicate(self, endpoint: str, neighbour_id: int) -> list[MemberEvent]:
+        """Two members with one ID break the election's premise: report it once per neighbour."""
+        if neighbour_id != self.member_id:
+            self.duplicates.discard(endpoint)
+            return []
+        if endpoint in self.duplicates:
+            return []
+        self.duplicates.add(endpoint)
+        return [MemberEvent("duplicate-id", {"endpoint": endpoint, "id": neighbour_id})]
 
     def tick(self) -> Step:
         """One round: expire silent neighbours, update x by the law, read out, broadcast."""

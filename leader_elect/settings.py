@@ -14,6 +14,7 @@ from typing import Any
 
 from .errors import ParameterError
 from .excitation import Constant, Excitation, excitation_from_dict
+from .faults import FaultInjector
 from .member import MemberConfig
 
 DEFAULT_TICK_MS = 10.0
@@ -24,7 +25,7 @@ DEFAULT_STALENESS_TICKS = 25
 DEFAULT_WINDOW = 40
 
 CONFIG_KEYS = {"id", "bind", "peers", "tick_ms", "mu", "kappa", "h", "staleness_ticks", "window", "hello_every",
-               "initial_estimate"}
+               "initial_estimate", "drop_probability", "delay_ms", "fault_seed"}
 
 
 class SettingsError(ValueError):
@@ -37,6 +38,7 @@ class DaemonSettings:
     bind: str
     peers: tuple[str, ...]
     tick_ms: float
+    faults: FaultInjector
 
 
 def parse_id(value: Any) -> int:
@@ -103,4 +105,9 @@ def build_settings(values: dict[str, Any]) -> DaemonSettings:
         )
     except (ParameterError, ValueError, TypeError) as error:
         raise SettingsError(str(error)) from None
-    return DaemonSettings(config, bind, peers, float(tick_ms))
+    try:
+        faults = FaultInjector(float(values.get("drop_probability", 0.0)), float(values.get("delay_ms", 0.0)),
+                               values.get("fault_seed"))
+    except (ValueError, TypeError) as error:
+        raise SettingsError(f"fault injection: {error}") from None
+    return DaemonSettings(config, bind, peers, float(tick_ms), faults)

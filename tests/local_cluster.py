@@ -103,8 +103,10 @@ class LocalCluster:
     settings: dict[str, Any] = field(default_factory=lambda: dict(FAST_SETTINGS))
     members: list[LocalMember] = field(default_factory=list)
 
-    def add(self, member_id: int, peers: list[LocalMember] = (), start: bool = True) -> LocalMember:  # type: ignore[assignment]
-        member = LocalMember(member_id, free_port(), [p.endpoint for p in peers], self.workdir, self.settings)
+    def add(self, member_id: int, peers: list[LocalMember] = (), start: bool = True,  # type: ignore[assignment]
+            extra: dict[str, Any] | None = None) -> LocalMember:
+        settings = {**self.settings, **(extra or {})}
+        member = LocalMember(member_id, free_port(), [p.endpoint for p in peers], self.workdir, settings)
         self.members.append(member)
         if start:
             member.start()
