@@ -47,13 +47,17 @@ def load_tracks(path: str | Path) -> tuple[dict[str, MemberTrack], int]:
     raw: list[tuple[str, Any]] = []
     for member, files in sorted(member_files(path).items()):
         for file in files:
-            read = read_file(file)
+            read = read_file(file, topics={"/tick"})
+            track = tracks.setdefault(member, MemberTrack(member))
             if not read.complete:
-                tracks.setdefault(member, MemberTrack(member)).notes.append(f"{file.name}: {read.note}")
+                track.notes.append(f"{file.name}: {read.note}")
             for entry in read.entries:
                 raw.append((member, entry))
                 t0 = entry.log_time if t0 is None else min(t0, entry.log_time)
-            tracks.setdefault(member, MemberTrack(member)).files += 1
+            track.files += 1
+            track.received += read.receives
+            track.sent += read.counts["/sent"]
+            track.rejects += read.counts["/rejects"]
     for member, entry in raw:
         name = entry.data.get("member", member) if entry.topic == "/tick" else member
         track = tracks.setdefault(str(name), MemberTrack(str(name)))
@@ -64,12 +68,6 @@ def load_tracks(path: str | Path) -> tuple[dict[str, MemberTrack], int]:
             track.M.append(d["M"])
             track.leader.append(d.get("leader"))
             track.stable.append(d.get("state") == "stable")
-        elif entry.topic == "/input" and entry.data.get("kind") == "receive":
-            track.received += 1
-        elif entry.topic == "/sent":
-            track.sent += 1
-        elif entry.topic == "/rejects":
-            track.rejects += 1
     return {n: t for n, t in tracks.items() if t.t}, t0 or 0
 
 

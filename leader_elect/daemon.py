@@ -34,7 +34,7 @@ from .protocol import (
     decode,
     encode,
 )
-from .recording import MAX_RAW_BYTES, Recorder, b64
+from .recording import MAX_RAW_BYTES, Recorder, b64, group_sends
 
 WATCH_LEASE_S = 10.0
 MAX_WATCHERS = 64
@@ -243,9 +243,8 @@ class MemberDaemon:
                 readout = self.member.readout
                 recorder.write("/tick", {"input_seq": seq, **tick_fields(record), "leader": readout.leader,
                                          "state": readout.state})
-            for endpoint, message in step.sends:
-                recorder.write("/sent", {"input_seq": seq, "to": endpoint, "type": message.type.decode(),
-                                         "body": message.body()})
+            for group in group_sends(step.sends):
+                recorder.write("/sent", {"input_seq": seq, **group})
             for event in step.events:
                 recorder.write("/events", {"input_seq": seq, "kind": event.kind, "data": event.data})
         self._dispatch(step)

@@ -10,17 +10,22 @@ from __future__ import annotations
 import json
 import struct
 import zlib
+from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import zstandard
 from mcap.exceptions import McapError
-from mcap.records import Channel, DataEnd, Footer, Message, Schema
+from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from .recording import PROFILE
+
+#: How an /input record of a received message starts (the recorder writes seq, then kind).
+RECEIVE_MARK = b'"kind":"receive"'
 
 
 @dataclass(frozen=True)
@@ -40,39 +45,104 @@ class FileRead:
     note: str = ""
     schemas: dict[int, Schema] = field(default_factory=dict)
     channels: dict[int, Channel] = field(default_factory=dict)
+    counts: Counter[str] = field(default_factory=Counter)
+    receives: int = 0
 
     def topic(self, name: str) -> list[Entry]:
         return [e for e in self.entries if e.topic == name]
 
 
-def read_file(path: str | Path) -> FileRead:
-    """Stream every complete record; never trusts (or needs) the summary section."""
+def read_file(path: str | Path, topics: set[str] | None = None) -> FileRead:
+    """Stream every complete record; never trusts (or needs) the summary section.
+
+    ``topics``: decode only these (the rest are only counted, which is what makes a long
+    run quick to analyse); None decodes everything.
+    """
     result = FileRead(Path(path))
     size = result.path.stat().st_size
     with open(path, "rb") as handle:
         try:
-            for record in StreamReader(handle, record_size_limit=256 * 2**20).records:
-                if isinstance(record, Schema):
+            for record in StreamReader(handle, emit_chunks=True, record_size_limit=256 * 2**20).records:
+                if isinstance(record, Chunk):
+                    _scan_chunk(_decompress(record), result, topics)
+                elif isinstance(record, Schema):
                     result.schemas[record.id] = record
                 elif isinstance(record, Channel):
                     result.channels[record.id] = record
                 elif isinstance(record, Message):
-                    channel = result.channels.get(record.channel_id)
-                    if channel is None:
-                        continue
-                    result.entries.append(Entry(channel.topic, record.log_time, record.publish_time,
-                                                record.sequence, json.loads(record.data)))
+                    _add_message(result, topics, record.channel_id, record.sequence, record.log_time,
+                                 record.publish_time, record.data)
                 elif isinstance(record, DataEnd):
                     result.complete = True
                 elif isinstance(record, Footer):
                     break
-        except (McapError, struct.error, EOFError, zlib.error, ValueError, OSError) as error:
+        except (McapError, struct.error, EOFError, zlib.error, ValueError, OSError, zstandard.ZstdError) as error:
             result.complete = False
             result.note = (f"cut at byte {handle.tell()} of {size} ({type(error).__name__}): kept "
                            f"{len(result.entries)} messages from the complete chunks")
     if not result.complete and not result.note:
         result.note = f"no end of data section: kept {len(result.entries)} messages"
     return result
+
+
+def _decompress(chunk: Chunk) -> bytes:
+    if chunk.compression == "zstd":
+        return zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+    if chunk.compression == "":
+        return bytes(chunk.data)
+    raise ValueError(f"unsupported chunk compression {chunk.compression!r}")
+
+
+_MESSAGE_HEAD = struct.Struct("<HIQQ")
+
+
+def _scan_chunk(data: bytes, result: FileRead, topics: set[str] | None) -> None:
+    """Walk the records of a chunk by hand: a message of a topic we skip costs one slice.
+
+    Record layout (MCAP spec): opcode u8, length u64, then the body. Message: channel id
+    u16, sequence u32, log time u64, publish time u64, data. Channel: id u16, schema id u16,
+    topic (u32 length + bytes), ... Schema: id u16, name, encoding, data (length-prefixed).
+    """
+    view = memoryview(data)
+    position, end = 0, len(data)
+    while position + 9 <= end:
+        opcode = data[position]
+        length = int.from_bytes(view[position + 1:position + 9], "little")
+        body = position + 9
+        position = body + length
+        if position > end:
+            raise ValueError("record runs past the end of its chunk")
+        if opcode == 0x05:
+            channel_id, sequence, log_time, publish_time = _MESSAGE_HEAD.unpack_from(data, body)
+            _add_message(result, topics, channel_id, sequence, log_time, publish_time, view[body + 22:position])
+        elif opcode == 0x04:
+            channel_id, schema_id, size = struct.unpack_from("<HHI", data, body)
+            topic = bytes(view[body + 8:body + 8 + size]).decode()
+            result.channels[channel_id] = Channel(id=channel_id, schema_id=schema_id, topic=topic,
+                                                  message_encoding="json", metadata={})
+        elif opcode == 0x03:
+            schema_id, size = struct.unpack_from("<HI", data, body)
+            name = bytes(view[body + 6:body + 6 + size]).decode()
+            at = body + 6 + size
+            (encoding_size,) = struct.unpack_from("<I", data, at)
+            encoding = bytes(view[at + 4:at + 4 + encoding_size]).decode()
+            at += 4 + encoding_size
+            (data_size,) = struct.unpack_from("<I", data, at)
+            result.schemas[schema_id] = Schema(id=schema_id, name=name, encoding=encoding,
+                                               data=bytes(view[at + 4:at + 4 + data_size]))
+
+
+def _add_message(result: FileRead, topics: set[str] | None, channel_id: int, sequence: int, log_time: int,
+                 publish_time: int, data: bytes | memoryview) -> None:
+    channel = result.channels.get(channel_id)
+    if channel is None:
+        return
+    topic = channel.topic
+    result.counts[topic] += 1
+    if topic == "/input" and RECEIVE_MARK in bytes(data[:48]):
+        result.receives += 1
+    if topics is None or topic in topics:
+        result.entries.append(Entry(topic, log_time, publish_time, sequence, json.loads(bytes(data))))
 
 
 def member_files(path: str | Path) -> dict[str, list[Path]]:

@@ -10,7 +10,8 @@ Foxglove and any MCAP reader open them. Channels:
                 raw frames, the decoded fields and the sender's routing id), set-id, leave;
 - ``/tick``     every tick's update with its inputs (x before and after, M, mu, k, h, the
                 neighbour values used);
-- ``/sent``     every message sent (to whom, type, body), tagged with the input that caused it;
+- ``/sent``     every message sent (to whom: all recipients of one message in one record, type,
+                body), tagged with the input that caused it;
 - ``/events``   membership events, leader changes, ID changes;
 - ``/control``  control requests and their replies;
 - ``/rejects``  rejected inputs with the reason and the raw frames.
@@ -58,7 +59,7 @@ SCHEMAS: dict[str, dict[str, Any]] = {
                              "leader": {"type": ["integer", "null"]}, "state": _STR},
               "required": ["tick", "x_before", "x_after", "M", "mu", "k", "h", "neighbours"]},
     "/sent": {"title": "leader_elect.Sent", "type": "object",
-              "properties": {"input_seq": _INT, "to": _STR, "type": _STR, "body": _OBJ},
+              "properties": {"input_seq": _INT, "to": {"type": "array", "items": _STR}, "type": _STR, "body": _OBJ},
               "required": ["input_seq", "to", "type", "body"]},
     "/events": {"title": "leader_elect.Event", "type": "object",
                 "properties": {"input_seq": _INT, "kind": _STR, "data": _OBJ}, "required": ["kind", "data"]},
@@ -71,6 +72,20 @@ SCHEMAS: dict[str, dict[str, Any]] = {
 }
 CHANNELS = tuple(SCHEMAS)
 MAX_RAW_BYTES = 4096  # per rejected frame: enough to see what it was, bounded against floods
+
+
+def group_sends(sends: list[tuple[str, Any]]) -> list[dict[str, Any]]:
+    """One /sent record per message, with every recipient: a tick's ESTIMATE goes to all
+    neighbours, and recording it once per neighbour would multiply the cost of recording."""
+    groups: list[dict[str, Any]] = []
+    previous = None
+    for endpoint, message in sends:
+        if groups and message == previous:
+            groups[-1]["to"].append(endpoint)
+        else:
+            groups.append({"to": [endpoint], "type": message.type.decode(), "body": message.body()})
+            previous = message
+    return groups
 
 
 def b64(data: bytes, limit: int | None = None) -> str:

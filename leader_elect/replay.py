@@ -19,6 +19,7 @@ from typing import Any
 from .mcaplog import Entry, member_files, read_file
 from .member import Member, MemberConfig, tick_fields
 from .protocol import decode
+from .recording import group_sends
 
 TICK_KEYS = ("tick", "x_before", "x_after", "M", "mu", "k", "h", "neighbours")
 
@@ -72,7 +73,7 @@ def replay_member(member: str, files: list[Path]) -> MemberReplay:
 def _replay_process(report: MemberReplay, header: dict[str, Any], body: list[Entry], allow_cut_tail: bool) -> bool:
     member = Member(MemberConfig.from_dict(header["config"]), tuple(header["seeds"]))
     ticks: dict[int, dict[str, Any]] = {}
-    sends: dict[int, list[tuple[str, str, dict]]] = defaultdict(list)
+    sends: dict[int, list[dict[str, Any]]] = defaultdict(list)
     inputs: list[dict[str, Any]] = []
     for entry in body:
         if entry.topic == "/input":
@@ -80,7 +81,7 @@ def _replay_process(report: MemberReplay, header: dict[str, Any], body: list[Ent
         elif entry.topic == "/tick":
             ticks[entry.data["input_seq"]] = entry.data
         elif entry.topic == "/sent":
-            sends[entry.data["input_seq"]].append((entry.data["to"], entry.data["type"], entry.data["body"]))
+            sends[entry.data["input_seq"]].append({k: entry.data[k] for k in ("to", "type", "body")})
     last_seq = max([*ticks, *sends, 0])
     for record in inputs:
         seq, kind = record["seq"], record["kind"]
@@ -102,8 +103,8 @@ def _replay_process(report: MemberReplay, header: dict[str, Any], body: list[Ent
                                      "field": key, "recorded": recorded.get(key) if recorded else None,
                                      "replayed": replayed.get(key) if replayed else None}
                 return False
-        out = [] if step is None else [(e, m.type.decode(), m.body()) for e, m in step.sends]
-        report.messages_compared += len(out)
+        out = [] if step is None else group_sends(step.sends)
+        report.messages_compared += sum(len(group["to"]) for group in out)
         if out != sends.get(seq, []):
             report.difference = {"input_seq": seq, "tick": member.ticks, "field": "sent",
                                  "recorded": sends.get(seq, [])[:3], "replayed": out[:3]}

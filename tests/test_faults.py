@@ -55,3 +55,78 @@ def test_duplicate_ids_are_reported_loudly(tmp_path: Path) -> None:
                    timeout=30, what="the duplicate to be reported back")
         log = (tmp_path / f"member-{second.port}.log").read_text()
         assert "WARNING" in log and "has our id 5" in log
+
+
+def _fuzz_frames(count: int, seed: int) -> list[list[bytes]]:
+    """Random frames and mutations of valid messages, every one invalid by our own decoder."""
+    import random
+
+    from leader_elect.protocol import Estimate, Hello, ProtocolError, decode, encode
+
+    rng = random.Random(seed)
+    valid = [encode(Estimate(4, "tcp://127.0.0.1:9", 12, 4.5)), encode(Hello(4, "tcp://127.0.0.1:9", True))]
+    frames: list[list[bytes]] = []
+    while len(frames) < count:
+        if rng.random() < 0.5:
+            candidate = [rng.randbytes(rng.randint(0, 24)) for _ in range(rng.randint(0, 4))]
+        else:
+            candidate = [bytearray(f) for f in rng.choice(valid)]
+            for _ in range(rng.randint(1, 3)):
+                frame = rng.choice(candidate)
+                if frame:
+                    frame[rng.randrange(len(frame))] = rng.randrange(256)
+            if rng.random() < 0.2:
+                candidate = candidate[: rng.randint(0, 2)]
+            candidate = [bytes(f) for f in candidate]
+        if not candidate:
+            continue  # ZeroMQ has no message of zero frames
+        # The member strips a leading empty frame (a REQ envelope): what follows must be invalid too.
+        payloads = [candidate, candidate[1:]] if candidate[0] == b"" else [candidate]
+        if all(_invalid(p, decode, ProtocolError) for p in payloads):
+            frames.append(candidate)
+    return frames
+
+
+def _invalid(frames: list[bytes], decode, error) -> bool:  # noqa: ANN001
+    try:
+        decode(frames)
+    except error:
+        return True
+    return False
+
+
+def test_a_hundred_thousand_bad_frames_change_nothing(tmp_path: Path) -> None:
+    import time
+
+    import zmq
+
+    with LocalCluster(tmp_path) as cluster:
+        members = cluster.ring([3, 6, 4])
+        cluster.wait_for_leader(3)
+        target = members[1]
+
+        def steady() -> bool:
+            first = target.view()["estimate"]
+            time.sleep(0.3)
+            return abs(target.view()["estimate"] - first) < 1e-12
+
+        wait_until(steady, timeout=60, what="a steady estimate")
+        before = client.request(target.endpoint, StatusRequest()).data
+        frames = _fuzz_frames(100_000, seed=11)
+        sender = zmq.Context.instance().socket(zmq.DEALER)
+        sender.setsockopt(zmq.LINGER, 10_000)
+        sender.setsockopt(zmq.SNDHWM, 0)
+        sender.connect(target.endpoint)
+        try:
+            for message in frames:
+                sender.send_multipart(message)
+        finally:
+            sender.close()
+        expected = before["counters"]["rejects_total"] + len(frames)
+        after = wait_until(lambda: (s := client.request(target.endpoint, StatusRequest(), 5.0).data)["counters"][
+            "rejects_total"] >= expected and s, timeout=180, what="every bad frame to be counted")
+        assert target.alive
+        assert after["counters"]["rejects_total"] == expected
+        assert after["leader"] == before["leader"] == 3 and after["state"] == "stable"
+        assert abs(after["estimate"] - before["estimate"]) < 1e-9
+        assert sorted(n["id"] for n in after["neighbours"]) == [3, 4]

@@ -30,8 +30,11 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list]:
     with LocalCluster(tmp_path) as cluster:
         members = cluster.ring([3, 6, 4, 8, 5])
         cluster.wait_for_leader(3)
+        # Enough ticks on record before and after the crash for the checks below.
+        wait_until(lambda: all(m.view()["tick"] >= 150 for m in members), timeout=60, what="150 ticks")
         members[0].signal(signal.SIGKILL)
         cluster.wait_for_leader(4)
+        wait_until(lambda: all(m.view()["tick"] >= 300 for m in members[1:]), timeout=60, what="300 ticks")
         for member in members[1:]:
             assert member.signal(signal.SIGTERM) == 0
     return tmp_path / "run", members
@@ -53,7 +56,7 @@ def test_recorded_run_replays_and_files_agree(tmp_path: Path, recorded: tuple[Pa
     # What member 6 sent to member 4 is what member 4 received from member 6.
     sender, receiver = members[1], members[2]
     sent = [e.data["body"] for e in read_file(run / f"m{sender.port}.0000.mcap").topic("/sent")
-            if e.data["to"] == receiver.endpoint and e.data["type"] == "ESTIMATE"]
+            if receiver.endpoint in e.data["to"] and e.data["type"] == "ESTIMATE"]
     received = [e.data["message"] for e in read_file(run / f"m{receiver.port}.0000.mcap").topic("/input")
                 if e.data["kind"] == "receive" and e.data["message"]["endpoint"] == sender.endpoint
                 and e.data["type"] == "ESTIMATE"]
