@@ -11,6 +11,8 @@ counts. Pure computation over decoded entries; reading files is in mcaplog.
 from __future__ import annotations
 
 import csv
+import os
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -27,12 +29,14 @@ MIN_STRETCH_S = 0.5  # changes of M* closer than this (members starting one by o
 
 @dataclass
 class MemberTrack:
+    """One member's ticks as arrays (t in seconds from the run's first record)."""
+
     name: str
-    t: list[float] = field(default_factory=list)
-    x: list[float] = field(default_factory=list)
-    M: list[float] = field(default_factory=list)
-    leader: list[int | None] = field(default_factory=list)
-    stable: list[bool] = field(default_factory=list)
+    t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    x: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    M: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    leader: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    stable: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     received: int = 0
     sent: int = 0
     rejects: int = 0
@@ -40,42 +44,65 @@ class MemberTrack:
     notes: list[str] = field(default_factory=list)
 
 
+def _file_ticks(file: Path) -> dict[str, Any]:
+    """The /tick records of one file as compact arrays (cheap to send back from a worker)."""
+    read = read_file(file, topics={"/tick"})
+    ticks = read.entries
+    counts = read.counts
+    return {
+        "file": file, "complete": read.complete, "note": read.note,
+        "received": read.receives, "sent": counts["/sent"], "rejects": counts["/rejects"],
+        "log_time": np.array([e.log_time for e in ticks], dtype=np.int64),
+        "x": np.array([e.data["x_after"] for e in ticks], dtype=float),
+        "M": np.array([e.data["M"] for e in ticks], dtype=float),
+        "leader": np.array([np.nan if e.data.get("leader") is None else e.data["leader"] for e in ticks], dtype=float),
+        "stable": np.array([e.data.get("state") == "stable" for e in ticks], dtype=bool),
+        "member": [e.data.get("member") for e in ticks] if any("member" in e.data for e in ticks[:1]) else None,
+    }
+
+
 def load_tracks(path: str | Path) -> tuple[dict[str, MemberTrack], int]:
-    """Tracks per member (entries with a ``member`` field, as simulate --mcap writes, split further)."""
+    """Tracks per member; files are read in parallel (one worker per core) when there are several."""
+    jobs = [(member, file) for member, files in sorted(member_files(path).items()) for file in files]
+    files = [file for _, file in jobs]
+    if len(files) > 1 and (os.cpu_count() or 1) > 1:
+        with ProcessPoolExecutor(max_workers=min(len(files), os.cpu_count() or 1)) as pool:
+            results = list(pool.map(_file_ticks, files))
+    else:
+        results = [_file_ticks(file) for file in files]
+    starts = [int(r["log_time"].min()) for r in results if r["log_time"].size]
+    t0 = min(starts) if starts else 0
+    parts: dict[str, list[dict[str, Any]]] = {}
     tracks: dict[str, MemberTrack] = {}
-    t0: int | None = None
-    raw: list[tuple[str, Any]] = []
-    for member, files in sorted(member_files(path).items()):
-        for file in files:
-            read = read_file(file, topics={"/tick"})
-            track = tracks.setdefault(member, MemberTrack(member))
-            if not read.complete:
-                track.notes.append(f"{file.name}: {read.note}")
-            for entry in read.entries:
-                raw.append((member, entry))
-                t0 = entry.log_time if t0 is None else min(t0, entry.log_time)
-            track.files += 1
-            track.received += read.receives
-            track.sent += read.counts["/sent"]
-            track.rejects += read.counts["/rejects"]
-    for member, entry in raw:
-        name = entry.data.get("member", member) if entry.topic == "/tick" else member
-        track = tracks.setdefault(str(name), MemberTrack(str(name)))
-        if entry.topic == "/tick":
-            d = entry.data
-            track.t.append((entry.log_time - (t0 or 0)) / 1e9)
-            track.x.append(d["x_after"])
-            track.M.append(d["M"])
-            track.leader.append(d.get("leader"))
-            track.stable.append(d.get("state") == "stable")
-    return {n: t for n, t in tracks.items() if t.t}, t0 or 0
+    for (member, file), result in zip(jobs, results, strict=True):
+        track = tracks.setdefault(member, MemberTrack(member))
+        track.files += 1
+        track.received += result["received"]
+        track.sent += result["sent"]
+        track.rejects += result["rejects"]
+        if not result["complete"]:
+            track.notes.append(f"{file.name}: {result['note']}")
+        if result["member"] is None:
+            parts.setdefault(member, []).append(result)
+            continue
+        names = np.array(result["member"])
+        for name in dict.fromkeys(result["member"]):  # a simulate --mcap file holds every member
+            mask = names == name
+            parts.setdefault(str(name), []).append({k: result[k][mask] for k in ("log_time", "x", "M", "leader",
+                                                                                 "stable")})
+    for name, pieces in parts.items():
+        track = tracks.setdefault(name, MemberTrack(name))
+        log_time = np.concatenate([p["log_time"] for p in pieces])
+        order = np.argsort(log_time, kind="stable")
+        track.t = (log_time[order] - t0) / 1e9
+        for key in ("x", "M", "leader", "stable"):
+            setattr(track, key, np.concatenate([p[key] for p in pieces])[order])
+    return {n: t for n, t in tracks.items() if t.t.size}, t0
 
 
 def _sample(track: MemberTrack, grid: np.ndarray) -> dict[str, np.ndarray]:
     """Values of a member at each grid time: the last tick at or before it; NaN when not alive."""
-    times = np.asarray(track.t)
-    order = np.argsort(times, kind="stable")
-    times = times[order]
+    times = track.t
     index = np.searchsorted(times, grid, side="right") - 1
     safe = np.clip(index, 0, len(times) - 1)
     # Alive while ticks keep coming: after the last tick before a gap longer than ALIVE_GAP_S (a crash,
@@ -83,19 +110,17 @@ def _sample(track: MemberTrack, grid: np.ndarray) -> dict[str, np.ndarray]:
     following = np.append(times[1:], np.inf)[safe]
     alive = (index >= 0) & ((following - times[safe] <= ALIVE_GAP_S) | (grid - times[safe] <= TICK_SLACK_S))
 
-    def pick(values: list) -> np.ndarray:
-        array = np.asarray([np.nan if v is None else v for v in values], dtype=float)[order]
-        return np.where(alive, array[safe], np.nan)
+    def pick(values: np.ndarray) -> np.ndarray:
+        return np.where(alive, values.astype(float)[safe], np.nan)
 
-    return {"x": pick(track.x), "M": pick(track.M), "leader": pick(track.leader),
-            "stable": np.where(alive, np.asarray(track.stable, dtype=float)[order][safe], np.nan)}
+    return {"x": pick(track.x), "M": pick(track.M), "leader": pick(track.leader), "stable": pick(track.stable)}
 
 
 def analyze(path: str | Path, grid_s: float = GRID_S) -> dict[str, Any]:
     tracks, _ = load_tracks(path)
     if not tracks:
         raise ValueError(f"{path}: no tick records to analyse")
-    end = max(max(t.t) for t in tracks.values())
+    end = max(float(t.t[-1]) for t in tracks.values())
     grid = np.arange(0.0, end + grid_s / 2, grid_s)
     names = sorted(tracks)
     sampled = {n: _sample(tracks[n], grid) for n in names}
@@ -136,8 +161,8 @@ def analyze(path: str | Path, grid_s: float = GRID_S) -> dict[str, Any]:
     for n in names:
         beliefs = []
         track = tracks[n]
-        for t, lead, ok in zip(track.t, track.leader, track.stable, strict=True):
-            view = lead if ok else None
+        for t, lead, ok in zip(track.t.tolist(), track.leader.tolist(), track.stable.tolist(), strict=True):
+            view = int(lead) if ok and lead == lead else None
             if not beliefs or beliefs[-1]["leader"] != view:
                 beliefs.append({"from_s": round(t, 3), "leader": view})
         timeline.append({"member": n, "beliefs": beliefs})

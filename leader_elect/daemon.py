@@ -164,9 +164,14 @@ class MemberDaemon:
             return
         self.counters.messages_in += 1
         if message.peer:
-            self._feed("receive", lambda: self.member.receive(message), {
-                "type": message.type.decode(), "message": message.body(),
-                "frames_b64": [b64(f) for f in payload], "sender_b64": b64(envelope[0])})
+            raw = None
+            if self.recorder is not None:
+                # The body frame is the decoded fields' JSON, validated just now: embed it as it is
+                # rather than encode the same fields again (this is the hottest recording path).
+                frames = ",".join(f'"{b64(f)}"' for f in payload)
+                raw = (b'"type":"' + message.type + b'","message":' + bytes(payload[2]) +
+                       f',"frames_b64":[{frames}],"sender_b64":"{b64(envelope[0])}"'.encode())
+            self._feed("receive", lambda: self.member.receive(message), raw_details=raw)
         elif isinstance(message, Reply):
             self._reject("unexpected-reply", "a REPLY sent to a member")
         else:
@@ -225,7 +230,8 @@ class MemberDaemon:
 
     # --- the one door into the state machine -------------------------------------
 
-    def _feed(self, kind: str, call: Callable[[], Step], details: dict[str, Any] | None = None) -> Step:
+    def _feed(self, kind: str, call: Callable[[], Step], details: dict[str, Any] | None = None,
+              raw_details: bytes | None = None) -> Step:
         """Record an input, run it through the member, record and carry out its outputs.
 
         Every input passes here in the order it happened, so ``leader-elect replay`` can
@@ -235,7 +241,10 @@ class MemberDaemon:
         seq = self.input_seq
         recorder = self.recorder
         if recorder is not None:
-            recorder.write("/input", {"seq": seq, "kind": kind, **(details or {})})
+            if raw_details is not None:
+                recorder.write_raw("/input", b'{"seq":%d,"kind":"%s",%s}' % (seq, kind.encode(), raw_details))
+            else:
+                recorder.write("/input", {"seq": seq, "kind": kind, **(details or {})})
         step = call()
         if recorder is not None:
             record = self.member.last_tick

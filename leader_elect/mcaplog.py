@@ -45,8 +45,16 @@ class FileRead:
     note: str = ""
     schemas: dict[int, Schema] = field(default_factory=dict)
     channels: dict[int, Channel] = field(default_factory=dict)
-    counts: Counter[str] = field(default_factory=Counter)
+    channel_counts: dict[int, int] = field(default_factory=dict)
     receives: int = 0
+
+    @property
+    def counts(self) -> Counter[str]:
+        """Messages per topic, decoded or not."""
+        totals: Counter[str] = Counter()
+        for channel_id, count in self.channel_counts.items():
+            totals[self.channels[channel_id].topic] += count
+        return totals
 
     def topic(self, name: str) -> list[Entry]:
         return [e for e in self.entries if e.topic == name]
@@ -93,56 +101,70 @@ def _decompress(chunk: Chunk) -> bytes:
     raise ValueError(f"unsupported chunk compression {chunk.compression!r}")
 
 
+_RECORD_HEAD = struct.Struct("<BQ")
 _MESSAGE_HEAD = struct.Struct("<HIQQ")
 
 
 def _scan_chunk(data: bytes, result: FileRead, topics: set[str] | None) -> None:
-    """Walk the records of a chunk by hand: a message of a topic we skip costs one slice.
+    """Walk the records of a chunk by hand: a message of a topic we skip costs a header read.
 
     Record layout (MCAP spec): opcode u8, length u64, then the body. Message: channel id
     u16, sequence u32, log time u64, publish time u64, data. Channel: id u16, schema id u16,
     topic (u32 length + bytes), ... Schema: id u16, name, encoding, data (length-prefixed).
     """
-    view = memoryview(data)
     position, end = 0, len(data)
+    counts = result.channel_counts
+    wanted = _wanted(result, topics)
+    input_id = next((i for i, c in result.channels.items() if c.topic == "/input"), None)
     while position + 9 <= end:
-        opcode = data[position]
-        length = int.from_bytes(view[position + 1:position + 9], "little")
+        opcode, length = _RECORD_HEAD.unpack_from(data, position)
         body = position + 9
         position = body + length
         if position > end:
             raise ValueError("record runs past the end of its chunk")
         if opcode == 0x05:
-            channel_id, sequence, log_time, publish_time = _MESSAGE_HEAD.unpack_from(data, body)
-            _add_message(result, topics, channel_id, sequence, log_time, publish_time, view[body + 22:position])
+            channel_id = data[body] | data[body + 1] << 8
+            counts[channel_id] = counts.get(channel_id, 0) + 1
+            if channel_id == input_id and data.find(RECEIVE_MARK, body + 22, body + 70) >= 0:
+                result.receives += 1
+            if channel_id in wanted:
+                _, sequence, log_time, publish_time = _MESSAGE_HEAD.unpack_from(data, body)
+                result.entries.append(Entry(result.channels[channel_id].topic, log_time, publish_time, sequence,
+                                            json.loads(data[body + 22:position])))
         elif opcode == 0x04:
             channel_id, schema_id, size = struct.unpack_from("<HHI", data, body)
-            topic = bytes(view[body + 8:body + 8 + size]).decode()
+            topic = data[body + 8:body + 8 + size].decode()
             result.channels[channel_id] = Channel(id=channel_id, schema_id=schema_id, topic=topic,
                                                   message_encoding="json", metadata={})
+            wanted = _wanted(result, topics)
+            input_id = next((i for i, c in result.channels.items() if c.topic == "/input"), None)
         elif opcode == 0x03:
             schema_id, size = struct.unpack_from("<HI", data, body)
-            name = bytes(view[body + 6:body + 6 + size]).decode()
+            name = data[body + 6:body + 6 + size].decode()
             at = body + 6 + size
             (encoding_size,) = struct.unpack_from("<I", data, at)
-            encoding = bytes(view[at + 4:at + 4 + encoding_size]).decode()
+            encoding = data[at + 4:at + 4 + encoding_size].decode()
             at += 4 + encoding_size
             (data_size,) = struct.unpack_from("<I", data, at)
             result.schemas[schema_id] = Schema(id=schema_id, name=name, encoding=encoding,
-                                               data=bytes(view[at + 4:at + 4 + data_size]))
+                                               data=data[at + 4:at + 4 + data_size])
+
+
+def _wanted(result: FileRead, topics: set[str] | None) -> set[int]:
+    return {i for i, c in result.channels.items() if topics is None or c.topic in topics}
 
 
 def _add_message(result: FileRead, topics: set[str] | None, channel_id: int, sequence: int, log_time: int,
-                 publish_time: int, data: bytes | memoryview) -> None:
+                 publish_time: int, data: bytes) -> None:
+    """A message outside a chunk (unchunked files): the same bookkeeping as in _scan_chunk."""
     channel = result.channels.get(channel_id)
     if channel is None:
         return
-    topic = channel.topic
-    result.counts[topic] += 1
-    if topic == "/input" and RECEIVE_MARK in bytes(data[:48]):
+    result.channel_counts[channel_id] = result.channel_counts.get(channel_id, 0) + 1
+    if channel.topic == "/input" and RECEIVE_MARK in data[:70]:
         result.receives += 1
-    if topics is None or topic in topics:
-        result.entries.append(Entry(topic, log_time, publish_time, sequence, json.loads(bytes(data))))
+    if topics is None or channel.topic in topics:
+        result.entries.append(Entry(channel.topic, log_time, publish_time, sequence, json.loads(data)))
 
 
 def member_files(path: str | Path) -> dict[str, list[Path]]:

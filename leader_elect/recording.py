@@ -132,8 +132,11 @@ class Recorder:
 
     def write(self, topic: str, record: dict[str, Any], log_ns: int | None = None,
               publish_ns: int | None = None) -> None:
+        self.write_raw(topic, json.dumps(record, separators=(",", ":"), allow_nan=False).encode(), log_ns, publish_ns)
+
+    def write_raw(self, topic: str, data: bytes, log_ns: int | None = None, publish_ns: int | None = None) -> None:
+        """Write an already encoded JSON record (the caller vouches that it is valid JSON)."""
         now = time.time_ns() if log_ns is None else log_ns
-        data = json.dumps(record, separators=(",", ":"), allow_nan=False).encode()
         self.sequences[topic] += 1
         self._writer.add_message(self._channels[topic], log_time=now, data=data,
                                  publish_time=now if publish_ns is None else publish_ns,
