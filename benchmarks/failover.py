@@ -1,8 +1,9 @@
 """Failover of real member processes: kill -9 of the leader until every survivor agrees.
 
-For each N and topology (random connected, ring), tick 10 ms, IDs 1..N: the excitation
-is tuned for that topology by simulation (largest constant amplitude with a settled
-error under 0.5 ID), the cluster is started, and each trial kills the leader (ID 1) with
+For each N and topology (random connected, ring), tick 10 ms, IDs 1..N, and each design
+(the daemons' default excitation as it is, and the paper's constant design tuned for that
+topology by simulation: the largest amplitude with a settled error under 0.5 ID before and
+after the leader leaves), the cluster is started, and each trial kills the leader (ID 1) with
 SIGKILL and measures the time until every surviving member reports leader 2 as stable
 and exactly one claims it; the killed member is then restarted and the cluster returns
 to leader 1 before the next trial. Prints p50 and p95 in ms and in ticks, and the CPU
@@ -27,7 +28,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from local_cluster import LocalCluster, cpu_seconds, wait_until  # noqa: E402
 
 from leader_elect import graphs, topology  # noqa: E402
-from leader_elect.tuning import largest_amplitude_for  # noqa: E402
+from leader_elect.settings import DEFAULT_EXCITATION  # noqa: E402
+from leader_elect.tuning import largest_amplitude_for, settled_error_for  # noqa: E402
 
 
 def percentile(values: list[float], q: float) -> float:
@@ -45,14 +47,18 @@ def build(n: int, kind: str, rng: np.random.Generator) -> graphs.Edges:
             return edges
 
 
-def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int) -> dict:
+def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: str) -> dict:
     rng = np.random.default_rng(seed)
     edges = build(n, kind, rng)
     ids = list(range(1, n + 1))
     everyone = {str(i): i for i in ids}
     survivors = {str(i): i for i in ids if i != 1}
-    excitation, error = largest_amplitude_for([(edges, everyone),
-                                               ([e for e in edges if "1" not in e], survivors)])
+    configurations = [(edges, everyone), ([e for e in edges if "1" not in e], survivors)]
+    if design == "tuned-constant":
+        excitation, error = largest_amplitude_for(configurations)
+    else:  # the daemons' default, untuned: its settled error measured on the same configurations
+        excitation = DEFAULT_EXCITATION
+        error = settled_error_for(configurations, excitation)
     diameter = topology.diameter(topology.from_edges(graphs.names(n), edges))
     settings = {"tick_ms": tick_ms, "h": excitation.to_toml(), "staleness_ticks": 25, "window": 40}
     times_ms: list[float] = []
@@ -75,7 +81,8 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int) -> dict:
             cluster.wait_for_leader(1, timeout=300)
         elapsed = time.monotonic() - started
         cpu = [(cpu_seconds(m.process.pid) - cpu_start[m.port]) / elapsed for m in members[1:]]
-    return {"n": n, "topology": kind, "diameter": diameter, "h": excitation.describe(), "settled_error": error,
+    return {"n": n, "topology": kind, "diameter": diameter, "h": design, "amplitude": excitation.describe(),
+            "settled_error": error,
             "p50_ms": percentile(times_ms, 50), "p95_ms": percentile(times_ms, 95),
             "p50_ticks": percentile(times_ms, 50) / tick_ms, "p95_ticks": percentile(times_ms, 95) / tick_ms,
             "cpu_per_member": statistics.mean(cpu), "trials": trials}
@@ -87,15 +94,20 @@ def main() -> None:
     parser.add_argument("--topologies", nargs="+", default=["random", "ring"])
     parser.add_argument("--trials", type=int, default=10)
     parser.add_argument("--tick-ms", type=float, default=10.0)
+    parser.add_argument("--designs", nargs="+", default=["default", "tuned-constant"],
+                        help="default (the daemons' default excitation, untuned) and/or tuned-constant")
     args = parser.parse_args()
     print(f"{'N':>3} {'topology':>8} {'D':>3} {'h':>22} {'err':>6} {'p50 ms':>8} {'p95 ms':>8} "
           f"{'p50 tk':>7} {'p95 tk':>7} {'CPU/mem':>8}", flush=True)
     for n in args.sizes:
         for kind in args.topologies:
-            row = measure(n, kind, args.trials, args.tick_ms, seed=n)
+          for design in args.designs:
+            row = measure(n, kind, args.trials, args.tick_ms, seed=n, design=design)
             print(f"{row['n']:>3} {row['topology']:>8} {row['diameter']:>3} {row['h']:>22} "
                   f"{row['settled_error']:>6.3f} {row['p50_ms']:>8.0f} {row['p95_ms']:>8.0f} "
                   f"{row['p50_ticks']:>7.0f} {row['p95_ticks']:>7.0f} {row['cpu_per_member']:>7.1%}", flush=True)
+            if design == "tuned-constant":
+                print(f"{'':>16} tuned constant h = {row['amplitude']}", flush=True)
 
 
 if __name__ == "__main__":

@@ -297,15 +297,20 @@ def tune(
     kappa: float = typer.Option(0.9, "--kappa", help="k_i = kappa / |N_i|."),
     tick_ms: float = typer.Option(10.0, "--tick-ms", help="Tick period, to express failover in seconds."),
     target: float = typer.Option(0.5, "--target-error", help="Largest settled error allowed, in IDs (< 1)."),
+    design: str = typer.Option("momentum", "--design", help="momentum (adaptive, the default) or constant."),
     as_json: bool = JSON,
 ) -> None:
     """Find by simulation an excitation for a cluster, with its settled error and failover time."""
+    from .tuning import DESIGNS
     from .tuning import tune as find
+
+    if design not in DESIGNS:
+        fail(f"--design {design!r} is not one of {', '.join(DESIGNS)}")
 
     if not 0 < target < 1:
         fail("--target-error must be in (0, 1): the readout needs an error under one ID")
     try:
-        result = find(members, diameter, max_id, kappa, target,
+        result = find(members, diameter, max_id, kappa, target, design=DESIGNS[design],
                       progress=None if as_json else (lambda line: typer.echo(f"  {line}", err=True)))
     except ValueError as error:
         fail(str(error))

@@ -55,6 +55,15 @@ class Excitation:
 
     kind: ClassVar[str] = ""
     periodic: ClassVar[bool] = False
+    #: True for designs that read the member's own past (``adaptive``) instead of the clock.
+    stateful: ClassVar[bool] = False
+
+    def adaptive(self, x: float, previous: float, pull: float) -> float:  # pragma: no cover - stateful only
+        raise NotImplementedError
+
+    @classmethod
+    def batch_adaptive(cls, signals: Sequence[Excitation]) -> Callable[..., np.ndarray]:  # pragma: no cover
+        raise NotImplementedError
 
     def value(self, t: int) -> float:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -220,6 +229,56 @@ class Harmonic(Excitation):
         return lambda t: a / (1 + t)
 
 
+@dataclass(frozen=True)
+class Momentum(Excitation):
+    """Adaptive: an additive push that grows while the member's own estimate keeps rising.
+
+    push = base + gain * max(0, x - x_prev)   (in IDs per round),   h = min(ln(1 + push / x), ceiling)
+
+    At rest (x not rising) the push is ``base`` IDs per round whatever the ID level, so the
+    settled error no longer grows with M*; while the estimate climbs the push follows its
+    own last rise (gain > 1 accelerates the climb geometrically) and falls back to ``base``
+    as soon as the rise stops. h is bounded by ``ceiling`` and never below ln(1 + base/M_i)
+    > 0, so it keeps exciting from any state (docs/EXCITATION.md). Inputs: the member's own
+    current and previous estimate only.
+    """
+
+    base: float
+    gain: float
+    ceiling: float
+    kind: ClassVar[str] = "momentum"
+    stateful: ClassVar[bool] = True
+
+    def __post_init__(self) -> None:
+        _positive("base", _finite("base", self.base))
+        _non_negative("gain", _finite("gain", self.gain))
+        _positive("ceiling", _finite("ceiling", self.ceiling))
+
+    def value(self, t: int) -> float:
+        raise TypeError("a momentum excitation depends on the member's estimates, not on t: use adaptive()")
+
+    def adaptive(self, x: float, previous: float, pull: float) -> float:
+        rise = x - previous
+        push = self.base + self.gain * rise if rise > 0 else self.base
+        return min(math.log1p(push / x), self.ceiling)
+
+    @classmethod
+    def batch(cls, signals: Sequence[Excitation]) -> BatchEvaluator:
+        raise TypeError("momentum is stateful: use batch_adaptive")
+
+    @classmethod
+    def batch_adaptive(cls, signals: Sequence[Excitation]) -> Callable[..., np.ndarray]:
+        base = np.array([s.base for s in signals], dtype=float)  # type: ignore[attr-defined]
+        gain = np.array([s.gain for s in signals], dtype=float)  # type: ignore[attr-defined]
+        ceiling = np.array([s.ceiling for s in signals], dtype=float)  # type: ignore[attr-defined]
+
+        def evaluate(x: np.ndarray, previous: np.ndarray, pull: np.ndarray) -> np.ndarray:
+            push = base + gain * np.maximum(x - previous, 0.0)
+            return np.minimum(np.log1p(push / x), ceiling)
+
+        return evaluate
+
+
 def _never_on(signal: Excitation, period: float) -> bool:
     """True when h stays at (numerically) zero over whole periods sampled at integer t.
 
@@ -233,7 +292,7 @@ def _never_on(signal: Excitation, period: float) -> bool:
 
 
 DESIGNS: dict[str, type[Excitation]] = {
-    cls.kind: cls for cls in (Constant, RectifiedSine, HalfWaveSine, SquareWave, Harmonic)
+    cls.kind: cls for cls in (Constant, RectifiedSine, HalfWaveSine, SquareWave, Harmonic, Momentum)
 }
 
 

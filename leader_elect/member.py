@@ -30,7 +30,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from . import law
-from .excitation import Constant, Excitation, excitation_from_dict
+from .excitation import Excitation, Momentum, excitation_from_dict
 from .protocol import Bye, Estimate, Hello, Message
 
 STABLE = "stable"
@@ -49,7 +49,7 @@ class MemberConfig:
     endpoint: str
     mu: float = 0.5
     kappa: float = 0.9
-    excitation: Excitation = field(default_factory=lambda: Constant(1e-6))
+    excitation: Excitation = field(default_factory=lambda: Momentum(base=5e-4, gain=1.2, ceiling=0.05))
     staleness_ticks: int = 25
     window: int = 40
     hello_every: int = 20
@@ -146,6 +146,7 @@ class Member:
         self.readout = Readout(None, ELECTING, False)
         self.last_tick: TickRecord | None = None
         self.duplicates: set[str] = set()
+        self._previous_x = self.x  # the estimate one tick ago: what adaptive excitations read
 
     # --- inputs ---------------------------------------------------------------
 
@@ -199,8 +200,15 @@ class Member:
                 step.events.append(MemberEvent("neighbour-expired", {"endpoint": endpoint, "id": neighbour.id}))
         heard = tuple((e, n.x) for e, n in sorted(self.neighbours.items()) if n.x is not None)
         k = self.config.kappa / len(heard) if heard else self.config.kappa
-        h = self.config.excitation.value(self.ticks)
         before = self.x
+        if self.config.excitation.stateful:
+            total = 0.0
+            for _, xj in heard:
+                total += xj - before  # the same sum, in the same order, as law.excited_update
+            h = self.config.excitation.adaptive(before, self._previous_x, k * total)
+        else:
+            h = self.config.excitation.value(self.ticks)
+        self._previous_x = before
         self.x = law.excited_update(before, [x for _, x in heard], self.member_id, self.config.mu, k, h)
         self.last_tick = TickRecord(self.ticks, before, self.x, float(self.member_id), self.config.mu, k, h, heard)
         self._history.append((self.x, self._candidate(self.x), h))

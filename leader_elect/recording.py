@@ -180,9 +180,12 @@ def write_trajectory(trajectory: Any, scenario: Any, path: Path, tick_ms: float 
                 if math.isnan(x):
                     continue
                 spec = specs[name]
-                h = spec.h.value(t)
                 previous = trajectory.x[t - 1, i] if t else x
-                record = {"member": name, "tick": t, "x_before": float(x if math.isnan(previous) else previous),
+                if math.isnan(previous):
+                    previous = x
+                # h in force at iteration t (applied to x^t); adaptive designs read x^t and x^(t-1).
+                h = spec.h.adaptive(float(x), float(previous), 0.0) if spec.h.stateful else spec.h.value(t)
+                record = {"member": name, "tick": t, "x_before": float(previous),
                           "x_after": float(x), "M": float(trajectory.M[t, i]), "mu": spec.mu,
                           "k": spec.k if spec.k is not None else -1.0, "h": h, "neighbours": [],
                           "leader": math.floor(x + 1e-9), "state": "stable"}

@@ -38,15 +38,28 @@ class ExcitationBank:
             if signal is not None:
                 groups.setdefault(type(signal), []).append(index)
         self._groups: list[tuple[np.ndarray, Callable[[int], np.ndarray]]] = [
-            (np.array(indices), cls.batch([signals[i] for i in indices])) for cls, indices in groups.items()
+            (np.array(indices), cls.batch([signals[i] for i in indices]))
+            for cls, indices in groups.items() if not cls.stateful
         ]
-        self.constant = all(s is None or s.is_constant() for s in signals)
+        self._adaptive: list[tuple[np.ndarray, Callable[..., np.ndarray]]] = [
+            (np.array(indices), cls.batch_adaptive([signals[i] for i in indices]))
+            for cls, indices in groups.items() if cls.stateful
+        ]
+        self.stateful = bool(self._adaptive)
+        self.constant = all(s is None or s.is_constant() for s in signals) and not self.stateful
         self._constant_gain: np.ndarray | None = np.exp(self._evaluate(0)) if self.constant else None
 
     def _evaluate(self, t: int) -> np.ndarray:
         h = np.zeros(self.size)
         for indices, evaluate in self._groups:
             h[indices] = evaluate(t)
+        return h
+
+    def values(self, t: int, x: np.ndarray, previous: np.ndarray, pull: np.ndarray) -> np.ndarray:
+        """h for every member: clock-driven designs at t, adaptive ones from their own estimates."""
+        h = self._evaluate(t)
+        for indices, evaluate in self._adaptive:
+            h[indices] = evaluate(x[indices], previous[indices], pull[indices])
         return h
 
     def gain(self, t: int) -> np.ndarray:
@@ -74,10 +87,17 @@ class NetworkArrays:
         self._rows_with_neighbours = np.flatnonzero(np.diff(self.adjacency.indptr) > 0)
         self._row_starts = self.adjacency.indptr[:-1][self._rows_with_neighbours]
 
-    def excited_step(self, x: np.ndarray, t: int) -> np.ndarray:
-        """x^{t+1} from x^t by eq. s.xi for every member at once."""
+    def excited_step(self, x: np.ndarray, t: int, previous: np.ndarray | None = None) -> np.ndarray:
+        """x^{t+1} from x^t by eq. s.xi for every member at once (``previous``: x^{t-1}, for adaptive h)."""
         neighbour_sum = self._product @ x - self.degree * x
-        y = self.excitation.gain(t) * x + self.k * neighbour_sum
+        if self.excitation.stateful:
+            pull = self.k * neighbour_sum
+            safe = np.where(self.present, x, 1.0)
+            h = self.excitation.values(t, safe, safe if previous is None else np.where(self.present, previous, 1.0),
+                                       pull)
+            y = np.exp(h) * x + pull
+        else:
+            y = self.excitation.gain(t) * x + self.k * neighbour_sum
         return np.where(self.present, np.minimum(np.maximum(y, self.mu), self.M), 0.0)
 
     def max_consensus_step(self, x: np.ndarray) -> np.ndarray:
@@ -146,12 +166,14 @@ def simulate(scenario: Scenario, law: Law = "excited", t_offset: int = 0,
     m_hist = np.full((horizon, n), np.nan)
     mstar_hist = np.full((horizon, n), np.nan)
     x = np.zeros(n)
+    previous = np.zeros(n)
     starts = [p.start for p in phases] + [horizon]
     report_every = max(1, horizon // 100)
     for number, phase in enumerate(phases):
         arrays = phase_arrays(phase, index)
         for name, value in phase.joins.items():
             x[index[name]] = phase.members[name].M if law == "max-consensus" else value
+            previous[index[name]] = x[index[name]]  # a joiner has no past: it is not rising
         for name in phase.leaves:
             x[index[name]] = 0.0
         mstar_row = np.full(n, np.nan)
@@ -164,7 +186,10 @@ def simulate(scenario: Scenario, law: Law = "excited", t_offset: int = 0,
         for t in range(phase.start, end):
             x_hist[t] = np.where(arrays.present, x, np.nan)
             if t + 1 < horizon:
-                x = arrays.excited_step(x, t + t_offset) if law == "excited" else arrays.max_consensus_step(x)
+                if law == "excited":
+                    x, previous = arrays.excited_step(x, t + t_offset, previous), x
+                else:
+                    x = arrays.max_consensus_step(x)
             if progress is not None and t % report_every == 0:
                 progress(t, horizon)
     return Trajectory([s.name for s in specs], networks, x_hist, m_hist, mstar_hist, law)

@@ -1,6 +1,7 @@
 """The tuner: choose the excitation for a cluster by simulation, not by guesswork.
 
-For a cluster of N members, diameter D and IDs up to max_id, the tuner simulates a
+For a cluster of N members, diameter D and IDs up to max_id (and a design: the adaptive
+momentum design by default, whose base push it searches, or the paper's constant), it simulates a
 conservative reference topology: a spine (a path of D+1 members) with the other
 members hung on its inner nodes, which gives inner nodes a high degree and so a small
 gain k = kappa/|N_i|, and puts the leader at one end of the spine. Among candidate
@@ -19,11 +20,19 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from . import graphs, topology
-from .excitation import Constant, Excitation
+from .excitation import Constant, Excitation, Momentum
 from .scenario import Event, MemberSpec, Scenario
 from .simulator import simulate
 
 TARGET_ERROR = 0.5
+
+
+def momentum(base: float) -> Excitation:
+    """The adaptive design with its default growth and ceiling; the tuner searches its base."""
+    return Momentum(base=base, gain=1.2, ceiling=0.05)
+
+
+DESIGNS: dict[str, Callable[[float], Excitation]] = {"momentum": momentum, "constant": Constant}
 CANDIDATES = tuple(float(f"{m}e{e}") for e in range(-1, -8, -1) for m in (5, 2, 1))
 
 
@@ -94,7 +103,8 @@ def failover_rounds(n: int, diameter: int, excitation: Excitation, kappa: float 
     ids = [1.0] + [float(v) for v in rng.permutation(np.arange(3, n + 2))]
     ids[diameter] = 2.0  # the far end of the spine takes over
     start = settle(Scenario("tune", 20_000, _members(ids, structure, excitation, kappa, mu), structure))
-    rounds_guess = 4 * int(math.log(2) / max(excitation.value(0), 1e-12)) + 20 * diameter**2 + 1000
+    rest = excitation.adaptive(1.0, 1.0, 0.0) if excitation.stateful else excitation.value(0)
+    rounds_guess = 4 * int(math.log(2) / max(rest, 1e-12)) + 20 * diameter**2 + 1000
     horizon = min(max_rounds, rounds_guess)
     scenario = Scenario("failover", horizon, _members(ids, structure, excitation, kappa, mu, start), structure,
                         events=(Event(1, "leave", "1"),))
@@ -104,6 +114,19 @@ def failover_rounds(n: int, diameter: int, excitation: Excitation, kappa: float 
     if wrong.size and wrong[-1] == horizon - 1:
         return None
     return int(wrong[-1]) if wrong.size else 0
+
+
+def settled_error_for(configurations: list[tuple[graphs.Edges, dict[str, int]]], excitation: Excitation,
+                      kappa: float = 0.9, mu: float = 0.5) -> float:
+    """Largest settled |x - M*| of one excitation over several configurations (see below)."""
+    worst = 0.0
+    for edges, ids in configurations:
+        structure = topology.from_edges(sorted(ids, key=int), edges)
+        names = sorted(structure, key=int)
+        members = _members([float(ids[n]) for n in names], structure, excitation, kappa, mu)
+        state = settle(Scenario("tune", 20_000, members, structure))
+        worst = max(worst, float(np.max(np.abs(state - min(ids.values())))))
+    return worst
 
 
 def largest_amplitude_for(configurations: list[tuple[graphs.Edges, dict[str, int]]], target: float = TARGET_ERROR,
@@ -116,15 +139,7 @@ def largest_amplitude_for(configurations: list[tuple[graphs.Edges, dict[str, int
     """
     for amplitude in CANDIDATES:
         excitation = design(amplitude)
-        worst = 0.0
-        for edges, ids in configurations:
-            structure = topology.from_edges(sorted(ids, key=int), edges)
-            names = sorted(structure, key=int)
-            members = _members([float(ids[n]) for n in names], structure, excitation, kappa, mu)
-            state = settle(Scenario("tune", 20_000, members, structure))
-            worst = max(worst, float(np.max(np.abs(state - min(ids.values())))))
-            if worst >= target:
-                break
+        worst = settled_error_for(configurations, excitation, kappa, mu)
         if worst < target:
             return excitation, worst
     raise ValueError(f"no candidate amplitude down to {CANDIDATES[-1]:g} reaches an error under {target}")

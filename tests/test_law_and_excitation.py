@@ -99,4 +99,4 @@ def test_bad_designs_are_refused() -> None:
         excitation_from_dict({"kind": "square", "amplitude": 1e-3})
     with pytest.raises(ParameterError, match="finite"):
         excitation_from_dict({"kind": "constant", "amplitude": math.nan})
-    assert set(DESIGNS) == {"constant", "rectified-sine", "half-wave-sine", "square", "harmonic"}
+    assert set(DESIGNS) == {"constant", "rectified-sine", "half-wave-sine", "square", "harmonic", "momentum"}
