@@ -97,6 +97,43 @@ class LocalMember:
         return client.leader(self.endpoint, 1.0)
 
 
+def wait_steady(member: LocalMember, timeout: float = 60.0) -> None:
+    """Until the member's estimate moves by less than 1e-12 over 0.3 s (its fixed point)."""
+    def steady() -> bool:
+        first = member.view()["estimate"]
+        time.sleep(0.3)
+        return abs(member.view()["estimate"] - first) < 1e-12
+
+    wait_until(steady, timeout, what="a steady estimate")
+
+
+def send_and_count(member: LocalMember, messages: list[list[bytes]], timeout: float = 60.0) -> tuple[dict, dict]:
+    """Send raw multipart messages to a member; return its status before and once all are counted as rejects."""
+    import zmq
+
+    from leader_elect.protocol import StatusRequest
+
+    before = client.request(member.endpoint, StatusRequest()).data
+    expected = before["counters"]["rejects_total"] + len(messages)
+
+    def counted() -> dict | None:
+        status = client.request(member.endpoint, StatusRequest(), 5.0).data
+        return status if status["counters"]["rejects_total"] >= expected else None
+
+    sender = zmq.Context.instance().socket(zmq.DEALER)
+    sender.setsockopt(zmq.LINGER, 0)
+    sender.setsockopt(zmq.SNDHWM, 0)  # queue everything here; the member drains it at its own pace
+    sender.connect(member.endpoint)
+    try:
+        for frames in messages:
+            sender.send_multipart(frames)
+        # Keep the socket open until the member has read everything: closing it earlier would
+        # drop whatever a slow (loaded) member had not read yet.
+        return before, wait_until(counted, timeout, what="every message to be counted")
+    finally:
+        sender.close()
+
+
 @dataclass
 class LocalCluster:
     workdir: Path

@@ -5,7 +5,7 @@ from __future__ import annotations
 import signal
 from pathlib import Path
 
-from local_cluster import FAST_SETTINGS, LocalCluster, wait_until
+from local_cluster import FAST_SETTINGS, LocalCluster, send_and_count, wait_steady, wait_until
 
 from leader_elect import client
 from leader_elect.faults import FaultInjector
@@ -96,35 +96,14 @@ def _invalid(frames: list[bytes], decode, error) -> bool:  # noqa: ANN001
 
 
 def test_a_hundred_thousand_bad_frames_change_nothing(tmp_path: Path) -> None:
-    import time
-
-    import zmq
-
     with LocalCluster(tmp_path) as cluster:
         members = cluster.ring([3, 6, 4])
         cluster.wait_for_leader(3)
         target = members[1]
-
-        def steady() -> bool:
-            first = target.view()["estimate"]
-            time.sleep(0.3)
-            return abs(target.view()["estimate"] - first) < 1e-12
-
-        wait_until(steady, timeout=60, what="a steady estimate")
-        before = client.request(target.endpoint, StatusRequest()).data
+        wait_steady(target)
         frames = _fuzz_frames(100_000, seed=11)
-        sender = zmq.Context.instance().socket(zmq.DEALER)
-        sender.setsockopt(zmq.LINGER, 10_000)
-        sender.setsockopt(zmq.SNDHWM, 0)
-        sender.connect(target.endpoint)
-        try:
-            for message in frames:
-                sender.send_multipart(message)
-        finally:
-            sender.close()
+        before, after = send_and_count(target, frames, timeout=180)
         expected = before["counters"]["rejects_total"] + len(frames)
-        after = wait_until(lambda: (s := client.request(target.endpoint, StatusRequest(), 5.0).data)["counters"][
-            "rejects_total"] >= expected and s, timeout=180, what="every bad frame to be counted")
         assert target.alive
         assert after["counters"]["rejects_total"] == expected
         assert after["leader"] == before["leader"] == 3 and after["state"] == "stable"

@@ -7,11 +7,9 @@ import random
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
-import zmq
-from local_cluster import LocalCluster, wait_until
+from local_cluster import LocalCluster, send_and_count, wait_steady, wait_until
 
 from leader_elect import client
 from leader_elect.protocol import TAG, StatusRequest
@@ -96,8 +94,7 @@ def test_garbage_is_counted_and_changes_nothing(tmp_path: Path) -> None:
         members = cluster.ring(IDS)
         cluster.wait_for_leader(3)
         target = members[2]
-        wait_until(lambda: _steady(target), timeout=60, what="a steady estimate")
-        before = client.request(target.endpoint, StatusRequest()).data
+        wait_steady(target)
         rng = random.Random(7)
         garbage = [
             [b"hello"], [TAG, b"ESTIMATE"], [b"LE/0", b"ESTIMATE", b"{}"], [TAG, b"NOPE", b"{}"],
@@ -110,29 +107,12 @@ def test_garbage_is_counted_and_changes_nothing(tmp_path: Path) -> None:
         ]
         garbage += [[bytes(rng.getrandbits(8) for _ in range(rng.randint(0, 40)))
                      for _ in range(rng.randint(1, 4))] for _ in range(200)]
-        context = zmq.Context.instance()
-        sender = context.socket(zmq.DEALER)
-        sender.setsockopt(zmq.LINGER, 5000)  # close() must deliver every queued frame first
-        sender.connect(target.endpoint)
-        try:
-            for frames in garbage:
-                sender.send_multipart(frames)
-        finally:
-            sender.close()
+        before, after = send_and_count(target, garbage)
         expected = before["counters"]["rejects_total"] + len(garbage)
-        after = wait_until(lambda: (s := client.request(target.endpoint, StatusRequest()).data)["counters"][
-            "rejects_total"] >= expected and s, timeout=20, what="every garbage frame to be counted")
         assert after["counters"]["rejects_total"] == expected
         assert sorted(n["id"] for n in after["neighbours"]) == sorted(n["id"] for n in before["neighbours"])
         assert after["leader"] == 3 and after["state"] == "stable"
         assert abs(after["estimate"] - before["estimate"]) < 1e-9
-
-
-def _steady(member) -> bool:  # noqa: ANN001
-    """The estimate moved by less than 1e-12 over half a second (the fixed point is reached)."""
-    first = member.view()["estimate"]
-    time.sleep(0.5)
-    return abs(member.view()["estimate"] - first) < 1e-12
 
 
 def test_unreachable_member_is_a_clear_error_with_exit_1(tmp_path: Path) -> None:
