@@ -125,7 +125,9 @@ class ClusterRun:
     def _write_pids(self) -> None:
         """run_dir/pids.json: which process is which member, for operators and tests."""
         pids = {name: process.pid for name, process in self.processes.items()}
-        (self.run_dir / "pids.json").write_text(json.dumps(pids, sort_keys=True))
+        partial = self.run_dir / "pids.json.tmp"
+        partial.write_text(json.dumps(pids, sort_keys=True))
+        os.replace(partial, self.run_dir / "pids.json")  # atomic: a reader never sees half a file
 
     def stop(self, name: str, graceful: bool) -> int | None:
         process = self.processes.pop(name, None)
