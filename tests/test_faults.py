@@ -109,3 +109,23 @@ def test_a_hundred_thousand_bad_frames_change_nothing(tmp_path: Path) -> None:
         assert after["leader"] == before["leader"] == 3 and after["state"] == "stable"
         assert abs(after["estimate"] - before["estimate"]) < 1e-9
         assert sorted(n["id"] for n in after["neighbours"]) == [3, 4]
+
+
+def test_partition_elects_per_side_and_healing_restores_the_global_minimum(tmp_path: Path) -> None:
+    """Two rings joined by one bridge member: kill the bridge (a partition), restart it (healing)."""
+    with LocalCluster(tmp_path) as cluster:
+        side_a = cluster.ring([3, 6, 4])
+        side_b = cluster.ring([5, 8, 9])
+        bridge = cluster.add(20, [side_a[1], side_b[1]])
+        cluster.wait_for_leader(3)
+
+        def side_agrees(side: list, leader: int) -> bool:
+            views = [m.view() for m in side]
+            return all(v["state"] == "stable" and v["leader"] == leader for v in views) and \
+                sum(v["is_leader"] for v in views) == 1
+
+        bridge.signal(signal.SIGKILL)
+        wait_until(lambda: side_agrees(side_a, 3) and side_agrees(side_b, 5), timeout=90,
+                   what="each side to elect its own minimum")
+        bridge.start()
+        cluster.wait_for_leader(3, timeout=90)
