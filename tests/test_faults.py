@@ -5,6 +5,7 @@ from __future__ import annotations
 import signal
 from pathlib import Path
 
+import pytest
 from local_cluster import FAST_SETTINGS, LocalCluster, send_and_count, wait_steady, wait_until
 
 from leader_elect import client
@@ -129,3 +130,29 @@ def test_partition_elects_per_side_and_healing_restores_the_global_minimum(tmp_p
                    what="each side to elect its own minimum")
         bridge.start()
         cluster.wait_for_leader(3, timeout=90)
+
+
+def _churn(tmp_path: Path, events: int, seed: int) -> None:
+    """Kill -9 a random member, wait for the right minimum, restart it, wait again; ``events`` times."""
+    import random
+
+    rng = random.Random(seed)
+    ids = [3, 6, 4, 8, 5, 7]
+    with LocalCluster(tmp_path) as cluster:
+        members = cluster.ring(ids)  # a ring stays connected with any one member down
+        cluster.wait_for_leader(3)
+        for _ in range(events):
+            victim = rng.choice(members)
+            victim.signal(signal.SIGKILL)
+            cluster.wait_for_leader(min(m.member_id for m in members if m is not victim), timeout=90)
+            victim.start()
+            cluster.wait_for_leader(3, timeout=90)
+
+
+def test_churn_short(tmp_path: Path) -> None:
+    _churn(tmp_path, events=4, seed=5)
+
+
+@pytest.mark.slow
+def test_churn_long(tmp_path: Path) -> None:
+    _churn(tmp_path, events=60, seed=6)
