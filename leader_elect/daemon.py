@@ -220,7 +220,7 @@ class MemberDaemon:
             "endpoint": self.bind,
             "neighbours": neighbours,
             "parameters": {**config.to_dict(), "tick_ms": self.tick_s * 1000.0,
-                           "k": config.kappa / max(1, len(neighbours))},
+                           "k": self.member.last_tick.k if self.member.last_tick else config.kappa},
             "counters": {**self.counters.to_dict(),
                          "injected_drops": self.faults.dropped if self.faults is not None else 0},
             "duplicate_ids": sorted(self.member.duplicates),

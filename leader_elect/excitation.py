@@ -44,6 +44,12 @@ def _non_negative(name: str, value: float) -> None:
         raise ParameterError(f"excitation {name} = {value!r} is negative, so h_i(t) < 0 (paper requires h_i >= 0)")
 
 
+def _check_amplitude_and_period(signal: Any) -> None:
+    """The rule every periodic design shares: amplitude >= 0, period > 0, both finite."""
+    _non_negative("amplitude", _finite("amplitude", signal.amplitude))
+    _positive("period", _finite("period", signal.period))
+
+
 def _positive(name: str, value: float) -> None:
     if value <= 0:
         raise ParameterError(f"excitation {name} = {value!r} must be > 0")
@@ -131,8 +137,7 @@ class RectifiedSine(Excitation):
     periodic: ClassVar[bool] = True
 
     def __post_init__(self) -> None:
-        _non_negative("amplitude", _finite("amplitude", self.amplitude))
-        _positive("period", _finite("period", self.period))
+        _check_amplitude_and_period(self)
 
     def value(self, t: int) -> float:
         return self.amplitude * abs(math.sin(math.pi * t / self.period))
@@ -157,8 +162,7 @@ class HalfWaveSine(Excitation):
     periodic: ClassVar[bool] = True
 
     def __post_init__(self) -> None:
-        _non_negative("amplitude", _finite("amplitude", self.amplitude))
-        _positive("period", _finite("period", self.period))
+        _check_amplitude_and_period(self)
 
     def value(self, t: int) -> float:
         return self.amplitude * max(0.0, math.sin(2 * math.pi * t / self.period))
@@ -184,8 +188,7 @@ class SquareWave(Excitation):
     periodic: ClassVar[bool] = True
 
     def __post_init__(self) -> None:
-        _non_negative("amplitude", _finite("amplitude", self.amplitude))
-        _positive("period", _finite("period", self.period))
+        _check_amplitude_and_period(self)
         duty = _finite("duty", self.duty)
         if not 0 < duty <= 1:
             raise ParameterError(f"excitation duty = {duty!r} must be in (0, 1]")

@@ -11,7 +11,6 @@ import json
 import struct
 import zlib
 from collections import Counter
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -179,11 +178,6 @@ def member_files(path: str | Path) -> dict[str, list[Path]]:
     for chain in chains.values():
         chain.sort()
     return chains
-
-
-def iter_chain(files: list[Path]) -> Iterator[FileRead]:
-    for file in files:
-        yield read_file(file)
 
 
 def recover(path: str | Path, out: str | Path) -> dict[str, Any]:

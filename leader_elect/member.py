@@ -266,9 +266,6 @@ class Member:
 
     # --- views ----------------------------------------------------------------
 
-    def hello(self) -> Hello:
-        return self._hello(reply=True)
-
     def _hello(self, reply: bool) -> Hello:
         return Hello(self.member_id, self.config.endpoint, reply)
 

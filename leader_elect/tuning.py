@@ -86,12 +86,10 @@ def settled_error(n: int, diameter: int, max_id: int, excitation: Excitation, ka
                   mu: float = 0.5, seed: int = 0) -> float:
     """Largest settled |x - M*| on the reference topology at the worst ID level."""
     rng = np.random.default_rng(seed)
-    names = graphs.names(n)
-    structure = topology.from_edges(names, spine_edges(n, diameter, rng))
+    edges = spine_edges(n, diameter, rng)
     low = max(1, max_id - n + 1)
-    ids = [float(low)] + [float(v) for v in rng.permutation(np.arange(low + 1, low + n))]
-    scenario = Scenario("tune", 20_000, _members(ids, structure, excitation, kappa, mu), structure)
-    return float(np.max(np.abs(settle(scenario) - low)))
+    ids = [low] + [int(v) for v in rng.permutation(np.arange(low + 1, low + n))]
+    return settled_error_for([(edges, dict(zip(graphs.names(n), ids, strict=True)))], excitation, kappa, mu)
 
 
 def failover_rounds(n: int, diameter: int, excitation: Excitation, kappa: float = 0.9, mu: float = 0.5,
