@@ -106,6 +106,12 @@ def member(
     drop_probability: float | None = typer.Option(None, "--drop-probability",
                                                   help="Fault injection: drop each outgoing peer message with P."),
     delay_ms: float | None = typer.Option(None, "--delay-ms", help="Fault injection: delay outgoing peer messages."),
+    keys: Path | None = typer.Option(None, "--keys", help="CurveZMQ key directory: our secret key and the "
+                                     "allowlist (docs/SECURITY.md)."),
+    metrics_port: int | None = typer.Option(None, "--metrics-port", help="Serve Prometheus metrics on this port."),
+    metrics_host: str | None = typer.Option(None, "--metrics-host", help="Address for --metrics-port "
+                                            "(default 127.0.0.1)."),
+    log_format: str | None = typer.Option(None, "--log-format", help="text (default) or json: one object a line."),
 ) -> None:
     """Run one member daemon until SIGTERM/SIGINT (then BYE to every neighbour, exit 0)."""
     from .daemon import MemberDaemon
@@ -114,7 +120,8 @@ def member(
     try:
         values = load_config_file(config) if config is not None else {}
         overrides = {"id": member_id, "bind": bind, "tick_ms": tick_ms, "peers": peer or None,
-                     "drop_probability": drop_probability, "delay_ms": delay_ms}
+                     "drop_probability": drop_probability, "delay_ms": delay_ms, "keys": keys,
+                     "metrics_port": metrics_port, "metrics_host": metrics_host, "log_format": log_format}
         values.update({k: v for k, v in overrides.items() if v is not None})
         settings = build_settings(values)
     except SettingsError as error:
@@ -132,13 +139,23 @@ def member(
 
         def factory(header: dict) -> Recorder:
             return Recorder(log_dir / run, member_name, run, header)
+    from .keys import KeyFileError
+    from .metrics import MetricsServer
+
+    metrics = None
     try:
+        if settings.metrics_port is not None:
+            metrics = MetricsServer(settings.metrics_port, settings.metrics_host)
         daemon = MemberDaemon(settings.config, settings.bind, settings.peers, settings.tick_ms, quiet=quiet,
-                              recorder_factory=factory, faults=settings.faults)
+                              recorder_factory=factory, faults=settings.faults, keys=settings.keys,
+                              log_format=settings.log_format, metrics=metrics)
+    except KeyFileError as error:
+        fail(str(error))
     except zmq.ZMQError as error:
         fail(f"cannot bind {settings.bind}: {error}", 1)
     except OSError as error:
-        fail(f"cannot record to {log_dir}: {error}", 1)
+        where = f"metrics port {settings.metrics_port}" if metrics is None and settings.metrics_port else log_dir
+        fail(f"cannot use {where}: {error}", 1)
     raise typer.Exit(daemon.run())
 
 
@@ -148,15 +165,24 @@ def _check_name(value: str, option: str) -> None:
         fail(f"{option} {value!r} may hold only letters, digits, '-', '_' and '.'")
 
 
-def _control(endpoint: str, message, timeout: float):  # noqa: ANN001, ANN202
-    from .client import Unreachable, request
+def _client_keys(endpoint: str, keys: Path | None, key_name: str | None):  # noqa: ANN202
+    """Check the endpoint; with --keys, the operator's key pair and that member's server key."""
+    from .keys import KeyFileError, keys_for_client
     from .settings import SettingsError, check_endpoint
 
     try:
         check_endpoint(endpoint, "--connect")
-        return request(endpoint, message, timeout)
-    except SettingsError as error:
+        return keys_for_client(keys, endpoint, key_name) if keys is not None else None
+    except (SettingsError, KeyFileError) as error:
         fail(str(error))
+
+
+def _control(endpoint: str, message, timeout: float, keys: Path | None, key_name: str | None):  # noqa: ANN001, ANN202
+    from .client import Unreachable, request
+
+    curve = _client_keys(endpoint, keys, key_name)
+    try:
+        return request(endpoint, message, timeout, curve)
     except Unreachable as error:
         fail(str(error), 1)
 
@@ -164,6 +190,9 @@ def _control(endpoint: str, message, timeout: float):  # noqa: ANN001, ANN202
 CONNECT = typer.Option(..., "--connect", help="A member's endpoint, tcp://HOST:PORT.")
 TIMEOUT = typer.Option(2.0, "--timeout", help="Seconds to wait for the member's reply.")
 JSON = typer.Option(False, "--json", help="Print JSON.")
+KEYS = typer.Option(None, "--keys", help="Key directory (members run with --keys): our client key and the "
+                    "members' public keys.")
+KEY_NAME = typer.Option(None, "--key-name", help="Which client key in --keys (default: the only one).")
 
 
 def _leader_line(view: dict) -> str:
@@ -174,20 +203,22 @@ def _leader_line(view: dict) -> str:
 
 
 @app.command()
-def leader(endpoint: str = CONNECT, as_json: bool = JSON, timeout: float = TIMEOUT) -> None:
+def leader(endpoint: str = CONNECT, as_json: bool = JSON, timeout: float = TIMEOUT, keys: Path | None = KEYS,
+           key_name: str | None = KEY_NAME) -> None:
     """Print the leader as the member at ENDPOINT sees it."""
     from .protocol import LeaderRequest
 
-    view = _control(endpoint, LeaderRequest(), timeout).data
+    view = _control(endpoint, LeaderRequest(), timeout, keys, key_name).data
     typer.echo(json.dumps(view) if as_json else _leader_line(view))
 
 
 @app.command()
-def status(endpoint: str = CONNECT, as_json: bool = JSON, timeout: float = TIMEOUT) -> None:
+def status(endpoint: str = CONNECT, as_json: bool = JSON, timeout: float = TIMEOUT, keys: Path | None = KEYS,
+           key_name: str | None = KEY_NAME) -> None:
     """Neighbours with their last estimates and ages, parameters, message and reject counts."""
     from .protocol import StatusRequest
 
-    view = _control(endpoint, StatusRequest(), timeout).data
+    view = _control(endpoint, StatusRequest(), timeout, keys, key_name).data
     if as_json:
         typer.echo(json.dumps(view, indent=2))
         return
@@ -205,7 +236,8 @@ def status(endpoint: str = CONNECT, as_json: bool = JSON, timeout: float = TIMEO
 
 @app.command("set-id")
 def set_id(new_id: str = typer.Argument(..., help="The new ID, an integer >= 1."), endpoint: str = CONNECT,
-           as_json: bool = JSON, timeout: float = TIMEOUT) -> None:
+           as_json: bool = JSON, timeout: float = TIMEOUT, keys: Path | None = KEYS,
+           key_name: str | None = KEY_NAME) -> None:
     """Change the ID of the member at ENDPOINT at run time."""
     from .protocol import SetIdRequest
     from .settings import SettingsError, parse_id
@@ -214,7 +246,7 @@ def set_id(new_id: str = typer.Argument(..., help="The new ID, an integer >= 1."
         value = parse_id(new_id)
     except SettingsError as error:
         fail(str(error))
-    reply = _control(endpoint, SetIdRequest(value), timeout)
+    reply = _control(endpoint, SetIdRequest(value), timeout, keys, key_name)
     if reply.kind != "ok":
         fail(reply.data.get("error", "refused"), 1)
     typer.echo(json.dumps(reply.data) if as_json else f"member at {endpoint} now has id {value}")
@@ -222,19 +254,16 @@ def set_id(new_id: str = typer.Argument(..., help="The new ID, an integer >= 1."
 
 @app.command()
 def watch(endpoint: str = CONNECT, as_json: bool = JSON, timeout: float = TIMEOUT,
-          count: int = typer.Option(0, "--count", help="Stop after this many changes (0: until interrupted).")) -> None:
+          count: int = typer.Option(0, "--count", help="Stop after this many changes (0: until interrupted)."),
+          keys: Path | None = KEYS, key_name: str | None = KEY_NAME) -> None:
     """Stream leader changes of the member at ENDPOINT until interrupted."""
     from .client import Unreachable
     from .client import watch as subscribe
-    from .settings import SettingsError, check_endpoint
 
-    try:
-        check_endpoint(endpoint, "--connect")
-    except SettingsError as error:
-        fail(str(error))
+    curve = _client_keys(endpoint, keys, key_name)
     seen = 0
     try:
-        for reply in subscribe(endpoint, timeout):
+        for reply in subscribe(endpoint, timeout, curve):
             line = json.dumps({"kind": reply.kind, **reply.data}) if as_json else \
                 f"{time.strftime('%H:%M:%S')} {_leader_line(reply.data)}"
             typer.echo(line)
@@ -325,6 +354,33 @@ def tune(
     typer.echo(f"h = {result.excitation}, kappa = {kappa}")
     typer.echo(f"  settled error {result.settled_error:.3g} IDs (target {target}), failover 1 -> 2: {failover}")
     typer.echo(f"  config: h = {json.dumps(result.excitation)}")
+
+
+keys_app = typer.Typer(no_args_is_help=True, help="CurveZMQ keys for --keys (docs/SECURITY.md).")
+app.add_typer(keys_app, name="keys")
+
+
+@keys_app.command("generate")
+def keys_generate(
+    directory: Path = typer.Argument(..., help="Key directory (made if missing)."),
+    name: str = typer.Option(..., "--name", help="Key name: files NAME.key and NAME.key_secret."),
+    endpoint: str | None = typer.Option(None, "--endpoint", help="A member key: the endpoint that member binds. "
+                                        "Without it, a client key for operators' CLI calls."),
+    as_json: bool = JSON,
+) -> None:
+    """Write a key pair. Copy every NAME.key to every member's key directory; keep NAME.key_secret private."""
+    from .keys import KeyFileError, generate
+    from .settings import SettingsError, check_endpoint
+
+    try:
+        if endpoint is not None:
+            check_endpoint(endpoint, "--endpoint")
+        public, secret = generate(directory, name, endpoint)
+    except (SettingsError, KeyFileError) as error:
+        fail(str(error))
+    role = "member" if endpoint else "client"
+    result = {"name": name, "role": role, "endpoint": endpoint, "public": str(public), "secret": str(secret)}
+    typer.echo(json.dumps(result) if as_json else f"wrote {role} key {public} and {secret} (mode 0600)")
 
 
 logs_app = typer.Typer(no_args_is_help=True, help="Inspect and mend MCAP recordings.")

@@ -7,6 +7,7 @@ from collections.abc import Iterator
 
 import zmq
 
+from .keys import ClientKeys
 from .protocol import LeaderRequest, Message, ProtocolError, Reply, WatchRequest, decode, encode
 
 DEFAULT_TIMEOUT_S = 2.0
@@ -17,11 +18,20 @@ class Unreachable(RuntimeError):
     """No valid reply from the member within the timeout."""
 
 
-def _socket(context: zmq.Context, endpoint: str) -> zmq.Socket:
+def _socket(context: zmq.Context, endpoint: str, keys: ClientKeys | None = None) -> zmq.Socket:
     socket = context.socket(zmq.DEALER)
     socket.setsockopt(zmq.LINGER, 0)
+    if keys is not None:
+        socket.setsockopt(zmq.CURVE_SECRETKEY, keys.secret)
+        socket.setsockopt(zmq.CURVE_PUBLICKEY, keys.public)
+        socket.setsockopt(zmq.CURVE_SERVERKEY, keys.server)
     socket.connect(endpoint)
     return socket
+
+
+def _unreachable(endpoint: str, timeout_s: float, keys: ClientKeys | None) -> Unreachable:
+    hint = "is a member running there, and is our key on its allowlist?" if keys else "is a member running there?"
+    return Unreachable(f"no reply from {endpoint} within {timeout_s:g} s ({hint})")
 
 
 def _receive(socket: zmq.Socket, deadline: float) -> Reply:
@@ -37,33 +47,38 @@ def _receive(socket: zmq.Socket, deadline: float) -> Reply:
             return reply
 
 
-def request(endpoint: str, message: Message, timeout_s: float = DEFAULT_TIMEOUT_S) -> Reply:
-    """Send one control request and wait for its reply; Unreachable after ``timeout_s``."""
+def request(endpoint: str, message: Message, timeout_s: float = DEFAULT_TIMEOUT_S,
+            keys: ClientKeys | None = None) -> Reply:
+    """Send one control request and wait for its reply; Unreachable after ``timeout_s``.
+
+    With ``keys`` the connection is CurveZMQ; a member that refuses our key never answers,
+    which looks the same as no member at all (the member counts and logs the refusal).
+    """
     context = zmq.Context.instance()
-    socket = _socket(context, endpoint)
+    socket = _socket(context, endpoint, keys)
     try:
         socket.send_multipart(encode(message))
         return _receive(socket, time.monotonic() + timeout_s)
     except TimeoutError:
-        raise Unreachable(f"no reply from {endpoint} within {timeout_s:g} s (is a member running there?)") from None
+        raise _unreachable(endpoint, timeout_s, keys) from None
     finally:
         socket.close()
 
 
-def leader(endpoint: str, timeout_s: float = DEFAULT_TIMEOUT_S) -> dict:
-    return request(endpoint, LeaderRequest(), timeout_s).data
+def leader(endpoint: str, timeout_s: float = DEFAULT_TIMEOUT_S, keys: ClientKeys | None = None) -> dict:
+    return request(endpoint, LeaderRequest(), timeout_s, keys).data
 
 
-def watch(endpoint: str, timeout_s: float = DEFAULT_TIMEOUT_S) -> Iterator[Reply]:
+def watch(endpoint: str, timeout_s: float = DEFAULT_TIMEOUT_S, keys: ClientKeys | None = None) -> Iterator[Reply]:
     """Yield the subscription reply, then every leader change, renewing the lease as we go."""
     context = zmq.Context.instance()
-    socket = _socket(context, endpoint)
+    socket = _socket(context, endpoint, keys)
     try:
         socket.send_multipart(encode(WatchRequest()))
         try:
             first = _receive(socket, time.monotonic() + timeout_s)
         except TimeoutError:
-            raise Unreachable(f"no reply from {endpoint} within {timeout_s:g} s (is a member running there?)") from None
+            raise _unreachable(endpoint, timeout_s, keys) from None
         yield first
         renew_at = time.monotonic() + WATCH_RENEW_S
         last_heard = time.monotonic()

@@ -2,8 +2,12 @@
 
 One ROUTER socket bound at the member's endpoint serves peers (their DEALERs) and
 control clients (REQ or DEALER). Peer traffic goes out through one DEALER per
-neighbour endpoint. The tick timer runs on ``time.monotonic``, so a jump of the
-wall clock changes nothing. SIGTERM/SIGINT: BYE to every neighbour, exit 0.
+neighbour endpoint, whose ZeroMQ routing identity is our own endpoint: a receiver
+refuses a peer message whose claimed endpoint is not the identity it came from. With
+``--keys DIR`` every socket is CurveZMQ and ``auth.CurveGuard`` decides who may connect
+and do what (docs/SECURITY.md). The tick timer runs on ``time.monotonic``, so a jump of
+the wall clock changes nothing. SIGTERM/SIGINT: BYE to every neighbour, exit 0; SIGHUP
+reloads the allowlist.
 """
 
 from __future__ import annotations
@@ -12,7 +16,6 @@ import json
 import math
 import os
 import signal
-import sys
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -21,8 +24,11 @@ from typing import Any
 
 import zmq
 
+from .auth import CurveGuard, Refusal
+from .eventlog import EventLog
 from .faults import FaultInjector
 from .member import Member, MemberConfig, MemberEvent, Step, tick_fields
+from .metrics import MetricsServer
 from .protocol import (
     LeaderRequest,
     Message,
@@ -41,6 +47,7 @@ MAX_WATCHERS = 64
 MAX_DRAIN = 1000  # messages handled between two tick checks, so ticks are never starved
 PEER_SEND_HWM = 64
 BYE_LINGER_MS = 300
+METRICS_EVERY_TICKS = 10
 
 
 @dataclass
@@ -58,31 +65,37 @@ class Counters:
                 "rejects": dict(self.rejects), "rejects_total": sum(self.rejects.values())}
 
 
-def log(member_id: int, text: str) -> None:
-    sys.stderr.write(f"{time.strftime('%H:%M:%S')} member {member_id}: {text}\n")
-    sys.stderr.flush()
-
-
 class MemberDaemon:
     def __init__(self, config: MemberConfig, bind: str, seeds: tuple[str, ...] = (), tick_ms: float = 10.0,
                  context: zmq.Context | None = None, quiet: bool = False,
                  recorder_factory: Callable[[dict[str, Any]], Recorder] | None = None,
-                 faults: FaultInjector | None = None) -> None:
+                 faults: FaultInjector | None = None, keys: str | os.PathLike | None = None,
+                 log_format: str = "text", metrics: MetricsServer | None = None) -> None:
         self.member = Member(config, seeds)
         self.faults = faults if faults is not None and faults.active else None
         self.input_seq = 0
         self.bind = bind
         self.tick_s = tick_ms / 1000.0
-        self.quiet = quiet
+        self.events_log = EventLog(config.member_id, log_format, quiet)
+        self.metrics = metrics
+        self.tick_lag_s = 0.0
         self.context = context or zmq.Context.instance()
         self.context.setsockopt(zmq.LINGER, 0)
+        self.counters = Counters()
+        self.guard = CurveGuard(keys, bind, self.context, self._refused, self._log) if keys is not None else None
         self.router = self.context.socket(zmq.ROUTER)
         self.router.setsockopt(zmq.ROUTER_MANDATORY, 1)
+        # A restarted member dials with the same identity (its endpoint) while the dead connection may
+        # linger: the new connection takes the identity over instead of being ignored.
+        self.router.setsockopt(zmq.ROUTER_HANDOVER, 1)
         self.router.setsockopt(zmq.MAXMSGSIZE, 64 * 1024)
+        if self.guard is not None:
+            self.guard.serve(self.router)
         self.router.bind(bind)
         self.peers: dict[str, zmq.Socket] = {}
         self.watchers: dict[bytes, float] = {}
-        self.counters = Counters()
+        self.reload_requested = False
+        self.unkeyed: set[str] = set()  # endpoints we could not dial for want of a key (logged once)
         self.stopping = False
         self.started_at = time.monotonic()
         header = {"config": config.to_dict(), "seeds": list(self.member.seeds), "tick_ms": tick_ms, "bind": bind,
@@ -94,13 +107,22 @@ class MemberDaemon:
     def request_stop(self, *_: Any) -> None:
         self.stopping = True
 
+    def request_reload(self, *_: Any) -> None:
+        self.reload_requested = True
+
     def run(self) -> int:
         signal.signal(signal.SIGTERM, self.request_stop)
         signal.signal(signal.SIGINT, self.request_stop)
-        self._log(f"up at {self.bind} (tick {self.tick_s * 1000:g} ms, seeds {list(self.member.seeds)})")
+        signal.signal(signal.SIGHUP, self.request_reload)
+        self._log(f"up at {self.bind} (tick {self.tick_s * 1000:g} ms, seeds {list(self.member.seeds)}"
+                  f"{', CURVE' if self.guard is not None else ''})", "up", bind=self.bind)
+        if self.metrics is not None:
+            self.metrics.publish(self.metrics_snapshot())
         self._feed("start", self.member.start)
         poller = zmq.Poller()
         poller.register(self.router, zmq.POLLIN)
+        for socket in self.guard.sockets() if self.guard is not None else ():
+            poller.register(socket, zmq.POLLIN)
         next_tick = time.monotonic() + self.tick_s
         try:
             while not self.stopping:
@@ -110,14 +132,24 @@ class MemberDaemon:
                 if self.faults is not None and self.faults.next_due() is not None:
                     wake = min(wake, self.faults.next_due())  # type: ignore[type-var]
                 wait_ms = max(0, math.ceil((wake - time.monotonic()) * 1000.0))
-                if poller.poll(wait_ms):
+                ready = dict(poller.poll(wait_ms))
+                if self.guard is not None:
+                    for socket in ready:
+                        if socket is not self.router:
+                            self.guard.handle(socket)
+                if self.router in ready:
                     self._drain()
                 now = time.monotonic()
+                if self.guard is not None:
+                    self._maybe_reload(now)
                 if self.faults is not None:
                     for endpoint, frames in self.faults.due(now):
                         self._transmit(endpoint, frames)
                 if now >= next_tick:
+                    self.tick_lag_s = now - next_tick
                     self._feed("tick", self.member.tick)
+                    if self.metrics is not None and self.member.ticks % METRICS_EVERY_TICKS == 0:
+                        self.metrics.publish(self.metrics_snapshot())
                     if self.recorder is not None:
                         self.recorder.maybe_flush()
                     next_tick += self.tick_s
@@ -131,7 +163,7 @@ class MemberDaemon:
 
     def _leave(self) -> None:
         step = self._feed("leave", self.member.leave)
-        self._log(f"leaving: BYE to {len(step.sends)} neighbour(s)")
+        self._log(f"leaving: BYE to {len(step.sends)} neighbour(s)", "leaving")
         for socket in self.peers.values():
             socket.setsockopt(zmq.LINGER, BYE_LINGER_MS)
 
@@ -140,6 +172,11 @@ class MemberDaemon:
             socket.close()
         self.peers.clear()
         self.router.close(linger=0)
+        if self.guard is not None:
+            self.guard.close()
+        if self.metrics is not None:
+            self.metrics.close()
+            self.metrics = None
         if self.recorder is not None:
             self.recorder.close()
             self.recorder = None
@@ -150,9 +187,25 @@ class MemberDaemon:
         for _ in range(MAX_DRAIN):
             if not self.router.get(zmq.EVENTS) & zmq.POLLIN:
                 return
-            self._handle(self.router.recv_multipart(zmq.NOBLOCK))
+            if self.guard is None:
+                self._handle(self.router.recv_multipart(zmq.NOBLOCK))
+                continue
+            parts = self.router.recv_multipart(zmq.NOBLOCK, copy=False)
+            user = parts[-1].get("User-Id")  # the client key ZAP admitted this connection with
+            self._handle([part.bytes for part in parts], user.encode() if user else None)
 
-    def _handle(self, frames: list[bytes]) -> None:
+    def _maybe_reload(self, now: float) -> None:
+        assert self.guard is not None
+        self.guard.maybe_reload(now, force=self.reload_requested)
+        self.reload_requested = False
+        for endpoint in self.guard.revoked_endpoints(list(self.peers)):
+            self._log(f"closing the connection to {endpoint}: its key is no longer on the allowlist")
+            self.peers.pop(endpoint).close()
+
+    def _refused(self, refusal: Refusal) -> None:
+        self._reject(refusal.reason, refusal.detail)
+
+    def _handle(self, frames: list[bytes], user: bytes | None = None) -> None:
         if len(frames) >= 2 and frames[1] == b"":
             envelope, payload = frames[:2], frames[2:]  # REQ client
         else:
@@ -162,6 +215,22 @@ class MemberDaemon:
         except ProtocolError as error:
             self._reject(error.reason, str(error), payload)
             return
+        if message.peer:
+            endpoint = message.endpoint  # type: ignore[attr-defined]
+            if envelope[0] != endpoint.encode():
+                self._reject("sender-mismatch", f"{message.type.decode()} claims {endpoint} but came from "
+                             f"identity {envelope[0][:60]!r}", payload)
+                return
+            refusal = self.guard.check_peer(user, endpoint) if self.guard is not None else None
+            if refusal is not None:
+                self._reject(refusal.reason, refusal.detail, payload)
+                return
+        elif self.guard is not None and not isinstance(message, Reply):
+            refusal = self.guard.check_control(user, message.type)
+            if refusal is not None:
+                self._reject(refusal.reason, refusal.detail, payload)
+                self._reply(envelope, Reply("error", {"error": f"{refusal.reason}: {refusal.detail}"}))
+                return
         self.counters.messages_in += 1
         if message.peer:
             raw = None
@@ -189,7 +258,8 @@ class MemberDaemon:
                                              "frames_b64": [b64(f, MAX_RAW_BYTES) for f in list(frames)[:8]]})
         total = sum(self.counters.rejects.values())
         if total <= 10 or total % 1000 == 0:
-            self._log(f"rejected input ({reason}): {detail[:120]} [{total} rejects so far]")
+            self._log(f"rejected input ({reason}): {detail[:120]} [{total} rejects so far]", "reject", "warning",
+                      reason=reason, rejects_total=total)
 
     def _control(self, envelope: list[bytes], message: Message) -> Reply:
         if isinstance(message, LeaderRequest):
@@ -281,6 +351,14 @@ class MemberDaemon:
             socket = self.context.socket(zmq.DEALER)
             socket.setsockopt(zmq.SNDHWM, PEER_SEND_HWM)
             socket.setsockopt(zmq.LINGER, 0)
+            socket.setsockopt(zmq.IDENTITY, self.bind.encode())  # what receivers check our claims against
+            if self.guard is not None and not self.guard.dial(socket, endpoint):
+                socket.close()
+                self.counters.send_drops += 1
+                if endpoint not in self.unkeyed:
+                    self.unkeyed.add(endpoint)
+                    self._log(f"cannot reach {endpoint}: no key on the allowlist is the key of that endpoint")
+                return
             socket.connect(endpoint)
             self.peers[endpoint] = socket
         try:
@@ -302,11 +380,12 @@ class MemberDaemon:
             if endpoint not in self.member.seeds and endpoint in self.peers:
                 self.peers.pop(endpoint).close()
         if event.kind == "duplicate-id":
-            self._log(f"WARNING: neighbour {event.data['endpoint']} has our id {event.data['id']}: "
-                      "two members claim one ID; see docs/OPERATIONS.md")
+            self._log(f"neighbour {event.data['endpoint']} has our id {event.data['id']}: "
+                      "two members claim one ID; see docs/OPERATIONS.md", "duplicate-id-warning", "warning",
+                      **event.data)
         if event.kind == "leader-changed":
             self._push_to_watchers(Reply("leader-changed", {**self.member.leader_view(), **event.data}))
-        self._log(f"{event.kind} {json.dumps(event.data, sort_keys=True)}")
+        self._log(f"{event.kind} {json.dumps(event.data, sort_keys=True)}", event.kind, **event.data)
 
     def _push_to_watchers(self, reply: Reply) -> None:
         now = time.monotonic()
@@ -319,7 +398,24 @@ class MemberDaemon:
             except (zmq.Again, zmq.ZMQError):
                 del self.watchers[identity]
 
-    def _log(self, text: str) -> None:
-        if not self.quiet:
-            log(self.member.member_id, text)
+    def _log(self, text: str, event: str = "log", level: str = "info", **fields: Any) -> None:
+        self.events_log.member_id = self.member.member_id  # IDs change at run time
+        self.events_log.write(text, event, level, **fields)
+
+    def metrics_snapshot(self) -> dict[str, Any]:
+        """Plain numbers for the metrics thread (see metrics.py: it reads nothing else)."""
+        readout = self.member.readout
+        counters = self.counters
+        return {
+            "member_id": self.member.member_id, "estimate": self.member.x, "leader": readout.leader or 0,
+            "stable": int(readout.state == "stable"), "is_leader": int(readout.is_leader),
+            "neighbours": len(self.member.neighbours), "duplicate_ids": len(self.member.duplicates),
+            "watchers": len(self.watchers), "tick_lag_seconds": self.tick_lag_s,
+            "allowed_keys": len(self.guard.ring.keys) if self.guard is not None else 0,
+            "ticks": self.member.ticks, "messages_in": counters.messages_in, "messages_out": counters.messages_out,
+            "send_drops": counters.send_drops, "late_ticks": counters.late_ticks,
+            "control_requests": counters.control_requests,
+            "injected_drops": self.faults.dropped if self.faults is not None else 0,
+            "rejects": dict(counters.rejects),
+        }
 

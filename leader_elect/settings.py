@@ -25,7 +25,9 @@ DEFAULT_STALENESS_TICKS = 25
 DEFAULT_WINDOW = 40
 
 CONFIG_KEYS = {"id", "bind", "peers", "tick_ms", "mu", "kappa", "h", "staleness_ticks", "window", "hello_every",
-               "initial_estimate", "drop_probability", "delay_ms", "fault_seed"}
+               "initial_estimate", "drop_probability", "delay_ms", "fault_seed", "keys", "metrics_port",
+               "metrics_host", "log_format"}
+MAX_ENDPOINT_BYTES = 255  # the endpoint is also our ZeroMQ routing identity, which holds at most 255 bytes
 
 
 class SettingsError(ValueError):
@@ -39,6 +41,10 @@ class DaemonSettings:
     peers: tuple[str, ...]
     tick_ms: float
     faults: FaultInjector
+    keys: Path | None = None
+    metrics_port: int | None = None
+    metrics_host: str = "127.0.0.1"
+    log_format: str = "text"
 
 
 def parse_id(value: Any) -> int:
@@ -54,7 +60,8 @@ def parse_id(value: Any) -> int:
 
 
 def check_endpoint(value: Any, what: str) -> str:
-    if not isinstance(value, str) or not value.startswith("tcp://") or ":" not in value[6:]:
+    if not isinstance(value, str) or not value.startswith("tcp://") or ":" not in value[6:] or \
+            len(value.encode()) > MAX_ENDPOINT_BYTES:
         raise SettingsError(f"{what} must look like tcp://HOST:PORT, got {value!r}")
     host, _, port = value[6:].rpartition(":")
     if not host or not port.isdigit() or not 0 < int(port) < 65536:
@@ -110,4 +117,15 @@ def build_settings(values: dict[str, Any]) -> DaemonSettings:
                                values.get("fault_seed"))
     except (ValueError, TypeError) as error:
         raise SettingsError(f"fault injection: {error}") from None
-    return DaemonSettings(config, bind, peers, float(tick_ms), faults)
+    keys = values.get("keys")
+    if keys is not None and not Path(keys).is_dir():
+        raise SettingsError(f"keys {keys!r} is not a directory (make one with leader-elect keys generate)")
+    metrics_port = values.get("metrics_port")
+    if metrics_port is not None and (isinstance(metrics_port, bool) or not isinstance(metrics_port, int)
+                                     or not 0 < metrics_port < 65536):
+        raise SettingsError(f"metrics_port must be a port in 1..65535, got {metrics_port!r}")
+    log_format = values.get("log_format", "text")
+    if log_format not in ("text", "json"):
+        raise SettingsError(f"log_format must be text or json, got {log_format!r}")
+    return DaemonSettings(config, bind, peers, float(tick_ms), faults, Path(keys) if keys is not None else None,
+                          metrics_port, str(values.get("metrics_host", "127.0.0.1")), log_format)

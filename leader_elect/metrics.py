@@ -1,0 +1,76 @@
+"""Prometheus endpoint for one member daemon (``--metrics-port``).
+
+prometheus-client serves HTTP from its own thread. That thread never touches the
+member: the daemon's loop publishes a plain snapshot dict every few ticks (one
+attribute assignment, atomic under the GIL) and the collector reads only that. So a
+scrape costs the election nothing and can never see a half-updated member.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Any
+
+from prometheus_client import CollectorRegistry, start_http_server
+from prometheus_client.core import CounterMetricFamily, GaugeMetricFamily
+from prometheus_client.registry import Collector
+
+PREFIX = "leader_elect_"
+
+GAUGES = {
+    "member_id": "This member's ID (M_i).",
+    "estimate": "This member's estimate x_i of the minimum ID.",
+    "leader": "The leader this member reads out (0 while electing).",
+    "stable": "1 when the readout is stable, 0 while electing.",
+    "is_leader": "1 when this member is the leader it reads out.",
+    "neighbours": "Neighbours heard from within the staleness timeout.",
+    "duplicate_ids": "Neighbours that claim this member's own ID.",
+    "watchers": "Control clients subscribed to leader changes.",
+    "tick_lag_seconds": "How late the last tick ran after its scheduled time.",
+    "allowed_keys": "Keys on the CURVE allowlist (0 without --keys).",
+}
+COUNTERS = {
+    "ticks": "Ticks run since start.",
+    "messages_in": "Valid messages received (peer and control).",
+    "messages_out": "Messages sent (peer and replies).",
+    "send_drops": "Messages not sent because a peer's queue was full or unreachable.",
+    "injected_drops": "Outgoing messages dropped by fault injection.",
+    "late_ticks": "Times the loop fell more than 5 ticks behind and skipped ahead.",
+    "control_requests": "Control requests answered.",
+}
+
+
+class SnapshotCollector(Collector):
+    """Turns the daemon's latest snapshot into metric families at scrape time."""
+
+    def __init__(self) -> None:
+        self.snapshot: dict[str, Any] = {}
+
+    def collect(self) -> Iterator[GaugeMetricFamily | CounterMetricFamily]:
+        snapshot = self.snapshot
+        for name, help_text in GAUGES.items():
+            if name in snapshot:
+                yield GaugeMetricFamily(PREFIX + name, help_text, value=float(snapshot[name]))
+        for name, help_text in COUNTERS.items():
+            if name in snapshot:
+                yield CounterMetricFamily(PREFIX + name, help_text, value=float(snapshot[name]))
+        rejects = CounterMetricFamily(PREFIX + "rejects", "Inputs refused, by reason (protocol, auth, identity).",
+                                      labels=["reason"])
+        for reason, count in sorted(snapshot.get("rejects", {}).items()):
+            rejects.add_metric([reason], float(count))
+        yield rejects
+
+
+class MetricsServer:
+    def __init__(self, port: int, host: str = "127.0.0.1") -> None:
+        self.collector = SnapshotCollector()
+        registry = CollectorRegistry(auto_describe=False)
+        registry.register(self.collector)
+        self.server, self.thread = start_http_server(port, addr=host, registry=registry)
+
+    def publish(self, snapshot: dict[str, Any]) -> None:
+        self.collector.snapshot = snapshot
+
+    def close(self) -> None:
+        self.server.shutdown()
+        self.server.server_close()
