@@ -48,6 +48,7 @@ MAX_DRAIN = 1000  # messages handled between two tick checks, so ticks are never
 PEER_SEND_HWM = 64
 BYE_LINGER_MS = 300
 METRICS_EVERY_TICKS = 10
+REDIAL_S = 2.0
 
 
 @dataclass
@@ -95,6 +96,7 @@ class MemberDaemon:
         self.peers: dict[str, zmq.Socket] = {}
         self.watchers: dict[bytes, float] = {}
         self.reload_requested = False
+        self.dialled_at: dict[str, float] = {}
         self.unkeyed: set[str] = set()  # endpoints we could not dial for want of a key (logged once)
         self.stopping = False
         self.started_at = time.monotonic()
@@ -347,6 +349,13 @@ class MemberDaemon:
 
     def _transmit(self, endpoint: str, frames: list[bytes]) -> None:
         socket = self.peers.get(endpoint)
+        if socket is not None and self.guard is not None and endpoint not in self.member.neighbours and \
+                time.monotonic() - self.dialled_at.get(endpoint, 0.0) > REDIAL_S:
+            # A CURVE server that refused our key closes the connection for good (libzmq does not
+            # redial after a ZAP 400), so a seed that stays silent is dialled afresh: once our key
+            # is added to its allowlist, we get in without a restart.
+            self.peers.pop(endpoint).close()
+            socket = None
         if socket is None:
             socket = self.context.socket(zmq.DEALER)
             socket.setsockopt(zmq.SNDHWM, PEER_SEND_HWM)
@@ -360,6 +369,7 @@ class MemberDaemon:
                     self._log(f"cannot reach {endpoint}: no key on the allowlist is the key of that endpoint")
                 return
             socket.connect(endpoint)
+            self.dialled_at[endpoint] = time.monotonic()
             self.peers[endpoint] = socket
         try:
             socket.send_multipart(frames, zmq.NOBLOCK)

@@ -72,6 +72,9 @@ class KeyRing:
     def for_endpoint(self, endpoint: str) -> PublicKey | None:
         return self._by_endpoint.get(endpoint)
 
+    def by_name(self, name: str) -> PublicKey | None:
+        return next((k for k in self.keys if k.name == name), None)
+
     def __post_init__(self) -> None:
         object.__setattr__(self, "_by_public", {k.public: k for k in self.keys})
         object.__setattr__(self, "_by_endpoint", {k.endpoint: k for k in self.keys if k.endpoint is not None})

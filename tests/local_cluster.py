@@ -21,6 +21,7 @@ from leader_elect import client
 from leader_elect.cluster import free_port
 
 T = TypeVar("T")
+OPERATOR_KEY = "ops"
 
 FAST_SETTINGS = {
     "tick_ms": 10,
@@ -61,6 +62,7 @@ class LocalMember:
     workdir: Path
     settings: dict[str, Any]
     process: subprocess.Popen | None = None
+    keys: Path | None = None  # the member's CURVE key directory, also holding the operators' "ops" key
 
     @property
     def endpoint(self) -> str:
@@ -73,6 +75,8 @@ class LocalMember:
         for key, value in self.settings.items():
             if not key.startswith("__"):
                 lines.append(f"{key} = {value}")
+        if self.keys is not None:
+            lines.append(f'keys = "{self.keys}"')
         config.write_text("\n".join(lines) + "\n")
         log = open(self.workdir / f"member-{self.port}.log", "ab")  # noqa: SIM115 - handed to the child
         command = [sys.executable, "-m", "leader_elect", "member", "--config", str(config),
@@ -94,7 +98,20 @@ class LocalMember:
         return code
 
     def view(self) -> dict:
-        return client.leader(self.endpoint, 1.0)
+        return client.leader(self.endpoint, 1.0, self.client_keys())
+
+    def status(self, timeout: float = 2.0) -> dict:
+        from leader_elect.protocol import StatusRequest
+
+        return client.request(self.endpoint, StatusRequest(), timeout, self.client_keys()).data
+
+    def client_keys(self) -> Any:
+        """The operators' key for a member run with keys (None without)."""
+        if self.keys is None:
+            return None
+        from leader_elect.keys import keys_for_client
+
+        return keys_for_client(self.keys, self.endpoint, OPERATOR_KEY)
 
 
 def wait_steady(member: LocalMember, timeout: float = 60.0) -> None:
@@ -111,13 +128,11 @@ def send_and_count(member: LocalMember, messages: list[list[bytes]], timeout: fl
     """Send raw multipart messages to a member; return its status before and once all are counted as rejects."""
     import zmq
 
-    from leader_elect.protocol import StatusRequest
-
-    before = client.request(member.endpoint, StatusRequest()).data
+    before = member.status()
     expected = before["counters"]["rejects_total"] + len(messages)
 
     def counted() -> dict | None:
-        status = client.request(member.endpoint, StatusRequest(), 5.0).data
+        status = member.status(5.0)
         return status if status["counters"]["rejects_total"] >= expected else None
 
     sender = zmq.Context.instance().socket(zmq.DEALER)
@@ -139,11 +154,20 @@ class LocalCluster:
     workdir: Path
     settings: dict[str, Any] = field(default_factory=lambda: dict(FAST_SETTINGS))
     members: list[LocalMember] = field(default_factory=list)
+    keys: Path | None = None  # with a directory, every member gets a CURVE member key there
 
     def add(self, member_id: int, peers: list[LocalMember] = (), start: bool = True,  # type: ignore[assignment]
-            extra: dict[str, Any] | None = None) -> LocalMember:
+            extra: dict[str, Any] | None = None, keys: Path | None = None) -> LocalMember:
+        """Start a member; ``keys`` overrides the cluster's key directory for this one member."""
         settings = {**self.settings, **(extra or {})}
-        member = LocalMember(member_id, free_port(), [p.endpoint for p in peers], self.workdir, settings)
+        member = LocalMember(member_id, free_port(), [p.endpoint for p in peers], self.workdir, settings,
+                             keys=keys or self.keys)
+        if member.keys is not None:
+            from leader_elect.keys import generate
+
+            if not (member.keys / f"{OPERATOR_KEY}.key").exists():
+                generate(member.keys, OPERATOR_KEY)
+            generate(member.keys, f"m{member.port}", member.endpoint)
         self.members.append(member)
         if start:
             member.start()
