@@ -114,6 +114,10 @@ class Recorder:
         self.rotate_bytes = rotate_bytes
         self.sequences = dict.fromkeys(CHANNELS, 0)
         self.bytes_written = 0
+        # Log times are the wall clock read once at start plus monotonic time since: a clock jump
+        # (NTP step, an operator's date -s) cannot reorder or bunch up a member's records.
+        self._wall_anchor_ns = time.time_ns()
+        self._monotonic_anchor_ns = time.monotonic_ns()
         directory.mkdir(parents=True, exist_ok=True)
         self._open(next_seq(directory, member))
 
@@ -136,12 +140,15 @@ class Recorder:
 
     def write_raw(self, topic: str, data: bytes, log_ns: int | None = None, publish_ns: int | None = None) -> None:
         """Write an already encoded JSON record (the caller vouches that it is valid JSON)."""
-        now = time.time_ns() if log_ns is None else log_ns
+        now = self.now_ns() if log_ns is None else log_ns
         self.sequences[topic] += 1
         self._writer.add_message(self._channels[topic], log_time=now, data=data,
                                  publish_time=now if publish_ns is None else publish_ns,
                                  sequence=self.sequences[topic])
         self.bytes_written += len(data)
+
+    def now_ns(self) -> int:
+        return self._wall_anchor_ns + (time.monotonic_ns() - self._monotonic_anchor_ns)
 
     def maybe_flush(self) -> None:
         """Flush every flush_ms (bounding what a kill -9 loses); rotate when the file is big."""

@@ -79,11 +79,15 @@ class LocalMember:
             lines.append(f'keys = "{self.keys}"')
         config.write_text("\n".join(lines) + "\n")
         log = open(self.workdir / f"member-{self.port}.log", "ab")  # noqa: SIM115 - handed to the child
-        command = [sys.executable, "-m", "leader_elect", "member", "--config", str(config),
+        # "__launcher__" replaces "python -m leader_elect" (a wrapper such as clock_jump_member.py);
+        # "__env__" adds environment variables.
+        launcher = self.settings.get("__launcher__") or [sys.executable, "-m", "leader_elect"]
+        command = [*launcher, "member", "--config", str(config),
                    "--log-dir", str(self.workdir), "--run-id", "run", "--name", f"m{self.port}"]
         if self.settings.get("__no_record__"):
             command.append("--no-record")
-        self.process = subprocess.Popen(command, stdout=log, stderr=log, stdin=subprocess.DEVNULL)
+        env = {**os.environ, **self.settings.get("__env__", {})}
+        self.process = subprocess.Popen(command, stdout=log, stderr=log, stdin=subprocess.DEVNULL, env=env)
         log.close()
 
     @property

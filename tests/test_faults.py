@@ -59,7 +59,11 @@ def test_duplicate_ids_are_reported_loudly(tmp_path: Path) -> None:
 
 
 def _fuzz_frames(count: int, seed: int) -> list[list[bytes]]:
-    """Random frames and mutations of valid messages, every one invalid by our own decoder."""
+    """Random frames and mutations of valid messages, every one a reject.
+
+    A frame is a reject if our decoder refuses it, or if it decodes to a peer message: that
+    claims an endpoint which is not the (random) identity of the socket that sends it.
+    """
     import random
 
     from leader_elect.protocol import Estimate, Hello, ProtocolError, decode, encode
@@ -83,33 +87,41 @@ def _fuzz_frames(count: int, seed: int) -> list[list[bytes]]:
             continue  # ZeroMQ has no message of zero frames
         # The member strips a leading empty frame (a REQ envelope): what follows must be invalid too.
         payloads = [candidate, candidate[1:]] if candidate[0] == b"" else [candidate]
-        if all(_invalid(p, decode, ProtocolError) for p in payloads):
+        if all(_rejected(p, decode, ProtocolError) for p in payloads):
             frames.append(candidate)
     return frames
 
 
-def _invalid(frames: list[bytes], decode, error) -> bool:  # noqa: ANN001
+def _rejected(frames: list[bytes], decode, error) -> bool:  # noqa: ANN001
     try:
-        decode(frames)
+        message = decode(frames)
     except error:
         return True
-    return False
+    return message.peer
 
 
 def test_a_hundred_thousand_bad_frames_change_nothing(tmp_path: Path) -> None:
+    """The target ends where its twin (same ring, same settings, no bad frames) ends."""
     with LocalCluster(tmp_path) as cluster:
-        members = cluster.ring([3, 6, 4])
-        cluster.wait_for_leader(3)
-        target = members[1]
+        target = cluster.ring([3, 6, 4])[1]
+        twin = cluster.ring([3, 6, 4])[1]  # a second, separate ring: two members lead, one in each
+        wait_until(lambda: all(m.view()["leader"] == 3 and m.view()["state"] == "stable" for m in cluster.members),
+                   timeout=60, what="both rings to elect 3")
         wait_steady(target)
+        wait_steady(twin)
         frames = _fuzz_frames(100_000, seed=11)
+        assert sum(1 for f in frames if len(f) == 3 and f[0] == b"LE/1") > 1000  # many are near-valid
         before, after = send_and_count(target, frames, timeout=180)
         expected = before["counters"]["rejects_total"] + len(frames)
         assert target.alive
         assert after["counters"]["rejects_total"] == expected
-        assert after["leader"] == before["leader"] == 3 and after["state"] == "stable"
+        twin_view = twin.status()
+        for key in ("leader", "state", "is_leader"):
+            assert after[key] == twin_view[key], key
+        assert after["leader"] == 3 and after["state"] == "stable"
+        assert abs(after["estimate"] - twin_view["estimate"]) < 1e-9
         assert abs(after["estimate"] - before["estimate"]) < 1e-9
-        assert sorted(n["id"] for n in after["neighbours"]) == [3, 4]
+        assert sorted(n["id"] for n in after["neighbours"]) == sorted(n["id"] for n in twin_view["neighbours"])
 
 
 def test_partition_elects_per_side_and_healing_restores_the_global_minimum(tmp_path: Path) -> None:
@@ -156,3 +168,34 @@ def test_churn_short(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_churn_long(tmp_path: Path) -> None:
     _churn(tmp_path, events=60, seed=6)
+
+
+def test_a_wall_clock_jump_changes_neither_ticks_nor_the_election(tmp_path: Path) -> None:
+    """The leader's wall clock jumps back an hour, then forward a day; its ticks run on as before."""
+    import sys
+
+    from leader_elect.mcaplog import member_files, read_file
+
+    offset = tmp_path / "clock-offset"
+    offset.write_text("0")
+    wrapper = {"__launcher__": [sys.executable, str(Path(__file__).with_name("clock_jump_member.py"))],
+               "__env__": {"LE_CLOCK_OFFSET_FILE": str(offset)}}
+    with LocalCluster(tmp_path) as cluster:
+        leader = cluster.add(3, extra=wrapper)
+        others = [cluster.add(6, [leader]), cluster.add(4, [leader])]
+        cluster.wait_for_leader(3)
+        for jump in ("-3600", "86400"):
+            before = leader.status()
+            offset.write_text(jump)
+            wait_until(lambda b=before: leader.status()["tick"] >= b["tick"] + 200, timeout=60,
+                       what="200 more ticks after the jump")
+            after = leader.status()
+            assert after["counters"]["late_ticks"] == before["counters"]["late_ticks"] == 0
+            assert after["leader"] == 3 and after["state"] == "stable" and after["is_leader"]
+            assert all(m.view()["leader"] == 3 for m in others)
+        leader.signal(signal.SIGTERM)
+    # The recording's log times kept going forward through both jumps.
+    (path,) = member_files(tmp_path / "run")[f"m{leader.port}"]
+    times = [entry.log_time for entry in read_file(path, topics={"/tick"}).topic("/tick")]
+    assert len(times) > 400 and all(b >= a for a, b in zip(times, times[1:], strict=False))
+    assert times[-1] - times[0] < 600e9  # no hour or day was added

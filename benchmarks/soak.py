@@ -1,0 +1,209 @@
+"""Soak: 16 real members for 10 minutes with churn (kill -9 and restart) and 5% message loss.
+
+The members run the daemons' defaults (tick 10 ms, momentum excitation) with every
+outgoing peer message dropped with probability ``--loss``, recording to MCAP, on a
+2-connected graph (a ring with chords, so one member down never splits it). Every
+``--churn-s`` seconds the harness either kills a random live member with SIGKILL or
+restarts the one it killed. Four times a second it asks every live member for its leader.
+
+Printed (figures, no assertions):
+- agreement: the fraction of samples in which every live member names the minimum ID of
+  the live members as stable (a member just restarted and still electing counts against);
+- the longest stretch without agreement, in seconds;
+- crashes: member processes that exited without being killed (restarted when seen);
+- memory: resident set growth of each member process over its life (from 30 s after its
+  start to its end), in MB per hour: median and largest;
+- MCAP loss on kill -9: wall time from the last record that made it into the killed
+  member's file to the kill (bounded by the 200 ms flush), median and largest, and
+  whether every killed file was readable.
+
+    python benchmarks/soak.py [--members 16] [--seconds 600] [--churn-s 10] [--loss 0.05]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import random
+import statistics
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+from local_cluster import LocalCluster, LocalMember, wait_until  # noqa: E402
+
+from leader_elect import client  # noqa: E402
+from leader_elect.mcaplog import member_files, read_file  # noqa: E402
+
+RSS_WARMUP_S = 30.0
+SAMPLE_S = 0.25
+
+
+def rss_mb(pid: int) -> float | None:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    except FileNotFoundError:
+        return None
+    return None
+
+
+@dataclass
+class Life:
+    """One member process from its start to its kill (or the end of the soak)."""
+
+    member: LocalMember
+    started: float
+    first_rss: tuple[float, float] | None = None  # (time, MB) 30 s after the start
+    last_rss: tuple[float, float] | None = None
+
+    def sample(self, now: float) -> None:
+        if self.member.process is None or now - self.started < RSS_WARMUP_S:
+            return
+        value = rss_mb(self.member.process.pid)
+        if value is None:
+            return
+        if self.first_rss is None:
+            self.first_rss = (now, value)
+        self.last_rss = (now, value)
+
+    def growth_mb_per_hour(self) -> float | None:
+        if self.first_rss is None or self.last_rss is None or self.last_rss[0] - self.first_rss[0] < 60:
+            return None
+        return (self.last_rss[1] - self.first_rss[1]) / (self.last_rss[0] - self.first_rss[0]) * 3600.0
+
+
+@dataclass
+class Soak:
+    cluster: LocalCluster
+    members: list[LocalMember]
+    rng: random.Random
+    lives: dict[int, Life] = field(default_factory=dict)
+    down: LocalMember | None = None
+    kills: list[tuple[LocalMember, int, Path]] = field(default_factory=list)  # member, wall ns, active file
+    crashes: list[str] = field(default_factory=list)
+
+    def start_life(self, member: LocalMember) -> None:
+        self.lives.setdefault(member.port, Life(member, time.monotonic()))
+
+    def expected(self) -> int:
+        return min(m.member_id for m in self.members if m is not self.down)
+
+    def agreed(self) -> bool:
+        expected = self.expected()
+        views = []
+        for member in self.members:
+            if member is self.down:
+                continue
+            try:
+                views.append(client.leader(member.endpoint, 1.0))
+            except client.Unreachable:
+                return False
+        return all(v["state"] == "stable" and v["leader"] == expected for v in views) and \
+            sum(v["is_leader"] for v in views) == 1
+
+    def churn(self, ended: list[Life]) -> str:
+        if self.down is None:
+            victim = self.rng.choice(self.members)
+            chain = member_files(self.cluster.workdir / "run").get(f"m{victim.port}", [])
+            ended.append(self.lives.pop(victim.port))
+            self.kills.append((victim, time.time_ns(), chain[-1]))
+            victim.signal(9)
+            self.down = victim
+            return f"kill -9 member {victim.member_id}"
+        member, self.down = self.down, None
+        member.start()
+        self.start_life(member)
+        return f"restart member {member.member_id}"
+
+    def check_crashes(self, ended: list[Life]) -> None:
+        for member in self.members:
+            if member is not self.down and member.process is not None and member.process.poll() is not None:
+                self.crashes.append(f"member {member.member_id} exited with {member.process.returncode}")
+                ended.append(self.lives.pop(member.port))
+                member.process = None
+                member.start()
+                self.start_life(member)
+
+
+def ring_with_chords(n: int) -> list[tuple[int, int]]:
+    edges = [(i, (i + 1) % n) for i in range(n)]
+    edges += [(i, (i + n // 4) % n) for i in range(0, n, 2)]
+    return edges
+
+
+def run(args: argparse.Namespace) -> dict:
+    rng = random.Random(args.seed)
+    ids = rng.sample(range(1, 10 * args.members + 1), args.members)
+    settings = {"tick_ms": args.tick_ms, "drop_probability": args.loss}
+    with tempfile.TemporaryDirectory() as workdir, LocalCluster(Path(workdir), settings) as cluster:
+        members = [cluster.add(member_id, start=False) for member_id in ids]
+        for a, b in ring_with_chords(args.members):
+            members[b].peers.append(members[a].endpoint)
+        soak = Soak(cluster, members, rng)
+        for member in members:
+            member.start()
+            soak.start_life(member)
+        wait_until(soak.agreed, timeout=300, interval=0.5, what="the first agreement")
+        print(f"{args.members} members agree on {soak.expected()}; soaking {args.seconds:g} s", flush=True)
+        ended: list[Life] = []
+        samples: list[bool] = []
+        longest = current = 0.0
+        start = time.monotonic()
+        next_churn = start + args.churn_s
+        while (now := time.monotonic()) - start < args.seconds:
+            if now >= next_churn:
+                print(f"  {now - start:7.1f} s  {soak.churn(ended)}", flush=True)
+                next_churn += args.churn_s
+            soak.check_crashes(ended)
+            ok = soak.agreed()
+            samples.append(ok)
+            current = 0.0 if ok else current + SAMPLE_S
+            longest = max(longest, current)
+            for life in soak.lives.values():
+                life.sample(now)
+            time.sleep(max(0.0, SAMPLE_S - (time.monotonic() - now)))
+        ended.extend(soak.lives.values())
+        losses, unreadable = [], 0
+        for _, killed_ns, path in soak.kills:
+            try:
+                entries = read_file(path).entries
+                losses.append((killed_ns - max(e.log_time for e in entries)) / 1e9)
+            except Exception:  # noqa: BLE001 - a file we cannot read at all is the finding
+                unreadable += 1
+        growth = [g for g in (life.growth_mb_per_hour() for life in ended) if g is not None]
+        rss_now = [v for v in (rss_mb(m.process.pid) for m in members if m.process) if v is not None]
+    return {
+        "members": args.members, "seconds": args.seconds, "loss": args.loss, "churn_s": args.churn_s,
+        "samples": len(samples), "agreed_fraction": sum(samples) / len(samples) if samples else None,
+        "longest_disagreement_s": longest, "kills": len(soak.kills), "crashes": soak.crashes,
+        "rss_mb_median": statistics.median(rss_now) if rss_now else None,
+        "rss_growth_mb_per_hour_median": statistics.median(growth) if growth else None,
+        "rss_growth_mb_per_hour_max": max(growth) if growth else None, "lives_measured": len(growth),
+        "mcap_loss_s_median": statistics.median(losses) if losses else None,
+        "mcap_loss_s_max": max(losses) if losses else None, "mcap_unreadable_files": unreadable,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--members", type=int, default=16)
+    parser.add_argument("--seconds", type=float, default=600.0)
+    parser.add_argument("--churn-s", type=float, default=10.0, help="Seconds between a kill and a restart.")
+    parser.add_argument("--loss", type=float, default=0.05)
+    parser.add_argument("--tick-ms", type=float, default=10.0)
+    parser.add_argument("--seed", type=int, default=1)
+    args = parser.parse_args()
+    result = run(args)
+    print(json.dumps(result, indent=2))
+    print(f"agreement {result['agreed_fraction']:.1%} of {result['samples']} samples, longest disagreement "
+          f"{result['longest_disagreement_s']:.1f} s, {result['kills']} kills, crashes {len(result['crashes'])}")
+
+
+if __name__ == "__main__":
+    main()
