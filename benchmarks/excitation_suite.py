@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -142,7 +143,7 @@ class Network:
 
 def run_case(case: Case, design: Excitation, horizon: int, hold: int) -> tuple[int | None, float]:
     n = len(case.names)
-    rng = np.random.default_rng(abs(hash((case.topology, case.scale, case.kind))) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(f"{case.topology}/{case.scale}/{case.kind}".encode()))  # stable seed
     after = Network(case.names, case.edges_after, case.ids_after, design)
     if case.start == "converged":
         before = Network(case.names, case.edges_before, case.ids_before or {}, design)

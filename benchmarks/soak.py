@@ -3,8 +3,9 @@
 The members run the daemons' defaults (tick 10 ms, momentum excitation) with every
 outgoing peer message dropped with probability ``--loss``, recording to MCAP, on a
 2-connected graph (a ring with chords, so one member down never splits it). Every
-``--churn-s`` seconds the harness either kills a random live member with SIGKILL or
-restarts the one it killed. Four times a second it asks every live member for its leader.
+``--churn-s`` seconds the harness either kills a live member with SIGKILL (every third
+kill the leader, the others a random member) or restarts the one it killed. Four times a
+second it asks every live member for its leader.
 
 Printed (figures, no assertions):
 - agreement: the fraction of samples in which every live member names the minimum ID of
@@ -87,6 +88,7 @@ class Soak:
     down: LocalMember | None = None
     kills: list[tuple[LocalMember, int, Path]] = field(default_factory=list)  # member, wall ns, active file
     crashes: list[str] = field(default_factory=list)
+    kill_count: int = 0
 
     def start_life(self, member: LocalMember) -> None:
         self.lives.setdefault(member.port, Life(member, time.monotonic()))
@@ -109,7 +111,10 @@ class Soak:
 
     def churn(self, ended: list[Life]) -> str:
         if self.down is None:
-            victim = self.rng.choice(self.members)
+            self.kill_count += 1
+            # Every third kill is the leader's (a failover); the others hit a random member.
+            victim = min(self.members, key=lambda m: m.member_id) if self.kill_count % 3 == 0 else \
+                self.rng.choice(self.members)
             chain = member_files(self.cluster.workdir / "run").get(f"m{victim.port}", [])
             ended.append(self.lives.pop(victim.port))
             self.kills.append((victim, time.time_ns(), chain[-1]))
@@ -137,11 +142,20 @@ def ring_with_chords(n: int) -> list[tuple[int, int]]:
     return edges
 
 
-def run(args: argparse.Namespace) -> dict:
-    rng = random.Random(args.seed)
+@dataclass
+class Observed:
+    soak: Soak
+    ended: list[Life]
+    samples: list[bool]
+    longest_s: float
+    rss_now: list[float]
+
+
+def observe(args: argparse.Namespace, workdir: Path, rng: random.Random) -> Observed:
+    """Start the cluster, churn it for ``args.seconds`` while sampling; every member is stopped on return."""
     ids = rng.sample(range(1, 10 * args.members + 1), args.members)
     settings = {"tick_ms": args.tick_ms, "drop_probability": args.loss}
-    with tempfile.TemporaryDirectory() as workdir, LocalCluster(Path(workdir), settings) as cluster:
+    with LocalCluster(workdir, settings) as cluster:
         members = [cluster.add(member_id, start=False) for member_id in ids]
         for a, b in ring_with_chords(args.members):
             members[b].peers.append(members[a].endpoint)
@@ -169,20 +183,32 @@ def run(args: argparse.Namespace) -> dict:
                 life.sample(now)
             time.sleep(max(0.0, SAMPLE_S - (time.monotonic() - now)))
         ended.extend(soak.lives.values())
-        losses, unreadable = [], 0
-        for _, killed_ns, path in soak.kills:
-            try:
-                entries = read_file(path).entries
-                losses.append((killed_ns - max(e.log_time for e in entries)) / 1e9)
-            except Exception:  # noqa: BLE001 - a file we cannot read at all is the finding
-                unreadable += 1
-        growth = [g for g in (life.growth_mb_per_hour() for life in ended) if g is not None]
         rss_now = [v for v in (rss_mb(m.process.pid) for m in members if m.process) if v is not None]
+    return Observed(soak, ended, samples, longest, rss_now)
+
+
+def run(args: argparse.Namespace) -> dict:
+    with tempfile.TemporaryDirectory() as workdir:
+        seen = observe(args, Path(workdir), random.Random(args.seed))
+        # Read the killed files after the members stopped, so the reading competes with nobody.
+        losses, unreadable = [], 0
+        for _, killed_ns, path in seen.soak.kills:
+            try:
+                last = read_file(path, topics=set()).last_log_time  # count only: decoding is not needed
+            except Exception:  # noqa: BLE001 - a file we cannot read at all is the finding
+                last = None
+            if last is None:
+                unreadable += 1
+            else:
+                losses.append((killed_ns - last) / 1e9)
+    growth = [g for g in (life.growth_mb_per_hour() for life in seen.ended) if g is not None]
+    samples = seen.samples
     return {
         "members": args.members, "seconds": args.seconds, "loss": args.loss, "churn_s": args.churn_s,
         "samples": len(samples), "agreed_fraction": sum(samples) / len(samples) if samples else None,
-        "longest_disagreement_s": longest, "kills": len(soak.kills), "crashes": soak.crashes,
-        "rss_mb_median": statistics.median(rss_now) if rss_now else None,
+        "longest_disagreement_s": seen.longest_s, "kills": len(seen.soak.kills),
+        "leader_kills": seen.soak.kill_count // 3, "crashes": seen.soak.crashes,
+        "rss_mb_median": statistics.median(seen.rss_now) if seen.rss_now else None,
         "rss_growth_mb_per_hour_median": statistics.median(growth) if growth else None,
         "rss_growth_mb_per_hour_max": max(growth) if growth else None, "lives_measured": len(growth),
         "mcap_loss_s_median": statistics.median(losses) if losses else None,

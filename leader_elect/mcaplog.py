@@ -46,6 +46,7 @@ class FileRead:
     channels: dict[int, Channel] = field(default_factory=dict)
     channel_counts: dict[int, int] = field(default_factory=dict)
     receives: int = 0
+    last_log_time: int | None = None  # of any message kept, decoded or not (chunk end times)
 
     @property
     def counts(self) -> Counter[str]:
@@ -72,6 +73,7 @@ def read_file(path: str | Path, topics: set[str] | None = None) -> FileRead:
             for record in StreamReader(handle, emit_chunks=True, record_size_limit=256 * 2**20).records:
                 if isinstance(record, Chunk):
                     _scan_chunk(_decompress(record), result, topics)
+                    result.last_log_time = max(result.last_log_time or 0, record.message_end_time)
                 elif isinstance(record, Schema):
                     result.schemas[record.id] = record
                 elif isinstance(record, Channel):
@@ -160,6 +162,7 @@ def _add_message(result: FileRead, topics: set[str] | None, channel_id: int, seq
     if channel is None:
         return
     result.channel_counts[channel_id] = result.channel_counts.get(channel_id, 0) + 1
+    result.last_log_time = max(result.last_log_time or 0, log_time)
     if channel.topic == "/input" and RECEIVE_MARK in data[:70]:
         result.receives += 1
     if topics is None or channel.topic in topics:

@@ -19,7 +19,10 @@ Foxglove and any MCAP reader open them. Channels:
 Log time is the local time of receipt or computation; publish time is the sender's
 stamp where there is one (v1 messages carry none, so it equals log time); every
 channel has its own sequence numbers. The writer is flushed every ``flush_ms`` (a
-member killed with -9 loses at most that tail) and rotated by size. The mcap Writer is
+member killed with -9 loses at most that tail) and rotated by size or by chunk count:
+each flush closes a chunk, and the Writer keeps one index entry per chunk in memory
+until the file is finished, so rotating every ``rotate_chunks`` chunks (5 minutes at
+the default flush) is what keeps a long-running member's memory flat. The mcap Writer is
 not thread-safe; the daemon is single-threaded and owns its Recorder.
 """
 
@@ -36,6 +39,7 @@ from mcap.writer import CompressionType, Writer
 PROFILE = "leader-elect/1"
 DEFAULT_FLUSH_MS = 200
 DEFAULT_ROTATE_BYTES = 64 * 1024 * 1024
+DEFAULT_ROTATE_CHUNKS = 1500  # about 1.2 MB of in-memory chunk index (measured: ~830 bytes per chunk)
 
 _NUMBER = {"type": "number"}
 _INT = {"type": "integer"}
@@ -105,13 +109,16 @@ class Recorder:
     """Writes one member's channels; call ``write`` for every record, ``tick`` often."""
 
     def __init__(self, directory: Path, member: str, run_id: str, header: dict[str, Any],
-                 flush_ms: float = DEFAULT_FLUSH_MS, rotate_bytes: int = DEFAULT_ROTATE_BYTES) -> None:
+                 flush_ms: float = DEFAULT_FLUSH_MS, rotate_bytes: int = DEFAULT_ROTATE_BYTES,
+                 rotate_chunks: int = DEFAULT_ROTATE_CHUNKS) -> None:
         self.directory = directory
         self.member = member
         self.run_id = run_id
         self.header = header
         self.flush_s = flush_ms / 1000.0
         self.rotate_bytes = rotate_bytes
+        self.rotate_chunks = rotate_chunks
+        self._chunks = 0
         self.sequences = dict.fromkeys(CHANNELS, 0)
         self.bytes_written = 0
         # Log times are the wall clock read once at start plus monotonic time since: a clock jump
@@ -123,6 +130,7 @@ class Recorder:
 
     def _open(self, seq: int) -> None:
         self.seq = seq
+        self._chunks = 0
         self.path = chain_path(self.directory, self.member, seq)
         self._stream = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         self._writer = Writer(self._stream, compression=CompressionType.ZSTD, chunk_size=256 * 1024)
@@ -155,8 +163,9 @@ class Recorder:
         if time.monotonic() - self._last_flush < self.flush_s:
             return
         self._writer.flush()
+        self._chunks += 1
         self._last_flush = time.monotonic()
-        if self._stream.tell() >= self.rotate_bytes:
+        if self._stream.tell() >= self.rotate_bytes or self._chunks >= self.rotate_chunks:
             self._finish()
             self._open(self.seq + 1)
 

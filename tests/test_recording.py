@@ -75,6 +75,8 @@ def test_killed_member_file_is_readable_and_recoverable(tmp_path: Path, recorded
     read = read_file(killed)
     assert not read.complete and "cut at byte" in read.note
     assert len(read.topic("/tick")) > 50
+    counted = read_file(killed, topics=set())  # nothing decoded, yet the last record's time is known
+    assert counted.entries == [] and counted.last_log_time == max(e.log_time for e in read.entries)
     with open(killed, "rb") as handle:  # the summary-based reader has nothing to go on
         try:
             summary = make_reader(handle).get_summary()
@@ -149,3 +151,18 @@ def test_no_record_writes_nothing(tmp_path: Path) -> None:
         process.send_signal(signal.SIGTERM)
         assert process.wait(10) == 0
     assert list(tmp_path.iterdir()) == []
+
+
+def test_files_rotate_by_chunk_count_so_the_in_memory_index_stays_small(tmp_path: Path) -> None:
+    from leader_elect.recording import Recorder
+
+    recorder = Recorder(tmp_path, "m", "run", {"config": {}}, flush_ms=0, rotate_chunks=4)
+    for i in range(10):
+        recorder.write("/events", {"input_seq": i, "kind": "leader-changed", "data": {}})
+        recorder.maybe_flush()
+    recorder.close()
+    chain = member_files(tmp_path)["m"]
+    assert [p.name for p in chain] == ["m.0000.mcap", "m.0001.mcap", "m.0002.mcap"]
+    reads = [read_file(p) for p in chain]
+    assert all(r.complete for r in reads)
+    assert [e.data["input_seq"] for r in reads for e in r.topic("/events")] == list(range(10))

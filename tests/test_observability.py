@@ -1,0 +1,49 @@
+"""Operators' view of a real member: the Prometheus endpoint and JSON logs."""
+
+from __future__ import annotations
+
+import json
+import urllib.request
+from pathlib import Path
+
+from local_cluster import LocalCluster, send_and_count, wait_until
+
+from leader_elect.cluster import free_port
+from leader_elect.settings import build_settings, load_config_file
+
+
+def scrape(port: int) -> dict[str, float]:
+    text = urllib.request.urlopen(f"http://127.0.0.1:{port}/metrics", timeout=5).read().decode()
+    values: dict[str, float] = {}
+    for line in text.splitlines():
+        if line.startswith("leader_elect_"):
+            name, value = line.rsplit(" ", 1)
+            values[name] = float(value)
+    return values
+
+
+def test_metrics_and_json_logs_of_a_real_member(tmp_path: Path) -> None:
+    port = free_port()
+    with LocalCluster(tmp_path) as cluster:
+        first = cluster.add(3, extra={"metrics_port": port, "log_format": '"json"'})
+        cluster.add(6, [first])
+        cluster.wait_for_leader(3)
+        metrics = wait_until(lambda: (m := scrape(port)).get("leader_elect_leader") == 3 and m, timeout=30,
+                             what="the leader in the metrics")
+        assert metrics["leader_elect_member_id"] == 3 and metrics["leader_elect_is_leader"] == 1
+        assert metrics["leader_elect_stable"] == 1 and metrics["leader_elect_neighbours"] == 1
+        assert metrics["leader_elect_ticks_total"] > 40 and metrics["leader_elect_messages_in_total"] > 0
+        assert 0 <= metrics["leader_elect_tick_lag_seconds"] < 5
+        send_and_count(first, [[b"LE/1", b"NOPE", b"{}"]] * 3)
+        wait_until(lambda: scrape(port).get('leader_elect_rejects_total{reason="type"}') == 3, timeout=30,
+                   what="the rejects in the metrics")
+        records = [json.loads(line) for line in (tmp_path / f"member-{first.port}.log").read_text().splitlines()]
+        assert all({"ts", "level", "member", "event", "msg"} <= set(r) for r in records)
+        assert any(r["event"] == "leader-changed" and r["leader"] == 3 and r["is_leader"] for r in records)
+        assert any(r["event"] == "reject" and r["reason"] == "type" and r["level"] == "warning" for r in records)
+
+
+def test_the_example_config_is_valid() -> None:
+    example = Path(__file__).resolve().parents[1] / "services" / "member.example.toml"
+    settings = build_settings(load_config_file(example))
+    assert settings.config.member_id == 17 and settings.keys is None and settings.log_format == "text"
