@@ -10,8 +10,9 @@ and the momentum design (leader_elect.excitation.Momentum) with its one default 
 
 Per case and design: rounds until every member's readout floor(x + 1e-9) names M* and keeps
 naming it (for ``--hold`` rounds; ">H" if not within the horizon), the largest |x - M*|
-once settled (over the second half of the hold window), and the rounds as a multiple of
-the diameter D (the physical floor).
+for good (at the fixed point, run on after the hold) and over the second half of the hold
+window (which still contains the end of a descent), and the rounds as a multiple of the
+diameter D (the physical floor). Cases run in parallel (``--jobs``).
 Prints a table and the medians; asserts nothing.
 
     python benchmarks/excitation_suite.py [--horizon 20000] [--hold 1000] [--quick]
@@ -20,20 +21,21 @@ Prints a table and the medians; asserts nothing.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import zlib
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
 from leader_elect import graphs, topology
-from leader_elect.excitation import Constant, Excitation, Harmonic, Momentum, SquareWave
+from leader_elect.excitation import DEFAULT_MOMENTUM, Constant, Excitation, Harmonic, SquareWave
 from leader_elect.scenario import MemberSpec, Phase
 from leader_elect.simulator import phase_arrays
 
 MU, KAPPA = 0.5, 0.9
-DEFAULT_MOMENTUM = Momentum(base=5e-4, gain=1.2, ceiling=0.05)
 AMPLITUDES = (1e-1, 3e-2, 1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)
 
 
@@ -141,7 +143,8 @@ class Network:
         return x, None, worst
 
 
-def run_case(case: Case, design: Excitation, horizon: int, hold: int) -> tuple[int | None, float]:
+def run_case(case: Case, design: Excitation, horizon: int, hold: int) -> tuple[int | None, float, float]:
+    """(rounds until right for ``hold`` rounds, largest error in the hold's second half, error at rest)."""
     n = len(case.names)
     rng = np.random.default_rng(zlib.crc32(f"{case.topology}/{case.scale}/{case.kind}".encode()))  # stable seed
     after = Network(case.names, case.edges_after, case.ids_after, design)
@@ -159,18 +162,37 @@ def run_case(case: Case, design: Excitation, horizon: int, hold: int) -> tuple[i
         x = np.full(n, MU)
     else:
         x = np.full(n, 10.0 * max(case.ids_after.values()))
-    _, rounds, worst = after.run(np.where(after.present, x, 0.0), horizon, hold)
-    return rounds, worst
+    x, rounds, worst = after.run(np.where(after.present, x, 0.0), horizon, hold)
+    rest = float("nan")
+    if rounds is not None:  # settled: run on to the fixed point for the error that remains for good
+        x, _, _ = after.run(x, 60_000)
+        rest = float(np.max(np.abs(x[after.present] - after.mstar)))
+    return rounds, worst, rest
 
 
-def best_of(case: Case, make: Callable[[float], Excitation], horizon: int,
-            hold: int) -> tuple[int | None, float, float]:
-    best: tuple[int | None, float, float] = (None, float("nan"), float("nan"))
+Result = tuple[int | None, float, float, float]  # rounds, window error, error at rest, amplitude
+
+
+def best_of(case: Case, make: Callable[[float], Excitation], horizon: int, hold: int) -> Result:
+    best: Result = (None, float("nan"), float("nan"), float("nan"))
     for amplitude in AMPLITUDES:
-        rounds, worst = run_case(case, make(amplitude), horizon, hold)
+        rounds, worst, rest = run_case(case, make(amplitude), horizon, hold)
         if rounds is not None and (best[0] is None or rounds < best[0]):
-            best = (rounds, worst, amplitude)
+            best = (rounds, worst, rest, amplitude)
     return best
+
+
+DESIGN_NAMES = ("constant*", "square*", "harmonic", "momentum")
+
+
+def evaluate(case: Case, horizon: int, hold: int) -> dict[str, Result]:
+    """Every design on one case (a worker's unit of work)."""
+    return {
+        "constant*": best_of(case, Constant, horizon, hold),
+        "square*": best_of(case, lambda a: SquareWave(a, 10, 0.5), horizon, hold),
+        "harmonic": (*run_case(case, Harmonic(1.0), horizon, hold), 1.0),
+        "momentum": (*run_case(case, DEFAULT_MOMENTUM, horizon, hold), 0.0),
+    }
 
 
 def main() -> None:
@@ -178,40 +200,43 @@ def main() -> None:
     parser.add_argument("--horizon", type=int, default=20_000)
     parser.add_argument("--hold", type=int, default=1000)
     parser.add_argument("--quick", action="store_true", help="only the leader-leaves cases")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="cases evaluated in parallel")
     args = parser.parse_args()
     cases = [c for c in build_cases() if not args.quick or c.kind == "leader leaves"]
-    designs: dict[str, Callable[[Case], tuple[int | None, float, float]]] = {
-        "constant*": lambda c: best_of(c, Constant, args.horizon, args.hold),
-        "square*": lambda c: best_of(c, lambda a: SquareWave(a, 10, 0.5), args.horizon, args.hold),
-        "harmonic": lambda c: (*run_case(c, Harmonic(1.0), args.horizon, args.hold), 1.0),
-        "momentum": lambda c: (*run_case(c, DEFAULT_MOMENTUM, args.horizon, args.hold), 0.0),
-    }
+    print(f"momentum = {DEFAULT_MOMENTUM.describe()}; cells: rounds (error at rest / largest error in the "
+          f"hold's second half) [best amplitude]")
     print(f"{'topology':9} {'IDs':5} {'case':15} {'D':>3} | " +
-          " | ".join(f"{d:>22}" for d in designs) + " | momentum/D")
+          " | ".join(f"{d:>26}" for d in DESIGN_NAMES) + " | momentum/D")
     ratios: list[float] = []
-    per_design: dict[str, list[float]] = {d: [] for d in designs}
-    for case in cases:
-        cells = []
-        ours = None
-        for name, evaluate in designs.items():
-            rounds, worst, amplitude = evaluate(case)
-            shown = f">{args.horizon}" if rounds is None else str(rounds)
-            extra = f" a={amplitude:.0e}" if name.endswith("*") and rounds is not None else ""
-            cells.append(f"{shown:>7} e={worst:6.3f}{extra:>8}" if rounds is not None else f"{shown:>22}")
-            # A design that did not settle counts as the horizon: a lower bound, so the ratios below are too.
-            per_design[name].append(float(args.horizon) if rounds is None else float(rounds))
-            if name == "momentum":
-                ours = rounds
-        best_paper = min(per_design["constant*"][-1], per_design["square*"][-1], per_design["harmonic"][-1])
-        if ours is not None:
-            ratios.append(best_paper / max(ours, 1))
-        multiple = "-" if ours is None else f"{ours / case.diameter:.1f}"
-        print(f"{case.topology:9} {case.scale:5} {case.kind:15} {case.diameter:>3} | " + " | ".join(cells) +
-              f" | {multiple}", flush=True)
+    per_design: dict[str, list[float]] = {d: [] for d in DESIGN_NAMES}
+    rests: list[float] = []
+    with ProcessPoolExecutor(args.jobs) as pool:
+        results = pool.map(evaluate, cases, [args.horizon] * len(cases), [args.hold] * len(cases))
+        for case, result in zip(cases, results, strict=True):
+            cells = []
+            for name in DESIGN_NAMES:
+                rounds, worst, rest, amplitude = result[name]
+                if rounds is None:
+                    cells.append(f"{'>' + str(args.horizon):>26}")
+                else:
+                    extra = f" [{amplitude:.0e}]" if name.endswith("*") else ""
+                    cells.append(f"{f'{rounds} ({rest:.2f}/{worst:.2f}){extra}':>26}")
+                # A design that did not settle counts as the horizon: a lower bound, so the ratios below are too.
+                per_design[name].append(float(args.horizon) if rounds is None else float(rounds))
+            ours = result["momentum"][0]
+            if ours is not None:
+                rests.append(result["momentum"][2])
+            best_paper = min(per_design[name][-1] for name in DESIGN_NAMES[:3])
+            if ours is not None:
+                ratios.append(best_paper / max(ours, 1))
+            multiple = "-" if ours is None else f"{ours / case.diameter:.1f}"
+            print(f"{case.topology:9} {case.scale:5} {case.kind:15} {case.diameter:>3} | " + " | ".join(cells) +
+                  f" | {multiple}", flush=True)
     print("median rounds: " + ", ".join(f"{d} {statistics.median(v):.0f}" for d, v in per_design.items()))
     if ratios:
         print(f"best paper design / momentum (at least), median over cases: {statistics.median(ratios):.1f}x; "
-              f"cases where momentum is not faster: {sum(r <= 1 for r in ratios)} of {len(ratios)}")
+              f"cases where momentum is not faster: {sum(r <= 1 for r in ratios)} of {len(ratios)}; "
+              f"momentum unsettled: {len(cases) - len(ratios)}; largest momentum error at rest: {max(rests):.3f}")
 
 
 if __name__ == "__main__":

@@ -282,6 +282,11 @@ class Momentum(Excitation):
         return evaluate
 
 
+#: The daemons' default (docs/EXCITATION.md: chosen on the suite's leader-leaves cases; settled
+#: error at most 0.17 ID there, 0.32 on the tuner's diameter-16 spine).
+DEFAULT_MOMENTUM = Momentum(base=3e-4, gain=1.15, ceiling=0.01)
+
+
 def _never_on(signal: Excitation, period: float) -> bool:
     """True when h stays at (numerically) zero over whole periods sampled at integer t.
 

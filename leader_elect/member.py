@@ -30,7 +30,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from . import law
-from .excitation import Excitation, Momentum, excitation_from_dict
+from .excitation import DEFAULT_MOMENTUM, Excitation, excitation_from_dict
 from .protocol import Bye, Estimate, Hello, Message
 
 STABLE = "stable"
@@ -49,7 +49,7 @@ class MemberConfig:
     endpoint: str
     mu: float = 0.5
     kappa: float = 0.9
-    excitation: Excitation = field(default_factory=lambda: Momentum(base=5e-4, gain=1.2, ceiling=0.05))
+    excitation: Excitation = DEFAULT_MOMENTUM
     staleness_ticks: int = 25
     window: int = 40
     hello_every: int = 20

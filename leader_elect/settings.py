@@ -13,12 +13,12 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ParameterError
-from .excitation import Excitation, Momentum, excitation_from_dict
+from .excitation import DEFAULT_MOMENTUM, Excitation, excitation_from_dict
 from .faults import FaultInjector
 from .member import MemberConfig
 
 DEFAULT_TICK_MS = 10.0
-DEFAULT_EXCITATION: Excitation = Momentum(base=5e-4, gain=1.2, ceiling=0.05)
+DEFAULT_EXCITATION: Excitation = DEFAULT_MOMENTUM
 DEFAULT_KAPPA = 0.9
 DEFAULT_MU = 0.5
 DEFAULT_STALENESS_TICKS = 25

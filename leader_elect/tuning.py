@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
 from . import graphs, topology
-from .excitation import Constant, Excitation, Momentum
+from .excitation import DEFAULT_MOMENTUM, Constant, Excitation
 from .scenario import Event, MemberSpec, Scenario
 from .simulator import simulate
 
@@ -29,7 +29,7 @@ TARGET_ERROR = 0.5
 
 def momentum(base: float) -> Excitation:
     """The adaptive design with its default growth and ceiling; the tuner searches its base."""
-    return Momentum(base=base, gain=1.2, ceiling=0.05)
+    return replace(DEFAULT_MOMENTUM, base=base)
 
 
 DESIGNS: dict[str, Callable[[float], Excitation]] = {"momentum": momentum, "constant": Constant}
