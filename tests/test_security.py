@@ -142,3 +142,13 @@ def test_without_keys_a_peer_message_must_come_from_the_endpoint_it_claims(tmp_p
         assert after["counters"]["rejects"]["sender-mismatch"] == 100
         cluster.wait_for_leader(4, timeout=30)
         assert decode(encode(Estimate(1, third.endpoint, 0, 1.0))).x == 1.0  # the frames were valid otherwise
+
+
+def test_a_member_without_its_own_key_refuses_to_start(tmp_path: Path) -> None:
+    from leader_elect.cluster import free_port
+
+    endpoint = f"tcp://127.0.0.1:{free_port()}"
+    generate(tmp_path / "keys", "other", "tcp://127.0.0.1:1")
+    for keys, words in [(tmp_path / "keys", "no secret key for endpoint"), (tmp_path / "nowhere", "not a directory")]:
+        done = cli("member", "--id", "3", "--bind", endpoint, "--keys", str(keys), "--no-record", timeout=30)
+        assert done.returncode == 2 and words in done.stderr, done.stderr
