@@ -12,8 +12,9 @@ Printed (figures, no assertions):
   the live members as stable (a member just restarted and still electing counts against);
 - the longest stretch without agreement, in seconds;
 - crashes: member processes that exited without being killed (restarted when seen);
-- memory: resident set growth of each member process over its life (from 30 s after its
-  start to its end), in MB per hour: median and largest;
+- memory: resident set growth of each member process that lived long enough (from 330 s
+  after its start, past its first file rotation, to its end, at least 120 s), in MB per
+  hour: median and largest; and the resident set of every member at the end;
 - MCAP loss on kill -9: wall time from the last record that made it into the killed
   member's file to the kill (bounded by the 200 ms flush), median and largest, and
   whether every killed file was readable.
@@ -40,7 +41,10 @@ from local_cluster import LocalCluster, LocalMember, wait_until  # noqa: E402
 from leader_elect import client  # noqa: E402
 from leader_elect.mcaplog import member_files, read_file  # noqa: E402
 
-RSS_WARMUP_S = 30.0
+#: Memory is measured from just after a member's first file rotation (recordings rotate every 1500
+#: chunks, 5 minutes): before it, the MCAP writer's chunk index grows (bounded, about 1.2 MB).
+RSS_WARMUP_S = 330.0
+RSS_MIN_SPAN_S = 120.0
 SAMPLE_S = 0.25
 
 
@@ -74,7 +78,7 @@ class Life:
         self.last_rss = (now, value)
 
     def growth_mb_per_hour(self) -> float | None:
-        if self.first_rss is None or self.last_rss is None or self.last_rss[0] - self.first_rss[0] < 60:
+        if self.first_rss is None or self.last_rss is None or self.last_rss[0] - self.first_rss[0] < RSS_MIN_SPAN_S:
             return None
         return (self.last_rss[1] - self.first_rss[1]) / (self.last_rss[0] - self.first_rss[0]) * 3600.0
 
