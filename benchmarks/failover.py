@@ -28,6 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from local_cluster import LocalCluster, cpu_seconds, wait_until  # noqa: E402
 
 from leader_elect import graphs, topology  # noqa: E402
+from leader_elect.excitation import excitation_from_json  # noqa: E402
 from leader_elect.settings import DEFAULT_EXCITATION  # noqa: E402
 from leader_elect.tuning import largest_amplitude_for, settled_error_for  # noqa: E402
 
@@ -56,8 +57,8 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
     configurations = [(edges, everyone), ([e for e in edges if "1" not in e], survivors)]
     if design == "tuned-constant":
         excitation, error = largest_amplitude_for(configurations)
-    else:  # the daemons' default, untuned: its settled error measured on the same configurations
-        excitation = DEFAULT_EXCITATION
+    else:  # the daemons' default (or a design given as JSON), untuned: its error on the same configurations
+        excitation = DEFAULT_EXCITATION if design == "default" else excitation_from_json(design)
         error = settled_error_for(configurations, excitation)
     diameter = topology.diameter(topology.from_edges(graphs.names(n), edges))
     settings = {"tick_ms": tick_ms, "h": excitation.to_toml(), "staleness_ticks": 25, "window": 40}
@@ -81,7 +82,8 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
             cluster.wait_for_leader(1, timeout=300)
         elapsed = time.monotonic() - started
         cpu = [(cpu_seconds(m.process.pid) - cpu_start[m.port]) / elapsed for m in members[1:]]
-    return {"n": n, "topology": kind, "diameter": diameter, "h": design, "amplitude": excitation.describe(),
+    label = design if len(design) <= 22 else excitation.describe()[:22]
+    return {"n": n, "topology": kind, "diameter": diameter, "h": label, "amplitude": excitation.describe(),
             "settled_error": error,
             "p50_ms": percentile(times_ms, 50), "p95_ms": percentile(times_ms, 95),
             "p50_ticks": percentile(times_ms, 50) / tick_ms, "p95_ticks": percentile(times_ms, 95) / tick_ms,
@@ -95,7 +97,8 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=10)
     parser.add_argument("--tick-ms", type=float, default=10.0)
     parser.add_argument("--designs", nargs="+", default=["default", "tuned-constant"],
-                        help="default (the daemons' default excitation, untuned) and/or tuned-constant")
+                        help="default (the daemons' default excitation, untuned), tuned-constant, or a "
+                             "design as JSON, e.g. '{\"kind\": \"constant\", \"amplitude\": 1e-3}'")
     args = parser.parse_args()
     print(f"{'N':>3} {'topology':>8} {'D':>3} {'h':>22} {'err':>6} {'p50 ms':>8} {'p95 ms':>8} "
           f"{'p50 tk':>7} {'p95 tk':>7} {'CPU/mem':>8}", flush=True)
