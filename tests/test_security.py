@@ -152,3 +152,28 @@ def test_a_member_without_its_own_key_refuses_to_start(tmp_path: Path) -> None:
     for keys, words in [(tmp_path / "keys", "no secret key for endpoint"), (tmp_path / "nowhere", "not a directory")]:
         done = cli("member", "--id", "3", "--bind", endpoint, "--keys", str(keys), "--no-record", timeout=30)
         assert done.returncode == 2 and words in done.stderr, done.stderr
+
+
+def test_a_broken_allowlist_is_logged_and_the_previous_one_kept(tmp_path: Path) -> None:
+    """Unit test of the reload rule (auth.CurveGuard, one in-process ZeroMQ context)."""
+    from leader_elect.auth import CurveGuard
+
+    keys = tmp_path / "keys"
+    generate(keys, "m1", "tcp://127.0.0.1:5001")
+    generate(keys, "ops")
+    logged: list[str] = []
+    context = zmq.Context()
+    guard = CurveGuard(keys, "tcp://127.0.0.1:5001", context, lambda refusal: None, logged.append)
+    try:
+        assert len(guard.ring.keys) == 2
+        (keys / "broken.key").write_text("metadata\ncurve\n")
+        guard.maybe_reload(0.0, force=True)
+        assert len(guard.ring.keys) == 2 and "NOT reloaded" in logged[-1]
+        (keys / "broken.key").unlink()
+        (keys / "ops.key").unlink()
+        guard.maybe_reload(0.0, force=True)
+        assert [k.name for k in guard.ring.keys] == ["m1"] and "1 revoked" in logged[-1]
+        assert guard.check_control(KeyRing.load(tmp_path / "keys").keys[0].public, b"SET-ID").reason == "forbidden"
+    finally:
+        guard.close()
+        context.term()
