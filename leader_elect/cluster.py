@@ -24,10 +24,12 @@ from pathlib import Path
 from typing import Any
 
 from . import client
+from .keys import ClientKeys, generate, keys_for_client
 from .protocol import SetIdRequest
 from .scenario import Event, MemberSpec, Phase, Scenario
 
-CLUSTER_KEYS = {"tick_ms", "staleness_ticks", "window", "hello_every"}
+CLUSTER_KEYS = {"tick_ms", "staleness_ticks", "window", "hello_every", "keys"}
+OPERATOR_KEY = "operator"
 POLL_INTERVAL_S = 0.1
 POLL_TIMEOUT_S = 0.5
 START_TIMEOUT_S = 30.0
@@ -97,12 +99,34 @@ class ClusterRun:
             if event.kind == "set" and set(event.changes) != {"M"}:
                 raise ClusterError(f"{self.spec.source}: a real cluster can only change M (the ID) at run time")
         self.tick_s = float(self.spec.cluster.get("tick_ms", 10)) / 1000.0
-        self.settings = {k: v for k, v in self.spec.cluster.items() if k != "tick_ms"} | {
+        self.settings = {k: v for k, v in self.spec.cluster.items() if k not in ("tick_ms", "keys")} | {
             "tick_ms": self.tick_s * 1000.0}
         self.phases = self.spec.phases()
         self.endpoints = {m.name: f"tcp://127.0.0.1:{free_port()}" for m in self.spec.all_members()}
         self.current_id: dict[str, int] = {}
         self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.key_dir: Path | None = None
+        self.client_keys: dict[str, ClientKeys] = {}
+        keyed = self.spec.cluster.get("keys", False)
+        if not isinstance(keyed, bool):
+            raise ClusterError(f"{self.spec.source}: [cluster] keys must be true or false, got {keyed!r}")
+        if keyed:
+            self._make_keys()
+
+    def _make_keys(self) -> None:
+        """[cluster] keys = true: a member key per endpoint and an operator key, in RUN_DIR/keys."""
+        self.key_dir = self.run_dir / "keys"
+        for name, endpoint in self.endpoints.items():
+            generate(self.key_dir, name, endpoint)
+        generate(self.key_dir, OPERATOR_KEY)
+        self.settings["keys"] = str(self.key_dir)
+
+    def _client_keys(self, name: str) -> ClientKeys | None:
+        if self.key_dir is None:
+            return None
+        if name not in self.client_keys:  # read once: the run polls every member ten times a second
+            self.client_keys[name] = keys_for_client(self.key_dir, self.endpoints[name], OPERATOR_KEY)
+        return self.client_keys[name]
 
     # --- processes ------------------------------------------------------------
 
@@ -156,7 +180,7 @@ class ClusterRun:
                     raise ClusterError(f"member {name} exited with {process.returncode}; "
                                        f"see {self.run_dir / (name + '.log')}")
                 try:
-                    client.leader(self.endpoints[name], POLL_TIMEOUT_S)
+                    client.leader(self.endpoints[name], POLL_TIMEOUT_S, self._client_keys(name))
                     waiting.discard(name)
                 except client.Unreachable:
                     pass
@@ -179,7 +203,7 @@ class ClusterRun:
             return f"stop {name} (id {self.current_id.get(name)}, exit {code})"
         if event.kind == "set":
             new = int(event.changes["M"])
-            reply = client.request(self.endpoints[name], SetIdRequest(new), 2.0)
+            reply = client.request(self.endpoints[name], SetIdRequest(new), 2.0, self._client_keys(name))
             old, self.current_id[name] = self.current_id.get(name), new
             return f"set-id {name} {old} -> {new} ({reply.kind})"
         raise ClusterError(f"cannot apply {event.kind}")  # pragma: no cover - refused in __post_init__
@@ -188,7 +212,7 @@ class ClusterRun:
         result: dict[str, dict | None] = {}
         for name in sorted(self.processes):
             try:
-                result[name] = client.leader(self.endpoints[name], POLL_TIMEOUT_S)
+                result[name] = client.leader(self.endpoints[name], POLL_TIMEOUT_S, self._client_keys(name))
             except client.Unreachable:
                 result[name] = None
         return result

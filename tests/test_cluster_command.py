@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from local_cluster import wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -64,9 +65,10 @@ def _run_dir(log_dir: Path) -> Path:
     return runs[0]
 
 
-def test_cluster_applies_events_and_stops_every_process(tmp_path: Path) -> None:
+@pytest.mark.parametrize("keyed", [False, True], ids=["plain", "curve"])
+def test_cluster_applies_events_and_stops_every_process(tmp_path: Path, keyed: bool) -> None:
     spec = tmp_path / "small.toml"
-    spec.write_text(SMALL_SPEC)
+    spec.write_text(SMALL_SPEC.replace("[cluster]\n", "[cluster]\nkeys = true\n") if keyed else SMALL_SPEC)
     result = subprocess.run([sys.executable, "-m", "leader_elect", "cluster", str(spec), "--json",
                              "--log-dir", str(tmp_path / "logs")], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr[-3000:]
@@ -74,9 +76,12 @@ def test_cluster_applies_events_and_stops_every_process(tmp_path: Path) -> None:
     assert [e["expected_leader"] for e in summary["events"]] == [4, 5, 2]
     assert all(e["agreed_after_s"] is not None for e in summary["events"]), summary["events"]
     assert summary["ok"] and summary["final_leader"] == 2
-    pids = json.loads((_run_dir(tmp_path / "logs") / "pids.json").read_text())
+    run_dir = _run_dir(tmp_path / "logs")
+    pids = json.loads((run_dir / "pids.json").read_text())
     assert set(pids) == {"a", "b", "c", "d"}
     assert not any(_alive(pid) for pid in pids.values())
+    assert ("CURVE" in (run_dir / "a.log").read_text()) == keyed
+    assert (run_dir / "keys" / "operator.key_secret").exists() == keyed
 
 
 def test_ctrl_c_stops_every_member(tmp_path: Path) -> None:
