@@ -73,6 +73,12 @@ def test_a_keyed_cluster_elects_and_answers_only_allowed_keys(tmp_path: Path) ->
         assert refused.kind == "error" and "forbidden" in refused.data["error"]
         assert target.view()["member"] == 9
         cluster.wait_for_leader(4, timeout=90)
+        # WATCH over CURVE with the operators' key: the subscription is answered.
+        stream = client.watch(target.endpoint, 2.0, target.client_keys())
+        try:
+            assert next(stream).kind == "watching"
+        finally:
+            stream.close()
 
 
 def _estimate_from(keys: Path, name: str, identity: str, target: str, claimed: str, x: float) -> None:
