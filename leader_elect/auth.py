@@ -132,24 +132,28 @@ class CurveGuard:
                 self.on_refusal(Refusal("handshake-failed", f"handshake from {event['endpoint'].decode()} failed "
                                                             f"(error {event['value']}): no CURVE, or a wrong key"))
 
-    def maybe_reload(self, now: float, force: bool = False) -> None:
-        """Re-read the allowlist when the key directory changed (checked once a second) or on SIGHUP."""
+    def maybe_reload(self, now: float, force: bool = False) -> bool:
+        """Re-read the allowlist when the key directory changed (checked once a second) or on SIGHUP.
+
+        True when a new allowlist took effect (the caller then drops connections it revoked).
+        """
         if not force and now < self.next_check:
-            return
+            return False
         self.next_check = now + RELOAD_CHECK_S
         signature = directory_signature(self.directory)
         if signature == self.signature and not force:
-            return
+            return False
         self.signature = signature
         try:
             ring = KeyRing.load(self.directory)
         except KeyFileError as error:
             self.on_log(f"allowlist NOT reloaded, keeping the previous one: {error}")
-            return
+            return False
         removed = {k.public for k in self.ring.keys} - {k.public for k in ring.keys}
         added = {k.public for k in ring.keys} - {k.public for k in self.ring.keys}
         self.ring = ring
         self.on_log(f"allowlist reloaded: {len(ring.keys)} keys ({len(added)} added, {len(removed)} revoked)")
+        return True
 
     # --- authorisation ---------------------------------------------------------------
 

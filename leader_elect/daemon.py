@@ -198,8 +198,10 @@ class MemberDaemon:
 
     def _maybe_reload(self, now: float) -> None:
         assert self.guard is not None
-        self.guard.maybe_reload(now, force=self.reload_requested)
+        reloaded = self.guard.maybe_reload(now, force=self.reload_requested)
         self.reload_requested = False
+        if not reloaded:
+            return
         for endpoint in self.guard.revoked_endpoints(list(self.peers)):
             self._log(f"closing the connection to {endpoint}: its key is no longer on the allowlist")
             self.peers.pop(endpoint).close()
@@ -415,17 +417,14 @@ class MemberDaemon:
     def metrics_snapshot(self) -> dict[str, Any]:
         """Plain numbers for the metrics thread (see metrics.py: it reads nothing else)."""
         readout = self.member.readout
-        counters = self.counters
         return {
+            **self.counters.to_dict(),
             "member_id": self.member.member_id, "estimate": self.member.x, "leader": readout.leader or 0,
             "stable": int(readout.state == "stable"), "is_leader": int(readout.is_leader),
             "neighbours": len(self.member.neighbours), "duplicate_ids": len(self.member.duplicates),
             "watchers": len(self.watchers), "tick_lag_seconds": self.tick_lag_s,
             "allowed_keys": len(self.guard.ring.keys) if self.guard is not None else 0,
-            "ticks": self.member.ticks, "messages_in": counters.messages_in, "messages_out": counters.messages_out,
-            "send_drops": counters.send_drops, "late_ticks": counters.late_ticks,
-            "control_requests": counters.control_requests,
+            "ticks": self.member.ticks,
             "injected_drops": self.faults.dropped if self.faults is not None else 0,
-            "rejects": dict(counters.rejects),
         }
 

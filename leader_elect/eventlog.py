@@ -34,7 +34,7 @@ class EventLog:
             record = {"ts": now, "level": level, "member": self.member_id, "event": event, "msg": text, **fields}
             line = json.dumps(record, default=str)
         else:
-            warning = "WARNING: " if level == "warning" and not text.startswith("WARNING") else ""
+            warning = "WARNING: " if level == "warning" else ""
             line = f"{time.strftime('%H:%M:%S')} member {self.member_id}: {warning}{text}"
         self.stream.write(line + "\n")
         self.stream.flush()

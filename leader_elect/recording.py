@@ -118,7 +118,6 @@ class Recorder:
         self.flush_s = flush_ms / 1000.0
         self.rotate_bytes = rotate_bytes
         self.rotate_chunks = rotate_chunks
-        self._chunks = 0
         self.sequences = dict.fromkeys(CHANNELS, 0)
         self.bytes_written = 0
         # Log times are the wall clock read once at start plus monotonic time since: a clock jump

@@ -63,6 +63,7 @@ class LocalMember:
     settings: dict[str, Any]
     process: subprocess.Popen | None = None
     keys: Path | None = None  # the member's CURVE key directory, also holding the operators' "ops" key
+    _client_keys: Any = field(default=None, repr=False)
 
     @property
     def endpoint(self) -> str:
@@ -110,12 +111,14 @@ class LocalMember:
         return client.request(self.endpoint, StatusRequest(), timeout, self.client_keys()).data
 
     def client_keys(self) -> Any:
-        """The operators' key for a member run with keys (None without)."""
+        """The operators' key for a member run with keys (None without); read once, tests poll often."""
         if self.keys is None:
             return None
-        from leader_elect.keys import keys_for_client
+        if self._client_keys is None:
+            from leader_elect.keys import keys_for_client
 
-        return keys_for_client(self.keys, self.endpoint, OPERATOR_KEY)
+            self._client_keys = keys_for_client(self.keys, self.endpoint, OPERATOR_KEY)
+        return self._client_keys
 
 
 def wait_steady(member: LocalMember, timeout: float = 60.0) -> None:

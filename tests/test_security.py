@@ -83,13 +83,14 @@ def test_a_keyed_cluster_elects_and_answers_only_allowed_keys(tmp_path: Path) ->
 
 def _estimate_from(keys: Path, name: str, identity: str, target: str, claimed: str, x: float) -> None:
     """Send ESTIMATEs as member key ``name`` with routing identity ``identity``, claiming ``claimed``."""
-    public, secret = own_member_key(keys, KeyRing.load(keys).by_name(name).endpoint)
+    ring = KeyRing.load(keys)
+    public, secret = own_member_key(keys, ring.by_name(name).endpoint)
     socket = zmq.Context.instance().socket(zmq.DEALER)
     socket.setsockopt(zmq.LINGER, 0)
     socket.setsockopt(zmq.IDENTITY, identity.encode())
     socket.setsockopt(zmq.CURVE_SECRETKEY, secret)
     socket.setsockopt(zmq.CURVE_PUBLICKEY, public)
-    socket.setsockopt(zmq.CURVE_SERVERKEY, KeyRing.load(keys).for_endpoint(target).public)
+    socket.setsockopt(zmq.CURVE_SERVERKEY, ring.for_endpoint(target).public)
     socket.connect(target)
     try:
         for tick in range(50):
