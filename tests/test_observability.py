@@ -6,7 +6,7 @@ import json
 import urllib.request
 from pathlib import Path
 
-from local_cluster import LocalCluster, send_and_count, wait_until
+from local_cluster import FAST_SETTINGS, LocalCluster, send_and_count, wait_until
 
 from leader_elect.cluster import free_port
 from leader_elect.settings import build_settings, load_config_file
@@ -32,7 +32,9 @@ def test_metrics_and_json_logs_of_a_real_member(tmp_path: Path) -> None:
                              what="the leader in the metrics")
         assert metrics["leader_elect_member_id"] == 3 and metrics["leader_elect_is_leader"] == 1
         assert metrics["leader_elect_stable"] == 1 and metrics["leader_elect_neighbours"] == 1
-        assert metrics["leader_elect_ticks_total"] > 40 and metrics["leader_elect_messages_in_total"] > 0
+        # Stable needs a full readout window of ticks behind it, so at least that many have run.
+        assert metrics["leader_elect_ticks_total"] >= FAST_SETTINGS["window"]
+        assert metrics["leader_elect_messages_in_total"] > 0
         assert 0 <= metrics["leader_elect_tick_lag_seconds"] < 5
         send_and_count(first, [[b"LE/1", b"NOPE", b"{}"]] * 3)
         wait_until(lambda: scrape(port).get('leader_elect_rejects_total{reason="type"}') == 3, timeout=30,
