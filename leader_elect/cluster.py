@@ -14,7 +14,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -25,6 +24,7 @@ from typing import Any
 
 from . import client
 from .keys import ClientKeys, generate, keys_for_client
+from .ports import free_port
 from .protocol import SetIdRequest
 from .scenario import Event, MemberSpec, Phase, Scenario
 
@@ -38,13 +38,6 @@ STOP_TIMEOUT_S = 5.0
 
 class ClusterError(RuntimeError):
     """The spec cannot run as a real cluster, or a member would not start."""
-
-
-def free_port(host: str = "127.0.0.1") -> int:
-    """A TCP port free right now on ``host`` (the OS picks it)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
-        probe.bind((host, 0))
-        return int(probe.getsockname()[1])
 
 
 def member_config_toml(spec: MemberSpec, bind: str, peers: list[str], settings: dict[str, Any]) -> str:

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from leader_elect import client
-from leader_elect.cluster import free_port
+from leader_elect.ports import free_port
 
 T = TypeVar("T")
 OPERATOR_KEY = "ops"

@@ -116,7 +116,7 @@ def test_garbage_is_counted_and_changes_nothing(tmp_path: Path) -> None:
 
 
 def test_unreachable_member_is_a_clear_error_with_exit_1(tmp_path: Path) -> None:
-    from leader_elect.cluster import free_port
+    from leader_elect.ports import free_port
 
     result = cli("leader", "--connect", f"tcp://127.0.0.1:{free_port()}", "--timeout", "0.5")
     assert result.returncode == 1
@@ -124,7 +124,7 @@ def test_unreachable_member_is_a_clear_error_with_exit_1(tmp_path: Path) -> None
 
 
 def test_bad_ids_are_refused_at_start(tmp_path: Path) -> None:
-    from leader_elect.cluster import free_port
+    from leader_elect.ports import free_port
 
     for bad in ("0", "-3", "2.5", "abc"):
         result = cli("member", "--id", bad, "--bind", f"tcp://127.0.0.1:{free_port()}")

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from local_cluster import FAST_SETTINGS, LocalCluster, send_and_count, wait_until
 
-from leader_elect.cluster import free_port
+from leader_elect.ports import free_port
 from leader_elect.settings import build_settings, load_config_file
 
 

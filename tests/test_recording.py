@@ -138,7 +138,7 @@ def test_analysis_finds_each_scripted_change(tmp_path: Path) -> None:
 
 
 def test_no_record_writes_nothing(tmp_path: Path) -> None:
-    from leader_elect.cluster import free_port
+    from leader_elect.ports import free_port
 
     port = free_port()
     process = subprocess.Popen([sys.executable, "-m", "leader_elect", "member", "--id", "2", "--bind",

@@ -152,7 +152,7 @@ def test_without_keys_a_peer_message_must_come_from_the_endpoint_it_claims(tmp_p
 
 
 def test_a_member_without_its_own_key_refuses_to_start(tmp_path: Path) -> None:
-    from leader_elect.cluster import free_port
+    from leader_elect.ports import free_port
 
     endpoint = f"tcp://127.0.0.1:{free_port()}"
     generate(tmp_path / "keys", "other", "tcp://127.0.0.1:1")

@@ -1,0 +1,27 @@
+"""Port choice for local members: outside the ephemeral range, bindable, never handed out twice."""
+
+from __future__ import annotations
+
+import socket
+
+from leader_elect import ports
+
+
+def test_ports_are_new_bindable_and_below_the_ephemeral_range() -> None:
+    chosen = [ports.free_port() for _ in range(300)]
+    assert len(set(chosen)) == len(chosen)
+    low = ports.ephemeral_low()
+    if low - 1 - ports.LOWEST_PORT >= 1000:
+        assert all(ports.LOWEST_PORT <= port < low for port in chosen)
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.bind(("127.0.0.1", chosen[-1]))
+
+
+def test_a_port_in_use_is_never_chosen(monkeypatch) -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        busy = taken.getsockname()[1]
+        monkeypatch.setattr(ports, "LOWEST_PORT", busy)
+        monkeypatch.setattr(ports, "ephemeral_low", lambda: busy + 1001)
+        assert all(ports.free_port() != busy for _ in range(50))
