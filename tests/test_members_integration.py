@@ -87,6 +87,12 @@ def test_graceful_leave_sends_bye_and_exits_0(tmp_path: Path) -> None:
         cluster.wait_for_leader(4)
         log = (tmp_path / f"member-{members[0].port}.log").read_text()
         assert "leaving: BYE to 2 neighbour(s)" in log
+        # Dropped because of the BYE, not because the leaver went silent.
+        for neighbour in (members[1], members[4]):
+            lines = [line for line in (tmp_path / f"member-{neighbour.port}.log").read_text().splitlines()
+                     if members[0].endpoint in line and "neighbour-" in line]
+            assert any("neighbour-left" in line for line in lines), lines
+            assert not any("neighbour-expired" in line for line in lines), lines
 
 
 def test_garbage_is_counted_and_changes_nothing(tmp_path: Path) -> None:
