@@ -1,18 +1,21 @@
 """Real member processes on 127.0.0.1 for integration tests.
 
-Ports are picked free by the OS; every process is stopped by its own PID when the
+Ports are picked free (leader_elect.ports); every process is stopped by its own PID when the
 ``LocalCluster`` context ends, whatever happened inside it. Waiting is on conditions
 with generous deadlines, never on fixed sleeps.
 """
 
 from __future__ import annotations
 
+import json
 import os
+import select
 import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
@@ -154,6 +157,54 @@ def send_and_count(member: LocalMember, messages: list[list[bytes]], timeout: fl
         return before, wait_until(counted, timeout, what="every message to be counted")
     finally:
         sender.close()
+
+
+class WatchProcess:
+    """A real ``leader-elect watch --json`` process whose output lines are read with deadlines."""
+
+    def __init__(self, endpoint: str, options: tuple[str, ...]) -> None:
+        self.process = subprocess.Popen([sys.executable, "-m", "leader_elect", "watch", "--connect", endpoint,
+                                         "--json", *options], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        self._buffer = b""
+
+    def next_record(self, timeout: float = 60.0) -> dict[str, Any] | None:
+        """The next JSON line, or None once the process has exited and its output is read."""
+        deadline = time.monotonic() + timeout
+        stdout = self.process.stdout
+        assert stdout is not None
+        while b"\n" not in self._buffer:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise AssertionError(f"no line from watch within {timeout} s (got {self._buffer!r})")
+            ready, _, _ = select.select([stdout], [], [], min(remaining, 0.5))
+            if ready:
+                chunk = os.read(stdout.fileno(), 65536)
+                if not chunk:
+                    return None
+                self._buffer += chunk
+        line, self._buffer = self._buffer.split(b"\n", 1)
+        return json.loads(line)
+
+
+@contextmanager
+def watching(endpoint: str, *options: str, timeout: float = 60.0) -> Iterator[WatchProcess]:
+    """A watch process, already subscribed when the block starts; stopped by its PID at the end.
+
+    The first line (the subscription's answer) has been read, so a change made inside the
+    block is one the watcher must see.
+    """
+    watcher = WatchProcess(endpoint, options)
+    try:
+        first = watcher.next_record(timeout)
+        if first is None or first["kind"] != "watching":
+            watcher.process.wait(timeout=30)
+            raise AssertionError(f"watch answered {first!r}, exit {watcher.process.returncode}: "
+                                 f"{watcher.process.stderr.read()!r}")  # type: ignore[union-attr]
+        yield watcher
+    finally:
+        if watcher.process.poll() is None:
+            watcher.process.kill()
+        watcher.process.communicate(timeout=30)
 
 
 @dataclass

@@ -7,9 +7,10 @@ import random
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
-from local_cluster import LocalCluster, send_and_count, wait_steady, wait_until
+from local_cluster import LocalCluster, WatchProcess, send_and_count, wait_steady, wait_until, watching
 
 from leader_elect import client
 from leader_elect.protocol import TAG, StatusRequest
@@ -135,3 +136,32 @@ def test_bad_ids_are_refused_at_start(tmp_path: Path) -> None:
     for bad in ("0", "-3", "2.5", "abc"):
         result = cli("member", "--id", bad, "--bind", f"tcp://127.0.0.1:{free_port()}")
         assert result.returncode == 2 and "integer >= 1" in result.stderr, (bad, result.stderr)
+
+
+def changes_until(watcher: WatchProcess, leader: int, timeout: float = 90.0) -> list[dict]:
+    """Records from a watcher up to the first that names ``leader`` as stable (fails at the deadline)."""
+    seen: list[dict] = []
+    deadline = time.monotonic() + timeout
+    while not seen or not (seen[-1]["leader"] == leader and seen[-1]["state"] == "stable"):
+        record = watcher.next_record(max(0.1, deadline - time.monotonic()))
+        assert record is not None, f"watch exited early after {seen}"
+        seen.append(record)
+    return seen
+
+
+def test_watch_streams_each_leader_change_until_its_count(tmp_path: Path) -> None:
+    with LocalCluster(tmp_path) as cluster:
+        members = cluster.ring(IDS)
+        cluster.wait_for_leader(3)
+        with watching(members[2].endpoint) as watcher:
+            assert cli("set-id", "--connect", members[0].endpoint, "9").returncode == 0
+            changes = changes_until(watcher, 4)
+            assert all(c["kind"] == "leader-changed" and c["member"] == 4 for c in changes)
+            assert changes[0]["old_leader"] == 3 and changes[-1]["is_leader"]
+            assert all(a["leader"] == b["old_leader"] for a, b in zip(changes, changes[1:], strict=False))
+        # --count N: the watcher exits 0 by itself after N changes.
+        with watching(members[2].endpoint, "--count", "1") as watcher:
+            assert cli("set-id", "--connect", members[0].endpoint, "2").returncode == 0
+            record = watcher.next_record()
+            assert record is not None and record["kind"] == "leader-changed" and record["old_leader"] == 4
+            assert watcher.next_record() is None and watcher.process.wait(timeout=30) == 0

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 import zmq
-from local_cluster import OPERATOR_KEY, LocalCluster, wait_until
+from local_cluster import OPERATOR_KEY, LocalCluster, wait_until, watching
 
 from leader_elect import client
 from leader_elect.keys import KeyRing, generate, keys_for_client, own_member_key
@@ -73,12 +73,13 @@ def test_a_keyed_cluster_elects_and_answers_only_allowed_keys(tmp_path: Path) ->
         assert refused.kind == "error" and "forbidden" in refused.data["error"]
         assert target.view()["member"] == 9
         cluster.wait_for_leader(4, timeout=90)
-        # WATCH over CURVE with the operators' key: the subscription is answered.
-        stream = client.watch(target.endpoint, 2.0, target.client_keys())
-        try:
-            assert next(stream).kind == "watching"
-        finally:
-            stream.close()
+        # WATCH over CURVE with the operators' key: subscribed, then pushed the change that follows.
+        with watching(target.endpoint, "--keys", str(keys), "--key-name", OPERATOR_KEY, "--count", "1") as watcher:
+            done = cli("set-id", "3", "--connect", target.endpoint, "--keys", str(keys), "--key-name", OPERATOR_KEY)
+            assert done.returncode == 0, done.stderr
+            change = watcher.next_record(90)
+            assert change is not None and change["kind"] == "leader-changed" and change["member"] == 3
+            assert watcher.next_record() is None and watcher.process.wait(timeout=30) == 0
 
 
 def _estimate_from(keys: Path, name: str, identity: str, target: str, claimed: str, x: float) -> None:
