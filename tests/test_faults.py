@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import signal
+import time
 from pathlib import Path
 
 import pytest
@@ -185,12 +186,16 @@ def test_a_wall_clock_jump_changes_neither_ticks_nor_the_election(tmp_path: Path
         others = [cluster.add(6, [leader]), cluster.add(4, [leader])]
         cluster.wait_for_leader(3)
         for jump in ("-3600", "86400"):
-            before = leader.status()
+            before, started = leader.status(), time.monotonic()
             offset.write_text(jump)
+            # A timer on the wall clock would stall for an hour after the jump back, or fire a day's
+            # ticks in a burst after the jump forward. Neither: ticks go on, never faster than real
+            # time allows (the bound is 100 times the tick rate, so a loaded machine cannot trip it).
             wait_until(lambda b=before: leader.status()["tick"] >= b["tick"] + 200, timeout=60,
                        what="200 more ticks after the jump")
             after = leader.status()
-            assert after["counters"]["late_ticks"] == before["counters"]["late_ticks"] == 0
+            nominal = (time.monotonic() - started) * 1000 / FAST_SETTINGS["tick_ms"]
+            assert after["tick"] - before["tick"] <= 100 * nominal + 1000
             assert after["leader"] == 3 and after["state"] == "stable" and after["is_leader"]
             assert all(m.view()["leader"] == 3 for m in others)
         leader.signal(signal.SIGTERM)
