@@ -292,6 +292,7 @@ class MemberDaemon:
         return {
             **self.member.leader_view(),
             "endpoint": self.bind,
+            "joining": self.member.listening,
             "neighbours": neighbours,
             "parameters": {**config.to_dict(), "tick_ms": self.tick_s * 1000.0,
                            "k": self.member.last_tick.k if self.member.last_tick else config.kappa},

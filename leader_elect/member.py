@@ -20,6 +20,17 @@ excitation pushes every estimate that nothing holds down), and a fall towards a 
 leader moves more than the latter until it is within reach of its fixed point, so a
 value that is nobody's ID is not reported. Otherwise it reports ``electing``.
 A member that was given seed peers but hears no neighbour also reports ``electing``.
+
+Joining quietly (``listen_ticks``): a member started without an explicit initial estimate
+does not broadcast for its first ticks; it sends HELLOs and waits for a neighbour's
+ESTIMATE. On the first tick that has one, its initial state becomes the lowest estimate
+heard, clipped into [mu, M_i], and it runs the law from there. Without this, a restarted
+member would start at its own ID and, through its neighbours' consensus term, lift a
+converged cluster by a sizeable part of the gap between its ID and the leader's, knocking
+the readout of every member out of ``stable`` for seconds. The paper's global
+attractiveness holds from any initial state, so choosing it changes no guarantee; a member
+that hears nobody within ``listen_ticks`` starts at M_i as before, and an explicit
+``initial_estimate`` is always honoured as given.
 """
 
 from __future__ import annotations
@@ -54,6 +65,7 @@ class MemberConfig:
     window: int = 40
     hello_every: int = 20
     initial_estimate: float | None = None
+    listen_ticks: int = 40
 
     def __post_init__(self) -> None:
         if isinstance(self.member_id, bool) or not isinstance(self.member_id, int) or self.member_id < 1:
@@ -65,19 +77,23 @@ class MemberConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        if isinstance(self.listen_ticks, bool) or not isinstance(self.listen_ticks, int) or self.listen_ticks < 0:
+            raise ValueError(f"listen_ticks must be an integer >= 0, got {self.listen_ticks!r}")
         if self.initial_estimate is not None:
             law.check_estimate(str(self.member_id), self.initial_estimate)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> MemberConfig:
         """Inverse of to_dict: how replay rebuilds a member from its recorded configuration."""
-        return cls(**{**data, "excitation": excitation_from_dict(data["excitation"])})
+        # Recordings made before members listened on joining replay as they ran: listen_ticks 0.
+        return cls(**{"listen_ticks": 0, **data, "excitation": excitation_from_dict(data["excitation"])})
 
     def to_dict(self) -> dict[str, Any]:
         return {
             "member_id": self.member_id, "endpoint": self.endpoint, "mu": self.mu, "kappa": self.kappa,
             "excitation": self.excitation.to_dict(), "staleness_ticks": self.staleness_ticks,
             "window": self.window, "hello_every": self.hello_every, "initial_estimate": self.initial_estimate,
+            "listen_ticks": self.listen_ticks,
         }
 
 
@@ -147,6 +163,8 @@ class Member:
         self.last_tick: TickRecord | None = None
         self.duplicates: set[str] = set()
         self._previous_x = self.x  # the estimate one tick ago: what adaptive excitations read
+        #: True while joining quietly (module docstring): no ESTIMATE sent, initial state not chosen yet.
+        self.listening = config.initial_estimate is None and config.listen_ticks > 0
 
     # --- inputs ---------------------------------------------------------------
 
@@ -199,6 +217,13 @@ class Member:
                 del self.neighbours[endpoint]
                 step.events.append(MemberEvent("neighbour-expired", {"endpoint": endpoint, "id": neighbour.id}))
         heard = tuple((e, n.x) for e, n in sorted(self.neighbours.items()) if n.x is not None)
+        if self.listening:
+            if heard:
+                self._start_from(min(x for _, x in heard))
+            elif self.ticks >= self.config.listen_ticks:
+                self.listening = False  # nobody to learn from: start at M_i, as the paper's members do
+            else:
+                return self._listen()
         k = self.config.kappa / len(heard) if heard else self.config.kappa
         before = self.x
         if self.config.excitation.stateful:
@@ -216,6 +241,20 @@ class Member:
         step.events.extend(self._update_readout())
         estimate = Estimate(self.member_id, self.config.endpoint, self.ticks, self.x)
         step.sends.extend((endpoint, estimate) for endpoint in sorted(self.neighbours))
+        if self.ticks % self.config.hello_every == 0:
+            step.sends.extend((s, self._hello(reply=True)) for s in self.seeds if s not in self.neighbours)
+        return step
+
+    def _start_from(self, lowest_heard: float) -> None:
+        """End the quiet join: the initial state is the lowest estimate heard, within [mu, M_i]."""
+        self.listening = False
+        self.x = self._previous_x = law.clip(lowest_heard, self.config.mu, float(self.member_id))
+        self._history.clear()
+
+    def _listen(self) -> Step:
+        """A tick spent joining quietly: count it, keep saying HELLO, send no estimate."""
+        step = Step()
+        self.ticks += 1
         if self.ticks % self.config.hello_every == 0:
             step.sends.extend((s, self._hello(reply=True)) for s in self.seeds if s not in self.neighbours)
         return step

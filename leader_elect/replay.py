@@ -97,7 +97,9 @@ def _replay_process(report: MemberReplay, header: dict[str, Any], body: list[Ent
             report.ticks += 1
             recorded = ticks.get(seq)
             replayed = tick_fields(member.last_tick) if member.last_tick is not None else None
-            if recorded is None or replayed is None or any(recorded[k] != replayed[k] for k in TICK_KEYS):
+            quiet_join = recorded is None and replayed is None  # a listening tick (member.py): no law applied
+            if not quiet_join and (recorded is None or replayed is None or
+                                   any(recorded[k] != replayed[k] for k in TICK_KEYS)):
                 key = next((k for k in TICK_KEYS if recorded and replayed and recorded[k] != replayed[k]), "tick")
                 report.difference = {"input_seq": seq, "tick": replayed["tick"] if replayed else None,
                                      "field": key, "recorded": recorded.get(key) if recorded else None,

@@ -23,9 +23,10 @@ DEFAULT_KAPPA = 0.9
 DEFAULT_MU = 0.5
 DEFAULT_STALENESS_TICKS = 25
 DEFAULT_WINDOW = 40
+DEFAULT_LISTEN_TICKS = 40
 
 CONFIG_KEYS = {"id", "bind", "peers", "tick_ms", "mu", "kappa", "h", "staleness_ticks", "window", "hello_every",
-               "initial_estimate", "drop_probability", "delay_ms", "fault_seed", "keys", "metrics_port",
+               "initial_estimate", "listen_ticks", "drop_probability", "delay_ms", "fault_seed", "keys", "metrics_port",
                "metrics_host", "log_format"}
 MAX_ENDPOINT_BYTES = 255  # the endpoint is also our ZeroMQ routing identity, which holds at most 255 bytes
 
@@ -109,6 +110,7 @@ def build_settings(values: dict[str, Any]) -> DaemonSettings:
             window=values.get("window", DEFAULT_WINDOW),
             hello_every=values.get("hello_every", 20),
             initial_estimate=values.get("initial_estimate"),
+            listen_ticks=values.get("listen_ticks", DEFAULT_LISTEN_TICKS),
         )
     except (ParameterError, ValueError, TypeError) as error:
         raise SettingsError(str(error)) from None

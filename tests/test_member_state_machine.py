@@ -155,3 +155,71 @@ def test_decoder_never_raises_anything_but_protocol_error(frames: list[bytes]) -
         return
     body = json.loads(encode(message)[2])
     assert all(not isinstance(v, float) or math.isfinite(v) for v in body.values())
+
+
+class Net:
+    """Members wired by endpoint; every send is delivered before the next round of ticks."""
+
+    def __init__(self) -> None:
+        self.members: dict[str, Member] = {}
+        self.pending: list[tuple[str, object]] = []
+        self.sent_by: dict[str, list] = {}
+
+    def add(self, member: Member) -> Member:
+        self.members[member.config.endpoint] = member
+        self.pending.extend(member.start().sends)
+        return member
+
+    def round(self) -> None:
+        while self.pending:
+            endpoint, message = self.pending.pop(0)
+            if endpoint in self.members:
+                self.pending.extend(self.members[endpoint].receive(message).sends)
+        for endpoint, member in self.members.items():
+            sends = member.tick().sends
+            self.sent_by.setdefault(endpoint, []).extend(m for _, m in sends)
+            self.pending.extend(sends)
+
+
+@pytest.mark.parametrize("listen_ticks", [40, 0])
+def test_a_joiner_starts_from_what_it_hears_and_does_not_lift_a_converged_cluster(listen_ticks: int) -> None:
+    net = Net()
+    net.add(Member(config(2, A, excitation=Constant(1e-3)), ()))
+    b = net.add(Member(config(5, B, excitation=Constant(1e-3)), (A,)))
+    for _ in range(300):
+        net.round()
+    assert b.readout.state == STABLE and b.readout.leader == 2
+    settled = b.x
+    joiner = net.add(Member(config(90, C, excitation=Constant(1e-3), listen_ticks=listen_ticks), (B,)))
+    highest = settled
+    for _ in range(300):
+        net.round()
+        highest = max(highest, b.x)
+    estimates = [m.x for m in net.sent_by[C] if isinstance(m, Estimate)]
+    if listen_ticks:
+        # Its first estimate is already near the cluster's (no 90 on the wire); the cluster barely moves.
+        assert estimates[0] <= settled * math.exp(1e-3) + 1e-9
+        assert highest - settled < 0.05
+    else:
+        assert estimates[0] == 90.0 and highest - settled > 1  # the jolt that listening avoids
+    assert joiner.readout.leader == b.readout.leader == 2 and not joiner.listening
+
+
+def test_a_joiner_that_hears_nobody_starts_at_its_own_id_and_explicit_estimates_are_honoured() -> None:
+    alone = Member(config(7, A, listen_ticks=30), (B,))
+    sends = []
+    for _ in range(30):
+        sends += alone.tick().sends
+        assert alone.listening and alone.x == 7.0 and alone.last_tick is None
+    assert all(isinstance(m, Hello) for _, m in sends) and len(sends) == 30 // 4
+    alone.tick()
+    assert not alone.listening and alone.last_tick is not None and alone.last_tick.x_before == 7.0
+    given_state = Member(config(7, A, initial_estimate=3.5), (B,))
+    assert not given_state.listening
+    given_state.tick()
+    assert given_state.last_tick is not None and given_state.last_tick.x_before == 3.5
+    # Recordings from before listening existed replay without it.
+    legacy = {k: v for k, v in config(7, A).to_dict().items() if k != "listen_ticks"}
+    assert MemberConfig.from_dict(legacy).listen_ticks == 0
+    with pytest.raises(ValueError, match="listen_ticks"):
+        config(7, A, listen_ticks=-1)
