@@ -20,7 +20,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass, fields
+from dataclasses import MISSING, asdict, dataclass, fields
 from typing import Any, ClassVar
 
 import numpy as np
@@ -236,7 +236,8 @@ class Harmonic(Excitation):
 class Momentum(Excitation):
     """Adaptive: an additive push that grows while the member's own estimate keeps rising.
 
-    push = base + gain * max(0, x - x_prev)   (in IDs per round),   h = min(ln(1 + push / x), ceiling)
+    rise = x - x_prev,   push = base + gain * max(0, rise - deadband * base)   (in IDs per round),
+    h = min(ln(1 + push / x), ceiling)
 
     At rest (x not rising) the push is ``base`` IDs per round whatever the ID level, so the
     settled error no longer grows with M*; while the estimate climbs the push follows its
@@ -244,11 +245,21 @@ class Momentum(Excitation):
     as soon as the rise stops. h is bounded by ``ceiling`` and never below ln(1 + base/M_i)
     > 0, so it keeps exciting from any state (docs/EXCITATION.md). Inputs: the member's own
     current and previous estimate only.
+
+    The deadband: a rise smaller than ``deadband * base`` does not feed the momentum. A
+    converged cluster whose profile shifts a little (a member that is not the leader leaves
+    or joins) rises by far less than ``base`` per round at any member; without the deadband
+    gain > 1 amplified that creep into an overshoot whose slow way back kept every readout
+    `electing` for seconds. A climb that matters is never held back: while nothing holds the
+    estimates down, their degree-weighted mean rise is at least ``base`` per round, so some
+    member always rises by more than ``deadband * base`` (deadband < 1) and its momentum
+    carries its neighbours. deadband = 0 is the design without it.
     """
 
     base: float
     gain: float
     ceiling: float
+    deadband: float = 0.0
     kind: ClassVar[str] = "momentum"
     stateful: ClassVar[bool] = True
 
@@ -256,13 +267,17 @@ class Momentum(Excitation):
         _positive("base", _finite("base", self.base))
         _non_negative("gain", _finite("gain", self.gain))
         _positive("ceiling", _finite("ceiling", self.ceiling))
+        deadband = _finite("deadband", self.deadband)
+        if not 0 <= deadband < 1:
+            raise ParameterError(f"excitation deadband = {self.deadband!r} must be in [0, 1) (a fraction of base: "
+                                 "at 1 or more a climb at the base speed would never gather momentum)")
 
     def value(self, t: int) -> float:
         raise TypeError("a momentum excitation depends on the member's estimates, not on t: use adaptive()")
 
     def adaptive(self, x: float, previous: float, pull: float) -> float:
-        rise = x - previous
-        push = self.base + self.gain * rise if rise > 0 else self.base
+        excess = x - previous - self.deadband * self.base
+        push = self.base + self.gain * excess if excess > 0 else self.base
         return min(math.log1p(push / x), self.ceiling)
 
     @classmethod
@@ -274,17 +289,19 @@ class Momentum(Excitation):
         base = np.array([s.base for s in signals], dtype=float)  # type: ignore[attr-defined]
         gain = np.array([s.gain for s in signals], dtype=float)  # type: ignore[attr-defined]
         ceiling = np.array([s.ceiling for s in signals], dtype=float)  # type: ignore[attr-defined]
+        dead = np.array([s.deadband * s.base for s in signals], dtype=float)  # type: ignore[attr-defined]
 
         def evaluate(x: np.ndarray, previous: np.ndarray, pull: np.ndarray) -> np.ndarray:
-            push = base + gain * np.maximum(x - previous, 0.0)
+            push = base + gain * np.maximum(x - previous - dead, 0.0)
             return np.minimum(np.log1p(push / x), ceiling)
 
         return evaluate
 
 
 #: The daemons' default (docs/EXCITATION.md: chosen on the suite's leader-leaves cases; settled
-#: error at most 0.17 ID there, 0.32 on the tuner's diameter-16 spine).
-DEFAULT_MOMENTUM = Momentum(base=3e-4, gain=1.15, ceiling=0.01)
+#: error at most 0.17 ID there, 0.32 on the tuner's diameter-16 spine; the deadband keeps
+#: benign membership changes from disturbing a converged cluster).
+DEFAULT_MOMENTUM = Momentum(base=3e-4, gain=1.15, ceiling=0.01, deadband=0.5)
 
 
 def _never_on(signal: Excitation, period: float) -> bool:
@@ -318,10 +335,11 @@ def excitation_from_dict(data: Mapping[str, Any]) -> Excitation:
     unknown = given - names
     if unknown:
         raise ParameterError(f"excitation {kind!r} has unknown field(s) {sorted(unknown)}; expected {sorted(names)}")
-    missing = names - given
+    required = {f.name for f in fields(cls) if f.default is MISSING and f.default_factory is MISSING}
+    missing = required - given
     if missing:
         raise ParameterError(f"excitation {kind!r} is missing field(s) {sorted(missing)}")
-    return cls(**{name: data[name] for name in names})
+    return cls(**{name: data[name] for name in names & given})
 
 
 def excitation_from_json(text: str) -> Excitation:

@@ -8,6 +8,7 @@ import math
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from member_net import Net
 
 from leader_elect.excitation import Constant
 from leader_elect.member import ELECTING, STABLE, Member, MemberConfig
@@ -155,30 +156,6 @@ def test_decoder_never_raises_anything_but_protocol_error(frames: list[bytes]) -
         return
     body = json.loads(encode(message)[2])
     assert all(not isinstance(v, float) or math.isfinite(v) for v in body.values())
-
-
-class Net:
-    """Members wired by endpoint; every send is delivered before the next round of ticks."""
-
-    def __init__(self) -> None:
-        self.members: dict[str, Member] = {}
-        self.pending: list[tuple[str, object]] = []
-        self.sent_by: dict[str, list] = {}
-
-    def add(self, member: Member) -> Member:
-        self.members[member.config.endpoint] = member
-        self.pending.extend(member.start().sends)
-        return member
-
-    def round(self) -> None:
-        while self.pending:
-            endpoint, message = self.pending.pop(0)
-            if endpoint in self.members:
-                self.pending.extend(self.members[endpoint].receive(message).sends)
-        for endpoint, member in self.members.items():
-            sends = member.tick().sends
-            self.sent_by.setdefault(endpoint, []).extend(m for _, m in sends)
-            self.pending.extend(sends)
 
 
 @pytest.mark.parametrize("listen_ticks", [40, 0])

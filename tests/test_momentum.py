@@ -7,9 +7,11 @@ import math
 import numpy as np
 import pytest
 from conftest import random_scenario
+from member_net import Net
 
-from leader_elect.excitation import Momentum, excitation_from_json
-from leader_elect.member import Member, MemberConfig
+from leader_elect.errors import ParameterError
+from leader_elect.excitation import DEFAULT_MOMENTUM, Momentum, excitation_from_dict, excitation_from_json
+from leader_elect.member import STABLE, Member, MemberConfig
 from leader_elect.protocol import Estimate
 from leader_elect.simulator import simulate
 
@@ -28,20 +30,73 @@ def test_bounded_and_never_zero() -> None:
         DESIGN.value(3)
 
 
-def test_vectorised_equals_scalar() -> None:
-    evaluate = Momentum.batch_adaptive([DESIGN] * 4)
-    x = np.array([0.5, 2.0, 40.0, 1e5])
-    previous = np.array([0.5, 1.9, 41.0, 9.9e4])
-    expected = [DESIGN.adaptive(a, b, 0.0) for a, b in zip(x, previous, strict=True)]
-    assert np.allclose(evaluate(x, previous, np.zeros(4)), expected, rtol=1e-15, atol=0)
+@pytest.mark.parametrize("design", [DESIGN, DEFAULT_MOMENTUM])
+def test_vectorised_equals_scalar(design: Momentum) -> None:
+    evaluate = Momentum.batch_adaptive([design] * 6)
+    x = np.array([0.5, 2.0, 40.0, 1e5, 3.0, 3.0])
+    previous = np.array([0.5, 1.9, 41.0, 9.9e4, 3.0 - 1e-4, 3.0 - 2e-4])  # the last two: inside, beyond deadband
+    expected = [design.adaptive(a, b, 0.0) for a, b in zip(x, previous, strict=True)]
+    assert np.allclose(evaluate(x, previous, np.zeros(6)), expected, rtol=1e-15, atol=0)
+
+
+def test_the_deadband_ignores_a_creep_below_it_and_is_validated() -> None:
+    x = 3.0
+    at_rest = DEFAULT_MOMENTUM.adaptive(x, x, 0.0)
+    assert DEFAULT_MOMENTUM.adaptive(x, x - 0.4 * DEFAULT_MOMENTUM.base, 0.0) == at_rest
+    assert DEFAULT_MOMENTUM.adaptive(x, x - 3 * DEFAULT_MOMENTUM.base, 0.0) > at_rest
+    assert excitation_from_dict({"kind": "momentum", "base": 3e-4, "gain": 1.15, "ceiling": 0.01}).deadband == 0.0
+    for bad in (1.0, -0.1, float("nan")):
+        with pytest.raises(ParameterError, match="deadband"):
+            Momentum(3e-4, 1.15, 0.01, bad)
+
+
+RING_IDS = [3, 11, 1, 15, 7, 6, 4, 9, 8, 12, 16, 2, 13, 14, 10, 5]
+
+
+def _ring_cluster(design: Momentum) -> Net:
+    """16 members on a ring, IDs scattered, run until every readout is stable on 1."""
+    endpoints = [f"tcp://127.0.0.1:{2000 + i}" for i in range(16)]
+    net = Net()
+    for i, member_id in enumerate(RING_IDS):
+        net.add(Member(MemberConfig(member_id, endpoints[i], excitation=design), (endpoints[i - 1],)))
+    for _ in range(20):
+        for _ in range(500):
+            net.round()
+        if net.all_stable_on(1):
+            break
+    assert net.all_stable_on(1)
+    return net
+
+
+@pytest.mark.parametrize("deadband", [0.0, DEFAULT_MOMENTUM.deadband])
+def test_a_restarted_member_that_is_not_the_leader_leaves_the_others_stable(deadband: float) -> None:
+    """Without the deadband the small creep of the settled profile grows into an overshoot."""
+    net = _ring_cluster(Momentum(DEFAULT_MOMENTUM.base, DEFAULT_MOMENTUM.gain, DEFAULT_MOMENTUM.ceiling, deadband))
+    victim = f"tcp://127.0.0.1:{2000 + RING_IDS.index(16)}"
+    gone = net.remove(victim)
+    for _ in range(1500):  # its neighbours drop it and the profile settles without it
+        net.round()
+    assert net.all_stable_on(1)
+    net.add(Member(gone.config, gone.seeds))  # joins quietly, from what it hears
+    others_unsettled = 0
+    for _ in range(1500):
+        net.round()
+        others_unsettled += not all(m.readout.state == STABLE and m.readout.leader == 1
+                                    for endpoint, m in net.members.items() if endpoint != victim)
+    assert net.all_stable_on(1)
+    if deadband:
+        assert others_unsettled == 0
+    else:
+        assert others_unsettled > 50
 
 
 @pytest.mark.parametrize("start", ["below", "above", "consensual", "random"])
 @pytest.mark.parametrize("seed", [21, 22, 23])
-def test_global_attractiveness_from_any_state(start: str, seed: int) -> None:
+@pytest.mark.parametrize("design", [DESIGN, DEFAULT_MOMENTUM])
+def test_global_attractiveness_from_any_state(start: str, seed: int, design: Momentum) -> None:
     """Theorem 1 claim 1, and a right readout, for the adaptive design from adversarial starts."""
     rng = np.random.default_rng(seed)
-    scenario = random_scenario(rng, DESIGN, start=start, horizon=6000)
+    scenario = random_scenario(rng, design, start=start, horizon=6000)
     trajectory = simulate(scenario)
     mstar = min(m.M for m in scenario.members)
     tail = trajectory.x[-500:]
