@@ -8,10 +8,10 @@ import math
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from member_net import Net
 
 from leader_elect.excitation import Constant
 from leader_elect.member import ELECTING, STABLE, Member, MemberConfig
+from leader_elect.memory_net import MemoryNet as Net
 from leader_elect.protocol import (
     TAG,
     Bye,

@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 from conftest import random_scenario
-from member_net import Net
 
 from leader_elect.errors import ParameterError
 from leader_elect.excitation import DEFAULT_MOMENTUM, Momentum, excitation_from_dict, excitation_from_json
-from leader_elect.member import STABLE, Member, MemberConfig
+from leader_elect.member import Member, MemberConfig
+from leader_elect.memory_net import MemoryNet as Net
 from leader_elect.protocol import Estimate
 from leader_elect.simulator import simulate
 
@@ -62,9 +62,9 @@ def _ring_cluster(design: Momentum) -> Net:
     for _ in range(20):
         for _ in range(500):
             net.round()
-        if net.all_stable_on(1):
+        if net.stable_on(1):
             break
-    assert net.all_stable_on(1)
+    assert net.stable_on(1)
     return net
 
 
@@ -76,14 +76,13 @@ def test_a_restarted_member_that_is_not_the_leader_leaves_the_others_stable(dead
     gone = net.remove(victim)
     for _ in range(1500):  # its neighbours drop it and the profile settles without it
         net.round()
-    assert net.all_stable_on(1)
+    assert net.stable_on(1)
     net.add(Member(gone.config, gone.seeds))  # joins quietly, from what it hears
     others_unsettled = 0
     for _ in range(1500):
         net.round()
-        others_unsettled += not all(m.readout.state == STABLE and m.readout.leader == 1
-                                    for endpoint, m in net.members.items() if endpoint != victim)
-    assert net.all_stable_on(1)
+        others_unsettled += not net.stable_on(1, but=victim)
+    assert net.stable_on(1)
     if deadband:
         assert others_unsettled == 0
     else:
