@@ -19,7 +19,7 @@ Printed (figures, no assertions):
   member's file to the kill (bounded by the 200 ms flush), median and largest, and
   whether every killed file was readable.
 
-    python benchmarks/soak.py [--members 16] [--seconds 600] [--churn-s 10] [--loss 0.05]
+    python benchmarks/soak.py [--members 16] [--seconds 600] [--churn-s 10] [--loss 0.05] [--setting K=V ...]
 """
 
 from __future__ import annotations
@@ -158,7 +158,7 @@ class Observed:
 def observe(args: argparse.Namespace, workdir: Path, rng: random.Random) -> Observed:
     """Start the cluster, churn it for ``args.seconds`` while sampling; every member is stopped on return."""
     ids = rng.sample(range(1, 10 * args.members + 1), args.members)
-    settings = {"tick_ms": args.tick_ms, "drop_probability": args.loss}
+    settings = {"tick_ms": args.tick_ms, "drop_probability": args.loss, **dict(args.setting)}
     with LocalCluster(workdir, settings) as cluster:
         members = [cluster.add(member_id, start=False) for member_id in ids]
         for a, b in ring_with_chords(args.members):
@@ -208,7 +208,8 @@ def run(args: argparse.Namespace) -> dict:
     growth = [g for g in (life.growth_mb_per_hour() for life in seen.ended) if g is not None]
     samples = seen.samples
     return {
-        "members": args.members, "seconds": args.seconds, "loss": args.loss, "churn_s": args.churn_s,
+        "members": args.members, "seconds": args.seconds, "settings": dict(args.setting), "loss": args.loss,
+        "churn_s": args.churn_s,
         "samples": len(samples), "agreed_fraction": sum(samples) / len(samples) if samples else None,
         "longest_disagreement_s": seen.longest_s, "kills": len(seen.soak.kills),
         "leader_kills": seen.soak.kill_count // 3, "crashes": seen.soak.crashes,
@@ -220,6 +221,21 @@ def run(args: argparse.Namespace) -> dict:
     }
 
 
+def setting(text: str) -> tuple[str, str]:
+    """KEY=TOML for --setting, checked the way a member would read it."""
+    import tomllib
+
+    key, sep, value = text.partition("=")
+    key, value = key.strip(), value.strip()
+    try:
+        tomllib.loads(f"{key} = {value}")
+    except tomllib.TOMLDecodeError as error:
+        raise argparse.ArgumentTypeError(f"{text!r} is not KEY=TOML-VALUE: {error}") from None
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"{text!r} is not KEY=TOML-VALUE")
+    return key, value
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--members", type=int, default=16)
@@ -228,6 +244,9 @@ def main() -> None:
     parser.add_argument("--loss", type=float, default=0.05)
     parser.add_argument("--tick-ms", type=float, default=10.0)
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--setting", type=setting, action="append", default=[], metavar="KEY=TOML",
+                        help="A member config key and its TOML value, to compare variants (repeatable), "
+                             "e.g. listen_ticks=0 or 'h={ kind = \"constant\", amplitude = 1e-3 }'.")
     args = parser.parse_args()
     result = run(args)
     print(json.dumps(result, indent=2))
