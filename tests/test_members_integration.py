@@ -165,3 +165,26 @@ def test_watch_streams_each_leader_change_until_its_count(tmp_path: Path) -> Non
             record = watcher.next_record()
             assert record is not None and record["kind"] == "leader-changed" and record["old_leader"] == 4
             assert watcher.next_record() is None and watcher.process.wait(timeout=30) == 0
+
+
+def test_a_restarted_member_joins_quietly_from_what_it_hears(tmp_path: Path) -> None:
+    """Its first estimate on the wire is the cluster's level, not its own ID.
+
+    Were it to start at its ID, even its first law step (pulled by at most kappa towards its
+    neighbours) would put some 90 on the wire, lifting its neighbours by tens of IDs.
+    """
+    from leader_elect.mcaplog import member_files, read_file
+
+    with LocalCluster(tmp_path) as cluster:
+        members = cluster.ring([3, 600, 4, 900, 5])
+        cluster.wait_for_leader(3)
+        highest = members[3]
+        highest.signal(signal.SIGKILL)
+        cluster.wait_for_leader(3)
+        highest.start()
+        cluster.wait_for_leader(3)
+        assert highest.status()["joining"] is False
+        highest.signal(signal.SIGTERM)
+    newest = member_files(tmp_path / "run")[f"m{highest.port}"][-1]
+    sent = [e.data["body"]["x"] for e in read_file(newest).topic("/sent") if e.data["type"] == "ESTIMATE"]
+    assert sent and sent[0] < 4.0, sent[:3]  # the cluster sits just above 3
