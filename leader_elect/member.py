@@ -241,9 +241,14 @@ class Member:
         step.events.extend(self._update_readout())
         estimate = Estimate(self.member_id, self.config.endpoint, self.ticks, self.x)
         step.sends.extend((endpoint, estimate) for endpoint in sorted(self.neighbours))
-        if self.ticks % self.config.hello_every == 0:
-            step.sends.extend((s, self._hello(reply=True)) for s in self.seeds if s not in self.neighbours)
+        step.sends.extend(self._hellos_due())
         return step
+
+    def _hellos_due(self) -> list[tuple[str, Message]]:
+        """Every ``hello_every`` ticks: HELLO to the seeds that are not (or no longer) neighbours."""
+        if self.ticks % self.config.hello_every:
+            return []
+        return [(s, self._hello(reply=True)) for s in self.seeds if s not in self.neighbours]
 
     def _start_from(self, lowest_heard: float) -> None:
         """End the quiet join: the initial state is the lowest estimate heard, within [mu, M_i]."""
@@ -253,11 +258,8 @@ class Member:
 
     def _listen(self) -> Step:
         """A tick spent joining quietly: count it, keep saying HELLO, send no estimate."""
-        step = Step()
         self.ticks += 1
-        if self.ticks % self.config.hello_every == 0:
-            step.sends.extend((s, self._hello(reply=True)) for s in self.seeds if s not in self.neighbours)
-        return step
+        return Step(sends=self._hellos_due())
 
     def set_id(self, new_id: int) -> Step:
         """Change M_i at run time; the estimate is clipped into the new [mu, M]."""
