@@ -224,6 +224,8 @@ def status(endpoint: str = CONNECT, as_json: bool = JSON, timeout: float = TIMEO
         return
     typer.echo(_leader_line(view))
     typer.echo(f"  endpoint {view['endpoint']}, tick {view['tick']}, uptime {view['uptime_s']:.1f} s")
+    if view.get("joining"):  # older members do not report it
+        typer.echo("  joining quietly: waiting for a neighbour's estimate to start from (docs/OPERATIONS.md)")
     for n in view["neighbours"]:
         estimate = "-" if n["estimate"] is None else f"{n['estimate']:.6g}"
         typer.echo(f"  neighbour {n['id']:>6} at {n['endpoint']}: estimate {estimate}, age {n['age_ms']:.0f} ms")

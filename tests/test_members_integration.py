@@ -188,3 +188,16 @@ def test_a_restarted_member_joins_quietly_from_what_it_hears(tmp_path: Path) -> 
     newest = member_files(tmp_path / "run")[f"m{highest.port}"][-1]
     sent = [e.data["body"]["x"] for e in read_file(newest).topic("/sent") if e.data["type"] == "ESTIMATE"]
     assert sent and sent[0] < 4.0, sent[:3]  # the cluster sits just above 3
+
+
+def test_status_says_when_a_member_is_still_joining(tmp_path: Path) -> None:
+    from leader_elect.ports import free_port
+
+    with LocalCluster(tmp_path) as cluster:
+        waiting = cluster.add(5, start=False, extra={"listen_ticks": 10**6})
+        waiting.peers.append(f"tcp://127.0.0.1:{free_port()}")  # a seed that never answers: nothing to hear
+        waiting.start()
+        wait_until(lambda: waiting.status()["tick"] > 50, timeout=60, what="50 ticks")
+        shown = cli("status", "--connect", waiting.endpoint)
+        assert shown.returncode == 0 and "joining quietly" in shown.stdout, shown.stdout
+        assert waiting.status()["joining"] is True and waiting.view()["state"] == "electing"
