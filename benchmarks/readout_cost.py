@@ -1,0 +1,97 @@
+"""Where failover time goes: the estimates being right versus the readout saying so.
+
+The members' own state machines (leader_elect.memory_net) in synchronous rounds, daemon
+defaults. From a converged cluster the leader (ID 1, given to a member whose loss does not split the
+network) vanishes; printed per topology: the
+round from which every survivor's floor(x + 1e-9) names the new minimum and keeps naming
+it (what the excitation suite counts), the round at which every survivor's readout says
+``stable`` with it (what an operator sees), and the member-rounds in which some member
+still read the departed leader as stable (bounded by staleness plus the news travelling).
+Exact and independent of the machine's load. Asserts nothing.
+
+    python benchmarks/readout_cost.py [--seeds 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import random
+import statistics
+
+import numpy as np
+
+from leader_elect import graphs, topology
+from leader_elect.member import STABLE, Member, MemberConfig
+from leader_elect.memory_net import MemoryNet
+
+LIMIT = 20_000
+
+
+def _leaves_connected(names: list[str], edges: graphs.Edges, member: str) -> bool:
+    rest = [m for m in names if m != member]
+    return topology.is_connected_from(topology.from_edges(rest, [e for e in edges if member not in e]), rest[:1])
+
+
+def failover(edges: graphs.Edges, n: int, seed: int) -> tuple[int | None, int | None, int]:
+    names = graphs.names(n)
+    ids = list(range(1, n + 1))
+    random.Random(seed).shuffle(ids)
+    id_of = dict(zip(names, ids, strict=True))
+    # The leader must be able to leave without splitting the rest (else each part elects its own).
+    holder = next(m for m in names if id_of[m] == 1)
+    leaver = next(m for m in [holder, *names] if _leaves_connected(names, edges, m))
+    id_of[holder], id_of[leaver] = id_of[leaver], id_of[holder]
+    endpoint = {m: f"tcp://10.0.0.{i}:7700" for i, m in enumerate(names)}  # names only: nothing is dialled
+    seeds: dict[str, list[str]] = {m: [] for m in names}
+    for a, b in edges:
+        seeds[a].append(endpoint[b])
+    net = MemoryNet()
+    for m in names:
+        net.add(Member(MemberConfig(id_of[m], endpoint[m]), tuple(seeds[m])))
+    for t in range(LIMIT):
+        net.round()
+        if t % 100 == 0 and net.stable_on(1):
+            break
+    for _ in range(500):
+        net.round()
+    leader = next(m for m in names if id_of[m] == 1)
+    net.remove(endpoint[leader])
+    right_since: int | None = None
+    stale = 0
+    for t in range(1, LIMIT):
+        net.round()
+        if all(math.floor(m.x + 1e-9) == 2 for m in net.members.values()):
+            right_since = t if right_since is None else right_since
+        else:
+            right_since = None
+        stale += sum(1 for m in net.members.values() if m.readout.state == STABLE and m.readout.leader == 1)
+        if net.stable_on(2):
+            return right_since, t, stale
+    return right_since, None, stale
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=3)
+    args = parser.parse_args()
+    rng = np.random.default_rng(2)
+    tops = {"ring16": (graphs.ring(16), 16), "random16": (graphs.random_connected(16, 8, rng), 16),
+            "grid8x8": (graphs.grid(8, 8), 64), "rgg64": (graphs.random_geometric(64, rng), 64)}
+    print("rounds after the leader vanished, median over seeds (IDs 1..N shuffled per seed)")
+    print(f"{'topology':9} | {'estimates right':>15} | {'readout stable':>14} | {'readout share':>13} | "
+          f"{'stale-stable member-rounds':>26}")
+    for name, (edges, n) in tops.items():
+        runs = [failover(edges, n, seed) for seed in range(1, args.seeds + 1)]
+        if any(r[0] is None or r[1] is None for r in runs):
+            print(f"{name:9} | did not settle within {LIMIT} rounds: {runs}")
+            continue
+        right = statistics.median(r[0] for r in runs)  # type: ignore[misc]
+        stable = statistics.median(r[1] for r in runs)  # type: ignore[misc]
+        stale = statistics.median(r[2] for r in runs)
+        print(f"{name:9} | {right:>15.0f} | {stable:>14.0f} | {1 - right / stable:>12.0%} | {stale:>26.0f}",
+              flush=True)
+
+
+if __name__ == "__main__":
+    main()
