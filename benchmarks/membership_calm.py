@@ -28,7 +28,7 @@ import numpy as np
 
 from leader_elect import graphs, topology
 from leader_elect.excitation import DEFAULT_MOMENTUM
-from leader_elect.member import Member, MemberConfig
+from leader_elect.member import Member
 from leader_elect.memory_net import MemoryNet
 
 CONVERGE_LIMIT = 40_000
@@ -40,22 +40,8 @@ VARIANTS = {
 
 
 def converged(edges: graphs.Edges, ids: dict[str, int], settings: dict) -> tuple[MemoryNet, dict[str, str]]:
-    endpoints = {name: f"tcp://10.0.0.{i}:7700" for i, name in enumerate(ids)}  # names only: nothing is dialled
-    seeds: dict[str, list[str]] = {name: [] for name in ids}
-    for a, b in edges:
-        seeds[a].append(endpoints[b])
-    net = MemoryNet()
-    for name, member_id in ids.items():
-        net.add(Member(MemberConfig(member_id, endpoints[name], **settings), tuple(seeds[name])))
-    leader = min(ids.values())
-    for rounds in range(CONVERGE_LIMIT):
-        net.round()
-        if rounds % 100 == 0 and net.stable_on(leader):
-            break
-    for _ in range(500):  # settle the profile past the readout
-        net.round()
-    if not net.stable_on(leader):
-        raise RuntimeError("the cluster did not converge")
+    net, endpoints = MemoryNet.from_edges(edges, ids, **settings)
+    net.settle(min(ids.values()), CONVERGE_LIMIT)
     return net, endpoints
 
 

@@ -22,7 +22,7 @@ import statistics
 import numpy as np
 
 from leader_elect import graphs, topology
-from leader_elect.member import STABLE, Member, MemberConfig
+from leader_elect.member import STABLE
 from leader_elect.memory_net import MemoryNet
 
 LIMIT = 20_000
@@ -42,19 +42,8 @@ def failover(edges: graphs.Edges, n: int, seed: int) -> tuple[int | None, int | 
     holder = next(m for m in names if id_of[m] == 1)
     leaver = next(m for m in [holder, *names] if _leaves_connected(names, edges, m))
     id_of[holder], id_of[leaver] = id_of[leaver], id_of[holder]
-    endpoint = {m: f"tcp://10.0.0.{i}:7700" for i, m in enumerate(names)}  # names only: nothing is dialled
-    seeds: dict[str, list[str]] = {m: [] for m in names}
-    for a, b in edges:
-        seeds[a].append(endpoint[b])
-    net = MemoryNet()
-    for m in names:
-        net.add(Member(MemberConfig(id_of[m], endpoint[m]), tuple(seeds[m])))
-    for t in range(LIMIT):
-        net.round()
-        if t % 100 == 0 and net.stable_on(1):
-            break
-    for _ in range(500):
-        net.round()
+    net, endpoint = MemoryNet.from_edges(edges, id_of)
+    net.settle(1, LIMIT)
     leader = next(m for m in names if id_of[m] == 1)
     net.remove(endpoint[leader])
     right_since: int | None = None

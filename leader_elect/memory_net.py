@@ -8,8 +8,12 @@ then ticks every member in the order they were added.
 
 from __future__ import annotations
 
-from .member import STABLE, Member
+from typing import Any
+
+from .member import STABLE, Member, MemberConfig
 from .protocol import Message
+
+Edges = list[tuple[str, str]]
 
 
 class MemoryNet:
@@ -19,6 +23,33 @@ class MemoryNet:
         self.members: dict[str, Member] = {}
         self.pending: list[tuple[str, Message]] = []
         self.sent_by: dict[str, list[Message]] = {}
+
+    @classmethod
+    def from_edges(cls, edges: Edges, ids: dict[str, int], **config: Any) -> tuple[MemoryNet, dict[str, str]]:
+        """One member per name in ``ids``; each edge (a, b) makes b a seed of a. Returns the net and endpoints.
+
+        Endpoints are ``inproc://NAME``: labels only, nothing is ever dialled.
+        """
+        endpoints = {name: f"inproc://{name}" for name in ids}
+        seeds: dict[str, list[str]] = {name: [] for name in ids}
+        for a, b in edges:
+            if a in ids and b in ids:
+                seeds[a].append(endpoints[b])
+        net = cls()
+        for name, member_id in ids.items():
+            net.add(Member(MemberConfig(member_id, endpoints[name], **config), tuple(seeds[name])))
+        return net, endpoints
+
+    def settle(self, leader: int, limit: int = 40_000, extra: int = 500) -> None:
+        """Rounds until every readout is stable on ``leader``, then ``extra`` more; raises if it never is."""
+        for rounds in range(limit):
+            self.round()
+            if rounds % 100 == 0 and self.stable_on(leader):
+                break
+        for _ in range(extra):
+            self.round()
+        if not self.stable_on(leader):
+            raise RuntimeError(f"the members did not settle on leader {leader} within {limit} rounds")
 
     def add(self, member: Member) -> Member:
         self.members[member.config.endpoint] = member

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 from conftest import random_scenario
 
+from leader_elect import graphs
 from leader_elect.errors import ParameterError
 from leader_elect.excitation import DEFAULT_MOMENTUM, Momentum, excitation_from_dict, excitation_from_json
 from leader_elect.member import Member, MemberConfig
@@ -53,26 +55,19 @@ def test_the_deadband_ignores_a_creep_below_it_and_is_validated() -> None:
 RING_IDS = [3, 11, 1, 15, 7, 6, 4, 9, 8, 12, 16, 2, 13, 14, 10, 5]
 
 
-def _ring_cluster(design: Momentum) -> Net:
+def _ring_cluster(design: Momentum) -> tuple[Net, dict[str, str]]:
     """16 members on a ring, IDs scattered, run until every readout is stable on 1."""
-    endpoints = [f"tcp://127.0.0.1:{2000 + i}" for i in range(16)]
-    net = Net()
-    for i, member_id in enumerate(RING_IDS):
-        net.add(Member(MemberConfig(member_id, endpoints[i], excitation=design), (endpoints[i - 1],)))
-    for _ in range(20):
-        for _ in range(500):
-            net.round()
-        if net.stable_on(1):
-            break
-    assert net.stable_on(1)
-    return net
+    names = graphs.names(16)
+    net, endpoints = Net.from_edges(graphs.ring(16), dict(zip(names, RING_IDS, strict=True)), excitation=design)
+    net.settle(1, limit=10_000, extra=0)
+    return net, endpoints
 
 
 @pytest.mark.parametrize("deadband", [0.0, DEFAULT_MOMENTUM.deadband])
 def test_a_restarted_member_that_is_not_the_leader_leaves_the_others_stable(deadband: float) -> None:
     """Without the deadband the small creep of the settled profile grows into an overshoot."""
-    net = _ring_cluster(Momentum(DEFAULT_MOMENTUM.base, DEFAULT_MOMENTUM.gain, DEFAULT_MOMENTUM.ceiling, deadband))
-    victim = f"tcp://127.0.0.1:{2000 + RING_IDS.index(16)}"
+    net, endpoints = _ring_cluster(replace(DEFAULT_MOMENTUM, deadband=deadband))
+    victim = endpoints[str(RING_IDS.index(16) + 1)]
     gone = net.remove(victim)
     for _ in range(1500):  # its neighbours drop it and the profile settles without it
         net.round()
