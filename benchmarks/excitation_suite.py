@@ -66,9 +66,7 @@ def _structure(names: list[str], edges: graphs.Edges) -> dict[str, frozenset[str
 def _non_cut(names: list[str], edges: graphs.Edges, rng: np.random.Generator) -> str:
     """A member whose leaving keeps the rest connected (so the case has one right answer)."""
     for candidate in rng.permutation(names):
-        rest = [n for n in names if n != candidate]
-        kept = [e for e in edges if candidate not in e]
-        if topology.is_connected_from(_structure(rest, kept), rest[:1]):
+        if topology.connected_without(names, edges, str(candidate)):
             return str(candidate)
     raise ValueError("no member can leave without splitting the network")
 

@@ -66,10 +66,7 @@ def victims(names: list[str], edges: graphs.Edges, ids: dict[str, int], count: i
             rng: np.random.Generator) -> list[str]:
     chosen = []
     for candidate in rng.permutation(names):
-        rest = [n for n in names if n != candidate]
-        kept = [e for e in edges if candidate not in e]
-        if ids[str(candidate)] != min(ids.values()) and \
-                topology.is_connected_from(topology.from_edges(rest, kept), rest[:1]):
+        if ids[str(candidate)] != min(ids.values()) and topology.connected_without(names, edges, str(candidate)):
             chosen.append(str(candidate))
         if len(chosen) == count:
             break

@@ -28,11 +28,6 @@ from leader_elect.memory_net import MemoryNet
 LIMIT = 20_000
 
 
-def _leaves_connected(names: list[str], edges: graphs.Edges, member: str) -> bool:
-    rest = [m for m in names if m != member]
-    return topology.is_connected_from(topology.from_edges(rest, [e for e in edges if member not in e]), rest[:1])
-
-
 def failover(edges: graphs.Edges, n: int, seed: int) -> tuple[int | None, int | None, int]:
     names = graphs.names(n)
     ids = list(range(1, n + 1))
@@ -40,7 +35,7 @@ def failover(edges: graphs.Edges, n: int, seed: int) -> tuple[int | None, int | 
     id_of = dict(zip(names, ids, strict=True))
     # The leader must be able to leave without splitting the rest (else each part elects its own).
     holder = next(m for m in names if id_of[m] == 1)
-    leaver = next(m for m in [holder, *names] if _leaves_connected(names, edges, m))
+    leaver = next(m for m in [holder, *names] if topology.connected_without(names, edges, m))
     id_of[holder], id_of[leaver] = id_of[leaver], id_of[holder]
     net, endpoint = MemoryNet.from_edges(edges, id_of)
     net.settle(1, LIMIT)

@@ -23,7 +23,7 @@ DEFAULT_KAPPA = 0.9
 DEFAULT_MU = 0.5
 DEFAULT_STALENESS_TICKS = 25
 DEFAULT_WINDOW = 40
-DEFAULT_LISTEN_TICKS = 40
+DEFAULT_LISTEN_TICKS = MemberConfig.listen_ticks  # one default, kept with the member
 
 CONFIG_KEYS = {"id", "bind", "peers", "tick_ms", "mu", "kappa", "h", "staleness_ticks", "window", "hello_every",
                "initial_estimate", "listen_ticks", "drop_probability", "delay_ms", "fault_seed", "keys", "metrics_port",

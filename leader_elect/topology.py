@@ -43,6 +43,17 @@ def is_connected_from(structure: Mapping[str, frozenset[str]], sources: Iterable
     return reached >= set(structure)
 
 
+def connected_without(members: Iterable[str], edges: Iterable[tuple[str, str]], gone: str) -> bool:
+    """True when the members other than ``gone`` stay connected by the edges that do not touch it.
+
+    A leaving member that splits the rest would leave each part with its own minimum, so
+    benchmarks pick their leavers with this.
+    """
+    rest = [m for m in members if m != gone]
+    kept = [e for e in edges if gone not in e]
+    return not rest or is_connected_from(from_edges(rest, kept), rest[:1])
+
+
 def diameter(structure: Mapping[str, frozenset[str]]) -> int:
     """Longest shortest path (hops) over a connected structure, by breadth-first search."""
     longest = 0
