@@ -2,12 +2,15 @@
 
 One ROUTER socket bound at the member's endpoint serves peers (their DEALERs) and
 control clients (REQ or DEALER). Peer traffic goes out through one DEALER per
-neighbour endpoint, whose ZeroMQ routing identity is our own endpoint: a receiver
-refuses a peer message whose claimed endpoint is not the identity it came from. With
-``--keys DIR`` every socket is CurveZMQ and ``auth.CurveGuard`` decides who may connect
-and do what (docs/SECURITY.md). The tick timer runs on ``time.monotonic``, so a jump of
-the wall clock changes nothing. SIGTERM/SIGINT: BYE to every neighbour, exit 0; SIGHUP
-reloads the allowlist.
+neighbour endpoint. A neighbour is whoever its messages say it is (the ``endpoint``
+field); ZeroMQ routing identities are left to ZeroMQ, one per connection, so nothing a
+sender does with identities can steal or strand another member's connection
+(docs/PROTOCOL.md, "Links"). With ``--keys DIR`` every socket is CurveZMQ and
+``auth.CurveGuard`` binds each connection's key to the endpoint it may speak for
+(docs/SECURITY.md). ZMTP heartbeats close connections whose peer stopped answering
+(a partition, a frozen process), and DEALERs redial. The tick timer runs on
+``time.monotonic``, so a jump of the wall clock changes nothing. SIGTERM/SIGINT: BYE to
+every neighbour, exit 0; SIGHUP reloads the allowlist.
 """
 
 from __future__ import annotations
@@ -49,6 +52,18 @@ PEER_SEND_HWM = 64
 BYE_LINGER_MS = 300
 METRICS_EVERY_TICKS = 10
 REDIAL_S = 2.0
+#: ZMTP heartbeats on every peer and control connection: a connection whose peer has not
+#: answered a PING for HEARTBEAT_TIMEOUT_MS (a cut link, a stopped process) is closed, and a
+#: DEALER redials. Without them a half-open TCP connection is kept for many minutes.
+HEARTBEAT_IVL_MS = 500
+HEARTBEAT_TIMEOUT_MS = 1500
+#: A connect that gets no answer (SYN dropped by a partition) is abandoned after this and
+#: retried RECONNECT_IVL_MS later, so a healed link is used again within about a second.
+CONNECT_TIMEOUT_MS = 1000
+RECONNECT_IVL_MS = 100
+#: Requests whose message type is one of these never get a reply: peers do not read
+#: what members send back, and answering a REPLY could start a loop.
+UNANSWERED_TYPES = (b"HELLO", b"ESTIMATE", b"BYE", b"REPLY")
 
 
 @dataclass
@@ -64,6 +79,18 @@ class Counters:
         return {"messages_in": self.messages_in, "messages_out": self.messages_out, "send_drops": self.send_drops,
                 "control_requests": self.control_requests, "late_ticks": self.late_ticks,
                 "rejects": dict(self.rejects), "rejects_total": sum(self.rejects.values())}
+
+
+def set_heartbeats(socket: zmq.Socket) -> None:
+    """ZMTP PINGs, and closing a connection whose peer stopped answering them."""
+    socket.setsockopt(zmq.HEARTBEAT_IVL, HEARTBEAT_IVL_MS)
+    socket.setsockopt(zmq.HEARTBEAT_TIMEOUT, HEARTBEAT_TIMEOUT_MS)
+    socket.setsockopt(zmq.HEARTBEAT_TTL, HEARTBEAT_TIMEOUT_MS)
+
+
+def error_reply(reason: str, detail: str) -> Reply:
+    """The one shape of every error answer: a stable ``reason`` key and a readable ``error``."""
+    return Reply("error", {"error": f"{reason}: {detail}" if detail else reason, "reason": reason})
 
 
 class MemberDaemon:
@@ -86,10 +113,10 @@ class MemberDaemon:
         self.guard = CurveGuard(keys, bind, self.context, self._refused, self._log) if keys is not None else None
         self.router = self.context.socket(zmq.ROUTER)
         self.router.setsockopt(zmq.ROUTER_MANDATORY, 1)
-        # A restarted member dials with the same identity (its endpoint) while the dead connection may
-        # linger: the new connection takes the identity over instead of being ignored.
-        self.router.setsockopt(zmq.ROUTER_HANDOVER, 1)
+        # No ROUTER_HANDOVER and no identities chosen by peers: ZeroMQ gives every connection its own
+        # routing id, so a connection can neither be taken over nor lose the one it has.
         self.router.setsockopt(zmq.MAXMSGSIZE, 64 * 1024)
+        set_heartbeats(self.router)
         if self.guard is not None:
             self.guard.serve(self.router)
         self.router.bind(bind)
@@ -218,14 +245,12 @@ class MemberDaemon:
             message = decode(payload)
         except ProtocolError as error:
             self._reject(error.reason, str(error), payload)
+            if len(payload) < 2 or bytes(payload[1]) not in UNANSWERED_TYPES:
+                # A control request that is not valid still gets its one reply, saying why.
+                self._reply(envelope, error_reply(error.reason, error.detail))
             return
         if message.peer:
-            endpoint = message.endpoint  # type: ignore[attr-defined]
-            if envelope[0] != endpoint.encode():
-                self._reject("sender-mismatch", f"{message.type.decode()} claims {endpoint} but came from "
-                             f"identity {envelope[0][:60]!r}", payload)
-                return
-            refusal = self.guard.check_peer(user, endpoint) if self.guard is not None else None
+            refusal = self.guard.check_peer(user, message.endpoint) if self.guard is not None else None  # type: ignore[attr-defined]
             if refusal is not None:
                 self._reject(refusal.reason, refusal.detail, payload)
                 return
@@ -233,7 +258,7 @@ class MemberDaemon:
             refusal = self.guard.check_control(user, message.type)
             if refusal is not None:
                 self._reject(refusal.reason, refusal.detail, payload)
-                self._reply(envelope, Reply("error", {"error": f"{refusal.reason}: {refusal.detail}"}))
+                self._reply(envelope, error_reply(refusal.reason, refusal.detail))
                 return
         self.counters.messages_in += 1
         if message.peer:
@@ -274,15 +299,15 @@ class MemberDaemon:
             try:
                 self._feed("set-id", lambda: self.member.set_id(message.id), {"new_id": message.id})
             except ValueError as error:
-                return Reply("error", {"error": str(error)})
+                return error_reply("id", str(error))
             return Reply("ok", {"id": message.id})
         if isinstance(message, WatchRequest):
             identity = envelope[0]
             if identity not in self.watchers and len(self.watchers) >= MAX_WATCHERS:
-                return Reply("error", {"error": f"too many watchers (limit {MAX_WATCHERS})"})
+                return error_reply("watchers", f"too many watchers (limit {MAX_WATCHERS})")
             self.watchers[identity] = time.monotonic() + WATCH_LEASE_S
             return Reply("watching", {"lease_s": WATCH_LEASE_S, **self.member.leader_view()})
-        return Reply("error", {"error": f"unsupported request {message.type!r}"})  # pragma: no cover
+        return error_reply("type", f"unsupported request {message.type!r}")  # pragma: no cover
 
     def status(self) -> dict[str, Any]:
         config = self.member.config
@@ -363,7 +388,9 @@ class MemberDaemon:
             socket = self.context.socket(zmq.DEALER)
             socket.setsockopt(zmq.SNDHWM, PEER_SEND_HWM)
             socket.setsockopt(zmq.LINGER, 0)
-            socket.setsockopt(zmq.IDENTITY, self.bind.encode())  # what receivers check our claims against
+            socket.setsockopt(zmq.CONNECT_TIMEOUT, CONNECT_TIMEOUT_MS)
+            socket.setsockopt(zmq.RECONNECT_IVL, RECONNECT_IVL_MS)
+            set_heartbeats(socket)
             if self.guard is not None and not self.guard.dial(socket, endpoint):
                 socket.close()
                 self.counters.send_drops += 1

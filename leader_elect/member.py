@@ -19,12 +19,30 @@ FALL_TOLERANCE. A climb after a leader left always moves at least the former (th
 excitation pushes every estimate that nothing holds down), and a fall towards a lower
 leader moves more than the latter until it is within reach of its fixed point, so a
 value that is nobody's ID is not reported. Otherwise it reports ``electing``.
-A member that was given seed peers but hears no neighbour also reports ``electing``.
+
+Isolation (rules 2): the readout rule is the same for every member, seeded or not. A
+member that hears nobody is a component of one: its neighbours expire after
+``staleness_ticks``, its estimate climbs to M_i, and after a steady ``window`` it names
+itself the stable leader, so a component always ends up with a leader. A member that has
+never heard anybody waits at least ``staleness_ticks + window`` ticks from its start, as
+long as one whose neighbours fell silent waits for them to expire and its readout to
+settle; one that already led stays the leader. (Rules 1, kept
+for recordings made before, reported ``electing`` for ever when a seeded member heard no
+neighbour.)
+
+Ticks only go forward (rules 2): an ESTIMATE whose ``tick`` is not above the last one
+accepted from that endpoint is late (reordered or duplicated across connections) and
+is ignored: it neither sets the neighbour's estimate nor counts as hearing from it. A
+HELLO starts the count afresh (a restarted process says HELLO and counts from 0); a
+restarted neighbour that does not say HELLO to us is heard again once its previous
+process has expired.
 
 Joining quietly (``listen_ticks``): a member started without an explicit initial estimate
 does not broadcast for its first ticks; it sends HELLOs and waits for a neighbour's
 ESTIMATE. On the first tick that has one, its initial state becomes the lowest estimate
-heard, clipped into [mu, M_i], and it runs the law from there. Without this, a restarted
+heard, clipped into [mu, M_i], and it runs the law from there. While it listens it says
+HELLO (no reply asked) to its neighbours every tick (rules 2), so they do not expire it
+and join it a second time. Without this, a restarted
 member would start at its own ID and, through its neighbours' consensus term, lift a
 converged cluster by a sizeable part of the gap between its ID and the leader's, knocking
 the readout of every member out of ``stable`` for seconds. The paper's global
@@ -50,6 +68,10 @@ READOUT_TOLERANCE = 1e-9
 #: Largest movement (in IDs) over the readout window that still counts as steady. An estimate
 #: falling towards a lower leader moves more than this until it is close to its fixed point.
 FALL_TOLERANCE = 0.01
+#: Behaviour revisions (module docstring). A recording names the revision it was made with, so
+#: replay runs it by the same rules; recordings made before revisions were named are rules 1.
+RULES = (1, 2)
+CURRENT_RULES = 2
 
 
 @dataclass(frozen=True)
@@ -66,6 +88,7 @@ class MemberConfig:
     hello_every: int = 20
     initial_estimate: float | None = None
     listen_ticks: int = 40
+    rules: int = CURRENT_RULES
 
     def __post_init__(self) -> None:
         if isinstance(self.member_id, bool) or not isinstance(self.member_id, int) or self.member_id < 1:
@@ -79,21 +102,24 @@ class MemberConfig:
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
         if isinstance(self.listen_ticks, bool) or not isinstance(self.listen_ticks, int) or self.listen_ticks < 0:
             raise ValueError(f"listen_ticks must be an integer >= 0, got {self.listen_ticks!r}")
+        if self.rules not in RULES:
+            raise ValueError(f"rules must be one of {RULES}, got {self.rules!r}")
         if self.initial_estimate is not None:
             law.check_estimate(str(self.member_id), self.initial_estimate)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> MemberConfig:
         """Inverse of to_dict: how replay rebuilds a member from its recorded configuration."""
-        # Recordings made before members listened on joining replay as they ran: listen_ticks 0.
-        return cls(**{"listen_ticks": 0, **data, "excitation": excitation_from_dict(data["excitation"])})
+        # Recordings made before members listened on joining, or before rules were named, replay as
+        # they ran: listen_ticks 0, rules 1.
+        return cls(**{"listen_ticks": 0, "rules": 1, **data, "excitation": excitation_from_dict(data["excitation"])})
 
     def to_dict(self) -> dict[str, Any]:
         return {
             "member_id": self.member_id, "endpoint": self.endpoint, "mu": self.mu, "kappa": self.kappa,
             "excitation": self.excitation.to_dict(), "staleness_ticks": self.staleness_ticks,
             "window": self.window, "hello_every": self.hello_every, "initial_estimate": self.initial_estimate,
-            "listen_ticks": self.listen_ticks,
+            "listen_ticks": self.listen_ticks, "rules": self.rules,
         }
 
 
@@ -103,6 +129,7 @@ class Neighbour:
     x: float | None
     last_heard: int
     since: int
+    last_tick: int = -1  # the highest ESTIMATE tick accepted from this endpoint (rules 2)
 
 
 @dataclass(frozen=True)
@@ -165,6 +192,7 @@ class Member:
         self._previous_x = self.x  # the estimate one tick ago: what adaptive excitations read
         #: True while joining quietly (module docstring): no ESTIMATE sent, initial state not chosen yet.
         self.listening = config.initial_estimate is None and config.listen_ticks > 0
+        self._heard_anyone = False  # rules 2: a member that never heard anybody waits before leading itself
 
     # --- inputs ---------------------------------------------------------------
 
@@ -186,6 +214,14 @@ class Member:
                 step.events.append(MemberEvent("neighbour-left", {"endpoint": endpoint, "id": message.id}))
             return step
         known = self.neighbours.get(endpoint)
+        if self.config.rules >= 2 and known is not None:
+            if isinstance(message, Hello):
+                known.last_tick = -1  # a new process counts its ticks from 0
+            elif isinstance(message, Estimate):
+                if message.tick <= known.last_tick:
+                    return step  # late: what it says is older than what we have
+                known.last_tick = message.tick
+        self._heard_anyone = True
         if known is None:
             known = self.neighbours[endpoint] = Neighbour(message.id, None, self.ticks, self.ticks)  # type: ignore[attr-defined]
             step.events.append(MemberEvent("neighbour-joined", {"endpoint": endpoint, "id": message.id}))  # type: ignore[attr-defined]
@@ -196,6 +232,7 @@ class Member:
         step.events.extend(self._check_duplicate(endpoint, known.id))
         if isinstance(message, Estimate):
             known.x = message.x
+            known.last_tick = message.tick
         return step
 
     def _check_duplicate(self, endpoint: str, neighbour_id: int) -> list[MemberEvent]:
@@ -234,7 +271,7 @@ class Member:
         else:
             h = self.config.excitation.value(self.ticks)
         self._previous_x = before
-        self.x = law.excited_update(before, [x for _, x in heard], self.member_id, self.config.mu, k, h)
+        self.x = law.excited_update(before, [x for _, x in heard], float(self.member_id), self.config.mu, k, h)
         self.last_tick = TickRecord(self.ticks, before, self.x, float(self.member_id), self.config.mu, k, h, heard)
         self._history.append((self.x, self._candidate(self.x), h))
         self.ticks += 1
@@ -259,7 +296,11 @@ class Member:
     def _listen(self) -> Step:
         """A tick spent joining quietly: count it, keep saying HELLO, send no estimate."""
         self.ticks += 1
-        return Step(sends=self._hellos_due())
+        sends = self._hellos_due()
+        if self.config.rules >= 2:  # keep our neighbours from expiring us while we listen
+            hello = self._hello(reply=False)
+            sends.extend((endpoint, hello) for endpoint in sorted(self.neighbours))
+        return Step(sends=sends)
 
     def set_id(self, new_id: int) -> Step:
         """Change M_i at run time; the estimate is clipped into the new [mu, M]."""
@@ -285,7 +326,10 @@ class Member:
 
     def _compute_readout(self) -> Readout:
         window = self._history
-        if len(window) < self.config.window or (self.seeds and not self.neighbours):
+        if len(window) < self.config.window or (self.config.rules < 2 and self.seeds and not self.neighbours):
+            return Readout(None, ELECTING, False)
+        if self.config.rules >= 2 and not self._heard_anyone and \
+                self.ticks < self.config.staleness_ticks + self.config.window:
             return Readout(None, ELECTING, False)
         candidate = window[-1][1]
         values = [x for x, _, _ in window]

@@ -87,15 +87,88 @@ def test_set_id_clips_the_estimate_and_reports() -> None:
         member.set_id(0)
 
 
-def test_a_member_with_seeds_but_no_neighbours_is_electing() -> None:
-    lonely = Member(config(2, A), (B,))
-    for _ in range(50):
+def _ticks_until_stable(member: Member, limit: int = 500) -> int:
+    for _ in range(limit):
+        member.tick()
+        if member.readout.state == STABLE:
+            return member.ticks
+    raise AssertionError(f"not stable after {limit} ticks")
+
+
+@pytest.mark.parametrize("initial", [None, 2.0], ids=["quiet-join", "initial-estimate"])
+def test_a_member_that_hears_nobody_leads_itself_by_one_rule_seeded_or_not(initial: float | None) -> None:
+    seeded = Member(config(2, A, initial_estimate=initial, listen_ticks=8), (B,))
+    unseeded = Member(config(2, A, initial_estimate=initial, listen_ticks=8), ())
+    waited = _ticks_until_stable(seeded)
+    assert waited == _ticks_until_stable(unseeded)
+    assert waited >= seeded.config.staleness_ticks + seeded.config.window
+    assert seeded.readout == unseeded.readout and seeded.readout.is_leader and seeded.readout.leader == 2
+
+
+def test_a_member_whose_neighbours_fall_silent_leads_itself_after_they_expire() -> None:
+    cfg = config(9, A)
+    member = Member(cfg, (B,))
+    for tick in range(1, 60):
+        member.receive(Estimate(4, B, tick, 4.0))
+        member.tick()
+    assert member.readout.leader == 4 and member.readout.state == STABLE
+    silent_from = member.ticks
+    events = []
+    while member.readout.leader != 9:
+        events += [e.kind for e in member.tick().events]
+        assert member.ticks < 5000, "never led itself"
+    assert "neighbour-expired" in events and member.readout.is_leader
+    assert member.ticks - silent_from >= cfg.staleness_ticks + cfg.window
+
+
+def test_rules_1_recordings_keep_the_old_isolation_readout() -> None:
+    old = MemberConfig.from_dict({**config(2, A).to_dict(), "rules": 1})
+    lonely = Member(old, (B,))
+    for _ in range(80):
         lonely.tick()
     assert lonely.readout.state == ELECTING and lonely.readout.leader is None
-    alone = Member(config(2, A), ())
-    for _ in range(50):
-        alone.tick()
-    assert alone.readout.state == STABLE and alone.readout.is_leader
+    legacy = {k: v for k, v in config(2, A).to_dict().items() if k != "rules"}
+    assert MemberConfig.from_dict(legacy).rules == 1
+
+
+def test_late_and_duplicated_estimates_are_ignored_and_hello_restarts_the_count() -> None:
+    member = Member(config(9, A))
+    member.receive(Estimate(4, B, 10, 4.5))
+    member.tick()
+    member.receive(Estimate(4, B, 7, 1.0))  # reordered: older than tick 10
+    member.receive(Estimate(4, B, 10, 1.0))  # duplicated
+    assert member.neighbours[B].x == 4.5 and member.neighbours[B].last_heard == 0
+    member.receive(Estimate(4, B, 11, 4.4))
+    assert member.neighbours[B].x == 4.4
+    member.receive(Hello(4, B, reply=True))  # a restarted process counts from 0 again
+    member.receive(Estimate(4, B, 1, 4.3))
+    assert member.neighbours[B].x == 4.3
+
+
+def test_a_listening_member_keeps_its_neighbours_from_expiring_it() -> None:
+    quiet = Member(config(9, A, listen_ticks=30), (B,))
+    other = Member(config(4, B, listen_ticks=30), (A,))
+    joined = {A: 0, B: 0}
+    pending = quiet.start().sends + other.start().sends
+    by_endpoint = {A: quiet, B: other}
+    for _ in range(60):
+        while pending:
+            endpoint, message = pending.pop(0)
+            step = by_endpoint[endpoint].receive(message)
+            joined[endpoint] += sum(e.kind == "neighbour-joined" for e in step.events)
+            pending.extend(step.sends)
+        for member in (quiet, other):
+            step = member.tick()
+            assert not [e for e in step.events if e.kind == "neighbour-expired"]
+            pending.extend(step.sends)
+    assert joined == {A: 1, B: 1}
+
+
+def test_estimates_are_always_floats() -> None:
+    member = Member(config(3, A, initial_estimate=3.0))
+    member.receive(Estimate(8, B, 1, 8.0))
+    member.tick()
+    assert type(member.x) is float and json.dumps(member.leader_view()["estimate"]) == "3.0"
 
 
 def test_readout_stays_electing_while_the_estimate_climbs() -> None:
@@ -103,7 +176,7 @@ def test_readout_stays_electing_while_the_estimate_climbs() -> None:
     member = Member(config(50, A, excitation=Constant(1e-3), window=40, initial_estimate=2.0), ())
     states = []
     for _ in range(5000):
-        member.receive(Estimate(60, B, 1, member.x))  # a neighbour that just follows us up
+        member.receive(Estimate(60, B, member.ticks + 1, member.x))  # a neighbour that just follows us up
         member.tick()
         states.append((member.readout.state, member.readout.leader, member.x))
     climbing = [s for s in states if s[2] < 49]
