@@ -7,10 +7,17 @@ restarts it on the same endpoint), ``crash`` kills it with SIGKILL, ``leave`` st
 with SIGTERM (a graceful BYE), ``set`` with ``M`` changes its ID through the control
 API. Members talk ZeroMQ on 127.0.0.1 on ports chosen free at start; every process
 started here is stopped here, also on Ctrl-C or an error.
+
+Signals: SIGINT and SIGTERM only set a flag, which the run checks at safe points (between
+two starts, two polls, two events). An exception raised by a signal handler could land
+anywhere, for example between starting a process and noting its PID, and leave a member
+nobody stops; a flag cannot. Members also get a parent-death signal (Linux), so even a
+launcher killed with -9 leaves no member behind.
 """
 
 from __future__ import annotations
 
+import ctypes
 import json
 import os
 import signal
@@ -34,6 +41,30 @@ POLL_INTERVAL_S = 0.1
 POLL_TIMEOUT_S = 0.5
 START_TIMEOUT_S = 30.0
 STOP_TIMEOUT_S = 5.0
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM reached the launcher; raised at a safe point, never from the handler."""
+
+
+def _parent_death_hook() -> Callable[[], None] | None:
+    """A preexec_fn that asks for SIGTERM (a graceful leave) when the launcher dies, however it dies.
+
+    libc is looked up here, in the parent: the child, forked from a process with ZeroMQ's
+    threads, only makes the one call.
+    """
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+
+    def hook() -> None:  # pragma: no cover - runs in the child between fork and exec
+        prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM))
+
+    return hook
 
 
 class ClusterError(RuntimeError):
@@ -79,6 +110,7 @@ class ClusterRun:
     record: bool = True
     processes: dict[str, subprocess.Popen] = field(default_factory=dict)
     timeline: list[Agreement] = field(default_factory=list)
+    interrupted: int | None = None  # the signal that asked us to stop, set by on_signal
 
     def __post_init__(self) -> None:
         unknown = sorted(set(self.spec.cluster) - CLUSTER_KEYS)
@@ -91,6 +123,7 @@ class ClusterRun:
                                    "(members discover links through HELLO)")
             if event.kind == "set" and set(event.changes) != {"M"}:
                 raise ClusterError(f"{self.spec.source}: a real cluster can only change M (the ID) at run time")
+        self.parent_death = _parent_death_hook()
         self.tick_s = float(self.spec.cluster.get("tick_ms", 10)) / 1000.0
         self.settings = {k: v for k, v in self.spec.cluster.items() if k not in ("tick_ms", "keys")} | {
             "tick_ms": self.tick_s * 1000.0}
@@ -133,7 +166,8 @@ class ClusterRun:
                 [self.python, "-m", "leader_elect", "member", "--config", str(config), "--name", spec.name,
                  "--run-id", self.run_dir.name, "--log-dir", str(self.run_dir.parent)]
                 + (["--no-record"] if not self.record else []),
-                stdout=log, stderr=log, stdin=subprocess.DEVNULL, start_new_session=True)
+                stdout=log, stderr=log, stdin=subprocess.DEVNULL, start_new_session=True,
+                preexec_fn=self.parent_death)
         finally:
             log.close()
         self.current_id[spec.name] = int(spec.M)
@@ -160,13 +194,32 @@ class ClusterRun:
         return process.returncode
 
     def stop_all(self) -> None:
-        for name in list(self.processes):
-            self.stop(name, graceful=True)
+        """SIGTERM to every member at once, then SIGKILL to any still running after STOP_TIMEOUT_S."""
+        processes = list(self.processes.values())
+        self.processes.clear()
+        for process in processes:
+            if process.poll() is None:
+                process.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + STOP_TIMEOUT_S
+        for process in processes:
+            try:
+                process.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait(STOP_TIMEOUT_S)
+
+    def on_signal(self, signum: int, _frame: Any) -> None:
+        self.interrupted = signum
+
+    def check_interrupt(self) -> None:
+        if self.interrupted is not None:
+            raise Interrupted(signal.Signals(self.interrupted).name)
 
     def wait_until_up(self, names: list[str]) -> None:
         deadline = time.monotonic() + START_TIMEOUT_S
         waiting = set(names)
         while waiting and time.monotonic() < deadline:
+            self.check_interrupt()
             for name in sorted(waiting):
                 process = self.processes[name]
                 if process.poll() is not None:
@@ -226,6 +279,7 @@ class ClusterRun:
         horizon_s = self.spec.horizon * self.tick_s
         first = self.phases[0]
         for spec in first.members.values():
+            self.check_interrupt()
             self.start(spec, first)
         self.wait_until_up(list(first.members))
         started = time.monotonic()
@@ -234,10 +288,12 @@ class ClusterRun:
         pending = list(self.phases[1:])
         marks: list[dict[str, Any]] = [{"t_s": 0.0, "action": "start", "expected_leader": _expected(first)}]
         while True:
+            self.check_interrupt()
             elapsed = time.monotonic() - started
             while pending and pending[0].start * self.tick_s <= elapsed:
                 phase = pending.pop(0)
                 for event in (e for e in self.spec.events if e.t == phase.start):
+                    self.check_interrupt()
                     action = self.apply(event, phase)
                     self.echo(f"{elapsed:8.2f} s  {action}")
                     marks.append({"t_s": round(elapsed, 3), "action": action, "expected_leader": _expected(phase)})
@@ -276,18 +332,14 @@ def _expected(phase: Phase) -> int:
 def run_cluster(spec: Scenario, run_dir: Path, echo: Callable[[str], None] = print) -> dict[str, Any]:
     """Run a spec end to end; every process is stopped before this returns or raises."""
     cluster = ClusterRun(spec, run_dir, echo)
-    previous = signal.getsignal(signal.SIGTERM)
-    signal.signal(signal.SIGTERM, _interrupt)
+    handled = (signal.SIGINT, signal.SIGTERM)
+    previous = {signum: signal.signal(signum, cluster.on_signal) for signum in handled}
     try:
         return cluster.run()
     finally:
-        cluster.stop_all()
-        signal.signal(signal.SIGTERM, previous)
-
-
-def _interrupt(*_: Any) -> None:
-    """SIGTERM to the launcher stops the cluster the way Ctrl-C does."""
-    raise KeyboardInterrupt
+        cluster.stop_all()  # a signal now only sets the flag again: the clean-up runs to its end
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def print_summary(summary: dict[str, Any], echo: Callable[[str], None] = print) -> None:

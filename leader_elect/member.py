@@ -30,12 +30,10 @@ settle; one that already led stays the leader. (Rules 1, kept
 for recordings made before, reported ``electing`` for ever when a seeded member heard no
 neighbour.)
 
-Ticks only go forward (rules 2): an ESTIMATE whose ``tick`` is not above the last one
-accepted from that endpoint is late (reordered or duplicated across connections) and
-is ignored: it neither sets the neighbour's estimate nor counts as hearing from it. A
-HELLO starts the count afresh (a restarted process says HELLO and counts from 0); a
-restarted neighbour that does not say HELLO to us is heard again once its previous
-process has expired.
+The last ESTIMATE to arrive from an endpoint is that neighbour's estimate, whatever its
+``tick`` (which is recorded, not used). A late one (queued during a cut, or sent by a
+forger) is replaced by the next that arrives, a tick later; ordering by tick would let one
+forged tick from the far future silence a real neighbour until it expired.
 
 Joining quietly (``listen_ticks``): a member started without an explicit initial estimate
 does not broadcast for its first ticks; it sends HELLOs and waits for a neighbour's
@@ -129,7 +127,6 @@ class Neighbour:
     x: float | None
     last_heard: int
     since: int
-    last_tick: int = -1  # the highest ESTIMATE tick accepted from this endpoint (rules 2)
 
 
 @dataclass(frozen=True)
@@ -214,13 +211,6 @@ class Member:
                 step.events.append(MemberEvent("neighbour-left", {"endpoint": endpoint, "id": message.id}))
             return step
         known = self.neighbours.get(endpoint)
-        if self.config.rules >= 2 and known is not None:
-            if isinstance(message, Hello):
-                known.last_tick = -1  # a new process counts its ticks from 0
-            elif isinstance(message, Estimate):
-                if message.tick <= known.last_tick:
-                    return step  # late: what it says is older than what we have
-                known.last_tick = message.tick
         self._heard_anyone = True
         if known is None:
             known = self.neighbours[endpoint] = Neighbour(message.id, None, self.ticks, self.ticks)  # type: ignore[attr-defined]
@@ -232,7 +222,6 @@ class Member:
         step.events.extend(self._check_duplicate(endpoint, known.id))
         if isinstance(message, Estimate):
             known.x = message.x
-            known.last_tick = message.tick
         return step
 
     def _check_duplicate(self, endpoint: str, neighbour_id: int) -> list[MemberEvent]:

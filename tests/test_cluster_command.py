@@ -69,8 +69,11 @@ def _run_dir(log_dir: Path) -> Path:
 def test_cluster_applies_events_and_stops_every_process(tmp_path: Path, keyed: bool) -> None:
     spec = tmp_path / "small.toml"
     spec.write_text(SMALL_SPEC.replace("[cluster]\n", "[cluster]\nkeys = true\n") if keyed else SMALL_SPEC)
-    result = subprocess.run([sys.executable, "-m", "leader_elect", "cluster", str(spec), "--json",
-                             "--log-dir", str(tmp_path / "logs")], capture_output=True, text=True, timeout=120)
+    try:
+        result = subprocess.run([sys.executable, "-m", "leader_elect", "cluster", str(spec), "--json",
+                                 "--log-dir", str(tmp_path / "logs")], capture_output=True, text=True, timeout=120)
+    finally:
+        _kill_leftovers(tmp_path / "logs")
     assert result.returncode == 0, result.stderr[-3000:]
     summary = json.loads(result.stdout)
     assert [e["expected_leader"] for e in summary["events"]] == [4, 5, 2]
@@ -84,30 +87,61 @@ def test_cluster_applies_events_and_stops_every_process(tmp_path: Path, keyed: b
     assert (run_dir / "keys" / "operator.key_secret").exists() == keyed
 
 
-def test_ctrl_c_stops_every_member(tmp_path: Path) -> None:
+def _pids(log_dir: Path) -> dict[str, int]:
+    """The launcher's pids.json, or {} while it has not written one."""
+    if not log_dir.exists():
+        return {}
+    for run in log_dir.iterdir():
+        if (run / "pids.json").exists():
+            return json.loads((run / "pids.json").read_text())
+    return {}
+
+
+def _kill_leftovers(log_dir: Path) -> None:
+    """The test's own clean-up: whatever the launcher did, no member it started outlives the test."""
+    for pid in _pids(log_dir).values():
+        if _alive(pid):
+            os.kill(pid, signal.SIGKILL)
+
+
+@pytest.mark.parametrize(("signum", "moment"), [
+    (signal.SIGINT, "starting"), (signal.SIGINT, "running"), (signal.SIGTERM, "starting"),
+    (signal.SIGTERM, "running"), (signal.SIGKILL, "running"),
+], ids=["int-starting", "int-running", "term-starting", "term-running", "kill-running"])
+def test_a_signal_to_the_launcher_stops_every_member(tmp_path: Path, signum: int, moment: str) -> None:
+    """Ctrl-C or SIGTERM while members start or run: the launcher stops them all and exits 130;
+    kill -9 of the launcher: the members' parent-death signal stops them."""
     spec = tmp_path / "small.toml"
     spec.write_text(SMALL_SPEC.replace("horizon = 900", "horizon = 100000"))
-    launcher = subprocess.Popen([sys.executable, "-m", "leader_elect", "cluster", str(spec),
-                                 "--log-dir", str(tmp_path / "logs")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                text=True)
+    log_dir = tmp_path / "logs"
+    launcher = subprocess.Popen([sys.executable, "-m", "leader_elect", "cluster", str(spec), "--log-dir",
+                                 str(log_dir)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
-        wait_until(lambda: (tmp_path / "logs").exists() and any((p / "pids.json").exists() for p in
-                                                              (tmp_path / "logs").iterdir()), timeout=60)
-        run_dir = _run_dir(tmp_path / "logs")
-        pids = wait_until(lambda: len(p := json.loads((run_dir / "pids.json").read_text())) == 4 and p, timeout=60)
-        launcher.send_signal(signal.SIGINT)
+        wanted = 1 if moment == "starting" else 4
+        pids = wait_until(lambda: len(p := _pids(log_dir)) >= wanted and p, timeout=60, interval=0.005,
+                          what=f"{wanted} member(s) started")
+        launcher.send_signal(signum)
         launcher.wait(60)
-        assert launcher.returncode == 130
-        assert not any(_alive(pid) for pid in pids.values())
+        if signum == signal.SIGKILL:
+            assert launcher.returncode == -signal.SIGKILL
+        else:
+            assert launcher.returncode == 130, launcher.stderr.read()[-2000:] if launcher.stderr else ""
+        pids = _pids(log_dir) or pids  # every member it started, also those started after we looked
+        wait_until(lambda: not any(_alive(pid) for pid in pids.values()), timeout=30,
+                   what="every member process to end")
     finally:
         if launcher.poll() is None:
             launcher.kill()
             launcher.wait(10)
+        _kill_leftovers(log_dir)
 
 
 def test_demo_runs_and_ends_with_agreement(tmp_path: Path) -> None:
-    result = subprocess.run([sys.executable, "-m", "leader_elect", "demo", "--json", "--log-dir", str(tmp_path)],
-                            capture_output=True, text=True, timeout=300)
+    try:
+        result = subprocess.run([sys.executable, "-m", "leader_elect", "demo", "--json", "--log-dir",
+                                 str(tmp_path)], capture_output=True, text=True, timeout=300)
+    finally:
+        _kill_leftovers(tmp_path)
     assert result.returncode == 0, result.stderr[-3000:]
     summary = json.loads(result.stdout)
     assert [e["expected_leader"] for e in summary["events"]] == [3, 5, 2, 5, 7]

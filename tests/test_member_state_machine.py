@@ -131,18 +131,14 @@ def test_rules_1_recordings_keep_the_old_isolation_readout() -> None:
     assert MemberConfig.from_dict(legacy).rules == 1
 
 
-def test_late_and_duplicated_estimates_are_ignored_and_hello_restarts_the_count() -> None:
+def test_the_last_estimate_to_arrive_counts_whatever_its_tick() -> None:
+    """A late or forged tick (here one from the far future) is replaced by the next estimate."""
     member = Member(config(9, A))
     member.receive(Estimate(4, B, 10, 4.5))
-    member.tick()
-    member.receive(Estimate(4, B, 7, 1.0))  # reordered: older than tick 10
-    member.receive(Estimate(4, B, 10, 1.0))  # duplicated
-    assert member.neighbours[B].x == 4.5 and member.neighbours[B].last_heard == 0
+    member.receive(Estimate(4, B, 2**53, 1.0))
+    assert member.neighbours[B].x == 1.0
     member.receive(Estimate(4, B, 11, 4.4))
-    assert member.neighbours[B].x == 4.4
-    member.receive(Hello(4, B, reply=True))  # a restarted process counts from 0 again
-    member.receive(Estimate(4, B, 1, 4.3))
-    assert member.neighbours[B].x == 4.3
+    assert member.neighbours[B].x == 4.4 and member.neighbours[B].last_heard == 0
 
 
 def test_a_listening_member_keeps_its_neighbours_from_expiring_it() -> None:
@@ -176,7 +172,7 @@ def test_readout_stays_electing_while_the_estimate_climbs() -> None:
     member = Member(config(50, A, excitation=Constant(1e-3), window=40, initial_estimate=2.0), ())
     states = []
     for _ in range(5000):
-        member.receive(Estimate(60, B, member.ticks + 1, member.x))  # a neighbour that just follows us up
+        member.receive(Estimate(60, B, 1, member.x))  # a neighbour that just follows us up
         member.tick()
         states.append((member.readout.state, member.readout.leader, member.x))
     climbing = [s for s in states if s[2] < 49]

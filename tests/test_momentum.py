@@ -105,7 +105,7 @@ def test_member_with_momentum_is_deterministic_and_climbs_fast() -> None:
         member = Member(MemberConfig(50, "tcp://127.0.0.1:1", excitation=DESIGN, window=40, initial_estimate=2.0))
         trace = []
         for _ in range(400):
-            member.receive(Estimate(60, "tcp://127.0.0.1:2", member.ticks + 1, member.x))  # follows us up
+            member.receive(Estimate(60, "tcp://127.0.0.1:2", 1, member.x))  # a neighbour that follows us
             member.tick()
             trace.append(member.x)
         return trace
