@@ -7,7 +7,6 @@ the socket) and over DEALER (where a second reply would show up).
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pytest
 import zmq
