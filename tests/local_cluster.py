@@ -67,10 +67,11 @@ class LocalMember:
     process: subprocess.Popen | None = None
     keys: Path | None = None  # the member's CURVE key directory, also holding the operators' "ops" key
     _client_keys: Any = field(default=None, repr=False)
+    host: str = "127.0.0.1"  # another address only inside a test's own network namespace (netns_lab.py)
 
     @property
     def endpoint(self) -> str:
-        return f"tcp://127.0.0.1:{self.port}"
+        return f"tcp://{self.host}:{self.port}"
 
     def start(self) -> None:
         config = self.workdir / f"member-{self.port}.toml"

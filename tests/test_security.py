@@ -17,7 +17,7 @@ from local_cluster import OPERATOR_KEY, LocalCluster, wait_until, watching
 
 from leader_elect import client
 from leader_elect.keys import KeyRing, generate, keys_for_client, own_member_key
-from leader_elect.protocol import Estimate, LeaderRequest, SetIdRequest, decode, encode
+from leader_elect.protocol import Estimate, LeaderRequest, SetIdRequest, encode
 
 
 def cli(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
@@ -139,17 +139,28 @@ def test_an_unlisted_member_cannot_join_until_allowed_and_is_shut_out_when_revok
         assert members[0].status()["counters"]["rejects"].get("revoked-key", 0) >= 1
 
 
-def test_without_keys_a_peer_message_must_come_from_the_endpoint_it_claims(tmp_path: Path) -> None:
-    with LocalCluster(tmp_path) as cluster:
-        first, _, third = cluster.ring([4, 7, 5])
-        cluster.wait_for_leader(4, timeout=90)
-        forged = [encode(Estimate(1, third.endpoint, tick, 1.0)) for tick in range(100)]
-        from local_cluster import send_and_count
-
-        _, after = send_and_count(first, forged, timeout=60)
-        assert after["counters"]["rejects"]["sender-mismatch"] == 100
-        cluster.wait_for_leader(4, timeout=30)
-        assert decode(encode(Estimate(1, third.endpoint, 0, 1.0))).x == 1.0  # the frames were valid otherwise
+def test_with_keys_the_forged_identity_of_the_one_leader_issue_is_refused_outright(tmp_path: Path) -> None:
+    """tests/test_links.py's forgery (member 5's routing identity and endpoint, no key) against keyed
+    members: the handshake fails, nothing reaches the state machine, the line keeps its leader."""
+    keys = tmp_path / "keys"
+    with LocalCluster(tmp_path, keys=keys) as cluster:
+        three = cluster.add(3)
+        five = cluster.add(5, [three])
+        cluster.add(8, [five])
+        cluster.wait_for_leader(3, timeout=90)
+        socket = zmq.Context.instance().socket(zmq.DEALER)
+        socket.setsockopt(zmq.LINGER, 0)
+        socket.setsockopt(zmq.IDENTITY, five.endpoint.encode())
+        socket.connect(three.endpoint)
+        try:
+            socket.send_multipart(encode(Estimate(5, five.endpoint, 2**53, 0.6)))
+            wait_until(lambda: three.status()["counters"]["rejects"].get("handshake-failed", 0) >= 1, timeout=30,
+                       what="the forger's handshake to fail")
+        finally:
+            socket.close()
+        cluster.wait_for_leader(3, timeout=30)
+        assert {n["id"] for n in three.status()["neighbours"]} == {5}
+        assert three.status()["counters"]["messages_in"] > 0
 
 
 def test_a_member_without_its_own_key_refuses_to_start(tmp_path: Path) -> None:

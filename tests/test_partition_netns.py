@@ -1,0 +1,141 @@
+"""Real partitions: members on hosts of their own (network namespaces, tests/netns_lab.py).
+
+Four members on a line 3 - 6 | 4 - 8 across four hosts; the cut is between 6 and 4. An
+nftables drop makes the TCP connections hang, as a real network does, rather than close
+as a killed process's do. Root only (skipped with the reason otherwise; CI requires it).
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from local_cluster import FAST_SETTINGS, LocalMember
+from netns_lab import Lab, require_lab
+
+IDS = {1: 3, 2: 6, 3: 4, 4: 8}  # host -> member ID, linked 1 - 2 - 3 - 4
+SIDES = ([1, 2], [3, 4])
+#: Seconds within which the global minimum must hold everywhere after a heal. Measured on this
+#: 2-core machine: 1.0-1.6 s quiet (connections re-dial within CONNECT_TIMEOUT + RECONNECT_IVL,
+#: then a readout window); the deadline leaves room for a loaded machine.
+HEAL_DEADLINE_S = 30.0
+
+
+@pytest.fixture
+def lab(tmp_path: Path) -> Iterator[tuple[Lab, dict[int, LocalMember]]]:
+    require_lab()
+    with Lab(len(IDS)) as built:
+        members: dict[int, LocalMember] = {}
+        try:
+            for host, member_id in IDS.items():
+                peers = [members[host - 1].endpoint] if host > 1 else []
+                settings = {**FAST_SETTINGS, "__launcher__": built.launcher(host), "__no_record__": True}
+                member = LocalMember(member_id, 7000 + host, peers, tmp_path, settings, host=built.address(host))
+                member.start()
+                members[host] = member
+            yield built, members
+        finally:
+            for member in members.values():
+                if member.process is not None and member.process.poll() is None:
+                    member.process.send_signal(signal.SIGKILL)
+                if member.process is not None:
+                    member.process.wait(10)
+
+
+def _views(lab: Lab, members: dict[int, LocalMember]) -> dict[int, dict | None]:
+    return {host: lab.ask(host, m.endpoint) for host, m in members.items()}
+
+
+def _agree(views: dict[int, dict | None], hosts: list[int], leader: int) -> bool:
+    """Every member on ``hosts`` names ``leader`` as stable, and exactly one of them claims it."""
+    chosen = [views[h] for h in hosts]
+    return all(v is not None and v["state"] == "stable" and v["leader"] == leader for v in chosen) and \
+        sum(1 for v in chosen if v is not None and v["is_leader"]) == 1
+
+
+def _wait(lab: Lab, members: dict[int, LocalMember], condition, timeout: float, what: str,  # noqa: ANN001
+          seen: list | None = None) -> float:
+    """Poll the members' views until ``condition(views)``; return the seconds it took."""
+    began = time.monotonic()
+    views: dict = {}
+    while time.monotonic() - began < timeout:
+        views = _views(lab, members)
+        if seen is not None:
+            seen.append(views)
+        if condition(views):
+            return time.monotonic() - began
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout:g} s waiting for {what}: {views}")
+
+
+def _watch(lab: Lab, members: dict[int, LocalMember], seconds: float, seen: list) -> None:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        seen.append(_views(lab, members))
+        time.sleep(0.1)
+
+
+def _stable_leaders(seen: list[dict[int, dict | None]]) -> set[int]:
+    return {v["leader"] for views in seen for v in views.values() if v is not None and v["state"] == "stable"}
+
+
+def test_a_hanging_partition_elects_per_side_and_heals_to_the_global_minimum(lab) -> None:  # noqa: ANN001
+    lab, members = lab
+    _wait(lab, members, lambda v: _agree(v, [1, 2, 3, 4], 3), 90, "the line to elect 3")
+    seen: list = []
+    lab.cut(*SIDES)
+    _wait(lab, members, lambda v: _agree(v, SIDES[0], 3) and _agree(v, SIDES[1], 4), 60,
+          "each side to elect its own minimum", seen)
+    # Stay cut long enough for ZeroMQ to queue estimates and for heartbeats to time out.
+    _watch(lab, members, 5.0, seen)
+    assert members[2].process is not None and members[2].process.poll() is None
+    lab.heal()
+    took = _wait(lab, members, lambda v: _agree(v, [1, 2, 3, 4], 3), HEAL_DEADLINE_S,
+                 "the global minimum everywhere after healing", seen)
+    print(f"healed: one leader 3 everywhere {took:.2f} s after the heal")
+    # Late estimates delivered after the heal never made anyone name a value that is not a side's minimum.
+    assert _stable_leaders(seen) <= {3, 4}, _stable_leaders(seen)
+    statuses = [lab.ask(h, m.endpoint, "status") for h, m in members.items()]
+    assert all(s is not None and s["counters"]["rejects_total"] == 0 for s in statuses)
+
+
+def test_a_host_whose_link_goes_down_leads_itself_and_rejoins(lab) -> None:  # noqa: ANN001
+    """The far end of the line, a seeded member, is cut off (cable down): it leads itself."""
+    lab, members = lab
+    _wait(lab, members, lambda v: _agree(v, [1, 2, 3, 4], 3), 90, "the line to elect 3")
+    lab.link(4, up=False)
+    _wait(lab, members, lambda v: _agree(v, [1, 2, 3], 3) and _agree(v, [4], 8), 60,
+          "member 8 alone to lead itself and the rest to keep 3")
+    lab.link(4, up=True)
+    took = _wait(lab, members, lambda v: _agree(v, [1, 2, 3, 4], 3), HEAL_DEADLINE_S, "member 8 to rejoin")
+    print(f"rejoined {took:.2f} s after the link came up")
+
+
+def test_thirty_percent_loss_and_delay_on_one_link_still_elect_one_leader(tmp_path: Path) -> None:
+    require_lab()
+    with Lab(3) as lab:
+        members: dict[int, LocalMember] = {}
+        try:
+            for host, member_id in ((1, 5), (2, 3), (3, 9)):
+                peers = [members[host - 1].endpoint] if host > 1 else []
+                settings = {**FAST_SETTINGS, "__launcher__": lab.launcher(host), "__no_record__": True,
+                            "delay_ms": 20}
+                members[host] = LocalMember(member_id, 7100 + host, peers, tmp_path, settings,
+                                            host=lab.address(host))
+                members[host].start()
+            lab.lose(2, 3, 30)  # 30 % of what 9 sends to 3 is lost
+            lab.lose(3, 2, 30)  # and of what 3 sends to 9
+            _wait(lab, members, lambda v: _agree(v, [1, 2, 3], 3), 90, "one leader 3 over the lossy link")
+            seen: list = []
+            _watch(lab, members, 10.0, seen)
+            assert _stable_leaders(seen) == {3}, _stable_leaders(seen)
+            assert sum(1 for v in seen[-1].values() if v is not None and v["is_leader"]) == 1
+        finally:
+            for member in members.values():
+                if member.process is not None and member.process.poll() is None:
+                    member.process.send_signal(signal.SIGKILL)
+                if member.process is not None:
+                    member.process.wait(10)
