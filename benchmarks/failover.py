@@ -6,8 +6,11 @@ topology by simulation: the largest amplitude with a settled error under 0.5 ID 
 after the leader leaves), the cluster is started, and each trial kills the leader (ID 1) with
 SIGKILL and measures the time until every surviving member reports leader 2 as stable
 and exactly one claims it; the killed member is then restarted and the cluster returns
-to leader 1 before the next trial. Prints p50 and p95 in ms and in ticks, and the CPU
-per member (user + system time over the run, from /proc). Asserts nothing.
+to leader 1 before the next trial. Prints p50 and p95 in ms and in ticks, the CPU per
+member (user + system time over the run, from /proc), and the safety ledger over every
+trial (leader_elect/safety.py: seconds with two claims, seconds stable on a departed or
+non-minimum leader after staleness + window, the longest stretch without one stable
+leader). Asserts nothing.
 
     python benchmarks/failover.py [--sizes 4 16 32] [--trials 10] [--tick-ms 10]
 """
@@ -27,8 +30,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from local_cluster import LocalCluster, cpu_seconds, wait_until  # noqa: E402
 
-from leader_elect import graphs, topology  # noqa: E402
+from leader_elect import client, graphs, topology  # noqa: E402
 from leader_elect.excitation import excitation_from_json  # noqa: E402
+from leader_elect.safety import SafetyLedger, components_of, one_stable_leader  # noqa: E402
 from leader_elect.settings import DEFAULT_EXCITATION  # noqa: E402
 from leader_elect.tuning import largest_amplitude_for, settled_error_for  # noqa: E402
 
@@ -72,14 +76,30 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
         cluster.wait_for_leader(1, timeout=300)
         started = time.monotonic()
         cpu_start = {m.port: cpu_seconds(m.process.pid) for m in members[1:]}
+        ledger = SafetyLedger((settings["staleness_ticks"] + settings["window"]) * tick_ms / 1000.0)
+        links = [(members[int(a) - 1].port, members[int(b) - 1].port) for a, b in edges]
+
+        def agreed_on(leader_id: int) -> bool:
+            """One sweep of every live member: fed to the ledger, and True if all agree on ``leader_id``."""
+            live = cluster.alive()
+            views = {}
+            for member in live:
+                try:
+                    views[member.port] = client.leader(member.endpoint, 1.0)
+                except client.Unreachable:
+                    views[member.port] = None
+            ledger.observe(time.monotonic(), components_of([m.port for m in live], links),
+                           {m.port: m.member_id for m in live}, views)
+            return one_stable_leader(views.values()) and next(iter(views.values()))["leader"] == leader_id
+
         for _ in range(trials):
             leader = members[0]
             killed_at = time.monotonic()
             leader.signal(9)
-            wait_until(lambda: cluster.agreed_leader() == 2, timeout=300, interval=0.01)
+            wait_until(lambda: agreed_on(2), timeout=300, interval=0.01)
             times_ms.append((time.monotonic() - killed_at) * 1000.0)
             leader.start()
-            cluster.wait_for_leader(1, timeout=300)
+            wait_until(lambda: agreed_on(1), timeout=300, interval=0.01)
         elapsed = time.monotonic() - started
         cpu = [(cpu_seconds(m.process.pid) - cpu_start[m.port]) / elapsed for m in members[1:]]
     label = design if len(design) <= 22 else excitation.describe()[:22]
@@ -87,7 +107,7 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
             "settled_error": error,
             "p50_ms": percentile(times_ms, 50), "p95_ms": percentile(times_ms, 95),
             "p50_ticks": percentile(times_ms, 50) / tick_ms, "p95_ticks": percentile(times_ms, 95) / tick_ms,
-            "cpu_per_member": statistics.mean(cpu), "trials": trials}
+            "cpu_per_member": statistics.mean(cpu), "trials": trials, "safety": ledger.to_dict()}
 
 
 def main() -> None:
@@ -101,14 +121,16 @@ def main() -> None:
                              "design as JSON, e.g. '{\"kind\": \"constant\", \"amplitude\": 1e-3}'")
     args = parser.parse_args()
     print(f"{'N':>3} {'topology':>8} {'D':>3} {'h':>22} {'err':>6} {'p50 ms':>8} {'p95 ms':>8} "
-          f"{'p50 tk':>7} {'p95 tk':>7} {'CPU/mem':>8}", flush=True)
+          f"{'p50 tk':>7} {'p95 tk':>7} {'CPU/mem':>8} {'2claim s':>8} {'wrong s':>7} {'no-ldr s':>8}", flush=True)
     for n in args.sizes:
         for kind in args.topologies:
           for design in args.designs:
             row = measure(n, kind, args.trials, args.tick_ms, seed=n, design=design)
             print(f"{row['n']:>3} {row['topology']:>8} {row['diameter']:>3} {row['h']:>22} "
                   f"{row['settled_error']:>6.3f} {row['p50_ms']:>8.0f} {row['p95_ms']:>8.0f} "
-                  f"{row['p50_ticks']:>7.0f} {row['p95_ticks']:>7.0f} {row['cpu_per_member']:>7.1%}", flush=True)
+                  f"{row['p50_ticks']:>7.0f} {row['p95_ticks']:>7.0f} {row['cpu_per_member']:>7.1%} "
+                  f"{row['safety']['two_claims_s']:>8.2f} {row['safety']['wrong_stable_s']:>7.2f} "
+                  f"{row['safety']['longest_leaderless_s']:>8.2f}", flush=True)
             if design == "tuned-constant":
                 print(f"{'':>16} tuned constant h = {row['amplitude']}", flush=True)
 

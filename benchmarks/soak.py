@@ -11,6 +11,10 @@ Printed (figures, no assertions):
 - agreement: the fraction of samples in which every live member names the minimum ID of
   the live members as stable (a member just restarted and still electing counts against);
 - the longest stretch without agreement, in seconds;
+- the safety ledger (leader_elect/safety.py): seconds with two connected members both
+  claiming ``is_leader``; seconds with a member stable on a departed or non-minimum leader
+  after its component was unchanged for staleness + window; the longest stretch a
+  component had no single stable leader;
 - crashes: member processes that exited without being killed (restarted when seen);
 - memory: resident set growth of each member process that lived long enough (from 330 s
   after its start, past its first file rotation, to its end, at least 120 s), in MB per
@@ -40,6 +44,8 @@ from local_cluster import LocalCluster, LocalMember, wait_until  # noqa: E402
 
 from leader_elect import client  # noqa: E402
 from leader_elect.mcaplog import member_files, read_file  # noqa: E402
+from leader_elect.member import MemberConfig  # noqa: E402
+from leader_elect.safety import SafetyLedger, components_of  # noqa: E402
 
 #: Memory is measured from just after a member's first file rotation (recordings rotate every 1500
 #: chunks, 5 minutes): before it, the MCAP writer's chunk index grows (bounded, about 1.2 MB).
@@ -93,6 +99,8 @@ class Soak:
     kills: list[tuple[LocalMember, int, Path]] = field(default_factory=list)  # member, wall ns, active file
     crashes: list[str] = field(default_factory=list)
     kill_count: int = 0
+    edges: list[tuple[int, int]] = field(default_factory=list)  # by port
+    ledger: SafetyLedger | None = None
 
     def start_life(self, member: LocalMember) -> None:
         self.lives.setdefault(member.port, Life(member, time.monotonic()))
@@ -102,16 +110,20 @@ class Soak:
 
     def agreed(self) -> bool:
         expected = self.expected()
-        views = []
+        views: dict[int, dict | None] = {}
         for member in self.members:
             if member is self.down:
                 continue
             try:
-                views.append(client.leader(member.endpoint, 1.0))
+                views[member.port] = client.leader(member.endpoint, 1.0)
             except client.Unreachable:
-                return False
-        return all(v["state"] == "stable" and v["leader"] == expected for v in views) and \
-            sum(v["is_leader"] for v in views) == 1
+                views[member.port] = None
+        if self.ledger is not None:
+            live = [m for m in self.members if m is not self.down]
+            self.ledger.observe(time.monotonic(), components_of([m.port for m in live], self.edges),
+                                {m.port: m.member_id for m in live}, views)
+        return all(v is not None and v["state"] == "stable" and v["leader"] == expected for v in views.values()) \
+            and sum(v["is_leader"] for v in views.values() if v is not None) == 1
 
     def churn(self, ended: list[Life]) -> str:
         if self.down is None:
@@ -164,10 +176,14 @@ def observe(args: argparse.Namespace, workdir: Path, rng: random.Random) -> Obse
         for a, b in ring_with_chords(args.members):
             members[b].peers.append(members[a].endpoint)
         soak = Soak(cluster, members, rng)
+        soak.edges = [(members[a].port, members[b].port) for a, b in ring_with_chords(args.members)]
         for member in members:
             member.start()
             soak.start_life(member)
         wait_until(soak.agreed, timeout=300, interval=0.5, what="the first agreement")
+        config = MemberConfig(1, "tcp://127.0.0.1:1")  # the defaults the members run with
+        grace_s = (config.staleness_ticks + config.window) * args.tick_ms / 1000.0
+        soak.ledger = SafetyLedger(grace_s)
         print(f"{args.members} members agree on {soak.expected()}; soaking {args.seconds:g} s", flush=True)
         ended: list[Life] = []
         samples: list[bool] = []
@@ -252,6 +268,10 @@ def main() -> None:
     print(json.dumps(result, indent=2))
     print(f"agreement {result['agreed_fraction']:.1%} of {result['samples']} samples, longest disagreement "
           f"{result['longest_disagreement_s']:.1f} s, {result['kills']} kills, crashes {len(result['crashes'])}")
+    safety = result["safety"]
+    print(f"safety ledger: two claims {safety['two_claims_s']:.2f} s, stable on a departed or non-minimum "
+          f"leader {safety['wrong_stable_s']:.2f} s (after {safety['grace_s']:g} s unchanged), longest without "
+          f"one stable leader {safety['longest_leaderless_s']:.2f} s, {safety['samples']} samples")
 
 
 if __name__ == "__main__":
