@@ -86,6 +86,17 @@ def test_one_forged_estimate_does_not_split_the_cluster(tmp_path: Path) -> None:
         assert _no_rejects([three, five, eight]) == {}
 
 
+def test_members_that_start_together_join_each_neighbour_once(tmp_path: Path) -> None:
+    """Listening members keep saying HELLO, so nobody expires a quiet joiner and joins it again."""
+    with LocalCluster(tmp_path) as cluster:
+        members = cluster.ring([4, 7, 5, 9])  # all start at once, all join quietly
+        cluster.wait_for_leader(4, timeout=90)
+        for member in members:
+            lines = (tmp_path / f"member-{member.port}.log").read_text().splitlines()
+            joined = [line for line in lines if "neighbour-joined" in line]
+            assert len(joined) == 2 and not any("neighbour-expired" in line for line in lines), joined
+
+
 def test_a_forger_every_second_for_30_s_leaves_one_leader_after_it_stops(tmp_path: Path) -> None:
     with LocalCluster(tmp_path) as cluster:
         three, five, eight = _line(cluster)
