@@ -234,6 +234,7 @@ def run(args: argparse.Namespace) -> dict:
         "rss_growth_mb_per_hour_max": max(growth) if growth else None, "lives_measured": len(growth),
         "mcap_loss_s_median": statistics.median(losses) if losses else None,
         "mcap_loss_s_max": max(losses) if losses else None, "mcap_unreadable_files": unreadable,
+        "safety": seen.soak.ledger.to_dict() if seen.soak.ledger is not None else None,
     }
 
 
