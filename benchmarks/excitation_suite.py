@@ -6,7 +6,7 @@ converged state, the leader leaves (M* rises), a lower ID joins (M* falls), the 
 raises its ID; and, with no event, starts at random, all at mu, all at 10 x max ID.
 Designs: the paper's constant and square-wave designs at their best amplitude for each case
 (searched over a grid: fewest rounds with a right readout), the paper's harmonic design,
-and the momentum design (leader_elect.excitation.Momentum) with its one default setting.
+and the momentum design (leader_elect.core.excitation.Momentum) with its one default setting.
 
 Per case and design: rounds until every member's readout floor(x + 1e-9) names M* and keeps
 naming it (for ``--hold`` rounds; ">H" if not within the horizon), the largest |x - M*|
@@ -30,10 +30,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from leader_elect import graphs, topology
-from leader_elect.excitation import DEFAULT_MOMENTUM, Constant, Excitation, Harmonic, SquareWave
-from leader_elect.scenario import MemberSpec, Phase
-from leader_elect.simulator import phase_arrays
+from leader_elect.core import topology
+from leader_elect.core.excitation import DEFAULT_MOMENTUM, Constant, Excitation, Harmonic, SquareWave
+from leader_elect.core.scenario import MemberSpec, Phase
+from leader_elect.sim import graphs
+from leader_elect.sim.arrays import phase_arrays
 
 MU, KAPPA = 0.5, 0.9
 AMPLITUDES = (1e-1, 3e-2, 1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)

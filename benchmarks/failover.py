@@ -8,7 +8,7 @@ SIGKILL and measures the time until every surviving member reports leader 2 as s
 and exactly one claims it; the killed member is then restarted and the cluster returns
 to leader 1 before the next trial. Prints p50 and p95 in ms and in ticks, the CPU per
 member (user + system time over the run, from /proc), and the safety ledger over every
-trial (leader_elect/safety.py: seconds with two claims, seconds stable on a departed or
+trial (leader_elect/ops/safety.py: seconds with two claims, seconds stable on a departed or
 non-minimum leader after staleness + window, the longest stretch without one stable
 leader). Asserts nothing.
 
@@ -19,22 +19,20 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
-from local_cluster import LocalCluster, cpu_seconds, wait_until  # noqa: E402
-
-from leader_elect import client, graphs, topology  # noqa: E402
-from leader_elect.excitation import excitation_from_json  # noqa: E402
-from leader_elect.safety import SafetyLedger, components_of, one_stable_leader  # noqa: E402
-from leader_elect.settings import DEFAULT_EXCITATION  # noqa: E402
-from leader_elect.tuning import largest_amplitude_for, settled_error_for  # noqa: E402
+from leader_elect.core import topology
+from leader_elect.core.excitation import excitation_from_json
+from leader_elect.node import client
+from leader_elect.node.settings import DEFAULT_EXCITATION
+from leader_elect.ops.local import LocalCluster, cpu_seconds, wait_until
+from leader_elect.ops.safety import SafetyLedger, components_of, one_stable_leader
+from leader_elect.sim import graphs
+from leader_elect.sim.tuning import largest_amplitude_for, settled_error_for
 
 
 def percentile(values: list[float], q: float) -> float:

@@ -1,6 +1,6 @@
 """How long a converged cluster stops agreeing when a member that is not the leader leaves or rejoins.
 
-The members' own state machines (leader_elect.memory_net: neighbour expiry, quiet joins,
+The members' own state machines (leader_elect.sim.members: neighbour expiry, quiet joins,
 the readout), in synchronous rounds, so the figures are exact and independent of the
 machine's load. For each topology and ID scale the cluster runs until every readout is
 stable on the minimum; then, for each of a few members that are neither the leader nor a
@@ -26,10 +26,11 @@ from dataclasses import replace
 
 import numpy as np
 
-from leader_elect import graphs, topology
-from leader_elect.excitation import DEFAULT_MOMENTUM
-from leader_elect.member import Member
-from leader_elect.memory_net import MemoryNet
+from leader_elect.core import topology
+from leader_elect.core.excitation import DEFAULT_MOMENTUM
+from leader_elect.core.member import Member
+from leader_elect.sim import graphs
+from leader_elect.sim.members import MemoryNet
 
 CONVERGE_LIMIT = 40_000
 VARIANTS = {

@@ -1,6 +1,6 @@
 """Where failover time goes: the estimates being right versus the readout saying so.
 
-The members' own state machines (leader_elect.memory_net) in synchronous rounds, daemon
+The members' own state machines (leader_elect.sim.members) in synchronous rounds, daemon
 defaults. From a converged cluster the leader (ID 1, given to a member whose loss does not split the
 network) vanishes; printed per topology: the
 round from which every survivor's floor(x + 1e-9) names the new minimum and keeps naming
@@ -21,9 +21,10 @@ import statistics
 
 import numpy as np
 
-from leader_elect import graphs, topology
-from leader_elect.member import STABLE
-from leader_elect.memory_net import MemoryNet
+from leader_elect.core import topology
+from leader_elect.core.member import STABLE
+from leader_elect.sim import graphs
+from leader_elect.sim.members import MemoryNet
 
 LIMIT = 20_000
 

@@ -13,18 +13,14 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
-from local_cluster import LocalCluster, cpu_seconds  # noqa: E402
-
-from leader_elect.analysis import analyze  # noqa: E402
-from leader_elect.mcaplog import member_files, read_file  # noqa: E402
-from leader_elect.replay import replay  # noqa: E402
+from leader_elect.ops.local import LocalCluster, cpu_seconds
+from leader_elect.record.analysis import analyze
+from leader_elect.record.reader import member_files, read_file
+from leader_elect.record.replay import replay
 
 
 def hub_cpu(cluster: LocalCluster, workdir: Path, neighbours: list, record: bool, seconds: float) -> float:

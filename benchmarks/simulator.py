@@ -14,8 +14,8 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
-from leader_elect.excitation import Constant
-from leader_elect.simulator import ExcitationBank, NetworkArrays
+from leader_elect.core.excitation import Constant
+from leader_elect.sim.arrays import ExcitationBank, NetworkArrays
 
 
 def random_network(n: int, rng: np.random.Generator) -> NetworkArrays:

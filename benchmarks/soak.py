@@ -11,7 +11,7 @@ Printed (figures, no assertions):
 - agreement: the fraction of samples in which every live member names the minimum ID of
   the live members as stable (a member just restarted and still electing counts against);
 - the longest stretch without agreement, in seconds;
-- the safety ledger (leader_elect/safety.py): seconds with two connected members both
+- the safety ledger (leader_elect/ops/safety.py): seconds with two connected members both
   claiming ``is_leader``; seconds with a member stable on a departed or non-minimum leader
   after its component was unchanged for staleness + window; the longest stretch a
   component had no single stable leader;
@@ -32,20 +32,16 @@ import argparse
 import json
 import random
 import statistics
-import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
-from local_cluster import LocalCluster, LocalMember, wait_until  # noqa: E402
-
-from leader_elect import client  # noqa: E402
-from leader_elect.mcaplog import member_files, read_file  # noqa: E402
-from leader_elect.member import MemberConfig  # noqa: E402
-from leader_elect.safety import SafetyLedger, components_of  # noqa: E402
+from leader_elect.core.member import MemberConfig
+from leader_elect.node import client
+from leader_elect.ops.local import LocalCluster, LocalMember, wait_until
+from leader_elect.ops.safety import SafetyLedger, components_of
+from leader_elect.record.reader import member_files, read_file
 
 #: Memory is measured from just after a member's first file rotation (recordings rotate every 1500
 #: chunks, 5 minutes): before it, the MCAP writer's chunk index grows (bounded, about 1.2 MB).

@@ -15,8 +15,9 @@ from typing import NoReturn
 
 import typer
 
-from .errors import ScenarioError
-from .scenario import load_scenario
+from .core import defaults
+from .core.errors import ScenarioError
+from .core.scenario import Scenario, load_scenario
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Dynamic leader election by minimum sharing.")
 
@@ -42,7 +43,8 @@ warnings.showwarning = _show_warning
 
 @app.command()
 def simulate(
-    scenario: Path = typer.Argument(..., help="Scenario TOML file (docs/SCENARIOS.md)."),
+    scenario: str = typer.Argument(..., help="Scenario TOML file (docs/SCENARIOS.md), or a shipped one by name: "
+                                   "paper-scenario-1, paper-scenario-2, demo."),
     law: str = typer.Option("excited", "--law", help="excited (the paper's eq. s.xi) or max-consensus."),
     out: Path | None = typer.Option(None, "--out", help="Write the trajectory as CSV (t,member,x,M,mstar)."),
     plot: Path | None = typer.Option(None, "--plot", help="Write a PNG of the estimates with M* dashed."),
@@ -51,17 +53,14 @@ def simulate(
                                      "(iteration t at t * 10 ms) for leader-elect analyze."),
 ) -> None:
     """Run a scenario in the synchronous simulator."""
-    from .output import write_csv, write_plot
-    from .simulator import LAWS
-    from .simulator import simulate as run
-    from .summary import summary
+    from .sim.arrays import LAWS
+    from .sim.arrays import simulate as run
+    from .sim.report import write_csv, write_plot
+    from .sim.settling import summary
 
     if law not in LAWS:
         fail(f"--law {law!r} is not one of {', '.join(LAWS)}")
-    try:
-        parsed = load_scenario(scenario)
-    except ScenarioError as error:
-        fail(str(error))
+    parsed = _load_spec(scenario)
     trajectory = _with_progress(lambda progress: run(parsed, law, progress=progress), parsed.horizon, as_json)  # type: ignore[arg-type]
     result = summary(trajectory)
     if out is not None:
@@ -71,7 +70,7 @@ def simulate(
         write_plot(trajectory, plot, parsed.name)
         result["plot"] = str(plot)
     if mcap is not None:
-        from .recording import write_trajectory
+        from .record.writer import write_trajectory
 
         result["mcap"] = {"path": str(mcap), "messages": write_trajectory(trajectory, parsed, mcap)}
     if as_json:
@@ -95,7 +94,8 @@ def member(
     member_id: str | None = typer.Option(None, "--id", help="This member's ID: an integer >= 1 (lowest leads)."),
     bind: str | None = typer.Option(None, "--bind", help="Endpoint to serve peers and clients, tcp://HOST:PORT."),
     peer: list[str] = typer.Option([], "--peer", help="A current member to join through (repeatable)."),
-    tick_ms: float | None = typer.Option(None, "--tick-ms", help="Tick period in milliseconds (default 10)."),
+    tick_ms: float | None = typer.Option(None, "--tick-ms",
+                                         help=f"Tick period in milliseconds (default {defaults.TICK_MS:g})."),
     config: Path | None = typer.Option(None, "--config", help="Member config TOML (services/member.example.toml)."),
     log_dir: Path = typer.Option(Path("logs"), "--log-dir", help="Record to LOG_DIR/RUN_ID/NAME.NNNN.mcap."),
     no_record: bool = typer.Option(False, "--no-record", help="Do not record (recording is on by default)."),
@@ -114,8 +114,8 @@ def member(
     log_format: str | None = typer.Option(None, "--log-format", help="text (default) or json: one object a line."),
 ) -> None:
     """Run one member daemon until SIGTERM/SIGINT (then BYE to every neighbour, exit 0)."""
-    from .daemon import MemberDaemon
-    from .settings import SettingsError, build_settings, load_config_file
+    from .node.daemon import MemberDaemon
+    from .node.settings import SettingsError, build_settings, load_config_file
 
     try:
         values = load_config_file(config) if config is not None else {}
@@ -130,7 +130,7 @@ def member(
 
     factory = None
     if not no_record:
-        from .recording import Recorder
+        from .record.writer import Recorder
 
         member_name = name or f"member-{settings.config.member_id}"
         run = run_id or f"{time.strftime('%Y%m%d-%H%M%S')}-{member_name}"
@@ -139,8 +139,8 @@ def member(
 
         def factory(header: dict) -> Recorder:
             return Recorder(log_dir / run, member_name, run, header)
-    from .keys import KeyFileError
-    from .metrics import MetricsServer
+    from .node.keys import KeyFileError
+    from .node.metrics import MetricsServer
 
     metrics = None
     try:
@@ -167,8 +167,8 @@ def _check_name(value: str, option: str) -> None:
 
 def _client_keys(endpoint: str, keys: Path | None, key_name: str | None):  # noqa: ANN202
     """Check the endpoint; with --keys, the operator's key pair and that member's server key."""
-    from .keys import KeyFileError, keys_for_client
-    from .settings import SettingsError, check_endpoint
+    from .node.keys import KeyFileError, keys_for_client
+    from .node.settings import SettingsError, check_endpoint
 
     try:
         check_endpoint(endpoint, "--connect")
@@ -178,7 +178,7 @@ def _client_keys(endpoint: str, keys: Path | None, key_name: str | None):  # noq
 
 
 def _control(endpoint: str, message, timeout: float, keys: Path | None, key_name: str | None):  # noqa: ANN001, ANN202
-    from .client import Unreachable, request
+    from .node.client import Unreachable, request
 
     curve = _client_keys(endpoint, keys, key_name)
     try:
@@ -206,7 +206,7 @@ def _leader_line(view: dict) -> str:
 def leader(endpoint: str = CONNECT, as_json: bool = JSON, timeout: float = TIMEOUT, keys: Path | None = KEYS,
            key_name: str | None = KEY_NAME) -> None:
     """Print the leader as the member at ENDPOINT sees it."""
-    from .protocol import LeaderRequest
+    from .core.protocol import LeaderRequest
 
     view = _control(endpoint, LeaderRequest(), timeout, keys, key_name).data
     typer.echo(json.dumps(view) if as_json else _leader_line(view))
@@ -216,7 +216,7 @@ def leader(endpoint: str = CONNECT, as_json: bool = JSON, timeout: float = TIMEO
 def status(endpoint: str = CONNECT, as_json: bool = JSON, timeout: float = TIMEOUT, keys: Path | None = KEYS,
            key_name: str | None = KEY_NAME) -> None:
     """Neighbours with their last estimates and ages, parameters, message and reject counts."""
-    from .protocol import StatusRequest
+    from .core.protocol import StatusRequest
 
     view = _control(endpoint, StatusRequest(), timeout, keys, key_name).data
     if as_json:
@@ -241,8 +241,8 @@ def set_id(new_id: str = typer.Argument(..., help="The new ID, an integer >= 1."
            as_json: bool = JSON, timeout: float = TIMEOUT, keys: Path | None = KEYS,
            key_name: str | None = KEY_NAME) -> None:
     """Change the ID of the member at ENDPOINT at run time."""
-    from .protocol import SetIdRequest
-    from .settings import SettingsError, parse_id
+    from .core.protocol import SetIdRequest
+    from .node.settings import SettingsError, parse_id
 
     try:
         value = parse_id(new_id)
@@ -259,8 +259,8 @@ def watch(endpoint: str = CONNECT, as_json: bool = JSON, timeout: float = TIMEOU
           count: int = typer.Option(0, "--count", help="Stop after this many changes (0: until interrupted)."),
           keys: Path | None = KEYS, key_name: str | None = KEY_NAME) -> None:
     """Stream leader changes of the member at ENDPOINT until interrupted."""
-    from .client import Unreachable
-    from .client import watch as subscribe
+    from .node.client import Unreachable
+    from .node.client import watch as subscribe
 
     curve = _client_keys(endpoint, keys, key_name)
     seen = 0
@@ -280,22 +280,30 @@ def watch(endpoint: str = CONNECT, as_json: bool = JSON, timeout: float = TIMEOU
         return
 
 
-DEMO_SPEC = Path(__file__).resolve().parent.parent / "services" / "clusters" / "demo.toml"
+DEMO_SPEC = "demo"  # leader_elect/shipped/demo.toml
+
+
+def _load_spec(spec: str) -> Scenario:
+    """A scenario or cluster spec from a file, or shipped with the package by name; exit 2 if bad."""
+    from .shipped import resolve
+
+    try:
+        with resolve(spec) as path:
+            return load_scenario(path)
+    except ScenarioError as error:
+        fail(str(error))
 
 
 @app.command()
 def cluster(
-    spec: Path = typer.Argument(..., help="Cluster spec: a scenario TOML with time in ticks."),
+    spec: str = typer.Argument(..., help="Cluster spec: a scenario TOML with time in ticks, or `demo`."),
     log_dir: Path = typer.Option(Path("logs"), "--log-dir", help="Folder for this run's member configs and logs."),
     as_json: bool = JSON,
 ) -> None:
     """Start one real member process per member of SPEC, apply its events, print the leader timeline."""
-    from .cluster import ClusterError, default_run_dir, print_summary, run_cluster
+    from .ops.cluster import ClusterError, default_run_dir, print_summary, run_cluster
 
-    try:
-        parsed = load_scenario(spec)
-    except ScenarioError as error:
-        fail(str(error))
+    parsed = _load_spec(spec)
     echo = (lambda line: typer.echo(line, err=True)) if as_json else typer.echo
     try:
         summary = run_cluster(parsed, default_run_dir(parsed.name, log_dir), echo)
@@ -316,7 +324,8 @@ def demo(
     log_dir: Path = typer.Option(Path("logs"), "--log-dir", help="Folder for the run's member configs and logs."),
     as_json: bool = JSON,
 ) -> None:
-    """Run services/clusters/demo.toml: 8 real members, a crash, a join, an ID change, a leave."""
+    """Run the shipped demo spec (leader_elect/shipped/demo.toml): 8 real members, a crash, a join, an ID
+    change, a leave."""
     cluster(DEMO_SPEC, log_dir, as_json)
 
 
@@ -325,15 +334,15 @@ def tune(
     members: int = typer.Option(..., "--members", help="Number of members N."),
     diameter: int = typer.Option(..., "--diameter", help="Largest hop distance between two members."),
     max_id: int = typer.Option(..., "--max-id", help="Largest member ID in use."),
-    kappa: float = typer.Option(0.9, "--kappa", help="k_i = kappa / |N_i|."),
-    tick_ms: float = typer.Option(10.0, "--tick-ms", help="Tick period, to express failover in seconds."),
+    kappa: float = typer.Option(defaults.KAPPA, "--kappa", help="k_i = kappa / |N_i|."),
+    tick_ms: float = typer.Option(defaults.TICK_MS, "--tick-ms", help="Tick period, to express failover in seconds."),
     target: float = typer.Option(0.5, "--target-error", help="Largest settled error allowed, in IDs (< 1)."),
     design: str = typer.Option("momentum", "--design", help="momentum (adaptive, the default) or constant."),
     as_json: bool = JSON,
 ) -> None:
     """Find by simulation an excitation for a cluster, with its settled error and failover time."""
-    from .tuning import DESIGNS
-    from .tuning import tune as find
+    from .sim.tuning import DESIGNS
+    from .sim.tuning import tune as find
 
     if design not in DESIGNS:
         fail(f"--design {design!r} is not one of {', '.join(DESIGNS)}")
@@ -371,8 +380,8 @@ def keys_generate(
     as_json: bool = JSON,
 ) -> None:
     """Write a key pair. Copy every NAME.key to every member's key directory; keep NAME.key_secret private."""
-    from .keys import KeyFileError, generate
-    from .settings import SettingsError, check_endpoint
+    from .node.keys import KeyFileError, generate
+    from .node.settings import SettingsError, check_endpoint
 
     try:
         if endpoint is not None:
@@ -396,7 +405,7 @@ def logs_recover(
     as_json: bool = JSON,
 ) -> None:
     """Rewrite a truncated recording as a valid indexed MCAP with every complete message."""
-    from .mcaplog import recover
+    from .record.reader import recover
 
     if not path.is_file():
         fail(f"{path}: no such file")
@@ -413,7 +422,7 @@ def logs_recover(
 def replay(path: Path = typer.Argument(..., help="A run folder or one member's .mcap file."),
            as_json: bool = JSON) -> None:
     """Re-run every recorded member from its inputs; exit 0 only if every output matches bit for bit."""
-    from .replay import replay as run
+    from .record.replay import replay as run
 
     if not path.exists():
         fail(f"{path}: no such file or folder")
@@ -441,8 +450,8 @@ def analyze(
     as_json: bool = JSON,
 ) -> None:
     """Merge a run's members on one time axis: leader timeline, time to agree, errors, counts."""
-    from .analysis import analyze as run
-    from .analysis import write_csv, write_plot
+    from .record.analysis import analyze as run
+    from .record.analysis import write_csv, write_plot
 
     if not path.exists():
         fail(f"{path}: no such file or folder")

@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from leader_elect import graphs, topology
-from leader_elect.excitation import Excitation
-from leader_elect.scenario import MemberSpec, Scenario
+from leader_elect.core import topology
+from leader_elect.core.excitation import Excitation
+from leader_elect.core.scenario import MemberSpec, Scenario
+from leader_elect.sim import graphs
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:

@@ -24,8 +24,8 @@ import pytest
 
 PROBE = r"""
 import json, sys, zmq
-from leader_elect import client
-from leader_elect.protocol import StatusRequest
+from leader_elect.node import client
+from leader_elect.core.protocol import StatusRequest
 for line in sys.stdin:
     ask = json.loads(line)
     try:

@@ -10,7 +10,11 @@ import sys
 from pathlib import Path
 
 import pytest
-from local_cluster import wait_until
+
+from leader_elect.ops.local import wait_until
+
+pytestmark = pytest.mark.processes  # real member, launcher or CLI processes
+
 
 ROOT = Path(__file__).resolve().parents[1]
 

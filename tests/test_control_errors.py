@@ -10,9 +10,12 @@ import json
 
 import pytest
 import zmq
-from local_cluster import LocalCluster, LocalMember
 
-from leader_elect.protocol import TAG
+from leader_elect.core.protocol import TAG
+from leader_elect.ops.local import LocalCluster, LocalMember
+
+pytestmark = pytest.mark.processes  # real member, launcher or CLI processes
+
 
 REPLY_TIMEOUT_MS = 10_000
 

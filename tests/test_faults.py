@@ -7,11 +7,14 @@ import time
 from pathlib import Path
 
 import pytest
-from local_cluster import FAST_SETTINGS, LocalCluster, send_and_count, wait_steady, wait_until
 
-from leader_elect import client
-from leader_elect.faults import FaultInjector
-from leader_elect.protocol import StatusRequest
+from leader_elect.core.protocol import StatusRequest
+from leader_elect.node import client
+from leader_elect.node.faults import FaultInjector
+from leader_elect.ops.local import FAST_SETTINGS, LocalCluster, send_and_count, wait_steady, wait_until
+
+pytestmark = pytest.mark.processes  # real member, launcher or CLI processes
+
 
 IDS = [3, 6, 4, 8, 5]
 
@@ -67,7 +70,7 @@ def _fuzz_frames(count: int, seed: int) -> list[list[bytes]]:
     """
     import random
 
-    from leader_elect.protocol import Estimate, Hello, ProtocolError, decode, encode
+    from leader_elect.core.protocol import Estimate, Hello, ProtocolError, decode, encode
 
     rng = random.Random(seed)
     valid = [encode(Estimate(4, "tcp://127.0.0.1:9", 12, 4.5)), encode(Hello(4, "tcp://127.0.0.1:9", True))]
@@ -175,7 +178,7 @@ def test_a_wall_clock_jump_changes_neither_ticks_nor_the_election(tmp_path: Path
     """The leader's wall clock jumps back an hour, then forward a day; its ticks run on as before."""
     import sys
 
-    from leader_elect.mcaplog import member_files, read_file
+    from leader_elect.record.reader import member_files, read_file
 
     offset = tmp_path / "clock-offset"
     offset.write_text("0")

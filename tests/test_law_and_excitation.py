@@ -9,9 +9,9 @@ import tomllib
 import numpy as np
 import pytest
 
-from leader_elect import law
-from leader_elect.errors import ParameterError
-from leader_elect.excitation import (
+from leader_elect.core import law
+from leader_elect.core.errors import ParameterError
+from leader_elect.core.excitation import (
     DESIGNS,
     Constant,
     HalfWaveSine,

@@ -14,13 +14,17 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 import zmq
-from local_cluster import LocalCluster, LocalMember, wait_until
 
-from leader_elect.protocol import MAX_ID, Estimate, encode
+from leader_elect.core.protocol import MAX_ID, Estimate, encode
+from leader_elect.ops.local import LocalCluster, LocalMember, wait_until
 
 #: The promise under test: after the forger stops, one stable leader everywhere within 2 s,
 #: counted in the members' own ticks (10 ms each), so that a slow test process does not count.
+pytestmark = pytest.mark.processes  # real member, launcher or CLI processes
+
+
 HEAL_TICKS = 200
 
 

@@ -9,10 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from leader_elect.excitation import Constant
-from leader_elect.member import ELECTING, STABLE, Member, MemberConfig
-from leader_elect.memory_net import MemoryNet as Net
-from leader_elect.protocol import (
+from leader_elect.core.excitation import Constant
+from leader_elect.core.member import ELECTING, STABLE, Member, MemberConfig
+from leader_elect.core.protocol import (
     TAG,
     Bye,
     Estimate,
@@ -24,6 +23,7 @@ from leader_elect.protocol import (
     decode,
     encode,
 )
+from leader_elect.sim.members import MemoryNet as Net
 
 A, B, C = "tcp://127.0.0.1:1001", "tcp://127.0.0.1:1002", "tcp://127.0.0.1:1003"
 

@@ -10,10 +10,14 @@ import sys
 import time
 from pathlib import Path
 
-from local_cluster import LocalCluster, WatchProcess, send_and_count, wait_steady, wait_until, watching
+import pytest
 
-from leader_elect import client
-from leader_elect.protocol import TAG, StatusRequest
+from leader_elect.core.protocol import TAG, StatusRequest
+from leader_elect.node import client
+from leader_elect.ops.local import LocalCluster, WatchProcess, send_and_count, wait_steady, wait_until, watching
+
+pytestmark = pytest.mark.processes  # real member, launcher or CLI processes
+
 
 IDS = [3, 6, 4, 8, 5]  # around a ring of five: multi-hop, leader 3
 
@@ -123,7 +127,7 @@ def test_garbage_is_counted_and_changes_nothing(tmp_path: Path) -> None:
 
 
 def test_unreachable_member_is_a_clear_error_with_exit_1(tmp_path: Path) -> None:
-    from leader_elect.ports import free_port
+    from leader_elect.ops.ports import free_port
 
     result = cli("leader", "--connect", f"tcp://127.0.0.1:{free_port()}", "--timeout", "0.5")
     assert result.returncode == 1
@@ -131,7 +135,7 @@ def test_unreachable_member_is_a_clear_error_with_exit_1(tmp_path: Path) -> None
 
 
 def test_bad_ids_are_refused_at_start(tmp_path: Path) -> None:
-    from leader_elect.ports import free_port
+    from leader_elect.ops.ports import free_port
 
     for bad in ("0", "-3", "2.5", "abc"):
         result = cli("member", "--id", bad, "--bind", f"tcp://127.0.0.1:{free_port()}")
@@ -173,7 +177,7 @@ def test_a_restarted_member_joins_quietly_from_what_it_hears(tmp_path: Path) -> 
     Were it to start at its ID, even its first law step (pulled by at most kappa towards its
     neighbours) would put some 90 on the wire, lifting its neighbours by tens of IDs.
     """
-    from leader_elect.mcaplog import member_files, read_file
+    from leader_elect.record.reader import member_files, read_file
 
     with LocalCluster(tmp_path) as cluster:
         members = cluster.ring([3, 600, 4, 900, 5])
@@ -191,7 +195,7 @@ def test_a_restarted_member_joins_quietly_from_what_it_hears(tmp_path: Path) -> 
 
 
 def test_status_says_when_a_member_is_still_joining(tmp_path: Path) -> None:
-    from leader_elect.ports import free_port
+    from leader_elect.ops.ports import free_port
 
     with LocalCluster(tmp_path) as cluster:
         waiting = cluster.add(5, start=False, extra={"listen_ticks": 10**6})

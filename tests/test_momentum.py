@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 from conftest import random_scenario
 
-from leader_elect import graphs
-from leader_elect.errors import ParameterError
-from leader_elect.excitation import DEFAULT_MOMENTUM, Momentum, excitation_from_dict, excitation_from_json
-from leader_elect.member import Member, MemberConfig
-from leader_elect.memory_net import MemoryNet as Net
-from leader_elect.protocol import Estimate
-from leader_elect.simulator import simulate
+from leader_elect.core.errors import ParameterError
+from leader_elect.core.excitation import DEFAULT_MOMENTUM, Momentum, excitation_from_dict, excitation_from_json
+from leader_elect.core.member import Member, MemberConfig
+from leader_elect.core.protocol import Estimate
+from leader_elect.sim import graphs
+from leader_elect.sim.arrays import simulate
+from leader_elect.sim.members import MemoryNet as Net
 
 DESIGN = Momentum(base=5e-4, gain=1.2, ceiling=0.05)
 

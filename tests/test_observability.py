@@ -6,10 +6,13 @@ import json
 import urllib.request
 from pathlib import Path
 
-from local_cluster import FAST_SETTINGS, LocalCluster, send_and_count, wait_until
+import pytest
 
-from leader_elect.ports import free_port
-from leader_elect.settings import build_settings, load_config_file
+from leader_elect.node.settings import build_settings, load_config_file
+from leader_elect.ops.local import FAST_SETTINGS, LocalCluster, send_and_count, wait_until
+from leader_elect.ops.ports import free_port
+
+pytestmark = pytest.mark.processes  # real member, launcher or CLI processes
 
 
 def scrape(port: int) -> dict[str, float]:

@@ -13,12 +13,13 @@ from pathlib import Path
 
 import pytest
 
-from leader_elect import replay as replay_module
-from leader_elect.member import MemberConfig
+from leader_elect.core.member import MemberConfig
+from leader_elect.record import replay as replay_module
 
 OLD_RUN = Path(__file__).parent / "data" / "rules1-run"
 
 
+@pytest.mark.processes
 def test_a_recording_made_before_rules_were_named_replays_bit_for_bit() -> None:
     done = subprocess.run([sys.executable, "-m", "leader_elect", "replay", str(OLD_RUN)], capture_output=True,
                           text=True, timeout=120)

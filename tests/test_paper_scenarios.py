@@ -12,19 +12,20 @@ import numpy as np
 import pytest
 from paper_reference import scenario_1
 
-from leader_elect.scenario import load_scenario
-from leader_elect.simulator import simulate
-from leader_elect.summary import segments
+from leader_elect.core.scenario import load_scenario
+from leader_elect.sim.arrays import simulate
+from leader_elect.sim.settling import segments
 
 ROOT = Path(__file__).resolve().parents[1]
-SCENARIO_1 = ROOT / "services" / "scenarios" / "paper-scenario-1.toml"
-SCENARIO_2 = ROOT / "services" / "scenarios" / "paper-scenario-2.toml"
+SCENARIO_1 = ROOT / "leader_elect" / "shipped" / "paper-scenario-1.toml"
+SCENARIO_2 = ROOT / "leader_elect" / "shipped" / "paper-scenario-2.toml"
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "leader_elect", *args], capture_output=True, text=True, timeout=300)
 
 
+@pytest.mark.processes
 @pytest.mark.parametrize("law", ["excited", "max-consensus"])
 def test_scenario_1_csv_matches_independent_implementation(tmp_path: Path, law: str) -> None:
     out = tmp_path / "s1.csv"
@@ -78,6 +79,7 @@ def test_scenario_2_square_is_uniform_and_harmonic_slows_down_but_ends_closer() 
     assert harmonic[3].final_error < square[3].final_error / 10, (harmonic[3], square[3])
 
 
+@pytest.mark.processes
 def test_simulate_json_summary_and_plot(tmp_path: Path) -> None:
     plot = tmp_path / "s1.png"
     result = run_cli("simulate", str(SCENARIO_1), "--json", "--plot", str(plot))

@@ -13,8 +13,12 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from local_cluster import FAST_SETTINGS, LocalMember
 from netns_lab import Lab, require_lab
+
+from leader_elect.ops.local import FAST_SETTINGS, LocalMember
+
+pytestmark = pytest.mark.processes  # real member, launcher or CLI processes
+
 
 IDS = {1: 3, 2: 6, 3: 4, 4: 8}  # host -> member ID, linked 1 - 2 - 3 - 4
 SIDES = ([1, 2], [3, 4])

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import socket
 
-from leader_elect import ports
+from leader_elect.ops import ports
 
 
 def test_ports_are_new_bindable_and_below_the_ephemeral_range() -> None:

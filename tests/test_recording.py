@@ -9,11 +9,14 @@ import sys
 from pathlib import Path
 
 import pytest
-from local_cluster import LocalCluster, wait_until
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from leader_elect.mcaplog import member_files, read_file
+from leader_elect.ops.local import LocalCluster, wait_until
+from leader_elect.record.reader import member_files, read_file
+
+pytestmark = pytest.mark.processes  # real member, launcher or CLI processes
+
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -122,7 +125,7 @@ def test_replay_points_at_an_altered_estimate(tmp_path: Path, recorded: tuple[Pa
 
 def test_analysis_finds_each_scripted_change(tmp_path: Path) -> None:
     out = tmp_path / "s1.mcap"
-    result = cli("simulate", str(ROOT / "services" / "clusters" / "demo.toml"), "--mcap", str(out))
+    result = cli("simulate", str(ROOT / "leader_elect" / "shipped" / "demo.toml"), "--mcap", str(out))
     assert result.returncode == 0, result.stderr
     plot, table = tmp_path / "a.png", tmp_path / "a.csv"
     analysis = cli("analyze", str(out), "--json", "--plot", str(plot), "--csv", str(table))
@@ -138,13 +141,13 @@ def test_analysis_finds_each_scripted_change(tmp_path: Path) -> None:
 
 
 def test_no_record_writes_nothing(tmp_path: Path) -> None:
-    from leader_elect.ports import free_port
+    from leader_elect.ops.ports import free_port
 
     port = free_port()
     process = subprocess.Popen([sys.executable, "-m", "leader_elect", "member", "--id", "2", "--bind",
                                 f"tcp://127.0.0.1:{port}", "--no-record", "--log-dir", str(tmp_path), "--quiet"])
     try:
-        from leader_elect import client
+        from leader_elect.node import client
 
         wait_until(lambda: client.leader(f"tcp://127.0.0.1:{port}", 0.5), timeout=30)
     finally:
@@ -154,7 +157,7 @@ def test_no_record_writes_nothing(tmp_path: Path) -> None:
 
 
 def test_files_rotate_by_chunk_count_so_the_in_memory_index_stays_small(tmp_path: Path) -> None:
-    from leader_elect.recording import Recorder
+    from leader_elect.record.writer import Recorder
 
     recorder = Recorder(tmp_path, "m", "run", {"config": {}}, flush_ms=0, rotate_chunks=4)
     for i in range(10):

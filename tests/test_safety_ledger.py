@@ -1,8 +1,8 @@
-"""Unit tests of the safety ledger (leader_elect/safety.py): each broken promise is timed."""
+"""Unit tests of the safety ledger (leader_elect/ops/safety.py): each broken promise is timed."""
 
 from __future__ import annotations
 
-from leader_elect.safety import SafetyLedger, components_of
+from leader_elect.ops.safety import SafetyLedger, components_of
 
 
 def view(leader: int | None, stable: bool = True, claims: bool = False) -> dict:

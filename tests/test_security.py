@@ -13,11 +13,13 @@ from pathlib import Path
 
 import pytest
 import zmq
-from local_cluster import OPERATOR_KEY, LocalCluster, wait_until, watching
 
-from leader_elect import client
-from leader_elect.keys import KeyRing, generate, keys_for_client, own_member_key
-from leader_elect.protocol import Estimate, LeaderRequest, SetIdRequest, encode
+from leader_elect.core.protocol import Estimate, LeaderRequest, SetIdRequest, encode
+from leader_elect.node import client
+from leader_elect.node.keys import KeyRing, generate, keys_for_client, own_member_key
+from leader_elect.ops.local import OPERATOR_KEY, LocalCluster, wait_until, watching
+
+pytestmark = pytest.mark.processes  # real member, launcher or CLI processes
 
 
 def cli(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
@@ -164,7 +166,7 @@ def test_with_keys_the_forged_identity_of_the_one_leader_issue_is_refused_outrig
 
 
 def test_a_member_without_its_own_key_refuses_to_start(tmp_path: Path) -> None:
-    from leader_elect.ports import free_port
+    from leader_elect.ops.ports import free_port
 
     endpoint = f"tcp://127.0.0.1:{free_port()}"
     generate(tmp_path / "keys", "other", "tcp://127.0.0.1:1")
@@ -175,7 +177,7 @@ def test_a_member_without_its_own_key_refuses_to_start(tmp_path: Path) -> None:
 
 def test_a_broken_allowlist_is_logged_and_the_previous_one_kept(tmp_path: Path) -> None:
     """Unit test of the reload rule (auth.CurveGuard, one in-process ZeroMQ context)."""
-    from leader_elect.auth import CurveGuard
+    from leader_elect.node.auth import CurveGuard
 
     keys = tmp_path / "keys"
     generate(keys, "m1", "tcp://127.0.0.1:5001")

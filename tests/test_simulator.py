@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from conftest import random_scenario
 
-from leader_elect import law
-from leader_elect.excitation import Constant, RectifiedSine, SquareWave
-from leader_elect.simulator import DENSE_LIMIT, simulate
+from leader_elect.core import law
+from leader_elect.core.excitation import Constant, RectifiedSine, SquareWave
+from leader_elect.sim.arrays import DENSE_LIMIT, simulate
 
 
 def _scalar_run(scenario, law_name: str, steps: int) -> np.ndarray:  # noqa: ANN001
@@ -40,7 +40,7 @@ def test_vectorised_matches_scalar_reference(law_name: str, n: int) -> None:
 
 
 def test_absent_members_are_nan_and_joiners_start_at_their_value() -> None:
-    from leader_elect.scenario import scenario_from_dict
+    from leader_elect.core.scenario import scenario_from_dict
 
     data = {
         "horizon": 50,

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from conftest import random_scenario
 
-from leader_elect.excitation import Constant, Harmonic, SquareWave
-from leader_elect.scenario import Event, Scenario
-from leader_elect.simulator import simulate
+from leader_elect.core.excitation import Constant, Harmonic, SquareWave
+from leader_elect.core.scenario import Event, Scenario
+from leader_elect.sim.arrays import simulate
 
 STARTS = ["below", "above", "consensual"]
 

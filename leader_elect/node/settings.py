@@ -12,18 +12,19 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .errors import ParameterError
-from .excitation import DEFAULT_MOMENTUM, Excitation, excitation_from_dict
+from ..core import defaults
+from ..core.errors import ParameterError
+from ..core.excitation import DEFAULT_MOMENTUM, Excitation, excitation_from_dict
+from ..core.member import MemberConfig
 from .faults import FaultInjector
-from .member import MemberConfig
 
-DEFAULT_TICK_MS = 10.0
+DEFAULT_TICK_MS = defaults.TICK_MS
 DEFAULT_EXCITATION: Excitation = DEFAULT_MOMENTUM
-DEFAULT_KAPPA = 0.9
-DEFAULT_MU = 0.5
-DEFAULT_STALENESS_TICKS = 25
-DEFAULT_WINDOW = 40
-DEFAULT_LISTEN_TICKS = MemberConfig.listen_ticks  # one default, kept with the member
+DEFAULT_KAPPA = defaults.KAPPA
+DEFAULT_MU = defaults.MU
+DEFAULT_STALENESS_TICKS = defaults.STALENESS_TICKS
+DEFAULT_WINDOW = defaults.WINDOW
+DEFAULT_LISTEN_TICKS = defaults.LISTEN_TICKS
 
 CONFIG_KEYS = {"id", "bind", "peers", "tick_ms", "mu", "kappa", "h", "staleness_ticks", "window", "hello_every",
                "initial_estimate", "listen_ticks", "drop_probability", "delay_ms", "fault_seed", "keys", "metrics_port",

@@ -16,10 +16,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .mcaplog import Entry, member_files, read_file
-from .member import Member, MemberConfig, tick_fields
-from .protocol import decode
-from .recording import group_sends
+from ..core.member import Member, MemberConfig, tick_fields
+from ..core.protocol import decode
+from .reader import Entry, member_files, read_file
+from .writer import group_sends
 
 TICK_KEYS = ("tick", "x_before", "x_after", "M", "mu", "k", "h", "neighbours")
 

@@ -7,8 +7,8 @@ from collections.abc import Iterator
 
 import zmq
 
+from ..core.protocol import LeaderRequest, Message, ProtocolError, Reply, WatchRequest, decode, encode
 from .keys import ClientKeys
-from .protocol import LeaderRequest, Message, ProtocolError, Reply, WatchRequest, decode, encode
 
 DEFAULT_TIMEOUT_S = 2.0
 WATCH_RENEW_S = 3.0

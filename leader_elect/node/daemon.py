@@ -27,12 +27,9 @@ from typing import Any
 
 import zmq
 
-from .auth import CurveGuard, Refusal
-from .eventlog import EventLog
-from .faults import FaultInjector
-from .member import Member, MemberConfig, MemberEvent, Step, tick_fields
-from .metrics import MetricsServer
-from .protocol import (
+from ..core import defaults
+from ..core.member import Member, MemberConfig, MemberEvent, Step, tick_fields
+from ..core.protocol import (
     LeaderRequest,
     Message,
     ProtocolError,
@@ -43,7 +40,11 @@ from .protocol import (
     decode,
     encode,
 )
-from .recording import MAX_RAW_BYTES, Recorder, b64, group_sends
+from ..record.writer import MAX_RAW_BYTES, Recorder, b64, group_sends
+from .auth import CurveGuard, Refusal
+from .eventlog import EventLog
+from .faults import FaultInjector
+from .metrics import MetricsServer
 
 WATCH_LEASE_S = 10.0
 MAX_WATCHERS = 64
@@ -94,7 +95,7 @@ def error_reply(reason: str, detail: str) -> Reply:
 
 
 class MemberDaemon:
-    def __init__(self, config: MemberConfig, bind: str, seeds: tuple[str, ...] = (), tick_ms: float = 10.0,
+    def __init__(self, config: MemberConfig, bind: str, seeds: tuple[str, ...] = (), tick_ms: float = defaults.TICK_MS,
                  context: zmq.Context | None = None, quiet: bool = False,
                  recorder_factory: Callable[[dict[str, Any]], Recorder] | None = None,
                  faults: FaultInjector | None = None, keys: str | os.PathLike | None = None,

@@ -1,6 +1,6 @@
-"""Real member processes on 127.0.0.1 for integration tests.
+"""Real member processes on 127.0.0.1 for tests and benchmarks, started and stopped by ``processes``.
 
-Ports are picked free (leader_elect.ports); every process is stopped by its own PID when the
+Ports are picked free (``ports``); every process is stopped by its own PID when the
 ``LocalCluster`` context ends, whatever happened inside it. Waiting is on conditions
 with generous deadlines, never on fixed sleeps.
 """
@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import os
 import select
-import signal
 import subprocess
 import sys
 import time
@@ -20,8 +19,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
 
-from leader_elect import client
-from leader_elect.ports import free_port
+from ..node import client
+from .ports import free_port
+from .processes import member_command, spawn, stop_all, toml_value, write_member_config
+from .safety import one_stable_leader
 
 T = TypeVar("T")
 OPERATOR_KEY = "ops"
@@ -75,25 +76,18 @@ class LocalMember:
 
     def start(self) -> None:
         config = self.workdir / f"member-{self.port}.toml"
-        lines = ["[member]", f"id = {self.member_id}", f'bind = "{self.endpoint}"',
-                 "peers = [" + ", ".join(f'"{p}"' for p in self.peers) + "]"]
-        for key, value in self.settings.items():
-            if not key.startswith("__"):
-                lines.append(f"{key} = {value}")
+        values = {"id": str(self.member_id), "bind": toml_value(self.endpoint), "peers": toml_value(self.peers)}
+        values.update((key, str(value)) for key, value in self.settings.items() if not key.startswith("__"))
         if self.keys is not None:
-            lines.append(f'keys = "{self.keys}"')
-        config.write_text("\n".join(lines) + "\n")
-        log = open(self.workdir / f"member-{self.port}.log", "ab")  # noqa: SIM115 - handed to the child
-        # "__launcher__" replaces "python -m leader_elect" (a wrapper such as clock_jump_member.py);
-        # "__env__" adds environment variables.
-        launcher = self.settings.get("__launcher__") or [sys.executable, "-m", "leader_elect"]
-        command = [*launcher, "member", "--config", str(config),
-                   "--log-dir", str(self.workdir), "--run-id", "run", "--name", f"m{self.port}"]
-        if self.settings.get("__no_record__"):
-            command.append("--no-record")
+            values["keys"] = toml_value(str(self.keys))
+        write_member_config(config, values)
+        # "__launcher__" replaces "python -m leader_elect" (a wrapper such as clock_jump_member.py, or
+        # `ip netns exec`); "__env__" adds environment variables; "__no_record__" turns recording off.
+        command = member_command(config, f"m{self.port}", "run", self.workdir,
+                                 record=not self.settings.get("__no_record__"),
+                                 launcher=self.settings.get("__launcher__"))
         env = {**os.environ, **self.settings.get("__env__", {})}
-        self.process = subprocess.Popen(command, stdout=log, stderr=log, stdin=subprocess.DEVNULL, env=env)
-        log.close()
+        self.process = spawn(command, self.workdir / f"member-{self.port}.log", env)
 
     @property
     def alive(self) -> bool:
@@ -110,7 +104,7 @@ class LocalMember:
         return client.leader(self.endpoint, 1.0, self.client_keys())
 
     def status(self, timeout: float = 2.0) -> dict:
-        from leader_elect.protocol import StatusRequest
+        from leader_elect.core.protocol import StatusRequest
 
         return client.request(self.endpoint, StatusRequest(), timeout, self.client_keys()).data
 
@@ -119,7 +113,7 @@ class LocalMember:
         if self.keys is None:
             return None
         if self._client_keys is None:
-            from leader_elect.keys import keys_for_client
+            from leader_elect.node.keys import keys_for_client
 
             self._client_keys = keys_for_client(self.keys, self.endpoint, OPERATOR_KEY)
         return self._client_keys
@@ -222,7 +216,7 @@ class LocalCluster:
         member = LocalMember(member_id, free_port(), [p.endpoint for p in peers], self.workdir, settings,
                              keys=keys or self.keys)
         if member.keys is not None:
-            from leader_elect.keys import generate
+            from leader_elect.node.keys import generate
 
             if not (member.keys / f"{OPERATOR_KEY}.key").exists():
                 generate(member.keys, OPERATOR_KEY)
@@ -250,13 +244,8 @@ class LocalCluster:
 
     def agreed_leader(self) -> int | None:
         """The leader every live member names as stable, if exactly one of them claims it."""
-        views = self.views().values()
-        leaders = {v["leader"] for v in views}
-        if len(leaders) != 1 or any(v["state"] != "stable" for v in views):
-            return None
-        if sum(1 for v in views if v["is_leader"]) != 1:
-            return None
-        return leaders.pop()
+        views = list(self.views().values())
+        return views[0]["leader"] if one_stable_leader(views) else None
 
     def wait_for_leader(self, expected: int, timeout: float = 60.0) -> None:
         wait_until(lambda: self.agreed_leader() == expected, timeout, what=f"all members to agree on {expected}")
@@ -265,8 +254,4 @@ class LocalCluster:
         return self
 
     def __exit__(self, *_: object) -> None:
-        for member in self.members:
-            if member.process is not None and member.process.poll() is None:
-                member.process.send_signal(signal.SIGKILL)
-            if member.process is not None:
-                member.process.wait(10)
+        stop_all([m.process for m in self.members if m.process is not None], graceful=False)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .simulator import Trajectory
+from .arrays import Trajectory
 
 CSV_HEADER = "t,member,x,M,mstar\n"
 

@@ -21,7 +21,7 @@ from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from .recording import PROFILE
+from .writer import PROFILE
 
 #: How an /input record of a received message starts (the recorder writes seq, then kind).
 RECEIVE_MARK = b'"kind":"receive"'

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from .mcaplog import member_files, read_file
+from .reader import member_files, read_file
 
 GRID_S = 0.01
 ALIVE_GAP_S = 0.5

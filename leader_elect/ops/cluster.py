@@ -17,79 +17,52 @@ launcher killed with -9 leaves no member behind.
 
 from __future__ import annotations
 
-import ctypes
 import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from . import client
-from .keys import ClientKeys, generate, keys_for_client
+from ..core import defaults
+from ..core.protocol import SetIdRequest
+from ..core.scenario import Event, MemberSpec, Phase, Scenario
+from ..node import client
+from ..node.keys import ClientKeys, generate, keys_for_client
 from .ports import free_port
-from .protocol import SetIdRequest
-from .scenario import Event, MemberSpec, Phase, Scenario
+from .processes import STOP_TIMEOUT_S, member_command, spawn, stop_all, toml_value, write_member_config
+from .safety import one_stable_leader
 
 CLUSTER_KEYS = {"tick_ms", "staleness_ticks", "window", "hello_every", "keys"}
 OPERATOR_KEY = "operator"
 POLL_INTERVAL_S = 0.1
 POLL_TIMEOUT_S = 0.5
 START_TIMEOUT_S = 30.0
-STOP_TIMEOUT_S = 5.0
-PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
 class Interrupted(KeyboardInterrupt):
     """SIGINT or SIGTERM reached the launcher; raised at a safe point, never from the handler."""
 
 
-def _parent_death_hook() -> Callable[[], None] | None:
-    """A preexec_fn that asks for SIGTERM (a graceful leave) when the launcher dies, however it dies.
-
-    libc is looked up here, in the parent: the child, forked from a process with ZeroMQ's
-    threads, only makes the one call.
-    """
-    if not sys.platform.startswith("linux"):
-        return None
-    try:
-        prctl = ctypes.CDLL(None, use_errno=True).prctl
-    except (OSError, AttributeError):
-        return None
-
-    def hook() -> None:  # pragma: no cover - runs in the child between fork and exec
-        prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM))
-
-    return hook
-
-
 class ClusterError(RuntimeError):
     """The spec cannot run as a real cluster, or a member would not start."""
 
 
-def member_config_toml(spec: MemberSpec, bind: str, peers: list[str], settings: dict[str, Any]) -> str:
-    """The config file of one member process (the format of services/member.example.toml)."""
+def member_config(spec: MemberSpec, bind: str, peers: list[str], settings: dict[str, Any]) -> dict[str, str]:
+    """The config of one member process, as TOML values (processes.write_member_config)."""
     if spec.kappa is None:
         raise ClusterError(f"member {spec.name!r}: cluster members use kappa (k = kappa/|N_i|), not a fixed k")
     if float(spec.M) != int(spec.M) or spec.M < 1:
         raise ClusterError(f"member {spec.name!r}: M = {spec.M!r} is not an ID (an integer >= 1)")
-    lines = [
-        "[member]",
-        f"id = {int(spec.M)}",
-        f'bind = "{bind}"',
-        "peers = [" + ", ".join(f'"{p}"' for p in peers) + "]",
-        f"mu = {spec.mu!r}",
-        f"kappa = {spec.kappa!r}",
-        f"h = {spec.h.to_toml()}",
-    ]
+    values = {"id": str(int(spec.M)), "bind": toml_value(bind), "peers": toml_value(peers),
+              "mu": repr(spec.mu), "kappa": repr(spec.kappa), "h": spec.h.to_toml()}
     if spec.x0 is not None:
-        lines.append(f"initial_estimate = {spec.x0!r}")
-    lines += [f"{key} = {value!r}" for key, value in sorted(settings.items())]
-    return "\n".join(lines) + "\n"
+        values["initial_estimate"] = repr(spec.x0)
+    values.update((key, toml_value(value)) for key, value in sorted(settings.items()))
+    return values
 
 
 @dataclass
@@ -106,7 +79,6 @@ class ClusterRun:
     spec: Scenario
     run_dir: Path
     echo: Callable[[str], None] = print
-    python: str = sys.executable
     record: bool = True
     processes: dict[str, subprocess.Popen] = field(default_factory=dict)
     timeline: list[Agreement] = field(default_factory=list)
@@ -123,8 +95,7 @@ class ClusterRun:
                                    "(members discover links through HELLO)")
             if event.kind == "set" and set(event.changes) != {"M"}:
                 raise ClusterError(f"{self.spec.source}: a real cluster can only change M (the ID) at run time")
-        self.parent_death = _parent_death_hook()
-        self.tick_s = float(self.spec.cluster.get("tick_ms", 10)) / 1000.0
+        self.tick_s = float(self.spec.cluster.get("tick_ms", defaults.TICK_MS)) / 1000.0
         self.settings = {k: v for k, v in self.spec.cluster.items() if k not in ("tick_ms", "keys")} | {
             "tick_ms": self.tick_s * 1000.0}
         self.phases = self.spec.phases()
@@ -159,17 +130,12 @@ class ClusterRun:
     def start(self, spec: MemberSpec, phase: Phase) -> None:
         peers = sorted(self.endpoints[j] for j in phase.structure[spec.name])
         config = self.run_dir / f"{spec.name}.toml"
-        config.write_text(member_config_toml(spec, self.endpoints[spec.name], peers, self.settings))
-        log = open(self.run_dir / f"{spec.name}.log", "ab")  # noqa: SIM115 - handed to the child
-        try:
-            self.processes[spec.name] = subprocess.Popen(
-                [self.python, "-m", "leader_elect", "member", "--config", str(config), "--name", spec.name,
-                 "--run-id", self.run_dir.name, "--log-dir", str(self.run_dir.parent)]
-                + (["--no-record"] if not self.record else []),
-                stdout=log, stderr=log, stdin=subprocess.DEVNULL, start_new_session=True,
-                preexec_fn=self.parent_death)
-        finally:
-            log.close()
+        write_member_config(config, member_config(spec, self.endpoints[spec.name], peers, self.settings))
+        command = member_command(config, spec.name, self.run_dir.name, self.run_dir.parent, self.record)
+        # Its own session, so a Ctrl-C in the terminal reaches only us (we stop the members
+        # in order); the parent-death signal covers a launcher that dies without cleaning up.
+        self.processes[spec.name] = spawn(command, self.run_dir / f"{spec.name}.log", own_session=True,
+                                          die_with_parent=True)
         self.current_id[spec.name] = int(spec.M)
         self._write_pids()
 
@@ -197,16 +163,7 @@ class ClusterRun:
         """SIGTERM to every member at once, then SIGKILL to any still running after STOP_TIMEOUT_S."""
         processes = list(self.processes.values())
         self.processes.clear()
-        for process in processes:
-            if process.poll() is None:
-                process.send_signal(signal.SIGTERM)
-        deadline = time.monotonic() + STOP_TIMEOUT_S
-        for process in processes:
-            try:
-                process.wait(max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait(STOP_TIMEOUT_S)
+        stop_all(processes, graceful=True, timeout_s=STOP_TIMEOUT_S)
 
     def on_signal(self, signum: int, _frame: Any) -> None:
         self.interrupted = signum
@@ -265,12 +222,10 @@ class ClusterRun:
 
     @staticmethod
     def describe(views: dict[str, dict | None]) -> tuple[str, int | None]:
-        leaders = {v["leader"] for v in views.values() if v is not None and v["state"] == "stable"}
-        claims = [n for n, v in views.items() if v is not None and v["is_leader"]]
-        all_stable = all(v is not None and v["state"] == "stable" for v in views.values())
-        if views and all_stable and len(leaders) == 1 and len(claims) == 1:
-            leader = leaders.pop()
-            return f"leader {leader} (all {len(views)} agree, {claims[0]} leads)", leader
+        if one_stable_leader(views.values()):
+            leader = next(v["leader"] for v in views.values() if v is not None)
+            claim = next(n for n, v in views.items() if v is not None and v["is_leader"])
+            return f"leader {leader} (all {len(views)} agree, {claim} leads)", leader
         parts = [f"{n}={'?' if v is None else (v['leader'] if v['state'] == 'stable' else '..')}"
                  for n, v in views.items()]
         return "electing: " + " ".join(parts), None

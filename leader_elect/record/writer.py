@@ -36,6 +36,8 @@ from typing import Any
 
 from mcap.writer import CompressionType, Writer
 
+from ..core import defaults
+
 PROFILE = "leader-elect/1"
 DEFAULT_FLUSH_MS = 200
 DEFAULT_ROTATE_BYTES = 64 * 1024 * 1024
@@ -176,7 +178,7 @@ class Recorder:
         self._finish()
 
 
-def write_trajectory(trajectory: Any, scenario: Any, path: Path, tick_ms: float = 10.0) -> int:
+def write_trajectory(trajectory: Any, scenario: Any, path: Path, tick_ms: float = defaults.TICK_MS) -> int:
     """simulate --mcap: one file, /tick records per member and iteration (t -> t * tick_ms)."""
     import math
 
@@ -203,7 +205,7 @@ def write_trajectory(trajectory: Any, scenario: Any, path: Path, tick_ms: float 
                 record = {"member": name, "tick": t, "x_before": float(previous),
                           "x_after": float(x), "M": float(trajectory.M[t, i]), "mu": spec.mu,
                           "k": spec.k if spec.k is not None else -1.0, "h": h, "neighbours": [],
-                          "leader": math.floor(x + 1e-9), "state": "stable"}
+                          "leader": defaults.candidate(x), "state": "stable"}
                 stamp = int(t * tick_ms * 1e6)
                 writer.add_message(channel, stamp, json.dumps(record, separators=(",", ":")).encode(), stamp, count)
                 count += 1

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from .member import STABLE, Member, MemberConfig
-from .protocol import Message
+from ..core.member import STABLE, Member, MemberConfig
+from ..core.protocol import Message
 
 Edges = list[tuple[str, str]]
 

@@ -11,7 +11,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .simulator import Trajectory
+from ..core import defaults
+from .arrays import Trajectory
 
 BAND = 0.01
 
@@ -39,7 +40,7 @@ def segments(trajectory: Trajectory, band: float = BAND) -> list[Segment]:
         x = trajectory.x[:, columns]
         mstar = np.nanmin(trajectory.mstar[:, columns], axis=1)
         error = np.nanmax(np.abs(x - mstar[:, None]), axis=1)
-        misread = np.any((np.floor(x + 1e-9) != mstar[:, None]) & ~np.isnan(x), axis=1)
+        misread = np.any((np.floor(x + defaults.READOUT_TOLERANCE) != mstar[:, None]) & ~np.isnan(x), axis=1)
         changes = np.flatnonzero(np.diff(mstar) != 0) + 1
         bounds = [0, *changes.tolist(), trajectory.horizon]
         previous = None

@@ -51,18 +51,16 @@ that hears nobody within ``listen_ticks`` starts at M_i as before, and an explic
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from . import law
+from . import defaults, law
 from .excitation import DEFAULT_MOMENTUM, Excitation, excitation_from_dict
 from .protocol import Bye, Estimate, Hello, Message
 
 STABLE = "stable"
 ELECTING = "electing"
-READOUT_TOLERANCE = 1e-9
 #: Largest movement (in IDs) over the readout window that still counts as steady. An estimate
 #: falling towards a lower leader moves more than this until it is close to its fixed point.
 FALL_TOLERANCE = 0.01
@@ -78,14 +76,14 @@ class MemberConfig:
 
     member_id: int
     endpoint: str
-    mu: float = 0.5
-    kappa: float = 0.9
+    mu: float = defaults.MU
+    kappa: float = defaults.KAPPA
     excitation: Excitation = DEFAULT_MOMENTUM
-    staleness_ticks: int = 25
-    window: int = 40
-    hello_every: int = 20
+    staleness_ticks: int = defaults.STALENESS_TICKS
+    window: int = defaults.WINDOW
+    hello_every: int = defaults.HELLO_EVERY
     initial_estimate: float | None = None
-    listen_ticks: int = 40
+    listen_ticks: int = defaults.LISTEN_TICKS
     rules: int = CURRENT_RULES
 
     def __post_init__(self) -> None:
@@ -311,7 +309,7 @@ class Member:
 
     @staticmethod
     def _candidate(x: float) -> int:
-        return math.floor(x + READOUT_TOLERANCE)
+        return defaults.candidate(x)
 
     def _compute_readout(self) -> Readout:
         window = self._history

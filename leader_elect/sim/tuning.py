@@ -19,10 +19,11 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
-from . import graphs, topology
-from .excitation import DEFAULT_MOMENTUM, Constant, Excitation
-from .scenario import Event, MemberSpec, Scenario
-from .simulator import simulate
+from ..core import defaults, topology
+from ..core.excitation import DEFAULT_MOMENTUM, Constant, Excitation
+from ..core.scenario import Event, MemberSpec, Scenario
+from . import graphs
+from .arrays import simulate
 
 TARGET_ERROR = 0.5
 
@@ -92,8 +93,8 @@ def settled_error(n: int, diameter: int, max_id: int, excitation: Excitation, ka
     return settled_error_for([(edges, dict(zip(graphs.names(n), ids, strict=True)))], excitation, kappa, mu)
 
 
-def failover_rounds(n: int, diameter: int, excitation: Excitation, kappa: float = 0.9, mu: float = 0.5,
-                    seed: int = 0, max_rounds: int = 2_000_000) -> int | None:
+def failover_rounds(n: int, diameter: int, excitation: Excitation, kappa: float = defaults.KAPPA,
+                    mu: float = defaults.MU, seed: int = 0, max_rounds: int = 2_000_000) -> int | None:
     """Rounds after leader 1 (spine end) leaves until every readout names 2 (far end) for good."""
     rng = np.random.default_rng(seed)
     names = graphs.names(n)
@@ -108,14 +109,14 @@ def failover_rounds(n: int, diameter: int, excitation: Excitation, kappa: float 
                         events=(Event(1, "leave", "1"),))
     trajectory = simulate(scenario)
     x = trajectory.x[:, 1:]
-    wrong = np.flatnonzero(np.any(np.floor(x + 1e-9) != 2, axis=1))
+    wrong = np.flatnonzero(np.any(np.floor(x + defaults.READOUT_TOLERANCE) != 2, axis=1))
     if wrong.size and wrong[-1] == horizon - 1:
         return None
     return int(wrong[-1]) if wrong.size else 0
 
 
 def settled_error_for(configurations: list[tuple[graphs.Edges, dict[str, int]]], excitation: Excitation,
-                      kappa: float = 0.9, mu: float = 0.5) -> float:
+                      kappa: float = defaults.KAPPA, mu: float = defaults.MU) -> float:
     """Largest settled |x - M*| of one excitation over several configurations (see below)."""
     worst = 0.0
     for edges, ids in configurations:
@@ -128,7 +129,7 @@ def settled_error_for(configurations: list[tuple[graphs.Edges, dict[str, int]]],
 
 
 def largest_amplitude_for(configurations: list[tuple[graphs.Edges, dict[str, int]]], target: float = TARGET_ERROR,
-                          kappa: float = 0.9, mu: float = 0.5,
+                          kappa: float = defaults.KAPPA, mu: float = defaults.MU,
                           design: Callable[[float], Excitation] = Constant) -> tuple[Excitation, float]:
     """Largest amplitude whose settled error is under ``target`` in every configuration.
 

@@ -18,8 +18,8 @@ from typing import Literal
 import numpy as np
 import scipy.sparse as sp
 
-from .excitation import Excitation
-from .scenario import Phase, Scenario
+from ..core.excitation import Excitation
+from ..core.scenario import Phase, Scenario
 
 Law = Literal["excited", "max-consensus"]
 LAWS: tuple[str, ...] = ("excited", "max-consensus")

@@ -1,0 +1,1 @@
+"""Recordings: the MCAP writer and reader, bit-exact replay, and analysis of a run."""
