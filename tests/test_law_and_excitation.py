@@ -100,3 +100,13 @@ def test_bad_designs_are_refused() -> None:
     with pytest.raises(ParameterError, match="finite"):
         excitation_from_dict({"kind": "constant", "amplitude": math.nan})
     assert set(DESIGNS) == {"constant", "rectified-sine", "half-wave-sine", "square", "harmonic", "momentum"}
+
+
+def test_one_interface_for_every_design() -> None:
+    """h(t, x, previous): clock-driven designs read t only, the momentum design its estimates only."""
+    from leader_elect.core.excitation import DEFAULT_MOMENTUM, Constant, SquareWave
+
+    for design in (Constant(5e-3), SquareWave(2.0, 10, 0.5)):
+        assert [design.h(t, 3.0, 2.0) for t in range(12)] == [design.value(t) for t in range(12)]
+        assert design.h(4, 3.0, 2.0) == design.h(4, 50.0, 1.0)
+    assert DEFAULT_MOMENTUM.h(0, 3.0, 2.9) == DEFAULT_MOMENTUM.h(777, 3.0, 2.9) > DEFAULT_MOMENTUM.h(0, 3.0, 3.0)

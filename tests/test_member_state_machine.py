@@ -101,8 +101,24 @@ def test_a_member_that_hears_nobody_leads_itself_by_one_rule_seeded_or_not(initi
     unseeded = Member(config(2, A, initial_estimate=initial, listen_ticks=8), ())
     waited = _ticks_until_stable(seeded)
     assert waited == _ticks_until_stable(unseeded)
-    assert waited >= seeded.config.staleness_ticks + seeded.config.window
+    assert waited >= seeded.config.isolation_ticks >= seeded.config.staleness_ticks + seeded.config.window
     assert seeded.readout == unseeded.readout and seeded.readout.is_leader and seeded.readout.leader == 2
+
+
+def test_a_leader_whose_neighbours_all_go_stays_the_leader_without_a_gap() -> None:
+    leader = Member(config(2, A), (B,))
+    for tick in range(1, 400):
+        if tick < 100:
+            leader.receive(Estimate(9, B, tick, 2.5))
+        assert tick < 80 or (leader.tick().readout.is_leader and leader.readout.leader == 2), tick
+        if tick < 80:
+            leader.tick()
+    assert leader.neighbours == {}
+
+
+def test_isolation_ticks_is_checked() -> None:
+    with pytest.raises(ValueError, match="isolation_ticks"):
+        config(2, A, isolation_ticks=14)  # below staleness 5 + window 10
 
 
 def test_a_member_whose_neighbours_fall_silent_leads_itself_after_they_expire() -> None:
@@ -112,13 +128,13 @@ def test_a_member_whose_neighbours_fall_silent_leads_itself_after_they_expire() 
         member.receive(Estimate(4, B, tick, 4.0))
         member.tick()
     assert member.readout.leader == 4 and member.readout.state == STABLE
-    silent_from = member.ticks
+    silent_from = member.neighbours[B].last_heard  # the tick of the last message heard
     events = []
     while member.readout.leader != 9:
         events += [e.kind for e in member.tick().events]
         assert member.ticks < 5000, "never led itself"
     assert "neighbour-expired" in events and member.readout.is_leader
-    assert member.ticks - silent_from >= cfg.staleness_ticks + cfg.window
+    assert member.ticks - silent_from >= cfg.isolation_ticks
 
 
 def test_rules_1_recordings_keep_the_old_isolation_readout() -> None:
@@ -255,17 +271,38 @@ def test_a_joiner_that_hears_nobody_starts_at_its_own_id_and_explicit_estimates_
     alone = Member(config(7, A, listen_ticks=30), (B,))
     sends = []
     for _ in range(30):
-        sends += alone.tick().sends
-        assert alone.listening and alone.x == 7.0 and alone.last_tick is None
+        step = alone.tick()
+        sends += step.sends
+        assert alone.listening and alone.x == 7.0 and step.tick is None
     assert all(isinstance(m, Hello) for _, m in sends) and len(sends) == 30 // 4
-    alone.tick()
-    assert not alone.listening and alone.last_tick is not None and alone.last_tick.x_before == 7.0
+    step = alone.tick()
+    assert not alone.listening and step.tick is not None and step.tick.x_before == 7.0
     given_state = Member(config(7, A, initial_estimate=3.5), (B,))
     assert not given_state.listening
-    given_state.tick()
-    assert given_state.last_tick is not None and given_state.last_tick.x_before == 3.5
+    step = given_state.tick()
+    assert step.tick is not None and step.tick.x_before == 3.5
     # Recordings from before listening existed replay without it.
     legacy = {k: v for k, v in config(7, A).to_dict().items() if k != "listen_ticks"}
     assert MemberConfig.from_dict(legacy).listen_ticks == 0
     with pytest.raises(ValueError, match="listen_ticks"):
         config(7, A, listen_ticks=-1)
+
+
+def test_every_step_is_the_whole_output_of_its_input() -> None:
+    """The readout after the input and, for a tick that ran the law, its record: nothing else to read."""
+    a, b = Member(config(4, A, listen_ticks=3), (B,)), Member(config(9, B, listen_ticks=3))
+    by_endpoint = {A: a, B: b}
+    pending = a.start().sends + b.start().sends
+    for _ in range(120):
+        while pending:
+            endpoint, message = pending.pop(0)
+            step = by_endpoint[endpoint].receive(message)
+            assert step.readout == by_endpoint[endpoint].readout and step.tick is None
+            pending.extend(step.sends)
+        for member in (a, b):
+            before = member.x
+            step = member.tick()
+            assert step.readout == member.readout
+            assert (step.tick is None) == member.listening or step.tick.x_before == before
+            pending.extend(step.sends)
+    assert a.set_id(2).readout == a.readout and a.leave().readout == a.readout

@@ -23,13 +23,12 @@ DESIGN = Momentum(base=5e-4, gain=1.2, ceiling=0.05)
 def test_bounded_and_never_zero() -> None:
     assert excitation_from_json(DESIGN.to_json()) == DESIGN
     for x in (0.5, 1.0, 7.0, 1e6):
-        at_rest = DESIGN.adaptive(x, x, 0.0)
+        at_rest = DESIGN.h(0, x, x)
         assert at_rest == pytest.approx(math.log1p(5e-4 / x))
         assert at_rest > 0
-        assert DESIGN.adaptive(x, x - 1e9, 0.0) == DESIGN.ceiling  # a huge rise is capped
-        assert DESIGN.adaptive(x, x + 3.0, 0.0) == at_rest  # falling: back to the base push
-    with pytest.raises(TypeError):
-        DESIGN.value(3)
+        assert DESIGN.h(0, x, x - 1e9) == DESIGN.ceiling  # a huge rise is capped
+        assert DESIGN.h(0, x, x + 3.0) == at_rest  # falling: back to the base push
+    assert DESIGN.h(0, 2.0, 1.9) == DESIGN.h(12345, 2.0, 1.9)  # it reads estimates, never the clock
 
 
 @pytest.mark.parametrize("design", [DESIGN, DEFAULT_MOMENTUM])
@@ -37,15 +36,15 @@ def test_vectorised_equals_scalar(design: Momentum) -> None:
     evaluate = Momentum.batch_adaptive([design] * 6)
     x = np.array([0.5, 2.0, 40.0, 1e5, 3.0, 3.0])
     previous = np.array([0.5, 1.9, 41.0, 9.9e4, 3.0 - 1e-4, 3.0 - 2e-4])  # the last two: inside, beyond deadband
-    expected = [design.adaptive(a, b, 0.0) for a, b in zip(x, previous, strict=True)]
-    assert np.allclose(evaluate(x, previous, np.zeros(6)), expected, rtol=1e-15, atol=0)
+    expected = [design.h(0, a, b) for a, b in zip(x, previous, strict=True)]
+    assert np.allclose(evaluate(x, previous), expected, rtol=1e-15, atol=0)
 
 
 def test_the_deadband_ignores_a_creep_below_it_and_is_validated() -> None:
     x = 3.0
-    at_rest = DEFAULT_MOMENTUM.adaptive(x, x, 0.0)
-    assert DEFAULT_MOMENTUM.adaptive(x, x - 0.4 * DEFAULT_MOMENTUM.base, 0.0) == at_rest
-    assert DEFAULT_MOMENTUM.adaptive(x, x - 3 * DEFAULT_MOMENTUM.base, 0.0) > at_rest
+    at_rest = DEFAULT_MOMENTUM.h(0, x, x)
+    assert DEFAULT_MOMENTUM.h(0, x, x - 0.4 * DEFAULT_MOMENTUM.base) == at_rest
+    assert DEFAULT_MOMENTUM.h(0, x, x - 3 * DEFAULT_MOMENTUM.base) > at_rest
     assert excitation_from_dict({"kind": "momentum", "base": 3e-4, "gain": 1.15, "ceiling": 0.01}).deadband == 0.0
     for bad in (1.0, -0.1, float("nan")):
         with pytest.raises(ParameterError, match="deadband"):

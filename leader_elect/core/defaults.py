@@ -16,6 +16,10 @@ STALENESS_TICKS = 25  # a neighbour silent this long is dropped
 WINDOW = 40  # ticks of steadiness before the readout says stable
 HELLO_EVERY = 20  # ticks between HELLOs to seeds that are not neighbours
 LISTEN_TICKS = 40  # ticks a new member listens before it starts at its own ID (quiet join)
+#: Ticks a member that hears nobody waits before it names itself leader (unless it already led).
+#: Longer than staleness + window: a lossy link's TCP retransmission backoff can silence a live
+#: neighbour for a second or two, and a member must not take that for being cut off.
+ISOLATION_TICKS = 300
 
 #: The readout's candidate leader is floor(x + READOUT_TOLERANCE): an estimate that settled a
 #: rounding error below an integer ID still names that ID.

@@ -61,17 +61,21 @@ class Excitation:
 
     kind: ClassVar[str] = ""
     periodic: ClassVar[bool] = False
-    #: True for designs that read the member's own past (``adaptive``) instead of the clock.
+    #: True for designs that read the member's own estimates instead of the clock; only the
+    #: vectorised simulator needs to know (it evaluates such designs with ``batch_adaptive``).
     stateful: ClassVar[bool] = False
 
-    def adaptive(self, x: float, previous: float, pull: float) -> float:  # pragma: no cover - stateful only
-        raise NotImplementedError
+    def h(self, t: int, x: float, previous: float) -> float:
+        """The excitation of a member at iteration ``t`` whose estimate is ``x`` and was ``previous``
+        one iteration before: the one way every caller asks a design, whatever it reads."""
+        return self.value(t)
 
     @classmethod
     def batch_adaptive(cls, signals: Sequence[Excitation]) -> Callable[..., np.ndarray]:  # pragma: no cover
         raise NotImplementedError
 
-    def value(self, t: int) -> float:  # pragma: no cover - abstract
+    def value(self, t: int) -> float:  # pragma: no cover - abstract for clock-driven designs
+        """A clock-driven design's h(t), the paper's signal."""
         raise NotImplementedError
 
     @classmethod
@@ -272,17 +276,11 @@ class Momentum(Excitation):
             raise ParameterError(f"excitation deadband = {self.deadband!r} must be in [0, 1) (a fraction of base: "
                                  "at 1 or more a climb at the base speed would never gather momentum)")
 
-    def value(self, t: int) -> float:
-        raise TypeError("a momentum excitation depends on the member's estimates, not on t: use adaptive()")
-
-    def adaptive(self, x: float, previous: float, pull: float) -> float:
+    def h(self, t: int, x: float, previous: float) -> float:
+        """Reads the member's own estimates only; ``t`` is not used."""
         excess = x - previous - self.deadband * self.base
         push = self.base + self.gain * excess if excess > 0 else self.base
         return min(math.log1p(push / x), self.ceiling)
-
-    @classmethod
-    def batch(cls, signals: Sequence[Excitation]) -> BatchEvaluator:
-        raise TypeError("momentum is stateful: use batch_adaptive")
 
     @classmethod
     def batch_adaptive(cls, signals: Sequence[Excitation]) -> Callable[..., np.ndarray]:
@@ -291,7 +289,7 @@ class Momentum(Excitation):
         ceiling = np.array([s.ceiling for s in signals], dtype=float)  # type: ignore[attr-defined]
         dead = np.array([s.deadband * s.base for s in signals], dtype=float)  # type: ignore[attr-defined]
 
-        def evaluate(x: np.ndarray, previous: np.ndarray, pull: np.ndarray) -> np.ndarray:
+        def evaluate(x: np.ndarray, previous: np.ndarray) -> np.ndarray:
             push = base + gain * np.maximum(x - previous - dead, 0.0)
             return np.minimum(np.log1p(push / x), ceiling)
 

@@ -22,11 +22,11 @@ value that is nobody's ID is not reported. Otherwise it reports ``electing``.
 
 Isolation (rules 2): the readout rule is the same for every member, seeded or not. A
 member that hears nobody is a component of one: its neighbours expire after
-``staleness_ticks``, its estimate climbs to M_i, and after a steady ``window`` it names
-itself the stable leader, so a component always ends up with a leader. A member that has
-never heard anybody waits at least ``staleness_ticks + window`` ticks from its start, as
-long as one whose neighbours fell silent waits for them to expire and its readout to
-settle; one that already led stays the leader. (Rules 1, kept
+``staleness_ticks``, its estimate climbs to M_i, and it names itself the stable leader once
+it has heard nobody for ``isolation_ticks`` (from its start, or from the last message it
+heard) and its readout is steady, so a component always ends up with a leader. The wait is
+longer than staleness + window because a lossy link's retransmissions can silence a live
+neighbour for a second or two. A member that already led stays the leader. (Rules 1, kept
 for recordings made before, reported ``electing`` for ever when a seeded member heard no
 neighbour.)
 
@@ -84,6 +84,7 @@ class MemberConfig:
     hello_every: int = defaults.HELLO_EVERY
     initial_estimate: float | None = None
     listen_ticks: int = defaults.LISTEN_TICKS
+    isolation_ticks: int = defaults.ISOLATION_TICKS
     rules: int = CURRENT_RULES
 
     def __post_init__(self) -> None:
@@ -98,6 +99,10 @@ class MemberConfig:
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
         if isinstance(self.listen_ticks, bool) or not isinstance(self.listen_ticks, int) or self.listen_ticks < 0:
             raise ValueError(f"listen_ticks must be an integer >= 0, got {self.listen_ticks!r}")
+        if isinstance(self.isolation_ticks, bool) or not isinstance(self.isolation_ticks, int) or \
+                self.isolation_ticks < self.staleness_ticks + self.window:
+            raise ValueError(f"isolation_ticks must be an integer >= staleness_ticks + window "
+                             f"({self.staleness_ticks + self.window}), got {self.isolation_ticks!r}")
         if self.rules not in RULES:
             raise ValueError(f"rules must be one of {RULES}, got {self.rules!r}")
         if self.initial_estimate is not None:
@@ -115,7 +120,7 @@ class MemberConfig:
             "member_id": self.member_id, "endpoint": self.endpoint, "mu": self.mu, "kappa": self.kappa,
             "excitation": self.excitation.to_dict(), "staleness_ticks": self.staleness_ticks,
             "window": self.window, "hello_every": self.hello_every, "initial_estimate": self.initial_estimate,
-            "listen_ticks": self.listen_ticks, "rules": self.rules,
+            "listen_ticks": self.listen_ticks, "isolation_ticks": self.isolation_ticks, "rules": self.rules,
         }
 
 
@@ -142,16 +147,6 @@ class MemberEvent:
     data: dict[str, Any]
 
 
-@dataclass
-class Step:
-    sends: list[tuple[str, Message]] = field(default_factory=list)
-    events: list[MemberEvent] = field(default_factory=list)
-
-    def extend(self, other: Step) -> None:
-        self.sends.extend(other.sends)
-        self.events.extend(other.events)
-
-
 @dataclass(frozen=True)
 class TickRecord:
     """The inputs and result of one tick: what replay recomputes and compares."""
@@ -164,6 +159,29 @@ class TickRecord:
     k: float
     h: float
     neighbours: tuple[tuple[str, float], ...]
+
+
+@dataclass
+class Step:
+    """Everything a caller acts on after one input, and the only thing it needs to read.
+
+    Every input (``start``, ``tick``, ``receive``, ``set_id``, ``leave``) returns one:
+
+    - ``sends``: the messages to send, (endpoint, message), in order;
+    - ``events``: what happened, in order (``MemberEvent.kind`` lists the kinds);
+    - ``tick``: the law's inputs and result when the input was a tick that ran the law, None
+      otherwise (a message, an ID change, a tick spent joining quietly);
+    - ``readout``: the readout after the input (leader, state, is_leader).
+
+    The same inputs in the same order give the same Steps, bit for bit: that is what the
+    recording keeps and what replay compares. For what a control client is shown, ask
+    ``leader_view()`` and ``status_view()``, which change nothing.
+    """
+
+    sends: list[tuple[str, Message]] = field(default_factory=list)
+    events: list[MemberEvent] = field(default_factory=list)
+    tick: TickRecord | None = None
+    readout: Readout = Readout(None, ELECTING, False)
 
 
 def tick_fields(record: TickRecord) -> dict[str, Any]:
@@ -182,18 +200,18 @@ class Member:
         self.neighbours: dict[str, Neighbour] = {}
         self._history: deque[tuple[float, int, float]] = deque(maxlen=config.window)
         self.readout = Readout(None, ELECTING, False)
-        self.last_tick: TickRecord | None = None
+        self._last_k = config.kappa  # the gain of the last tick that ran the law (status shows it)
         self.duplicates: set[str] = set()
         self._previous_x = self.x  # the estimate one tick ago: what adaptive excitations read
         #: True while joining quietly (module docstring): no ESTIMATE sent, initial state not chosen yet.
         self.listening = config.initial_estimate is None and config.listen_ticks > 0
-        self._heard_anyone = False  # rules 2: a member that never heard anybody waits before leading itself
+        self._last_heard_anyone = 0  # rules 2: the tick of the last message heard (or of the start)
 
     # --- inputs ---------------------------------------------------------------
 
     def start(self) -> Step:
         """Say hello to the seed peers we were given."""
-        return Step(sends=[(seed, self._hello(reply=True)) for seed in self.seeds])
+        return self._done(Step(sends=[(seed, self._hello(reply=True)) for seed in self.seeds]))
 
     def receive(self, message: Message) -> Step:
         """A decoded peer message. Returns replies and events; ignores our own echo."""
@@ -202,14 +220,14 @@ class Member:
             raise ValueError(f"{type(message).__name__} is not a peer message")
         endpoint = message.endpoint  # type: ignore[attr-defined]
         if endpoint == self.config.endpoint:
-            return step
+            return self._done(step)
         if isinstance(message, Bye):
             self.duplicates.discard(endpoint)
             if self.neighbours.pop(endpoint, None) is not None:
                 step.events.append(MemberEvent("neighbour-left", {"endpoint": endpoint, "id": message.id}))
-            return step
+            return self._done(step)
         known = self.neighbours.get(endpoint)
-        self._heard_anyone = True
+        self._last_heard_anyone = self.ticks
         if known is None:
             known = self.neighbours[endpoint] = Neighbour(message.id, None, self.ticks, self.ticks)  # type: ignore[attr-defined]
             step.events.append(MemberEvent("neighbour-joined", {"endpoint": endpoint, "id": message.id}))  # type: ignore[attr-defined]
@@ -220,7 +238,7 @@ class Member:
         step.events.extend(self._check_duplicate(endpoint, known.id))
         if isinstance(message, Estimate):
             known.x = message.x
-        return step
+        return self._done(step)
 
     def _check_duplicate(self, endpoint: str, neighbour_id: int) -> list[MemberEvent]:
         """Two members with one ID break the election's premise: report it once per neighbour."""
@@ -250,23 +268,18 @@ class Member:
                 return self._listen()
         k = self.config.kappa / len(heard) if heard else self.config.kappa
         before = self.x
-        if self.config.excitation.stateful:
-            total = 0.0
-            for _, xj in heard:
-                total += xj - before  # the same sum, in the same order, as law.excited_update
-            h = self.config.excitation.adaptive(before, self._previous_x, k * total)
-        else:
-            h = self.config.excitation.value(self.ticks)
+        h = self.config.excitation.h(self.ticks, before, self._previous_x)
         self._previous_x = before
         self.x = law.excited_update(before, [x for _, x in heard], float(self.member_id), self.config.mu, k, h)
-        self.last_tick = TickRecord(self.ticks, before, self.x, float(self.member_id), self.config.mu, k, h, heard)
+        step.tick = TickRecord(self.ticks, before, self.x, float(self.member_id), self.config.mu, k, h, heard)
+        self._last_k = k
         self._history.append((self.x, self._candidate(self.x), h))
         self.ticks += 1
         step.events.extend(self._update_readout())
         estimate = Estimate(self.member_id, self.config.endpoint, self.ticks, self.x)
         step.sends.extend((endpoint, estimate) for endpoint in sorted(self.neighbours))
         step.sends.extend(self._hellos_due())
-        return step
+        return self._done(step)
 
     def _hellos_due(self) -> list[tuple[str, Message]]:
         """Every ``hello_every`` ticks: HELLO to the seeds that are not (or no longer) neighbours."""
@@ -287,7 +300,7 @@ class Member:
         if self.config.rules >= 2:  # keep our neighbours from expiring us while we listen
             hello = self._hello(reply=False)
             sends.extend((endpoint, hello) for endpoint in sorted(self.neighbours))
-        return Step(sends=sends)
+        return self._done(Step(sends=sends))
 
     def set_id(self, new_id: int) -> Step:
         """Change M_i at run time; the estimate is clipped into the new [mu, M]."""
@@ -298,12 +311,16 @@ class Member:
         self._history.clear()
         step = Step(events=[MemberEvent("id-changed", {"old": old, "new": new_id})])
         step.events.extend(self._update_readout())
-        return step
+        return self._done(step)
 
     def leave(self) -> Step:
         """Graceful leave: BYE to every neighbour."""
         bye = Bye(self.member_id, self.config.endpoint)
-        return Step(sends=[(endpoint, bye) for endpoint in sorted(self.neighbours)])
+        return self._done(Step(sends=[(endpoint, bye) for endpoint in sorted(self.neighbours)]))
+
+    def _done(self, step: Step) -> Step:
+        step.readout = self.readout
+        return step
 
     # --- readout --------------------------------------------------------------
 
@@ -315,9 +332,9 @@ class Member:
         window = self._history
         if len(window) < self.config.window or (self.config.rules < 2 and self.seeds and not self.neighbours):
             return Readout(None, ELECTING, False)
-        if self.config.rules >= 2 and not self._heard_anyone and \
-                self.ticks < self.config.staleness_ticks + self.config.window:
-            return Readout(None, ELECTING, False)
+        if self.config.rules >= 2 and not self.neighbours and not self.readout.is_leader and \
+                self.ticks - self._last_heard_anyone < self.config.isolation_ticks:
+            return Readout(None, ELECTING, False)  # alone, but maybe only for a moment
         candidate = window[-1][1]
         values = [x for x, _, _ in window]
         low = min(values)
@@ -344,6 +361,11 @@ class Member:
     def leader_view(self) -> dict[str, Any]:
         return {"member": self.member_id, "leader": self.readout.leader, "state": self.readout.state,
                 "estimate": self.x, "is_leader": self.readout.is_leader, "tick": self.ticks}
+
+    def status_view(self) -> dict[str, Any]:
+        """What ``status`` shows of the member besides the leader fields (changes nothing)."""
+        return {"joining": self.listening, "neighbours": self.neighbour_view(),
+                "duplicate_ids": sorted(self.duplicates), "k": self._last_k}
 
     def neighbour_view(self) -> list[dict[str, Any]]:
         return [{"endpoint": e, "id": n.id, "estimate": n.x, "age_ticks": self.ticks - n.last_heard}

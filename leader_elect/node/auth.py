@@ -48,6 +48,12 @@ class Refusal:
 
 
 class CurveGuard:
+    keyed = True
+
+    @property
+    def allowed_keys(self) -> int:
+        return len(self.ring.keys)
+
     def __init__(self, directory: str | Path, endpoint: str, context: zmq.Context,
                  on_refusal: Callable[[Refusal], None], on_log: Callable[[str], None]) -> None:
         self.directory = Path(directory)
@@ -180,6 +186,43 @@ class CurveGuard:
     def revoked_endpoints(self, endpoints: list[str]) -> list[str]:
         """Endpoints we dial whose server key is no longer allowed: their sockets must go."""
         return [e for e in endpoints if self.server_key(e) is None]
+
+
+class OpenDoor:
+    """The guard of a member run without ``--keys``: plain sockets, everybody admitted."""
+
+    keyed = False
+    allowed_keys = 0
+
+    def serve(self, router: zmq.Socket) -> None:
+        pass
+
+    def dial(self, socket: zmq.Socket, endpoint: str) -> bool:
+        return True
+
+    def sockets(self) -> list[zmq.Socket]:
+        return []
+
+    def handle(self, socket: zmq.Socket) -> None:  # pragma: no cover - it owns no sockets
+        pass
+
+    def maybe_reload(self, now: float, force: bool = False) -> bool:
+        return False
+
+    def revoked_endpoints(self, endpoints: list[str]) -> list[str]:
+        return []
+
+    def check_peer(self, user: bytes | None, endpoint: str) -> Refusal | None:
+        return None
+
+    def check_control(self, user: bytes | None, request_type: bytes) -> Refusal | None:
+        return None
+
+    def close(self) -> None:
+        pass
+
+
+Guard = CurveGuard | OpenDoor
 
 
 def z85(raw: bytes) -> bytes:

@@ -61,6 +61,16 @@ class SnapshotCollector(Collector):
         yield rejects
 
 
+class NoMetrics:
+    """The metrics of a member run without ``--metrics-port``: nothing served."""
+
+    def publish(self, snapshot: dict[str, Any]) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
 class MetricsServer:
     def __init__(self, port: int, host: str = "127.0.0.1") -> None:
         self.collector = SnapshotCollector()

@@ -26,10 +26,12 @@ DEFAULT_STALENESS_TICKS = defaults.STALENESS_TICKS
 DEFAULT_WINDOW = defaults.WINDOW
 DEFAULT_LISTEN_TICKS = defaults.LISTEN_TICKS
 
-CONFIG_KEYS = {"id", "bind", "peers", "tick_ms", "mu", "kappa", "h", "staleness_ticks", "window", "hello_every",
-               "initial_estimate", "listen_ticks", "drop_probability", "delay_ms", "fault_seed", "keys", "metrics_port",
-               "metrics_host", "log_format"}
-MAX_ENDPOINT_BYTES = 255  # the endpoint is also our ZeroMQ routing identity, which holds at most 255 bytes
+CONFIG_KEYS = {
+    "id", "bind", "peers", "tick_ms", "mu", "kappa", "h", "staleness_ticks", "window", "hello_every",
+    "initial_estimate", "listen_ticks", "isolation_ticks", "drop_probability", "delay_ms", "fault_seed",
+    "keys", "metrics_port", "metrics_host", "log_format"
+}
+MAX_ENDPOINT_BYTES = 255  # well inside the protocol's 256 characters (docs/PROTOCOL.md)
 
 
 class SettingsError(ValueError):
@@ -112,6 +114,7 @@ def build_settings(values: dict[str, Any]) -> DaemonSettings:
             hello_every=values.get("hello_every", 20),
             initial_estimate=values.get("initial_estimate"),
             listen_ticks=values.get("listen_ticks", DEFAULT_LISTEN_TICKS),
+            isolation_ticks=values.get("isolation_ticks", defaults.ISOLATION_TICKS),
         )
     except (ParameterError, ValueError, TypeError) as error:
         raise SettingsError(str(error)) from None

@@ -96,7 +96,7 @@ def _replay_process(report: MemberReplay, header: dict[str, Any], body: list[Ent
         if kind == "tick":
             report.ticks += 1
             recorded = ticks.get(seq)
-            replayed = tick_fields(member.last_tick) if member.last_tick is not None else None
+            replayed = tick_fields(step.tick) if step is not None and step.tick is not None else None
             quiet_join = recorded is None and replayed is None  # a listening tick (member.py): no law applied
             if not quiet_join and (recorded is None or replayed is None or
                                    any(recorded[k] != replayed[k] for k in TICK_KEYS)):
@@ -108,7 +108,7 @@ def _replay_process(report: MemberReplay, header: dict[str, Any], body: list[Ent
         out = [] if step is None else group_sends(step.sends)
         report.messages_compared += sum(len(group["to"]) for group in out)
         if out != sends.get(seq, []):
-            report.difference = {"input_seq": seq, "tick": member.ticks, "field": "sent",
+            report.difference = {"input_seq": seq, "tick": member.leader_view()["tick"], "field": "sent",
                                  "recorded": sends.get(seq, [])[:3], "replayed": out[:3]}
             return False
     return True

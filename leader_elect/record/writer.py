@@ -201,7 +201,7 @@ def write_trajectory(trajectory: Any, scenario: Any, path: Path, tick_ms: float 
                 if math.isnan(previous):
                     previous = x
                 # h in force at iteration t (applied to x^t); adaptive designs read x^t and x^(t-1).
-                h = spec.h.adaptive(float(x), float(previous), 0.0) if spec.h.stateful else spec.h.value(t)
+                h = spec.h.h(t, float(x), float(previous))
                 record = {"member": name, "tick": t, "x_before": float(previous),
                           "x_after": float(x), "M": float(trajectory.M[t, i]), "mu": spec.mu,
                           "k": spec.k if spec.k is not None else -1.0, "h": h, "neighbours": [],

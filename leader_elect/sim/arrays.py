@@ -55,11 +55,11 @@ class ExcitationBank:
             h[indices] = evaluate(t)
         return h
 
-    def values(self, t: int, x: np.ndarray, previous: np.ndarray, pull: np.ndarray) -> np.ndarray:
+    def values(self, t: int, x: np.ndarray, previous: np.ndarray) -> np.ndarray:
         """h for every member: clock-driven designs at t, adaptive ones from their own estimates."""
         h = self._evaluate(t)
         for indices, evaluate in self._adaptive:
-            h[indices] = evaluate(x[indices], previous[indices], pull[indices])
+            h[indices] = evaluate(x[indices], previous[indices])
         return h
 
     def gain(self, t: int) -> np.ndarray:
@@ -93,8 +93,7 @@ class NetworkArrays:
         if self.excitation.stateful:
             pull = self.k * neighbour_sum
             safe = np.where(self.present, x, 1.0)
-            h = self.excitation.values(t, safe, safe if previous is None else np.where(self.present, previous, 1.0),
-                                       pull)
+            h = self.excitation.values(t, safe, safe if previous is None else np.where(self.present, previous, 1.0))
             y = np.exp(h) * x + pull
         else:
             y = self.excitation.gain(t) * x + self.k * neighbour_sum

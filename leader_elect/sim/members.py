@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..core.member import STABLE, Member, MemberConfig
+from ..core.member import STABLE, Member, MemberConfig, Readout
 from ..core.protocol import Message
 
 Edges = list[tuple[str, str]]
@@ -23,6 +23,7 @@ class MemoryNet:
         self.members: dict[str, Member] = {}
         self.pending: list[tuple[str, Message]] = []
         self.sent_by: dict[str, list[Message]] = {}
+        self.readouts: dict[str, Readout] = {}  # each member's readout after its last step
 
     @classmethod
     def from_edges(cls, edges: Edges, ids: dict[str, int], **config: Any) -> tuple[MemoryNet, dict[str, str]]:
@@ -53,7 +54,9 @@ class MemoryNet:
 
     def add(self, member: Member) -> Member:
         self.members[member.config.endpoint] = member
-        self.pending.extend(member.start().sends)
+        step = member.start()
+        self.readouts[member.config.endpoint] = step.readout
+        self.pending.extend(step.sends)
         return member
 
     def remove(self, endpoint: str) -> Member:
@@ -64,13 +67,16 @@ class MemoryNet:
         while self.pending:
             endpoint, message = self.pending.pop(0)
             if endpoint in self.members:
-                self.pending.extend(self.members[endpoint].receive(message).sends)
+                step = self.members[endpoint].receive(message)
+                self.readouts[endpoint] = step.readout
+                self.pending.extend(step.sends)
         for endpoint, member in self.members.items():
-            sends = member.tick().sends
-            self.sent_by.setdefault(endpoint, []).extend(m for _, m in sends)
-            self.pending.extend(sends)
+            step = member.tick()
+            self.readouts[endpoint] = step.readout
+            self.sent_by.setdefault(endpoint, []).extend(m for _, m in step.sends)
+            self.pending.extend(step.sends)
 
     def stable_on(self, leader: int, but: str | None = None) -> bool:
         """True when every member (except ``but``) reads ``leader`` as stable."""
-        return all(m.readout.state == STABLE and m.readout.leader == leader
-                   for endpoint, m in self.members.items() if endpoint != but)
+        return all(self.readouts[endpoint].state == STABLE and self.readouts[endpoint].leader == leader
+                   for endpoint in self.members if endpoint != but)

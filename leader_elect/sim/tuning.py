@@ -102,7 +102,7 @@ def failover_rounds(n: int, diameter: int, excitation: Excitation, kappa: float 
     ids = [1.0] + [float(v) for v in rng.permutation(np.arange(3, n + 2))]
     ids[diameter] = 2.0  # the far end of the spine takes over
     start = settle(Scenario("tune", 20_000, _members(ids, structure, excitation, kappa, mu), structure))
-    rest = excitation.adaptive(1.0, 1.0, 0.0) if excitation.stateful else excitation.value(0)
+    rest = excitation.h(0, 1.0, 1.0)
     rounds_guess = 4 * int(math.log(2) / max(rest, 1e-12)) + 20 * diameter**2 + 1000
     horizon = min(max_rounds, rounds_guess)
     scenario = Scenario("failover", horizon, _members(ids, structure, excitation, kappa, mu, start), structure,

@@ -1,0 +1,185 @@
+"""The member's sockets: one ROUTER for everything that comes in, one DEALER per neighbour out.
+
+Routing identities are ZeroMQ's own, one per connection (no ``ZMQ_IDENTITY`` on DEALERs, no
+``ROUTER_HANDOVER``): a neighbour is whoever its messages say it is, so nothing a sender does
+with identities can steal or strand a connection (docs/PROTOCOL.md, "Links"). ZMTP
+heartbeats close a connection whose peer stopped answering (a cut link, a frozen process)
+and DEALERs redial. The guard (``auth.CurveGuard`` with ``--keys``, else ``auth.OpenDoor``)
+makes every socket CurveZMQ and answers ZAP; the fault injector (inactive unless asked)
+drops or delays what goes out. Nothing here knows the member's state machine.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterator
+
+import zmq
+
+from .auth import Guard
+from .faults import FaultInjector
+
+PEER_SEND_HWM = 64
+MAX_MESSAGE_BYTES = 64 * 1024
+MAX_DRAIN = 1000  # messages handled between two tick checks, so ticks are never starved
+BYE_LINGER_MS = 300
+REDIAL_S = 2.0
+#: ZMTP heartbeats on every peer and control connection: a connection whose peer has not
+#: answered a PING for HEARTBEAT_TIMEOUT_MS (a cut link, a stopped process) is closed, and a
+#: DEALER redials. Without them a half-open TCP connection is kept for many minutes.
+HEARTBEAT_IVL_MS = 500
+HEARTBEAT_TIMEOUT_MS = 1500
+#: A connect that gets no answer (SYN dropped by a partition) is abandoned after this and
+#: retried RECONNECT_IVL_MS later, so a healed link is used again within about a second.
+CONNECT_TIMEOUT_MS = 1000
+RECONNECT_IVL_MS = 100
+
+Incoming = tuple[list[bytes], bytes | None]  # frames (envelope first), the CURVE key it came with
+
+
+def set_heartbeats(socket: zmq.Socket) -> None:
+    """ZMTP PINGs, and closing a connection whose peer stopped answering them."""
+    socket.setsockopt(zmq.HEARTBEAT_IVL, HEARTBEAT_IVL_MS)
+    socket.setsockopt(zmq.HEARTBEAT_TIMEOUT, HEARTBEAT_TIMEOUT_MS)
+    socket.setsockopt(zmq.HEARTBEAT_TTL, HEARTBEAT_TIMEOUT_MS)
+
+
+class Transport:
+    def __init__(self, bind: str, context: zmq.Context, guard: Guard, faults: FaultInjector,
+                 is_neighbour: Callable[[str], bool], on_unkeyed: Callable[[str], None]) -> None:
+        self.bind = bind
+        self.is_neighbour = is_neighbour  # a silent seed is redialled under CURVE (see _transmit)
+        self.context = context
+        self.guard = guard
+        self.faults = faults
+        self.on_unkeyed = on_unkeyed  # told once per endpoint we cannot dial for want of its key
+        self.messages_out = 0
+        self.send_drops = 0
+        self.router = context.socket(zmq.ROUTER)
+        self.router.setsockopt(zmq.ROUTER_MANDATORY, 1)
+        self.router.setsockopt(zmq.MAXMSGSIZE, MAX_MESSAGE_BYTES)
+        set_heartbeats(self.router)
+        guard.serve(self.router)
+        self.router.bind(bind)
+        self.peers: dict[str, zmq.Socket] = {}
+        self.dialled_at: dict[str, float] = {}
+        self.unkeyed: set[str] = set()
+        self.poller = zmq.Poller()
+        self.poller.register(self.router, zmq.POLLIN)
+        for socket in guard.sockets():
+            self.poller.register(socket, zmq.POLLIN)
+
+    # --- in -------------------------------------------------------------------------
+
+    def wait(self, until: float) -> bool:
+        """Sleep until ``until`` (monotonic) or input; serve the guard's sockets; True if the ROUTER has input.
+
+        Whole milliseconds, rounded up: a fractional timeout would be truncated to 0 by
+        zmq_poll and spin the CPU until the deadline.
+        """
+        due = self.faults.next_due()
+        wake = until if due is None else min(until, due)
+        ready = dict(self.poller.poll(max(0, math.ceil((wake - time.monotonic()) * 1000.0))))
+        for socket in ready:
+            if socket is not self.router:
+                self.guard.handle(socket)
+        return self.router in ready
+
+    def drain(self) -> Iterator[Incoming]:
+        """What the ROUTER holds now, at most MAX_DRAIN messages."""
+        for _ in range(MAX_DRAIN):
+            if not self.router.get(zmq.EVENTS) & zmq.POLLIN:
+                return
+            if not self.guard.keyed:
+                yield self.router.recv_multipart(zmq.NOBLOCK), None
+                continue
+            parts = self.router.recv_multipart(zmq.NOBLOCK, copy=False)
+            user = parts[-1].get("User-Id")  # the client key ZAP admitted this connection with
+            yield [part.bytes for part in parts], user.encode() if user else None
+
+    # --- out ------------------------------------------------------------------------
+
+    def send_peer(self, endpoint: str, frames: list[bytes]) -> None:
+        """Through the fault injector (a no-op unless asked), then our DEALER to ``endpoint``."""
+        for target, ready in self.faults.submit(time.monotonic(), endpoint, frames):
+            self._transmit(target, ready)
+
+    def send_due(self, now: float) -> None:
+        """Messages the fault injector delayed that are due now."""
+        for endpoint, frames in self.faults.due(now):
+            self._transmit(endpoint, frames)
+
+    def _transmit(self, endpoint: str, frames: list[bytes]) -> None:
+        socket = self.peers.get(endpoint)
+        if socket is not None and self.guard.keyed and not self.is_neighbour(endpoint) and \
+                time.monotonic() - self.dialled_at.get(endpoint, 0.0) > REDIAL_S:
+            # A CURVE server that refused our key closes the connection for good (libzmq does not
+            # redial after a ZAP 400), so a seed that stays silent is dialled afresh: once our key
+            # is added to its allowlist, we get in without a restart.
+            self.forget(endpoint)
+            socket = None
+        if socket is None:
+            socket = self._dial(endpoint)
+            if socket is None:
+                self.send_drops += 1
+                return
+        try:
+            socket.send_multipart(frames, zmq.NOBLOCK)
+            self.messages_out += 1
+        except zmq.Again:
+            self.send_drops += 1
+
+    def _dial(self, endpoint: str) -> zmq.Socket | None:
+        socket = self.context.socket(zmq.DEALER)
+        socket.setsockopt(zmq.SNDHWM, PEER_SEND_HWM)
+        socket.setsockopt(zmq.LINGER, 0)
+        socket.setsockopt(zmq.CONNECT_TIMEOUT, CONNECT_TIMEOUT_MS)
+        socket.setsockopt(zmq.RECONNECT_IVL, RECONNECT_IVL_MS)
+        set_heartbeats(socket)
+        if not self.guard.dial(socket, endpoint):
+            socket.close()
+            if endpoint not in self.unkeyed:
+                self.unkeyed.add(endpoint)
+                self.on_unkeyed(endpoint)
+            return None
+        socket.connect(endpoint)
+        self.dialled_at[endpoint] = time.monotonic()
+        self.peers[endpoint] = socket
+        return socket
+
+    def reply(self, envelope: list[bytes], frames: list[bytes]) -> bool:
+        """To a control client on the connection it asked on; False if it is gone or not reading."""
+        try:
+            self.router.send_multipart([*envelope, *frames], zmq.NOBLOCK)
+            self.messages_out += 1
+            return True
+        except (zmq.Again, zmq.ZMQError):
+            self.send_drops += 1
+            return False
+
+    def forget(self, endpoint: str) -> None:
+        """Close our DEALER to ``endpoint`` (a neighbour gone, a revoked key)."""
+        socket = self.peers.pop(endpoint, None)
+        if socket is not None:
+            socket.close()
+
+    def reload_keys(self, now: float, force: bool) -> list[str]:
+        """Re-read the allowlist when due; the endpoints whose connections it revoked (now closed)."""
+        if not self.guard.maybe_reload(now, force=force):
+            return []
+        revoked = self.guard.revoked_endpoints(list(self.peers))
+        for endpoint in revoked:
+            self.forget(endpoint)
+        return revoked
+
+    def linger_for_bye(self) -> None:
+        for socket in self.peers.values():
+            socket.setsockopt(zmq.LINGER, BYE_LINGER_MS)
+
+    def close(self) -> None:
+        for socket in self.peers.values():
+            socket.close()
+        self.peers.clear()
+        self.router.close(linger=0)
+        self.guard.close()
