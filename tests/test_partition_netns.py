@@ -7,7 +7,6 @@ as a killed process's do. Root only (skipped with the reason otherwise; CI requi
 
 from __future__ import annotations
 
-import signal
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -16,6 +15,7 @@ import pytest
 from netns_lab import Lab, require_lab
 
 from leader_elect.ops.local import FAST_SETTINGS, LocalMember
+from leader_elect.ops.processes import stop_all
 
 pytestmark = pytest.mark.processes  # real member, launcher or CLI processes
 
@@ -42,11 +42,7 @@ def lab(tmp_path: Path) -> Iterator[tuple[Lab, dict[int, LocalMember]]]:
                 members[host] = member
             yield built, members
         finally:
-            for member in members.values():
-                if member.process is not None and member.process.poll() is None:
-                    member.process.send_signal(signal.SIGKILL)
-                if member.process is not None:
-                    member.process.wait(10)
+            stop_all([m.process for m in members.values() if m.process is not None], graceful=False)
 
 
 def _views(lab: Lab, members: dict[int, LocalMember]) -> dict[int, dict | None]:
@@ -143,8 +139,4 @@ def test_thirty_percent_loss_and_delay_on_one_link_still_elect_one_leader(tmp_pa
             print(f"member 9 stable on 3 in {on_three} of {len(seen)} samples over the lossy link")
             _wait(lab, members, lambda v: _agree(v, [1, 2, 3], 3), 60, "one leader 3 again at the end")
         finally:
-            for member in members.values():
-                if member.process is not None and member.process.poll() is None:
-                    member.process.send_signal(signal.SIGKILL)
-                if member.process is not None:
-                    member.process.wait(10)
+            stop_all([m.process for m in members.values() if m.process is not None], graceful=False)
