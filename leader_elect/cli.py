@@ -108,6 +108,10 @@ def member(
     delay_ms: float | None = typer.Option(None, "--delay-ms", help="Fault injection: delay outgoing peer messages."),
     keys: Path | None = typer.Option(None, "--keys", help="CurveZMQ key directory: our secret key and the "
                                      "allowlist (docs/SECURITY.md)."),
+    log_max_bytes: str | None = typer.Option(None, "--log-max-bytes", help="Keep at most this much of this "
+                                             "member's recording, oldest files first (default 8G; 0: no limit)."),
+    log_max_age: str | None = typer.Option(None, "--log-max-age", help="Remove this member's recording files "
+                                           "older than this (default 48h; 0: no limit)."),
     metrics_port: int | None = typer.Option(None, "--metrics-port", help="Serve Prometheus metrics on this port."),
     metrics_host: str | None = typer.Option(None, "--metrics-host", help="Address for --metrics-port "
                                             "(default 127.0.0.1)."),
@@ -121,7 +125,8 @@ def member(
         values = load_config_file(config) if config is not None else {}
         overrides = {"id": member_id, "bind": bind, "tick_ms": tick_ms, "peers": peer or None,
                      "drop_probability": drop_probability, "delay_ms": delay_ms, "keys": keys,
-                     "metrics_port": metrics_port, "metrics_host": metrics_host, "log_format": log_format}
+                     "metrics_port": metrics_port, "metrics_host": metrics_host, "log_format": log_format,
+                     "log_max_bytes": log_max_bytes, "log_max_age": log_max_age}
         values.update({k: v for k, v in overrides.items() if v is not None})
         settings = build_settings(values)
     except SettingsError as error:
@@ -138,7 +143,7 @@ def member(
         _check_name(run, "--run-id")
 
         def factory(header: dict) -> Recorder:
-            return Recorder(log_dir / run, member_name, run, header)
+            return Recorder(log_dir / run, member_name, run, header, retention=settings.retention)
     from .node.keys import KeyFileError
     from .node.metrics import MetricsServer
 

@@ -74,6 +74,7 @@ class Control:
             "parameters": {**self.member.config.to_dict(), "tick_ms": tick_ms, "k": view["k"]},
             "counters": extras["counters"],
             "duplicate_ids": view["duplicate_ids"],
+            "recording": extras["recording"],
             "uptime_s": extras["uptime_s"],
             "watchers": len(self.watchers),
         }

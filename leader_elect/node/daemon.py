@@ -80,7 +80,8 @@ class MemberDaemon:
                                    self._unkeyed)
         header = {"config": config.to_dict(), "seeds": list(self.member.seeds), "tick_ms": tick_ms, "bind": bind,
                   "process": f"{os.getpid()}-{time.time_ns()}"}
-        self.sink = RecordingSink(recorder_factory(header)) if recorder_factory is not None else NullSink()
+        self.sink: RecordingSink = NullSink() if recorder_factory is None else RecordingSink(
+            lambda extra: recorder_factory({**header, **extra}), lambda text: self._log(text, "recording", "warning"))
         self.control = Control(self.member, self.transport, self.sink,
                                lambda new: self._feed("set-id", lambda: self.member.set_id(new), {"new_id": new}),
                                self._status_extras)
@@ -229,10 +230,11 @@ class MemberDaemon:
         return {"messages_in": self.messages_in, "messages_out": self.transport.messages_out,
                 "send_drops": self.transport.send_drops, "control_requests": self.control.requests,
                 "late_ticks": self.late_ticks, "rejects": dict(self.rejects),
-                "rejects_total": sum(self.rejects.values())}
+                "rejects_total": sum(self.rejects.values()), "records_lost": self.sink.records_lost,
+                "log_files_removed": self.sink.files_removed}
 
     def _status_extras(self) -> dict[str, Any]:
-        return {"endpoint": self.bind, "tick_ms": self.tick_s * 1000.0,
+        return {"endpoint": self.bind, "tick_ms": self.tick_s * 1000.0, "recording": self.sink.state,
                 "counters": {**self.counters(), "injected_drops": self.faults.dropped},
                 "uptime_s": time.monotonic() - self.started_at}
 
@@ -250,5 +252,5 @@ class MemberDaemon:
             "neighbours": len(status["neighbours"]), "duplicate_ids": len(status["duplicate_ids"]),
             "watchers": len(self.control.watchers), "tick_lag_seconds": self.tick_lag_s,
             "allowed_keys": self.guard.allowed_keys, "ticks": view["tick"],
-            "injected_drops": self.faults.dropped,
+            "injected_drops": self.faults.dropped, "recording_paused": int(self.sink.state == "paused"),
         }

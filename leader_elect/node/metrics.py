@@ -28,6 +28,7 @@ GAUGES = {
     "watchers": "Control clients subscribed to leader changes.",
     "tick_lag_seconds": "How late the last tick ran after its scheduled time.",
     "allowed_keys": "Keys on the CURVE allowlist (0 without --keys).",
+    "recording_paused": "1 while recording is paused by a write error (a full disk), else 0.",
 }
 COUNTERS = {
     "ticks": "Ticks run since start.",
@@ -37,6 +38,8 @@ COUNTERS = {
     "injected_drops": "Outgoing messages dropped by fault injection.",
     "late_ticks": "Times the loop fell more than 5 ticks behind and skipped ahead.",
     "control_requests": "Control requests answered.",
+    "records_lost": "Records that could not be written (disk full, log directory unwritable).",
+    "log_files_removed": "Recording files removed by --log-max-bytes / --log-max-age.",
 }
 
 

@@ -7,6 +7,7 @@ start with one clear line.
 
 from __future__ import annotations
 
+import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,6 +17,7 @@ from ..core import defaults
 from ..core.errors import ParameterError
 from ..core.excitation import DEFAULT_MOMENTUM, Excitation, excitation_from_dict
 from ..core.member import MemberConfig
+from ..record.writer import DEFAULT_MAX_AGE_S, DEFAULT_MAX_BYTES, Retention
 from .faults import FaultInjector
 
 DEFAULT_TICK_MS = defaults.TICK_MS
@@ -29,7 +31,7 @@ DEFAULT_LISTEN_TICKS = defaults.LISTEN_TICKS
 CONFIG_KEYS = {
     "id", "bind", "peers", "tick_ms", "mu", "kappa", "h", "staleness_ticks", "window", "hello_every",
     "initial_estimate", "listen_ticks", "isolation_ticks", "drop_probability", "delay_ms", "fault_seed",
-    "keys", "metrics_port", "metrics_host", "log_format"
+    "keys", "metrics_port", "metrics_host", "log_format", "log_max_bytes", "log_max_age"
 }
 MAX_ENDPOINT_BYTES = 255  # well inside the protocol's 256 characters (docs/PROTOCOL.md)
 
@@ -49,6 +51,23 @@ class DaemonSettings:
     metrics_port: int | None = None
     metrics_host: str = "127.0.0.1"
     log_format: str = "text"
+    retention: Retention = Retention()
+
+
+SIZE_UNITS = {"": 1, "K": 1024, "M": 1024**2, "G": 1024**3, "T": 1024**4}
+AGE_UNITS = {"": 1.0, "s": 1.0, "m": 60.0, "h": 3600.0, "d": 86400.0}
+
+
+def parse_limit(value: Any, units: dict[str, float], what: str, example: str) -> float | None:
+    """'8G', '500M', '48h', '2d', a plain number, or 0 / 'none' for no limit."""
+    text = "" if isinstance(value, bool) else str(value).strip()
+    if text.lower() in ("0", "none", "off"):
+        return None
+    match = re.fullmatch(r"([0-9]*\.?[0-9]+)\s*([A-Za-z]?)", text)
+    unit = next((u for u in (match[2], match[2].upper(), match[2].lower()) if u in units), None) if match else None
+    if match is None or unit is None or float(match[1]) <= 0:
+        raise SettingsError(f"{what} must be a number with an optional unit ({example}) or 0, got {value!r}")
+    return float(match[1]) * units[unit]
 
 
 def parse_id(value: Any) -> int:
@@ -133,5 +152,9 @@ def build_settings(values: dict[str, Any]) -> DaemonSettings:
     log_format = values.get("log_format", "text")
     if log_format not in ("text", "json"):
         raise SettingsError(f"log_format must be text or json, got {log_format!r}")
+    max_bytes = parse_limit(values.get("log_max_bytes", DEFAULT_MAX_BYTES), SIZE_UNITS, "log_max_bytes",
+                            "8G, 500M, bytes")
+    max_age = parse_limit(values.get("log_max_age", DEFAULT_MAX_AGE_S), AGE_UNITS, "log_max_age", "48h, 2d, seconds")
+    retention = Retention(int(max_bytes) if max_bytes is not None else None, max_age)
     return DaemonSettings(config, bind, peers, float(tick_ms), faults, Path(keys) if keys is not None else None,
-                          metrics_port, str(values.get("metrics_host", "127.0.0.1")), log_format)
+                          metrics_port, str(values.get("metrics_host", "127.0.0.1")), log_format, retention)

@@ -82,8 +82,10 @@ class LocalMember:
             values["keys"] = toml_value(str(self.keys))
         write_member_config(config, values)
         # "__launcher__" replaces "python -m leader_elect" (a wrapper such as clock_jump_member.py, or
-        # `ip netns exec`); "__env__" adds environment variables; "__no_record__" turns recording off.
-        command = member_command(config, f"m{self.port}", "run", self.workdir,
+        # `ip netns exec`); "__env__" adds environment variables; "__no_record__" turns recording off;
+        # "__log_dir__" records somewhere else than the work directory.
+        log_dir = Path(self.settings.get("__log_dir__", self.workdir))  # where it records
+        command = member_command(config, f"m{self.port}", "run", log_dir,
                                  record=not self.settings.get("__no_record__"),
                                  launcher=self.settings.get("__launcher__"))
         env = {**os.environ, **self.settings.get("__env__", {})}

@@ -41,16 +41,24 @@ class MemberReplay:
 
 
 def _processes(entries: list[Entry]) -> list[tuple[dict[str, Any], list[Entry]]]:
-    """Split a member's entries into (config, entries) per process, in order."""
+    """Split a member's entries into (config, entries) per process, in order. A file that resumed
+    recording after a write error (its /config has ``records_lost``) starts a segment of its own."""
     result: list[tuple[dict[str, Any], list[Entry]]] = []
     for entry in entries:
         if entry.topic == "/config":
-            if not result or result[-1][0].get("process") != entry.data.get("process"):
+            same = bool(result) and result[-1][0].get("process") == entry.data.get("process")
+            if not same or entry.data.get("records_lost"):
                 result.append((entry.data, []))
             continue
         if result:
             result[-1][1].append(entry)
     return result
+
+
+def _resumes_after_a_hole(segments: list[tuple[dict[str, Any], list[Entry]]], index: int) -> bool:
+    header = segments[index][0]
+    return index > 0 and bool(header.get("records_lost")) and \
+        segments[index - 1][0].get("process") == header.get("process")
 
 
 def replay_member(member: str, files: list[Path]) -> MemberReplay:
@@ -63,9 +71,15 @@ def replay_member(member: str, files: list[Path]) -> MemberReplay:
         if not read.complete:
             cut = True
             report.notes.append(f"{file.name}: {read.note}")
-    for header, body in _processes(entries):
+    segments = _processes(entries)
+    for index, (header, body) in enumerate(segments):
+        if _resumes_after_a_hole(segments, index):
+            report.notes.append(f"recording resumed after {header['records_lost']} records could not be written "
+                                "(a full disk?): the rest of that process is not replayed")
+            continue
         report.processes += 1
-        if not _replay_process(report, header, body, allow_cut_tail=cut):
+        hole_next = index + 1 < len(segments) and _resumes_after_a_hole(segments, index + 1)
+        if not _replay_process(report, header, body, allow_cut_tail=cut or hole_next):
             break
     return report
 

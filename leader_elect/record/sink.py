@@ -4,22 +4,101 @@ Topics (docs/RECORDING.md): ``/input`` every input in the order it reached the m
 replay feeds back), ``/tick`` the law's inputs and result with the readout, ``/sent`` the
 messages sent per input, ``/events``, ``/rejects`` refused frames, ``/control`` control
 requests and replies. ``NullSink`` is the sink of a member run with ``--no-record``.
+
+Recording never takes the election down. A write that fails (a full disk, a log directory
+that is gone or not writable, also at start) pauses recording: the file is given up where
+it was cut (``logs recover`` reads it), every record not written is counted
+(``records_lost``, in ``status`` and the metrics), the member logs it once a minute, and a new
+file of the chain is tried every RETRY_S; the first record of a resumed file, its
+``/config``, says how many records were lost before it, so replay knows where the chain has
+a hole.
 """
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from typing import Any
 
 from ..core.member import Step, tick_fields
 from .writer import MAX_RAW_BYTES, Recorder, b64, group_sends
 
+RETRY_S = 5.0
+LOG_EVERY_S = 60.0
+
 
 class RecordingSink:
-    def __init__(self, recorder: Recorder) -> None:
-        self.recorder = recorder
+    def __init__(self, open_recorder: Callable[[dict[str, Any]], Recorder], log: Callable[[str], None],
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        """``open_recorder(extra_header)`` opens the next file of the chain; ``log`` tells the operator."""
+        self.open_recorder = open_recorder
+        self.log = log
+        self.clock = clock
+        self.recorder: Recorder | None = None
+        self.records_lost = 0
+        self.files_removed = 0  # by the retention limits
+        self.last_error = ""
+        self._retry_at = 0.0
+        self._logged_at: float | None = None
+        self._try_open()
+
+    @property
+    def state(self) -> str:
+        return "on" if self.recorder is not None else "paused"
+
+    # --- failures -------------------------------------------------------------------
+
+    def _try_open(self) -> None:
+        try:
+            self.recorder = self.open_recorder({"records_lost": self.records_lost} if self.records_lost else {})
+        except OSError as error:
+            self._paused_by(error)
+            return
+        self.files_removed += self.recorder.removed
+        if self.records_lost:
+            self.log(f"recording resumed in {self.recorder.path.name} after {self.records_lost} records "
+                     f"could not be written")
+            self._logged_at = None
+
+    def _paused_by(self, error: OSError) -> None:
+        if self.recorder is not None:
+            self.recorder.abandon()
+            self.recorder = None
+        self.last_error = f"{error.strerror or error}" + (f": {error.filename}" if error.filename else "")
+        self._retry_at = self.clock() + RETRY_S
+        self._tell()
+
+    def _tell(self) -> None:
+        now = self.clock()
+        if self._logged_at is None or now - self._logged_at >= LOG_EVERY_S:
+            self._logged_at = now
+            self.log(f"recording paused ({self.last_error}); {self.records_lost} records not written so far; "
+                     f"the election goes on, retrying every {RETRY_S:g} s")
+
+    def _write(self, topic: str, record: dict[str, Any]) -> None:
+        if self.recorder is None:
+            self.records_lost += 1
+            return
+        try:
+            self.recorder.write(topic, record)
+        except OSError as error:
+            self.records_lost += 1
+            self._paused_by(error)
+
+    def _write_raw(self, topic: str, data: bytes) -> None:
+        if self.recorder is None:
+            self.records_lost += 1
+            return
+        try:
+            self.recorder.write_raw(topic, data)
+        except OSError as error:
+            self.records_lost += 1
+            self._paused_by(error)
+
+    # --- what is recorded -------------------------------------------------------------
 
     def input(self, seq: int, kind: str, details: dict[str, Any] | None = None) -> None:
-        self.recorder.write("/input", {"seq": seq, "kind": kind, **(details or {})})
+        self._write("/input", {"seq": seq, "kind": kind, **(details or {})})
 
     def received(self, seq: int, type_: bytes, payload: list[bytes], sender: bytes) -> None:
         """A peer message's input record. The body frame is the decoded fields' JSON, validated
@@ -27,36 +106,59 @@ class RecordingSink:
         frames = ",".join(f'"{b64(f)}"' for f in payload)
         raw = (b'"type":"' + type_ + b'","message":' + bytes(payload[2]) +
                f',"frames_b64":[{frames}],"sender_b64":"{b64(sender)}"'.encode())
-        self.recorder.write_raw("/input", b'{"seq":%d,"kind":"receive",%s}' % (seq, raw))
+        self._write_raw("/input", b'{"seq":%d,"kind":"receive",%s}' % (seq, raw))
 
     def step(self, seq: int, step: Step) -> None:
         """The outputs of input ``seq``: its tick record, its sends, its events."""
         if step.tick is not None:
             readout = step.readout
-            self.recorder.write("/tick", {"input_seq": seq, **tick_fields(step.tick), "leader": readout.leader,
+            self._write("/tick", {"input_seq": seq, **tick_fields(step.tick), "leader": readout.leader,
                                           "state": readout.state})
         for group in group_sends(step.sends):
-            self.recorder.write("/sent", {"input_seq": seq, **group})
+            self._write("/sent", {"input_seq": seq, **group})
         for event in step.events:
-            self.recorder.write("/events", {"input_seq": seq, "kind": event.kind, "data": event.data})
+            self._write("/events", {"input_seq": seq, "kind": event.kind, "data": event.data})
 
     def rejected(self, reason: str, detail: str, frames: list[bytes]) -> None:
-        self.recorder.write("/rejects", {"reason": reason, "detail": detail[:200],
+        self._write("/rejects", {"reason": reason, "detail": detail[:200],
                                          "frames_b64": [b64(f, MAX_RAW_BYTES) for f in list(frames)[:8]]})
 
     def control(self, request_type: bytes, request: dict[str, Any], reply_kind: str, reply: dict[str, Any]) -> None:
-        self.recorder.write("/control", {"request_type": request_type.decode(), "request": request,
+        self._write("/control", {"request_type": request_type.decode(), "request": request,
                                          "reply_kind": reply_kind, "reply": reply})
 
     def maybe_flush(self) -> None:
-        self.recorder.maybe_flush()
+        """Flush or rotate when due; while paused, retry a new file every RETRY_S (and say so once a minute)."""
+        if self.recorder is None:
+            if self.clock() >= self._retry_at:
+                self._try_open()
+            if self.recorder is None:
+                self._tell()
+            return
+        try:
+            removed_before = self.recorder.removed
+            self.recorder.maybe_flush()
+            self.files_removed += self.recorder.removed - removed_before
+        except OSError as error:
+            self._paused_by(error)
 
     def close(self) -> None:
-        self.recorder.close()
+        if self.recorder is None:
+            return
+        try:
+            self.recorder.close()
+        except OSError as error:
+            self.last_error = str(error)
+            self.recorder.abandon()
+        self.recorder = None
 
 
 class NullSink(RecordingSink):
     """Records nothing (``--no-record``)."""
+
+    records_lost = 0
+    files_removed = 0
+    state = "off"
 
     def __init__(self) -> None:
         pass

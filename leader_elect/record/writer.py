@@ -31,6 +31,7 @@ from __future__ import annotations
 import base64
 import json
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +43,10 @@ PROFILE = "leader-elect/1"
 DEFAULT_FLUSH_MS = 200
 DEFAULT_ROTATE_BYTES = 64 * 1024 * 1024
 DEFAULT_ROTATE_CHUNKS = 1500  # about 1.2 MB of in-memory chunk index (measured: ~830 bytes per chunk)
+#: Per member: 8 GiB holds a day or so of a member with 16 neighbours (281 MB an hour, measured by
+#: benchmarks/recording.py) and about three days at 4 neighbours (98 MB an hour); 48 h of age.
+DEFAULT_MAX_BYTES = 8 * 1024**3
+DEFAULT_MAX_AGE_S = 48 * 3600.0
 
 _NUMBER = {"type": "number"}
 _INT = {"type": "integer"}
@@ -98,12 +103,17 @@ def b64(data: bytes, limit: int | None = None) -> str:
     return base64.b64encode(bytes(data[:limit] if limit else data)).decode("ascii")
 
 
+def chain_files(directory: Path, member: str) -> list[Path]:
+    """This member's chain in ``directory``, oldest first (another member's files never match)."""
+    return sorted(directory.glob(f"{member}.[0-9][0-9][0-9][0-9].mcap"))
+
+
 def chain_path(directory: Path, member: str, seq: int) -> Path:
     return directory / f"{member}.{seq:04d}.mcap"
 
 
 def next_seq(directory: Path, member: str) -> int:
-    existing = sorted(directory.glob(f"{member}.[0-9][0-9][0-9][0-9].mcap"))
+    existing = chain_files(directory, member)
     return int(existing[-1].name.rsplit(".", 2)[-2]) + 1 if existing else 0
 
 
@@ -112,8 +122,9 @@ class Recorder:
 
     def __init__(self, directory: Path, member: str, run_id: str, header: dict[str, Any],
                  flush_ms: float = DEFAULT_FLUSH_MS, rotate_bytes: int = DEFAULT_ROTATE_BYTES,
-                 rotate_chunks: int = DEFAULT_ROTATE_CHUNKS) -> None:
+                 rotate_chunks: int = DEFAULT_ROTATE_CHUNKS, retention: Retention | None = None) -> None:
         self.directory = directory
+        self.retention = retention or Retention()
         self.member = member
         self.run_id = run_id
         self.header = header
@@ -128,6 +139,7 @@ class Recorder:
         self._monotonic_anchor_ns = time.monotonic_ns()
         directory.mkdir(parents=True, exist_ok=True)
         self._open(next_seq(directory, member))
+        self.removed = self.retention.prune(directory, member, self.path)
 
     def _open(self, seq: int) -> None:
         self.seq = seq
@@ -169,6 +181,7 @@ class Recorder:
         if self._stream.tell() >= self.rotate_bytes or self._chunks >= self.rotate_chunks:
             self._finish()
             self._open(self.seq + 1)
+            self.removed += self.retention.prune(self.directory, self.member, self.path)
 
     def _finish(self) -> None:
         self._writer.finish()
@@ -176,6 +189,54 @@ class Recorder:
 
     def close(self) -> None:
         self._finish()
+
+    def abandon(self) -> None:
+        """Give the file up after a write error (a full disk): close what can be closed, write nothing
+        more. What reached the disk is read up to its last complete chunk (``logs recover``)."""
+        try:
+            self._stream.close()
+        except OSError:
+            pass
+
+
+@dataclass(frozen=True)
+class Retention:
+    """How much of its own chain a member keeps: the oldest finished files go first, by total size
+    (``max_bytes``) and by age (``max_age_s``); the file being written is never removed, and
+    another member's files are never looked at. None: no limit."""
+
+    max_bytes: int | None = DEFAULT_MAX_BYTES
+    max_age_s: float | None = DEFAULT_MAX_AGE_S
+
+    def prune(self, directory: Path, member: str, current: Path, now: float | None = None) -> int:
+        """Remove what is over the limits; the number of files removed."""
+        now = time.time() if now is None else now
+        finished = []
+        for path in chain_files(directory, member):
+            if path == current:
+                continue
+            try:
+                stat = path.stat()
+            except FileNotFoundError:
+                continue
+            finished.append((path, stat.st_size, stat.st_mtime))
+        try:
+            total = current.stat().st_size + sum(size for _, size, _ in finished)
+        except FileNotFoundError:
+            total = sum(size for _, size, _ in finished)
+        removed = 0
+        for path, size, mtime in finished:  # oldest first
+            too_old = self.max_age_s is not None and now - mtime > self.max_age_s
+            too_big = self.max_bytes is not None and total > self.max_bytes
+            if not (too_old or too_big):
+                break
+            try:
+                path.unlink()
+            except FileNotFoundError:
+                pass
+            total -= size
+            removed += 1
+        return removed
 
 
 def write_trajectory(trajectory: Any, scenario: Any, path: Path, tick_ms: float = defaults.TICK_MS) -> int:

@@ -1,0 +1,157 @@
+"""Recordings a long-running member can keep: bounded disk, and a full or unwritable disk that
+pauses recording instead of taking the election down (leader_elect/record/sink.py)."""
+
+from __future__ import annotations
+
+import errno
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from leader_elect.core.member import Member, MemberConfig
+from leader_elect.ops.local import LocalCluster, wait_until
+from leader_elect.record.reader import read_file
+from leader_elect.record.sink import LOG_EVERY_S, RETRY_S, RecordingSink
+from leader_elect.record.writer import Recorder, Retention, chain_files
+
+HEADER = {"config": MemberConfig(3, "tcp://127.0.0.1:1").to_dict(), "seeds": [], "tick_ms": 10.0,
+          "bind": "tcp://127.0.0.1:1", "process": "test"}
+
+
+def _rotate(recorder: Recorder, times: int) -> None:
+    """Write a little and rotate (flush_ms 0 and rotate_chunks 1: every maybe_flush starts a new file)."""
+    for _ in range(times):
+        recorder.write("/events", {"input_seq": 1, "kind": "id-changed", "data": {"old": 1, "new": 2}})
+        recorder.maybe_flush()
+
+
+def test_retention_removes_the_oldest_of_its_own_chain_and_never_the_current_file(tmp_path: Path) -> None:
+    other = tmp_path / "other.0000.mcap"
+    other.write_bytes(b"x" * 100_000)  # another member's file, in the same run folder
+    first = Recorder(tmp_path, "m", "run", HEADER, flush_ms=0, rotate_chunks=1, retention=Retention(None, None))
+    _rotate(first, 6)
+    size = max(p.stat().st_size for p in chain_files(tmp_path, "m"))
+    first.close()
+    # Restarted with a limit of about three files: the chain continues and the oldest go.
+    second = Recorder(tmp_path, "m", "run", HEADER, flush_ms=0, rotate_chunks=1,
+                      retention=Retention(3 * size + size // 2, None))
+    _rotate(second, 4)
+    files = chain_files(tmp_path, "m")
+    assert second.path in files and second.path.exists()
+    assert sum(p.stat().st_size for p in files) <= 3 * size + size // 2 + second.path.stat().st_size
+    assert [p.name for p in files][-1] == second.path.name and files[0].name != "m.0000.mcap"
+    assert second.removed >= 5 and other.exists() and other.stat().st_size == 100_000
+    second.close()
+    # By age: every finished file older than the limit goes, the current one stays.
+    for path in chain_files(tmp_path, "m"):
+        os.utime(path, (time.time() - 7200, time.time() - 7200))
+    third = Recorder(tmp_path, "m", "run", HEADER, retention=Retention(None, 3600.0))
+    assert chain_files(tmp_path, "m") == [third.path] and other.exists()
+    third.close()
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.now = 1000.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def test_a_failing_disk_pauses_recording_counts_logs_once_a_minute_and_resumes(tmp_path: Path) -> None:
+    """Unit test of the sink with a recorder that fails as a full disk does (ENOSPC), then recovers."""
+    clock, logged, opened = Clock(), [], []
+    full = {"value": True}
+
+    def open_recorder(extra: dict) -> Recorder:
+        if full["value"]:
+            raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path))
+        opened.append(extra)
+        return Recorder(tmp_path, "m", "run", {**HEADER, **extra})
+
+    sink = RecordingSink(open_recorder, logged.append, clock)
+    member = Member(MemberConfig(3, "tcp://127.0.0.1:1"))
+    for _ in range(100):
+        sink.input(1, "tick")
+        sink.step(1, member.tick())
+        clock.now += 1.0
+        sink.maybe_flush()
+    assert sink.state == "paused" and sink.records_lost >= 100
+    assert len(logged) == 1 + int(99 // LOG_EVERY_S) and "No space left" in logged[0]
+    full["value"] = False
+    clock.now += RETRY_S
+    sink.maybe_flush()
+    assert sink.state == "on" and opened == [{"records_lost": sink.records_lost}] and "resumed" in logged[-1]
+    sink.input(2, "tick")
+    sink.close()
+    config = [e for e in read_file(chain_files(tmp_path, "m")[-1]).entries if e.topic == "/config"][0]
+    assert config.data["records_lost"] == sink.records_lost
+
+
+@pytest.mark.processes
+def test_an_unwritable_log_directory_at_start_pauses_recording_until_it_can_be_written(tmp_path: Path) -> None:
+    blocked = tmp_path / "not-a-directory"
+    blocked.write_text("a file where the log directory should be")
+    with LocalCluster(tmp_path / "work") as cluster:
+        (tmp_path / "work").mkdir(exist_ok=True)
+        first = cluster.add(3, extra={"__log_dir__": str(blocked / "logs")})
+        cluster.add(6, [first])
+        cluster.wait_for_leader(3, timeout=90)
+        status = wait_until(lambda: (s := first.status())["counters"]["records_lost"] > 0 and s, timeout=30)
+        assert status["recording"] == "paused" and status["leader"] == 3
+        blocked.unlink()
+        blocked.mkdir()
+        wait_until(lambda: first.status()["recording"] == "on", timeout=RETRY_S + 30, what="recording to resume")
+        assert chain_files(blocked / "logs" / "run", f"m{first.port}")
+        log = (tmp_path / "work" / f"member-{first.port}.log").read_text()
+        assert "recording paused" in log and "recording resumed" in log
+
+
+def _tmpfs_unavailable() -> str | None:
+    if sys.platform != "linux" or os.geteuid() != 0:
+        return "mounting a small tmpfs needs root on Linux"
+    return None
+
+
+@pytest.mark.processes
+@pytest.mark.skipif(_tmpfs_unavailable() is not None, reason=_tmpfs_unavailable() or "")
+def test_a_full_disk_pauses_recording_the_member_keeps_leading_and_resumes_when_space_returns(
+        tmp_path: Path) -> None:
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    subprocess.run(["mount", "-t", "tmpfs", "-o", "size=512k", "tmpfs", str(disk)], check=True, timeout=30)
+    try:
+        with LocalCluster(tmp_path / "work") as cluster:
+            (tmp_path / "work").mkdir(exist_ok=True)
+            leader = cluster.add(3, extra={"__log_dir__": str(disk)})
+            cluster.add(6, [leader])
+            cluster.wait_for_leader(3, timeout=90)
+            filler = disk / "filler"
+            with open(filler, "wb", buffering=0) as handle:  # take what is left of the disk
+                try:
+                    while True:
+                        handle.write(b"\0" * 4096)
+                        handle.flush()
+                except OSError as error:
+                    assert error.errno == errno.ENOSPC
+            status = wait_until(lambda: (s := leader.status())["recording"] == "paused" and s, timeout=60,
+                                what="recording to pause on the full disk")
+            assert status["counters"]["records_lost"] > 0 and leader.process.poll() is None
+            cluster.wait_for_leader(3, timeout=30)  # still electing, still answering
+            cut = chain_files(disk / "run", f"m{leader.port}")[-1]
+            filler.unlink()
+            wait_until(lambda: leader.status()["recording"] == "on", timeout=RETRY_S + 30, what="recording to resume")
+            assert chain_files(disk / "run", f"m{leader.port}")[-1] != cut
+            recovered = tmp_path / "recovered.mcap"
+            done = subprocess.run([sys.executable, "-m", "leader_elect", "logs", "recover", str(cut), "--out",
+                                   str(recovered)], capture_output=True, text=True, timeout=120)
+            assert done.returncode == 0, done.stderr
+            assert "recording paused" in (tmp_path / "work" / f"member-{leader.port}.log").read_text()
+    finally:
+        subprocess.run(["umount", "-l", str(disk)], timeout=30)
+        shutil.rmtree(disk, ignore_errors=True)
