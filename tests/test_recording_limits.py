@@ -4,6 +4,7 @@ pauses recording instead of taking the election down (leader_elect/record/sink.p
 from __future__ import annotations
 
 import errno
+import json
 import os
 import shutil
 import subprocess
@@ -152,6 +153,11 @@ def test_a_full_disk_pauses_recording_the_member_keeps_leading_and_resumes_when_
                                    str(recovered)], capture_output=True, text=True, timeout=120)
             assert done.returncode == 0, done.stderr
             assert "recording paused" in (tmp_path / "work" / f"member-{leader.port}.log").read_text()
+            assert leader.signal(15) == 0  # a clean stop finishes the resumed file
+            replayed = subprocess.run([sys.executable, "-m", "leader_elect", "replay", str(disk / "run"), "--json"],
+                                      capture_output=True, text=True, timeout=300)
+            report = next(m for m in json.loads(replayed.stdout)["members"] if m["member"] == f"m{leader.port}")
+            assert report["match"] and any("recording resumed" in note for note in report["notes"]), report
     finally:
         subprocess.run(["umount", "-l", str(disk)], timeout=30)
         shutil.rmtree(disk, ignore_errors=True)
