@@ -11,7 +11,6 @@ drops or delays what goes out. Nothing here knows the member's state machine.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable, Iterator
 
@@ -73,14 +72,20 @@ class Transport:
     # --- in -------------------------------------------------------------------------
 
     def wait(self, until: float) -> bool:
-        """Sleep until ``until`` (monotonic) or input; serve the guard's sockets; True if the ROUTER has input.
+        """Sleep until ``until`` (monotonic), then take what arrived; serve the guard's sockets; True if
+        the ROUTER has input.
 
-        Whole milliseconds, rounded up: a fractional timeout would be truncated to 0 by
-        zmq_poll and spin the CPU until the deadline.
+        It does not wake for each message: the member reads its neighbours' estimates only at
+        its tick, so waking once a tick and taking everything that arrived costs one poll per
+        tick instead of one per message (the poll was most of an idle member's CPU, measured
+        with py-spy), and a control request waits at most one tick.
         """
         due = self.faults.next_due()
         wake = until if due is None else min(until, due)
-        ready = dict(self.poller.poll(max(0, math.ceil((wake - time.monotonic()) * 1000.0))))
+        pause = wake - time.monotonic()
+        if pause > 0:
+            time.sleep(pause)
+        ready = dict(self.poller.poll(0))
         for socket in ready:
             if socket is not self.router:
                 self.guard.handle(socket)

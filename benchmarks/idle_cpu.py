@@ -1,0 +1,116 @@
+"""Idle CPU per member: a settled cluster that nothing disturbs, beside a 3-member etcd in the same run.
+
+Members on a ring with chords (each with ``--neighbours`` neighbours), the daemons' defaults
+(tick 10 ms, momentum excitation), recording on and off. After every member agrees, the
+CPU time (user + system, from /proc) of every member over ``--seconds`` is divided by the
+wall time. etcd: three ``etcd`` processes on 127.0.0.1 (default timing, heartbeat 100 ms),
+measured the same way once they have a leader; skipped with a note when ``etcd`` is not on
+the PATH (Debian package etcd-server). Every process is stopped by its PID. Prints the
+median and the largest per member; asserts nothing.
+
+    python benchmarks/idle_cpu.py [--members 4] [--neighbours 2] [--seconds 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import statistics
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+from leader_elect.ops.local import LocalCluster, cpu_seconds, wait_until
+from leader_elect.ops.ports import free_port
+from leader_elect.ops.processes import stop_all
+
+
+def ring_edges(n: int, neighbours: int) -> list[tuple[int, int]]:
+    """Each member linked to the next neighbours // 2 members around the ring."""
+    edges = set()
+    for i in range(n):
+        for step in range(1, neighbours // 2 + 1):
+            edges.add(tuple(sorted((i, (i + step) % n))))
+    return sorted(edges)  # type: ignore[arg-type]
+
+
+def cpu_share(pids: list[int], seconds: float) -> list[float]:
+    start = {pid: cpu_seconds(pid) for pid in pids}
+    began = time.monotonic()
+    time.sleep(seconds)  # the measurement itself: nothing else runs
+    elapsed = time.monotonic() - began
+    return [(cpu_seconds(pid) - start[pid]) / elapsed for pid in pids]
+
+
+def members_row(n: int, neighbours: int, seconds: float, record: bool) -> list[float]:
+    settings = {"tick_ms": 10}
+    if not record:
+        settings["__no_record__"] = True
+    with tempfile.TemporaryDirectory() as workdir, LocalCluster(Path(workdir), settings) as cluster:
+        members = [cluster.add(i + 1, start=False) for i in range(n)]
+        for a, b in ring_edges(n, neighbours):
+            members[b].peers.append(members[a].endpoint)
+        for member in members:
+            member.start()
+        cluster.wait_for_leader(1, timeout=300)
+        time.sleep(2.0)  # let the last joins settle before measuring
+        return cpu_share([m.process.pid for m in members], seconds)  # type: ignore[union-attr]
+
+
+def etcd_row(seconds: float) -> list[float] | None:
+    etcd = shutil.which("etcd")
+    if etcd is None:
+        return None
+    ports = [(free_port(), free_port()) for _ in range(3)]
+    cluster = ",".join(f"e{i}=http://127.0.0.1:{peer}" for i, (_, peer) in enumerate(ports))
+    processes: list[subprocess.Popen] = []
+    with tempfile.TemporaryDirectory() as workdir:
+        try:
+            for i, (client, peer) in enumerate(ports):
+                processes.append(subprocess.Popen(
+                    [etcd, "--name", f"e{i}", "--data-dir", f"{workdir}/e{i}",
+                     "--listen-client-urls", f"http://127.0.0.1:{client}",
+                     "--advertise-client-urls", f"http://127.0.0.1:{client}",
+                     "--listen-peer-urls", f"http://127.0.0.1:{peer}",
+                     "--initial-advertise-peer-urls", f"http://127.0.0.1:{peer}",
+                     "--initial-cluster", cluster, "--initial-cluster-state", "new"],
+                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+            etcdctl = shutil.which("etcdctl")
+            if etcdctl is not None:
+                endpoints = ",".join(f"http://127.0.0.1:{c}" for c, _ in ports)
+                wait_until(lambda: subprocess.run([etcdctl, "--endpoints", endpoints, "endpoint", "status"],
+                                                  capture_output=True, timeout=10).returncode == 0,
+                           timeout=60, interval=0.5, what="etcd to have a leader")
+            else:
+                time.sleep(5.0)
+            time.sleep(2.0)
+            return cpu_share([p.pid for p in processes], seconds)
+        finally:
+            stop_all(processes, graceful=True)
+
+
+def show(label: str, shares: list[float] | None) -> None:
+    if shares is None:
+        print(f"{label:<44} skipped: etcd is not on the PATH (Debian package etcd-server)")
+        return
+    print(f"{label:<44} median {statistics.median(shares):6.1%}   max {max(shares):6.1%}   ({len(shares)} processes)",
+          flush=True)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--members", type=int, default=4)
+    parser.add_argument("--neighbours", type=int, default=2)
+    parser.add_argument("--seconds", type=float, default=20.0)
+    args = parser.parse_args()
+    print(f"idle CPU per process over {args.seconds:g} s, one after the other on this machine")
+    show(f"{args.members} members, {args.neighbours} neighbours, recording on",
+         members_row(args.members, args.neighbours, args.seconds, record=True))
+    show(f"{args.members} members, {args.neighbours} neighbours, recording off",
+         members_row(args.members, args.neighbours, args.seconds, record=False))
+    show("etcd, 3 members, default timing", etcd_row(args.seconds))
+
+
+if __name__ == "__main__":
+    main()
