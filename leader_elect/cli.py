@@ -116,6 +116,9 @@ def member(
     metrics_host: str | None = typer.Option(None, "--metrics-host", help="Address for --metrics-port "
                                             "(default 127.0.0.1)."),
     log_format: str | None = typer.Option(None, "--log-format", help="text (default) or json: one object a line."),
+    leader_command: str | None = typer.Option(None, "--leader-command", hidden=True,
+                                              help="JSON list: the command of `leader-elect run`."),
+    grace_s: float = typer.Option(5.0, "--grace-s", hidden=True, help="See `leader-elect run`."),
 ) -> None:
     """Run one member daemon until SIGTERM/SIGINT (then BYE to every neighbour, exit 0)."""
     from .node.daemon import MemberDaemon
@@ -147,13 +150,26 @@ def member(
     from .node.keys import KeyFileError
     from .node.metrics import MetricsServer
 
+    job = None
+    if leader_command is not None:
+        from .node.job import LeaderJob
+
+        command = json.loads(leader_command)
+        if not command or not all(isinstance(part, str) for part in command):
+            fail("leader-elect run needs a command after --, for example: -- /usr/bin/my-scheduler --flag")
+        if not grace_s > 0:
+            fail(f"--grace-s must be > 0, got {grace_s!r}")
+        job = LeaderJob(command, grace_s, lambda text, event="job", level="info", **fields: None)
+
     metrics = None
     try:
         if settings.metrics_port is not None:
             metrics = MetricsServer(settings.metrics_port, settings.metrics_host)
         daemon = MemberDaemon(settings.config, settings.bind, settings.peers, settings.tick_ms, quiet=quiet,
                               recorder_factory=factory, faults=settings.faults, keys=settings.keys,
-                              log_format=settings.log_format, metrics=metrics)
+                              log_format=settings.log_format, metrics=metrics, job=job)
+        if job is not None:
+            job.log = daemon._log  # the member's own log says what happened to the command
     except KeyFileError as error:
         fail(str(error))
     except zmq.ZMQError as error:
@@ -162,6 +178,38 @@ def member(
         where = f"metrics port {settings.metrics_port}" if metrics is None and settings.metrics_port else log_dir
         fail(f"cannot use {where}: {error}", 1)
     raise typer.Exit(daemon.run())
+
+
+@app.command(context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
+def run(ctx: typer.Context,
+        grace_s: float = typer.Option(5.0, "--grace-s", help="Seconds between SIGTERM and SIGKILL when the "
+                                      "command must stop.")) -> None:
+    """A member (options as for `member`) that runs `-- CMD ARGS...` only while it is the stable leader.
+
+    Started when it becomes the stable leader, SIGTERM (then SIGKILL after --grace-s) when it
+    stops being the leader, leaves or is stopped; started again when leadership returns. The
+    command gets LEADER_ELECT_MEMBER and LEADER_ELECT_LEADER; it dies with the member, even on
+    kill -9. The member exits 0, or 1 if the command had to be killed after the grace period.
+    """
+    # Click drops the "--" that ends the member's options, so the split is read off argv itself.
+    argv = sys.argv[sys.argv.index("run") + 1:] if "run" in sys.argv else list(ctx.args)
+    if "--" not in argv:
+        fail("usage: leader-elect run [member options] -- CMD [ARGS...]")
+    split = argv.index("--")
+    member_args: list[str] = []
+    skip = False
+    for arg in argv[:split]:  # everything but our own --grace-s goes to the member
+        if skip or arg == "--grace-s" or arg.startswith("--grace-s="):
+            skip = arg == "--grace-s"
+            continue
+        member_args.append(arg)
+    command = argv[split + 1:]
+    if not command:
+        fail("usage: leader-elect run [member options] -- CMD [ARGS...]: the command is missing")
+    group = typer.main.get_command(app)
+    member_command = group.commands["member"]  # type: ignore[attr-defined]
+    member_command.main([*member_args, "--leader-command", json.dumps(command), "--grace-s", str(grace_s)],
+                        prog_name="leader-elect member", standalone_mode=True)
 
 
 def _check_name(value: str, option: str) -> None:

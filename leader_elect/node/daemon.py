@@ -40,6 +40,7 @@ from .auth import CurveGuard, Guard, OpenDoor, Refusal
 from .control import Control
 from .eventlog import EventLog
 from .faults import FaultInjector
+from .job import LeaderJob, NoJob
 from .metrics import MetricsServer, NoMetrics
 from .transport import Transport
 
@@ -55,7 +56,8 @@ class MemberDaemon:
                  tick_ms: float = defaults.TICK_MS, context: zmq.Context | None = None, quiet: bool = False,
                  recorder_factory: Callable[[dict[str, Any]], Recorder] | None = None,
                  faults: FaultInjector | None = None, keys: str | os.PathLike | None = None,
-                 log_format: str = "text", metrics: MetricsServer | None = None) -> None:
+                 log_format: str = "text", metrics: MetricsServer | None = None,
+                 job: LeaderJob | None = None) -> None:
         self.member = Member(config, seeds)
         self.seeds = set(self.member.seeds)
         self.neighbours: set[str] = set()  # kept from the member's events, for the transport
@@ -73,6 +75,7 @@ class MemberDaemon:
         self.context = context or zmq.Context.instance()
         self.context.setsockopt(zmq.LINGER, 0)
         self.faults = faults or FaultInjector()
+        self.job: LeaderJob | NoJob = job or NoJob()
         self.metrics: MetricsServer | NoMetrics = metrics or NoMetrics()
         self.guard: Guard = CurveGuard(keys, bind, self.context, self._refused, self._log) if keys is not None \
             else OpenDoor()
@@ -113,7 +116,8 @@ class MemberDaemon:
                 self.transport.send_due(now)
                 if now >= next_tick:
                     self.tick_lag_s = now - next_tick
-                    self._feed("tick", self.member.tick)
+                    step = self._feed("tick", self.member.tick)
+                    self.job.follow(step.readout.is_leader, self.member.member_id, now)
                     if self.member.leader_view()["tick"] % METRICS_EVERY_TICKS == 0:
                         self.metrics.publish(self.metrics_snapshot())
                     self.sink.maybe_flush()
@@ -125,8 +129,9 @@ class MemberDaemon:
             self._log(f"leaving: BYE to {len(step.sends)} neighbour(s)", "leaving")
             self.transport.linger_for_bye()
         finally:
+            code = self.job.stop()
             self.close()
-        return 0
+        return code
 
     def close(self) -> None:
         self.transport.close()

@@ -22,11 +22,16 @@ PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
 def member_command(config: Path, name: str, run_id: str, log_dir: Path, record: bool = True,
-                   launcher: list[str] | None = None) -> list[str]:
-    """The command line of one member daemon (``launcher`` replaces ``python -m leader_elect``)."""
+                   launcher: list[str] | None = None, leader_command: list[str] | None = None,
+                   grace_s: float = 5.0) -> list[str]:
+    """The command line of one member daemon (``launcher`` replaces ``python -m leader_elect``); with
+    ``leader_command``, a ``leader-elect run`` member that runs it while it leads."""
     base = launcher or [sys.executable, "-m", "leader_elect"]
-    return [*base, "member", "--config", str(config), "--name", name, "--run-id", run_id, "--log-dir",
-            str(log_dir)] + ([] if record else ["--no-record"])
+    options = ["--config", str(config), "--name", name, "--run-id", run_id, "--log-dir", str(log_dir)] + \
+        ([] if record else ["--no-record"])
+    if leader_command is None:
+        return [*base, "member", *options]
+    return [*base, "run", "--grace-s", str(grace_s), *options, "--", *leader_command]
 
 
 def write_member_config(path: Path, values: Mapping[str, str]) -> None:
@@ -45,8 +50,9 @@ def toml_value(value: object) -> str:
     return repr(value)
 
 
-def parent_death_hook() -> Callable[[], None] | None:
-    """A preexec_fn that asks for SIGTERM (a graceful leave) when the parent dies, however it dies.
+def parent_death_hook(signum: int = signal.SIGTERM) -> Callable[[], None] | None:
+    """A preexec_fn that asks for ``signum`` (SIGTERM: a member's graceful leave) when the parent dies,
+    however it dies.
 
     libc is looked up here, in the parent: the child, forked from a process with ZeroMQ's
     threads, only makes the one call. None off Linux.
@@ -59,7 +65,7 @@ def parent_death_hook() -> Callable[[], None] | None:
         return None
 
     def hook() -> None:  # pragma: no cover - runs in the child between fork and exec
-        prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM))
+        prctl(PR_SET_PDEATHSIG, int(signum))
 
     return hook
 
