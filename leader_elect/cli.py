@@ -255,14 +255,57 @@ def _leader_line(view: dict) -> str:
     return f"member {view['member']}: {who}, {view['state']}, estimate {view['estimate']:.6g}{me}"
 
 
+WAIT_POLL_S = 0.1
+WAIT_TIMEOUT_S = 30.0
+EXIT_NOT_LEADER = 1
+EXIT_UNREACHABLE = 3
+
+
 @app.command()
-def leader(endpoint: str = CONNECT, as_json: bool = JSON, timeout: float = TIMEOUT, keys: Path | None = KEYS,
-           key_name: str | None = KEY_NAME) -> None:
+def leader(endpoint: str = CONNECT, as_json: bool = JSON,
+           timeout: float | None = typer.Option(None, "--timeout", help="Seconds to wait for the member's reply "
+                                                "(default 2), or with --wait for a stable leader (default 30)."),
+           wait: bool = typer.Option(False, "--wait", help="Block until the member reports a stable leader "
+                                     "(exit 1 if it does not within --timeout)."),
+           keys: Path | None = KEYS, key_name: str | None = KEY_NAME) -> None:
     """Print the leader as the member at ENDPOINT sees it."""
     from .core.protocol import LeaderRequest
 
-    view = _control(endpoint, LeaderRequest(), timeout, keys, key_name).data
-    typer.echo(json.dumps(view) if as_json else _leader_line(view))
+    if not wait:
+        view = _control(endpoint, LeaderRequest(), timeout or 2.0, keys, key_name).data
+        typer.echo(json.dumps(view) if as_json else _leader_line(view))
+        return
+    deadline = time.monotonic() + (timeout if timeout is not None else WAIT_TIMEOUT_S)
+    while True:
+        remaining = deadline - time.monotonic()
+        view = _control(endpoint, LeaderRequest(), max(0.1, min(2.0, remaining)), keys, key_name).data
+        if view["state"] == "stable":
+            typer.echo(json.dumps(view) if as_json else _leader_line(view))
+            return
+        if remaining <= 0:
+            fail(f"no stable leader at {endpoint} within {timeout if timeout is not None else WAIT_TIMEOUT_S:g} s "
+                 f"({_leader_line(view)})", 1)
+        time.sleep(min(WAIT_POLL_S, max(0.0, remaining)))
+
+
+@app.command("is-leader")
+def is_leader(endpoint: str = CONNECT, timeout: float = TIMEOUT, keys: Path | None = KEYS,
+              key_name: str | None = KEY_NAME,
+              quiet: bool = typer.Option(False, "--quiet", help="Print nothing; the exit code says it.")) -> None:
+    """Exit 0 if the member at ENDPOINT is the stable leader, 1 if it is not, 2 for bad input, 3 if unreachable."""
+    from .core.protocol import LeaderRequest
+    from .node.client import Unreachable, request
+
+    curve = _client_keys(endpoint, keys, key_name)
+    try:
+        view = request(endpoint, LeaderRequest(), timeout, curve).data
+    except Unreachable as error:
+        if not quiet:
+            typer.echo(f"error: {error}", err=True)
+        raise typer.Exit(EXIT_UNREACHABLE) from None
+    if not quiet:
+        typer.echo(_leader_line(view))
+    raise typer.Exit(0 if view["is_leader"] else EXIT_NOT_LEADER)
 
 
 @app.command()

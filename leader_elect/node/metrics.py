@@ -8,11 +8,17 @@ scrape costs the election nothing and can never see a half-updated member.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import json
+import socket
+import threading
+import time
+from collections.abc import Callable, Iterator
 from typing import Any
+from wsgiref.simple_server import WSGIRequestHandler, make_server
 
-from prometheus_client import CollectorRegistry, start_http_server
+from prometheus_client import CollectorRegistry, make_wsgi_app
 from prometheus_client.core import CounterMetricFamily, GaugeMetricFamily
+from prometheus_client.exposition import ThreadingWSGIServer
 from prometheus_client.registry import Collector
 
 PREFIX = "leader_elect_"
@@ -75,15 +81,62 @@ class NoMetrics:
 
 
 class MetricsServer:
+    """HTTP on ``--metrics-port``: ``/metrics`` (Prometheus), ``/healthz`` and ``/leader`` (JSON).
+
+    ``/healthz``: 200 while the member's loop publishes (every 10 ticks), 503 once it has not
+    for STALE_S (a stuck or overloaded member). ``/leader``: this member's view as JSON, with
+    status 200 only on the stable leader and 503 elsewhere, so that an HTTP readiness probe
+    (a load balancer's, Kubernetes') routes to the leader.
+    """
+
     def __init__(self, port: int, host: str = "127.0.0.1") -> None:
         self.collector = SnapshotCollector()
         registry = CollectorRegistry(auto_describe=False)
         registry.register(self.collector)
-        self.server, self.thread = start_http_server(port, addr=host, registry=registry)
+        self.published_at = time.monotonic()
+        metrics_app = make_wsgi_app(registry)
+
+        def app(environ: dict[str, Any], start_response: Callable[..., Any]) -> list[bytes]:
+            path = environ.get("PATH_INFO", "/")
+            if path == "/healthz":
+                age = time.monotonic() - self.published_at
+                fresh = age < STALE_S
+                return _json(start_response, 200 if fresh else 503,
+                             {"ok": fresh, "snapshot_age_s": round(age, 3)})
+            if path == "/leader":
+                snapshot = self.collector.snapshot
+                view = {"member": snapshot.get("member_id"), "leader": snapshot.get("leader") or None,
+                        "state": "stable" if snapshot.get("stable") else "electing",
+                        "is_leader": bool(snapshot.get("is_leader")), "estimate": snapshot.get("estimate")}
+                return _json(start_response, 200 if view["is_leader"] else 503, view)
+            return metrics_app(environ, start_response)
+
+        class Server(ThreadingWSGIServer):
+            address_family = socket.AF_INET6 if ":" in host else socket.AF_INET
+
+        self.server = make_server(host, port, app, Server, handler_class=_QuietHandler)
+        self.thread = threading.Thread(target=self.server.serve_forever, daemon=True)
+        self.thread.start()
 
     def publish(self, snapshot: dict[str, Any]) -> None:
         self.collector.snapshot = snapshot
+        self.published_at = time.monotonic()
 
     def close(self) -> None:
         self.server.shutdown()
         self.server.server_close()
+
+
+STALE_S = 5.0
+
+
+class _QuietHandler(WSGIRequestHandler):
+    def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 - the base class's name
+        pass
+
+
+def _json(start_response: Callable[..., Any], status: int, body: dict[str, Any]) -> list[bytes]:
+    data = json.dumps(body).encode()
+    start_response(f"{status} {'OK' if status == 200 else 'Service Unavailable'}",
+                   [("Content-Type", "application/json"), ("Content-Length", str(len(data)))])
+    return [data]

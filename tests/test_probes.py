@@ -1,0 +1,57 @@
+"""Scripts and probes: `leader --wait`, `is-leader` exit codes, `/healthz` and `/leader` over HTTP."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+from leader_elect.ops.local import LocalCluster, wait_until
+from leader_elect.ops.ports import free_port
+
+pytestmark = pytest.mark.processes  # real member, launcher or CLI processes
+
+
+def cli(*args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "leader_elect", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def http(port: int, path: str) -> tuple[int, dict]:
+    try:
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}{path}", timeout=5) as response:
+            return response.status, json.loads(response.read())
+    except urllib.error.HTTPError as error:
+        return error.code, json.loads(error.read())
+
+
+def test_wait_is_leader_and_http_probes(tmp_path: Path) -> None:
+    ports = {3: free_port(), 6: free_port()}
+    with LocalCluster(tmp_path) as cluster:
+        three = cluster.add(3, extra={"metrics_port": ports[3]})
+        # A lone member does not lead itself before isolation_ticks: --wait gives up with exit 1.
+        waited = cli("leader", "--connect", three.endpoint, "--wait", "--timeout", "0.5")
+        assert waited.returncode == 1 and "no stable leader" in waited.stderr, waited.stderr
+        six = cluster.add(6, [three], extra={"metrics_port": ports[6]})
+        waited = cli("leader", "--connect", six.endpoint, "--wait", "--timeout", "60", "--json")
+        assert waited.returncode == 0, waited.stderr
+        assert json.loads(waited.stdout)["state"] == "stable" and json.loads(waited.stdout)["leader"] == 3
+        cluster.wait_for_leader(3)
+        assert cli("is-leader", "--connect", three.endpoint).returncode == 0
+        assert cli("is-leader", "--connect", six.endpoint, "--quiet").returncode == 1
+        assert cli("is-leader", "--connect", "localhost:1").returncode == 2
+        unreachable = cli("is-leader", "--connect", f"tcp://127.0.0.1:{free_port()}", "--timeout", "0.5")
+        assert unreachable.returncode == 3 and "no reply" in unreachable.stderr
+        wait_until(lambda: http(ports[3], "/leader")[0] == 200, timeout=30, what="/leader to say 200 on 3")
+        status, view = http(ports[3], "/leader")
+        assert view["member"] == 3 and view["leader"] == 3 and view["is_leader"] and view["state"] == "stable"
+        status, view = http(ports[6], "/leader")
+        assert status == 503 and view["member"] == 6 and not view["is_leader"]
+        status, health = http(ports[6], "/healthz")
+        assert status == 200 and health["ok"] and health["snapshot_age_s"] < 5
+        assert urllib.request.urlopen(f"http://127.0.0.1:{ports[6]}/metrics", timeout=5).status == 200
