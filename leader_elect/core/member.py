@@ -1,53 +1,24 @@
 """The member state machine: sans-I/O, deterministic, replayable.
 
-Inputs: ``start()``, ``tick()``, ``receive(message)``, ``set_id(new)``, ``leave()``.
-Outputs: a ``Step`` with the messages to send (endpoint, message) and the events
-that happened. No sockets, no clocks, no files: time is the member's own tick
-counter, so the same inputs in the same order give the same outputs, bit for bit.
+Inputs ``start()``, ``tick()``, ``receive(message)``, ``set_id(new)``, ``leave()``; each returns
+one ``Step`` (its docstring is the output contract). Time is the member's own tick count: the
+same inputs in the same order give the same Steps, bit for bit. The rules, each written once
+below (why: docs/OPERATIONS.md, docs/PROTOCOL.md):
 
-Neighbours are keyed by endpoint (IDs may change at run time). A neighbour is
-added on HELLO or on a first ESTIMATE, removed on BYE, and expires when nothing
-arrived from it for ``staleness_ticks`` of our ticks. Each tick the estimate is
-updated by the paper's law (``law.excited_update``) from the latest estimate of
-every fresh neighbour, with k = kappa / |N_i| and h evaluated at our tick count.
-
-Leader readout (../shared/DESIGN.md section 2; docs/OPERATIONS.md): the candidate is
-floor(x + 1e-9). The member reports ``stable`` with that leader only when, over the
-last ``window`` ticks, the candidate did not change and the estimate moved less than
-both half of what the excitation alone would have moved it (0.5 * sum(h) * min x) and
-FALL_TOLERANCE. A climb after a leader left always moves at least the former (the
-excitation pushes every estimate that nothing holds down), and a fall towards a lower
-leader moves more than the latter until it is within reach of its fixed point, so a
-value that is nobody's ID is not reported. Otherwise it reports ``electing``.
-
-Isolation (rules 2): the readout rule is the same for every member, seeded or not. A
-member that hears nobody is a component of one: its neighbours expire after
-``staleness_ticks``, its estimate climbs to M_i, and it names itself the stable leader once
-it has heard nobody for ``isolation_ticks`` (from its start, or from the last message it
-heard) and its readout is steady, so a component always ends up with a leader. The wait is
-longer than staleness + window because a lossy link's retransmissions can silence a live
-neighbour for a second or two. A member that already led stays the leader. (Rules 1, kept
-for recordings made before, reported ``electing`` for ever when a seeded member heard no
-neighbour.)
-
-The last ESTIMATE to arrive from an endpoint is that neighbour's estimate, whatever its
-``tick`` (which is recorded, not used). A late one (queued during a cut, or sent by a
-forger) is replaced by the next that arrives, a tick later; ordering by tick would let one
-forged tick from the far future silence a real neighbour until it expired.
-
-Joining quietly (``listen_ticks``): a member started without an explicit initial estimate
-does not broadcast for its first ticks; it sends HELLOs and waits for a neighbour's
-ESTIMATE. On the first tick that has one, its initial state becomes the lowest estimate
-heard, clipped into [mu, M_i], and it runs the law from there. While it listens it says
-HELLO (no reply asked) to its neighbours every tick (rules 2), so they do not expire it
-and join it a second time. Without this, a restarted
-member would start at its own ID and, through its neighbours' consensus term, lift a
-converged cluster by a sizeable part of the gap between its ID and the leader's, knocking
-the readout of every member out of ``stable`` for seconds. The paper's global
-attractiveness holds from any initial state, so choosing it changes no guarantee; a member
-that hears nobody within ``listen_ticks`` starts at M_i as before, and an explicit
-``initial_estimate`` is always honoured as given.
+1. Neighbours are keyed by endpoint: added by a HELLO or a first ESTIMATE, dropped by a BYE or
+   after ``staleness_ticks`` without a message. The last ESTIMATE to arrive is a neighbour's
+   estimate, whatever its ``tick``.                                          (``receive``)
+2. Each tick runs the paper's law on the latest estimates, k = kappa / |N_i|, h from the
+   excitation's ``h(t, x, previous)``.                                          (``tick``)
+3. Quiet join: without an initial estimate, a member sends no ESTIMATE until it hears one
+   (or ``listen_ticks`` pass), starts from the lowest heard clipped into [mu, M_i], and says
+   HELLO to its neighbours meanwhile.                                (``_listen``, ``_start_from``)
+4. Readout: candidate floor(x + 1e-9) (``defaults.candidate``); ``stable`` only after a steady
+   ``window``; alone, only after ``isolation_ticks`` of silence unless it already led.
+                                                                        (``_compute_readout``)
+5. ``rules`` names the revision: recordings made with rules 1 replay by rules 1.
 """
+
 
 from __future__ import annotations
 

@@ -5,7 +5,8 @@ whom each member believed and when, M* over time (the minimum ID among the membe
 alive then: a member is alive from its first to its last recorded tick), for each
 change of M* the time until every alive member named the new leader as stable, the
 residual error after settling, the windows of disagreement, and message and reject
-counts. Pure computation over decoded entries; reading files is in mcaplog.
+counts. It reads the files itself (``record.reader``), one process per member in a pool, and
+computes over the decoded entries.
 """
 
 from __future__ import annotations

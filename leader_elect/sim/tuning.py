@@ -33,7 +33,8 @@ def momentum(base: float) -> Excitation:
     return replace(DEFAULT_MOMENTUM, base=base)
 
 
-DESIGNS: dict[str, Callable[[float], Excitation]] = {"momentum": momentum, "constant": Constant}
+#: The designs the tuner searches, by name: each maps one amplitude to a design.
+TUNABLE: dict[str, Callable[[float], Excitation]] = {"momentum": momentum, "constant": Constant}
 CANDIDATES = tuple(float(f"{m}e{e}") for e in range(-1, -8, -1) for m in (5, 2, 1))
 
 

@@ -1,0 +1,124 @@
+"""What every command shares: the typer app, errors and exit codes, options, the one way a view is printed.
+
+Every command that prints a result has ``--json``. Bad input ends with one line on
+stderr naming the file, the member and the rule, and exit code 2.
+"""
+
+
+from __future__ import annotations
+
+import json
+import sys
+import warnings
+from pathlib import Path
+from typing import Any, NoReturn
+
+import typer
+
+from ..core.errors import ScenarioError
+from ..core.scenario import Scenario, load_scenario
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, help="Dynamic leader election by minimum sharing.")
+
+
+EXIT_BAD_INPUT = 2
+
+
+def emit(data: Any, as_json: bool, text: str | None = None, indent: int | None = None) -> bool:
+    """The one way a result is printed: its JSON with ``--json``, else ``text`` (if any). True if JSON went out,
+    so a command with more to say in text can ``return`` when it did."""
+    if as_json:
+        typer.echo(json.dumps(data, indent=indent))
+    elif text is not None:
+        typer.echo(text)
+    return as_json
+
+
+@app.callback()
+def _root() -> None:
+    """Dynamic leader election by minimum sharing (the paper's excited update)."""
+
+
+def fail(message: str, code: int = EXIT_BAD_INPUT) -> NoReturn:
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(code)
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:  # noqa: ANN001
+    typer.echo(f"warning: {message}", err=True)
+
+
+warnings.showwarning = _show_warning
+
+
+def check_name(value: str, option: str) -> None:
+    """File-name parts: letters, digits, '-', '_' and '.', so a run's files sort and stay put."""
+    if not value or not all(c.isalnum() or c in "-_." for c in value) or value.startswith("."):
+        fail(f"{option} {value!r} may hold only letters, digits, '-', '_' and '.'")
+
+
+def client_keys(endpoint: str, keys: Path | None, key_name: str | None):  # noqa: ANN202
+    """Check the endpoint; with --keys, the operator's key pair and that member's server key."""
+    from ..node.keys import KeyFileError, keys_for_client
+    from ..node.settings import SettingsError, check_endpoint
+
+    try:
+        check_endpoint(endpoint, "--connect")
+        return keys_for_client(keys, endpoint, key_name) if keys is not None else None
+    except (SettingsError, KeyFileError) as error:
+        fail(str(error))
+
+
+def control_request(endpoint: str, message, timeout: float, keys: Path | None, key_name: str | None):  # noqa: ANN001, ANN202
+    from ..node.client import Unreachable, request
+
+    curve = client_keys(endpoint, keys, key_name)
+    try:
+        return request(endpoint, message, timeout, curve)
+    except Unreachable as error:
+        fail(str(error), 1)
+
+
+CONNECT = typer.Option(..., "--connect", help="A member's endpoint, tcp://HOST:PORT.")
+
+
+TIMEOUT = typer.Option(2.0, "--timeout", help="Seconds to wait for the member's reply.")
+
+
+JSON = typer.Option(False, "--json", help="Print JSON.")
+
+
+KEYS = typer.Option(None, "--keys", help="Key directory (members run with --keys): our client key and the "
+                    "members' public keys.")
+
+
+KEY_NAME = typer.Option(None, "--key-name", help="Which client key in --keys (default: the only one).")
+
+
+def leader_line(view: dict) -> str:
+    leader = view.get("leader")
+    who = f"leader {leader}" if leader is not None else "no leader yet"
+    me = " (this member leads)" if view.get("is_leader") else ""
+    return f"member {view['member']}: {who}, {view['state']}, estimate {view['estimate']:.6g}{me}"
+
+
+def load_spec(spec: str) -> Scenario:
+    """A scenario or cluster spec from a file, or shipped with the package by name; exit 2 if bad."""
+    from ..shipped import resolve
+
+    try:
+        with resolve(spec) as path:
+            return load_scenario(path)
+    except ScenarioError as error:
+        fail(str(error))
+
+
+def with_progress(job, total: int, quiet: bool):  # noqa: ANN001, ANN202
+    """Run a long job with a progress bar on stderr (kept off stdout so --json stays clean)."""
+    if total < 20000 or not sys.stderr.isatty():
+        return job(None)
+    from rich.progress import Progress
+
+    with Progress(transient=True) as bar:
+        task = bar.add_task("simulating", total=total)
+        return job(lambda done, _total: bar.update(task, completed=done))
