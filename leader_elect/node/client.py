@@ -7,7 +7,7 @@ from collections.abc import Iterator
 
 import zmq
 
-from ..core.protocol import LeaderRequest, Message, ProtocolError, Reply, WatchRequest, decode, encode
+from ..core.protocol import LeaderRequest, Message, ProtocolError, Reply, StatusRequest, WatchRequest, decode, encode
 from .keys import ClientKeys
 
 DEFAULT_TIMEOUT_S = 2.0
@@ -67,6 +67,11 @@ def request(endpoint: str, message: Message, timeout_s: float = DEFAULT_TIMEOUT_
 
 def leader(endpoint: str, timeout_s: float = DEFAULT_TIMEOUT_S, keys: ClientKeys | None = None) -> dict:
     return request(endpoint, LeaderRequest(), timeout_s, keys).data
+
+
+def status(endpoint: str, timeout_s: float = DEFAULT_TIMEOUT_S, keys: ClientKeys | None = None) -> dict:
+    """The member's STATUS? reply: the leader fields, neighbours, parameters, counters (docs/PROTOCOL.md)."""
+    return request(endpoint, StatusRequest(), timeout_s, keys).data
 
 
 def watch(endpoint: str, timeout_s: float = DEFAULT_TIMEOUT_S, keys: ClientKeys | None = None) -> Iterator[Reply]:

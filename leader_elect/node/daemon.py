@@ -57,7 +57,8 @@ class MemberDaemon:
                  recorder_factory: Callable[[dict[str, Any]], Recorder] | None = None,
                  faults: FaultInjector | None = None, keys: str | os.PathLike | None = None,
                  log_format: str = "text", metrics: MetricsServer | None = None,
-                 job: LeaderJob | None = None) -> None:
+                 job: LeaderJob | None = None,
+                 on_leader_change: Callable[[dict[str, Any]], None] | None = None) -> None:
         self.member = Member(config, seeds)
         self.seeds = set(self.member.seeds)
         self.neighbours: set[str] = set()  # kept from the member's events, for the transport
@@ -76,6 +77,7 @@ class MemberDaemon:
         self.context.setsockopt(zmq.LINGER, 0)
         self.faults = faults or FaultInjector()
         self.job: LeaderJob | NoJob = job or NoJob()
+        self.on_leader_change = on_leader_change  # the in-process API's hook (leader_elect.api)
         self.metrics: MetricsServer | NoMetrics = metrics or NoMetrics()
         self.guard: Guard = CurveGuard(keys, bind, self.context, self._refused, self._log) if keys is not None \
             else OpenDoor()
@@ -97,10 +99,13 @@ class MemberDaemon:
     def request_reload(self, *_: Any) -> None:
         self.reload_requested = True
 
-    def run(self) -> int:
-        signal.signal(signal.SIGTERM, self.request_stop)
-        signal.signal(signal.SIGINT, self.request_stop)
-        signal.signal(signal.SIGHUP, self.request_reload)
+    def run(self, install_signals: bool = True) -> int:
+        """The loop, until ``request_stop`` (SIGTERM/SIGINT when ``install_signals``, which only the main
+        thread may do; an application running a member in a thread calls ``request_stop`` itself)."""
+        if install_signals:
+            signal.signal(signal.SIGTERM, self.request_stop)
+            signal.signal(signal.SIGINT, self.request_stop)
+            signal.signal(signal.SIGHUP, self.request_reload)
         self._log(f"up at {self.bind} (tick {self.tick_s * 1000:g} ms, seeds {list(self.member.seeds)}"
                   f"{', CURVE' if self.guard.keyed else ''})", "up", bind=self.bind)
         self.metrics.publish(self.metrics_snapshot())
@@ -219,7 +224,10 @@ class MemberDaemon:
                       "two members claim one ID; see docs/OPERATIONS.md", "duplicate-id-warning", "warning",
                       **event.data)
         if event.kind == "leader-changed":
-            self.control.push(Reply("leader-changed", {**self.member.leader_view(), **event.data}))
+            view = {**self.member.leader_view(), **event.data}
+            self.control.push(Reply("leader-changed", view))
+            if self.on_leader_change is not None:
+                self.on_leader_change(view)
         self._log(f"{event.kind} {json.dumps(event.data, sort_keys=True)}", event.kind, **event.data)
 
     # --- what the edge shows ---------------------------------------------------------
