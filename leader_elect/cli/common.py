@@ -11,12 +11,14 @@ import json
 import sys
 import warnings
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 import typer
 
 from ..core.errors import ScenarioError
-from ..core.scenario import Scenario, load_scenario
+
+if TYPE_CHECKING:  # the scenario module loads numpy: only the commands that read a spec import it
+    from ..core.scenario import Scenario
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Dynamic leader election by minimum sharing.")
 
@@ -59,8 +61,8 @@ def check_name(value: str, option: str) -> None:
 
 def client_keys(endpoint: str, keys: Path | None, key_name: str | None):  # noqa: ANN202
     """Check the endpoint; with --keys, the operator's key pair and that member's server key."""
+    from ..node.endpoints import SettingsError, check_endpoint
     from ..node.keys import KeyFileError, keys_for_client
-    from ..node.settings import SettingsError, check_endpoint
 
     try:
         check_endpoint(endpoint, "--connect")
@@ -108,6 +110,8 @@ def load_spec(spec: str) -> Scenario:
 
     try:
         with resolve(spec) as path:
+            from ..core.scenario import load_scenario
+
             return load_scenario(path)
     except ScenarioError as error:
         fail(str(error))

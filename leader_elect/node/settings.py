@@ -18,6 +18,7 @@ from ..core.errors import ParameterError
 from ..core.excitation import DEFAULT_MOMENTUM, Excitation, excitation_from_dict
 from ..core.member import MemberConfig
 from ..record.writer import DEFAULT_MAX_AGE_S, DEFAULT_MAX_BYTES, Retention
+from .endpoints import SettingsError, check_endpoint
 from .faults import FaultInjector
 
 DEFAULT_TICK_MS = defaults.TICK_MS
@@ -33,11 +34,7 @@ CONFIG_KEYS = {
     "initial_estimate", "listen_ticks", "isolation_ticks", "drop_probability", "delay_ms", "fault_seed",
     "keys", "metrics_port", "metrics_host", "log_format", "log_max_bytes", "log_max_age"
 }
-MAX_ENDPOINT_BYTES = 255  # well inside the protocol's 256 characters (docs/PROTOCOL.md)
 
-
-class SettingsError(ValueError):
-    """A setting that the daemon refuses at start."""
 
 
 @dataclass(frozen=True)
@@ -79,16 +76,6 @@ def parse_id(value: Any) -> int:
         value = int(text)
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
         raise SettingsError(f"member id must be an integer >= 1, got {value!r}")
-    return value
-
-
-def check_endpoint(value: Any, what: str) -> str:
-    if not isinstance(value, str) or not value.startswith("tcp://") or ":" not in value[6:] or \
-            len(value.encode()) > MAX_ENDPOINT_BYTES:
-        raise SettingsError(f"{what} must look like tcp://HOST:PORT, got {value!r}")
-    host, _, port = value[6:].rpartition(":")
-    if not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise SettingsError(f"{what} must look like tcp://HOST:PORT with a port in 1..65535, got {value!r}")
     return value
 
 

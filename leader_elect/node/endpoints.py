@@ -1,0 +1,21 @@
+"""Endpoint checks, light enough for every control command to import (no numpy, no member config)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+MAX_ENDPOINT_BYTES = 255  # well inside the protocol's 256 characters (docs/PROTOCOL.md)
+
+
+class SettingsError(ValueError):
+    """A setting that the daemon or a command refuses."""
+
+
+def check_endpoint(value: Any, what: str) -> str:
+    if not isinstance(value, str) or not value.startswith("tcp://") or ":" not in value[6:] or \
+            len(value.encode()) > MAX_ENDPOINT_BYTES:
+        raise SettingsError(f"{what} must look like tcp://HOST:PORT, got {value!r}")
+    host, _, port = value[6:].rpartition(":")
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise SettingsError(f"{what} must look like tcp://HOST:PORT with a port in 1..65535, got {value!r}")
+    return value
