@@ -35,6 +35,8 @@ BAD_REQUESTS = {
     "two-frames": ([TAG, b"LEADER?"], "frame-count"),
     "one-frame": ([b"LEADER?"], "frame-count"),
     "non-finite": ([TAG, b"SET-ID", b'{"id": NaN}'], "non-finite"),
+    "step-down-zero": ([TAG, b"STEP-DOWN", b'{"for_s": 0}'], "for_s"),
+    "step-down-a-week": ([TAG, b"STEP-DOWN", b'{"for_s": 604800}'], "for_s"),
 }
 
 

@@ -55,3 +55,18 @@ def test_wait_is_leader_and_http_probes(tmp_path: Path) -> None:
         status, health = http(ports[6], "/healthz")
         assert status == 200 and health["ok"] and health["snapshot_age_s"] < 5
         assert urllib.request.urlopen(f"http://127.0.0.1:{ports[6]}/metrics", timeout=5).status == 200
+
+
+def test_step_down_hands_leadership_to_the_next_minimum_and_takes_it_back(tmp_path: Path) -> None:
+    with LocalCluster(tmp_path) as cluster:
+        members = cluster.ring([3, 6, 4])
+        cluster.wait_for_leader(3, timeout=90)
+        done = cli("step-down", "--connect", members[0].endpoint, "--for", "6", "--json")
+        assert done.returncode == 0, done.stderr
+        assert json.loads(done.stdout) == {"id": 3, "for_s": 6.0}
+        cluster.wait_for_leader(4, timeout=60)
+        stepping = members[0].status()["stepping_down"]
+        assert stepping["back_to"] == 3 and 0 <= stepping["s_left"] <= 6
+        cluster.wait_for_leader(3, timeout=90)  # back after its time
+        assert members[0].status()["stepping_down"] is None and members[0].view()["member"] == 3
+        assert cli("step-down", "--connect", members[0].endpoint, "--for", "0").returncode == 2

@@ -105,6 +105,23 @@ def status(endpoint: str = CONNECT, as_json: bool = JSON, timeout: float = TIMEO
                f"rejects {c['rejects_total']} {c['rejects'] or ''}")
 
 
+@app.command("step-down")
+def step_down(endpoint: str = CONNECT,
+              for_s: float = typer.Option(30.0, "--for", help="Seconds to stay out of the lead (at most a day)."),
+              as_json: bool = JSON, timeout: float = TIMEOUT, keys: Path | None = KEYS,
+              key_name: str | None = KEY_NAME) -> None:
+    """Make the member at ENDPOINT give up leadership for a while without leaving; then it returns."""
+    from ..core.protocol import MAX_STEP_DOWN_S, StepDownRequest
+
+    if not 0 < for_s <= MAX_STEP_DOWN_S:
+        fail(f"--for must be in (0, {MAX_STEP_DOWN_S:g}] seconds, got {for_s!r}")
+    reply = control_request(endpoint, StepDownRequest(for_s), timeout, keys, key_name)
+    if reply.kind != "ok":
+        fail(reply.data.get("error", "refused"), 1)
+    emit(reply.data, as_json, f"member at {endpoint} steps down for {for_s:g} s, then takes id {reply.data['id']} "
+                              "back")
+
+
 @app.command("set-id")
 def set_id(new_id: str = typer.Argument(..., help="The new ID, an integer >= 1."), endpoint: str = CONNECT,
            as_json: bool = JSON, timeout: float = TIMEOUT, keys: Path | None = KEYS,

@@ -22,6 +22,7 @@ TAG = b"LE/1"
 MAX_BODY_BYTES = 16 * 1024
 MAX_ENDPOINT_CHARS = 256
 MAX_ID = 2**53  # IDs are exact integers in JSON doubles up to here
+MAX_STEP_DOWN_S = 86400.0
 
 
 class ProtocolError(ValueError):
@@ -96,6 +97,14 @@ class SetIdRequest(Message):
 
 
 @dataclass(frozen=True)
+class StepDownRequest(Message):
+    """Give up leadership for ``for_s`` seconds without leaving (docs/OPERATIONS.md, "Step down")."""
+
+    for_s: float
+    type: ClassVar[bytes] = b"STEP-DOWN"
+
+
+@dataclass(frozen=True)
 class WatchRequest(Message):
     """Subscribe (or renew) this DEALER identity to leader changes for ``WATCH_LEASE_S``."""
 
@@ -118,7 +127,8 @@ def field_names(cls: type[Message]) -> tuple[str, ...]:
 
 
 MESSAGE_TYPES: dict[bytes, type[Message]] = {
-    cls.type: cls for cls in (Hello, Estimate, Bye, LeaderRequest, StatusRequest, SetIdRequest, WatchRequest, Reply)
+    cls.type: cls for cls in (Hello, Estimate, Bye, LeaderRequest, StatusRequest, SetIdRequest, StepDownRequest,
+                              WatchRequest, Reply)
 }
 
 
@@ -168,6 +178,10 @@ def _field(name: str, value: Any) -> Any:
         if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_ID:
             raise ProtocolError("tick", repr(value)[:40])
         return value
+    if name == "for_s":
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value <= MAX_STEP_DOWN_S:
+            raise ProtocolError("for_s", f"{value!r}"[:40] + f" is not a number of seconds in (0, {MAX_STEP_DOWN_S}]")
+        return float(value)
     if name == "x":
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise ProtocolError("x", repr(value)[:40])

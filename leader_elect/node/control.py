@@ -8,12 +8,25 @@ from collections.abc import Callable
 from typing import Any
 
 from ..core.member import Member
-from ..core.protocol import LeaderRequest, Message, Reply, SetIdRequest, StatusRequest, WatchRequest, encode
+from ..core.protocol import (
+    MAX_ID,
+    LeaderRequest,
+    Message,
+    Reply,
+    SetIdRequest,
+    StatusRequest,
+    StepDownRequest,
+    WatchRequest,
+    encode,
+)
 from ..record.sink import RecordingSink
 from .transport import Transport
 
 WATCH_LEASE_S = 10.0
 MAX_WATCHERS = 64
+#: A member stepping down takes this ID for the time (above any ID in use: it cannot be the
+#: minimum while another member is reachable), then its own again.
+STEP_DOWN_ID = MAX_ID
 
 
 def error_reply(reason: str, detail: str) -> Reply:
@@ -31,6 +44,7 @@ class Control:
         self.status_extras = status_extras  # what only the daemon knows: endpoint, counters, uptime
         self.watchers: dict[bytes, float] = {}  # routing id -> lease end (monotonic)
         self.requests = 0
+        self.stepped_down: tuple[int, float] | None = None  # (the ID to take back, when: monotonic)
 
     def answer(self, envelope: list[bytes], message: Message) -> None:
         self.requests += 1
@@ -52,7 +66,14 @@ class Control:
                 self.set_id(message.id)
             except ValueError as error:
                 return error_reply("id", str(error))
+            self.stepped_down = None  # an operator's explicit ID ends a step-down
             return Reply("ok", {"id": message.id})
+        if isinstance(message, StepDownRequest):
+            original = self.stepped_down[0] if self.stepped_down else self.member.member_id
+            if self.stepped_down is None:
+                self.set_id(STEP_DOWN_ID)
+            self.stepped_down = (original, time.monotonic() + message.for_s)
+            return Reply("ok", {"id": original, "for_s": message.for_s})
         if isinstance(message, WatchRequest):
             identity = envelope[0]
             if identity not in self.watchers and len(self.watchers) >= MAX_WATCHERS:
@@ -60,6 +81,12 @@ class Control:
             self.watchers[identity] = time.monotonic() + WATCH_LEASE_S
             return Reply("watching", {"lease_s": WATCH_LEASE_S, **self.member.leader_view()})
         return error_reply("type", f"unsupported request {message.type!r}")  # pragma: no cover
+
+    def due(self, now: float) -> None:
+        """Take the ID back when a step-down's time is up."""
+        if self.stepped_down is not None and now >= self.stepped_down[1]:
+            original, self.stepped_down = self.stepped_down[0], None
+            self.set_id(original)
 
     def status(self) -> dict[str, Any]:
         view = self.member.status_view()
@@ -75,6 +102,8 @@ class Control:
             "counters": extras["counters"],
             "duplicate_ids": view["duplicate_ids"],
             "recording": extras["recording"],
+            "stepping_down": None if self.stepped_down is None else {
+                "back_to": self.stepped_down[0], "s_left": max(0.0, self.stepped_down[1] - time.monotonic())},
             "uptime_s": extras["uptime_s"],
             "watchers": len(self.watchers),
         }

@@ -123,6 +123,7 @@ class MemberDaemon:
                     self.tick_lag_s = now - next_tick
                     step = self._feed("tick", self.member.tick)
                     self.job.follow(step.readout.is_leader, self.member.member_id, now)
+                    self.control.due(now)
                     if self.member.leader_view()["tick"] % METRICS_EVERY_TICKS == 0:
                         self.metrics.publish(self.metrics_snapshot())
                     self.sink.maybe_flush()
