@@ -70,3 +70,27 @@ def test_step_down_hands_leadership_to_the_next_minimum_and_takes_it_back(tmp_pa
         cluster.wait_for_leader(3, timeout=90)  # back after its time
         assert members[0].status()["stepping_down"] is None and members[0].view()["member"] == 3
         assert cli("step-down", "--connect", members[0].endpoint, "--for", "0").returncode == 2
+
+
+def test_every_member_learns_the_leaders_advertised_value_and_never_another_members(tmp_path: Path) -> None:
+    """A line 3 - 6 - 4 - 8 (member 8 three hops from the leader), every member advertising its address."""
+    with LocalCluster(tmp_path) as cluster:
+        members = []
+        for member_id in (3, 6, 4, 8):
+            members.append(cluster.add(member_id, members[-1:], extra={"advertise": f'"http://m{member_id}:80"'}))
+        cluster.wait_for_leader(3, timeout=90)
+        seen: list[dict] = []
+
+        def everyone_shows(leader: int) -> bool:
+            views = [m.view() for m in cluster.alive()]
+            seen.extend(views)
+            return all(v["leader"] == leader and v["leader_value"] == f"http://m{leader}:80" for v in views)
+
+        wait_until(lambda: everyone_shows(3), timeout=60, what="every member to show the leader's value")
+        members[0].signal(9)
+        wait_until(lambda: everyone_shows(4), timeout=90, what="the next leader's value everywhere")
+        wrong = [v for v in seen if v["leader_value"] is not None and v["leader_value"] != f"http://m{v['leader']}:80"]
+        assert not wrong, wrong[:3]
+        assert "at http://m4:80" in cli("leader", "--connect", members[3].endpoint).stdout
+        assert cli("member", "--id", "5", "--bind", f"tcp://127.0.0.1:{free_port()}", "--advertise", "a\nb",
+                   "--no-record").returncode == 2

@@ -101,7 +101,8 @@ def leader_line(view: dict) -> str:
     leader = view.get("leader")
     who = f"leader {leader}" if leader is not None else "no leader yet"
     me = " (this member leads)" if view.get("is_leader") else ""
-    return f"member {view['member']}: {who}, {view['state']}, estimate {view['estimate']:.6g}{me}"
+    value = f", at {view['leader_value']}" if view.get("leader_value") else ""
+    return f"member {view['member']}: {who}{value}, {view['state']}, estimate {view['estimate']:.6g}{me}"
 
 
 def load_spec(spec: str) -> Scenario:

@@ -40,6 +40,8 @@ def member(
                                              "member's recording, oldest files first (default 8G; 0: no limit)."),
     log_max_age: str | None = typer.Option(None, "--log-max-age", help="Remove this member's recording files "
                                            "older than this (default 48h; 0: no limit)."),
+    advertise: str | None = typer.Option(None, "--advertise", help="A short string every member shows as the "
+                                         "leader's value while this member leads (e.g. http://db-1:8080)."),
     metrics_port: int | None = typer.Option(None, "--metrics-port", help="Serve Prometheus metrics on this port."),
     metrics_host: str | None = typer.Option(None, "--metrics-host", help="Address for --metrics-port "
                                             "(default 127.0.0.1)."),
@@ -57,7 +59,7 @@ def member(
         overrides = {"id": member_id, "bind": bind, "tick_ms": tick_ms, "peers": peer or None,
                      "drop_probability": drop_probability, "delay_ms": delay_ms, "keys": keys,
                      "metrics_port": metrics_port, "metrics_host": metrics_host, "log_format": log_format,
-                     "log_max_bytes": log_max_bytes, "log_max_age": log_max_age}
+                     "log_max_bytes": log_max_bytes, "log_max_age": log_max_age, "advertise": advertise}
         values.update({k: v for k, v in overrides.items() if v is not None})
         settings = build_settings(values)
     except SettingsError as error:

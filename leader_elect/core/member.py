@@ -28,13 +28,15 @@ from typing import Any
 
 from . import defaults, law
 from .excitation import DEFAULT_MOMENTUM, Excitation, excitation_from_dict
-from .protocol import Bye, Estimate, Hello, Message
+from .protocol import Advert, Bye, Estimate, Hello, Message, check_advert
 
 STABLE = "stable"
 ELECTING = "electing"
 #: Largest movement (in IDs) over the readout window that still counts as steady. An estimate
 #: falling towards a lower leader moves more than this until it is close to its fixed point.
 FALL_TOLERANCE = 0.01
+#: An advertised value not refreshed for this many hello periods is forgotten.
+ADVERT_TTL = 3
 #: Behaviour revisions (module docstring). A recording names the revision it was made with, so
 #: replay runs it by the same rules; recordings made before revisions were named are rules 1.
 RULES = (1, 2)
@@ -56,6 +58,7 @@ class MemberConfig:
     initial_estimate: float | None = None
     listen_ticks: int = defaults.LISTEN_TICKS
     isolation_ticks: int = defaults.ISOLATION_TICKS
+    advertise: str | None = None  # what this member tells the others while it leads (an address)
     rules: int = CURRENT_RULES
 
     def __post_init__(self) -> None:
@@ -74,6 +77,11 @@ class MemberConfig:
                 self.isolation_ticks < self.staleness_ticks + self.window:
             raise ValueError(f"isolation_ticks must be an integer >= staleness_ticks + window "
                              f"({self.staleness_ticks + self.window}), got {self.isolation_ticks!r}")
+        if self.advertise is not None:
+            try:
+                check_advert(self.advertise)
+            except ValueError as error:
+                raise ValueError(f"advertise: {error}") from None
         if self.rules not in RULES:
             raise ValueError(f"rules must be one of {RULES}, got {self.rules!r}")
         if self.initial_estimate is not None:
@@ -91,7 +99,8 @@ class MemberConfig:
             "member_id": self.member_id, "endpoint": self.endpoint, "mu": self.mu, "kappa": self.kappa,
             "excitation": self.excitation.to_dict(), "staleness_ticks": self.staleness_ticks,
             "window": self.window, "hello_every": self.hello_every, "initial_estimate": self.initial_estimate,
-            "listen_ticks": self.listen_ticks, "isolation_ticks": self.isolation_ticks, "rules": self.rules,
+            "listen_ticks": self.listen_ticks, "isolation_ticks": self.isolation_ticks, "advertise": self.advertise,
+            "rules": self.rules,
         }
 
 
@@ -114,7 +123,8 @@ class Readout:
 class MemberEvent:
     """Something that happened: ``kind`` is one of the names below, ``data`` its fields."""
 
-    kind: str  # neighbour-joined | neighbour-left | neighbour-expired | leader-changed | id-changed | duplicate-id
+    kind: str  # neighbour-joined | neighbour-left | neighbour-expired | leader-changed | leader-value | id-changed
+    #            | duplicate-id
     data: dict[str, Any]
 
 
@@ -177,6 +187,8 @@ class Member:
         #: True while joining quietly (module docstring): no ESTIMATE sent, initial state not chosen yet.
         self.listening = config.initial_estimate is None and config.listen_ticks > 0
         self._last_heard_anyone = 0  # rules 2: the tick of the last message heard (or of the start)
+        self._adverts: dict[int, tuple[str, int]] = {}  # advertiser's ID -> (value, tick heard)
+        self._shown_value: str | None = None  # the leader's value as last reported (leader-value events)
 
     # --- inputs ---------------------------------------------------------------
 
@@ -209,6 +221,9 @@ class Member:
         step.events.extend(self._check_duplicate(endpoint, known.id))
         if isinstance(message, Estimate):
             known.x = message.x
+        if isinstance(message, Advert) and message.origin != self.member_id:
+            self._adverts[message.origin] = (message.value, self.ticks)
+            step.events.extend(self._update_value())
         return self._done(step)
 
     def _check_duplicate(self, endpoint: str, neighbour_id: int) -> list[MemberEvent]:
@@ -250,7 +265,41 @@ class Member:
         estimate = Estimate(self.member_id, self.config.endpoint, self.ticks, self.x)
         step.sends.extend((endpoint, estimate) for endpoint in sorted(self.neighbours))
         step.sends.extend(self._hellos_due())
+        step.sends.extend(self._adverts_due())
+        step.events.extend(self._update_value())
         return self._done(step)
+
+    def _adverts_due(self) -> list[tuple[str, Message]]:
+        """Every ``hello_every`` ticks, to every neighbour: our own value if we are the stable leader, else
+        the value of the member we read as the stable leader, if we heard it lately (relayed hop by hop)."""
+        if self.ticks % self.config.hello_every or self.readout.state != STABLE:
+            return []
+        leader = self.readout.leader
+        value = self.leader_value()
+        if leader is None or value is None:
+            return []
+        advert = Advert(self.member_id, self.config.endpoint, leader, value)
+        return [(endpoint, advert) for endpoint in sorted(self.neighbours)]
+
+    def leader_value(self) -> str | None:
+        """The stable leader's advertised value: ours while we lead, else the one heard from it (via
+        neighbours) within ADVERT_TTL hello periods; never another member's value."""
+        leader = self.readout.leader
+        if self.readout.state != STABLE or leader is None:
+            return None
+        if leader == self.member_id:
+            return self.config.advertise if self.readout.is_leader else None
+        heard = self._adverts.get(leader)
+        if heard is None or self.ticks - heard[1] > ADVERT_TTL * self.config.hello_every:
+            return None
+        return heard[0]
+
+    def _update_value(self) -> list[MemberEvent]:
+        value = self.leader_value()
+        if value == self._shown_value:
+            return []
+        self._shown_value = value
+        return [MemberEvent("leader-value", {"leader": self.readout.leader, "value": value})]
 
     def _hellos_due(self) -> list[tuple[str, Message]]:
         """Every ``hello_every`` ticks: HELLO to the seeds that are not (or no longer) neighbours."""
@@ -282,6 +331,7 @@ class Member:
         self._history.clear()
         step = Step(events=[MemberEvent("id-changed", {"old": old, "new": new_id})])
         step.events.extend(self._update_readout())
+        step.events.extend(self._update_value())
         return self._done(step)
 
     def leave(self) -> Step:
@@ -331,7 +381,8 @@ class Member:
 
     def leader_view(self) -> dict[str, Any]:
         return {"member": self.member_id, "leader": self.readout.leader, "state": self.readout.state,
-                "estimate": self.x, "is_leader": self.readout.is_leader, "tick": self.ticks}
+                "estimate": self.x, "is_leader": self.readout.is_leader, "tick": self.ticks,
+                "leader_value": self.leader_value()}
 
     def status_view(self) -> dict[str, Any]:
         """What ``status`` shows of the member besides the leader fields (changes nothing)."""

@@ -23,6 +23,7 @@ MAX_BODY_BYTES = 16 * 1024
 MAX_ENDPOINT_CHARS = 256
 MAX_ID = 2**53  # IDs are exact integers in JSON doubles up to here
 MAX_STEP_DOWN_S = 86400.0
+MAX_ADVERT_CHARS = 256
 
 
 class ProtocolError(ValueError):
@@ -65,6 +66,19 @@ class Estimate(Message):
     tick: int
     x: float
     type: ClassVar[bytes] = b"ESTIMATE"
+    peer: ClassVar[bool] = True
+
+
+@dataclass(frozen=True)
+class Advert(Message):
+    """Member ``origin`` advertises ``value`` (for example its service address); sent by the leader
+    and relayed by every member that reads ``origin`` as its stable leader."""
+
+    id: int
+    endpoint: str
+    origin: int
+    value: str
+    type: ClassVar[bytes] = b"ADVERT"
     peer: ClassVar[bool] = True
 
 
@@ -127,7 +141,7 @@ def field_names(cls: type[Message]) -> tuple[str, ...]:
 
 
 MESSAGE_TYPES: dict[bytes, type[Message]] = {
-    cls.type: cls for cls in (Hello, Estimate, Bye, LeaderRequest, StatusRequest, SetIdRequest, StepDownRequest,
+    cls.type: cls for cls in (Hello, Estimate, Advert, Bye, LeaderRequest, StatusRequest, SetIdRequest, StepDownRequest,
                               WatchRequest, Reply)
 }
 
@@ -169,7 +183,18 @@ def decode(frames: list[bytes]) -> Message:
     return cls(**values)
 
 
+def check_advert(value: Any) -> str:
+    """An advertised value: a string of at most MAX_ADVERT_CHARS printable characters."""
+    if not isinstance(value, str) or len(value) > MAX_ADVERT_CHARS or not value.isprintable():
+        raise ProtocolError("value", f"{value!r}"[:60] + f" is not a printable string of at most {MAX_ADVERT_CHARS}")
+    return value
+
+
 def _field(name: str, value: Any) -> Any:
+    if name == "value":
+        return check_advert(value)
+    if name == "origin":
+        return _field("id", value)
     if name == "id":
         if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_ID:
             raise ProtocolError("id", f"{value!r} is not an integer in [1, 2^53]")

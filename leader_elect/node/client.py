@@ -91,7 +91,7 @@ def watch(endpoint: str, timeout_s: float = DEFAULT_TIMEOUT_S, keys: ClientKeys 
             try:
                 reply = _receive(socket, min(renew_at, time.monotonic() + 0.5))
                 last_heard = time.monotonic()
-                if reply.kind == "leader-changed":
+                if reply.kind in ("leader-changed", "leader-value"):  # a new leader, or its advertised value
                     yield reply
             except TimeoutError:
                 pass

@@ -229,6 +229,8 @@ class MemberDaemon:
             self.control.push(Reply("leader-changed", view))
             if self.on_leader_change is not None:
                 self.on_leader_change(view)
+        if event.kind == "leader-value":
+            self.control.push(Reply("leader-value", {**self.member.leader_view(), **event.data}))
         self._log(f"{event.kind} {json.dumps(event.data, sort_keys=True)}", event.kind, **event.data)
 
     # --- what the edge shows ---------------------------------------------------------
@@ -267,4 +269,5 @@ class MemberDaemon:
             "watchers": len(self.control.watchers), "tick_lag_seconds": self.tick_lag_s,
             "allowed_keys": self.guard.allowed_keys, "ticks": view["tick"],
             "injected_drops": self.faults.dropped, "recording_paused": int(self.sink.state == "paused"),
+            "leader_value": view["leader_value"],
         }

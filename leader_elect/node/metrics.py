@@ -63,6 +63,12 @@ class SnapshotCollector(Collector):
         for name, help_text in COUNTERS.items():
             if name in snapshot:
                 yield CounterMetricFamily(PREFIX + name, help_text, value=float(snapshot[name]))
+        value = snapshot.get("leader_value")
+        if value is not None:
+            info = GaugeMetricFamily(PREFIX + "leader_value", "The stable leader's advertised value (--advertise), "
+                                     "as a label; absent while unknown.", labels=["value"])
+            info.add_metric([value], 1.0)
+            yield info
         rejects = CounterMetricFamily(PREFIX + "rejects", "Inputs refused, by reason (protocol, auth, identity).",
                                       labels=["reason"])
         for reason, count in sorted(snapshot.get("rejects", {}).items()):

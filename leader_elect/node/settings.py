@@ -32,7 +32,7 @@ DEFAULT_LISTEN_TICKS = defaults.LISTEN_TICKS
 CONFIG_KEYS = {
     "id", "bind", "peers", "tick_ms", "mu", "kappa", "h", "staleness_ticks", "window", "hello_every",
     "initial_estimate", "listen_ticks", "isolation_ticks", "drop_probability", "delay_ms", "fault_seed",
-    "keys", "metrics_port", "metrics_host", "log_format", "log_max_bytes", "log_max_age"
+    "keys", "metrics_port", "metrics_host", "log_format", "log_max_bytes", "log_max_age", "advertise"
 }
 
 
@@ -121,6 +121,7 @@ def build_settings(values: dict[str, Any]) -> DaemonSettings:
             initial_estimate=values.get("initial_estimate"),
             listen_ticks=values.get("listen_ticks", DEFAULT_LISTEN_TICKS),
             isolation_ticks=values.get("isolation_ticks", defaults.ISOLATION_TICKS),
+            advertise=values.get("advertise"),
         )
     except (ParameterError, ValueError, TypeError) as error:
         raise SettingsError(str(error)) from None
