@@ -6,13 +6,8 @@ from pathlib import Path
 
 import typer
 
-from .common import (
-    JSON,
-    app,
-    emit,
-    fail,
-    load_spec,
-)
+from .app import JSON, app
+from .common import emit, fail, load_spec
 
 DEMO_SPEC = "demo"  # leader_elect/shipped/demo.toml
 

@@ -1,4 +1,5 @@
-"""What every command shares: the typer app, errors and exit codes, options, the one way a view is printed.
+"""What every command shares, without typer (so the fast path stays fast): errors and exit codes, the
+one way a result is printed, endpoint and key checks, the control request, spec loading.
 
 Every command that prints a result has ``--json``. Bad input ends with one line on
 stderr naming the file, the member and the rule, and exit code 2.
@@ -13,15 +14,10 @@ import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
-import typer
-
 from ..core.errors import ScenarioError
 
 if TYPE_CHECKING:  # the scenario module loads numpy: only the commands that read a spec import it
     from ..core.scenario import Scenario
-
-app = typer.Typer(add_completion=False, no_args_is_help=True, help="Dynamic leader election by minimum sharing.")
-
 
 EXIT_BAD_INPUT = 2
 
@@ -30,24 +26,23 @@ def emit(data: Any, as_json: bool, text: str | None = None, indent: int | None =
     """The one way a result is printed: its JSON with ``--json``, else ``text`` (if any). True if JSON went out,
     so a command with more to say in text can ``return`` when it did."""
     if as_json:
-        typer.echo(json.dumps(data, indent=indent))
+        say(json.dumps(data, indent=indent))
     elif text is not None:
-        typer.echo(text)
+        say(text)
     return as_json
 
 
-@app.callback()
-def _root() -> None:
-    """Dynamic leader election by minimum sharing (the paper's excited update)."""
+def say(text: str, err: bool = False) -> None:
+    print(text, file=sys.stderr if err else sys.stdout, flush=err)
 
 
 def fail(message: str, code: int = EXIT_BAD_INPUT) -> NoReturn:
-    typer.echo(f"error: {message}", err=True)
-    raise typer.Exit(code)
+    say(f"error: {message}", err=True)
+    raise SystemExit(code)
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:  # noqa: ANN001
-    typer.echo(f"warning: {message}", err=True)
+    say(f"warning: {message}", err=True)
 
 
 warnings.showwarning = _show_warning
@@ -79,22 +74,6 @@ def control_request(endpoint: str, message, timeout: float, keys: Path | None, k
         return request(endpoint, message, timeout, curve)
     except Unreachable as error:
         fail(str(error), 1)
-
-
-CONNECT = typer.Option(..., "--connect", help="A member's endpoint, tcp://HOST:PORT.")
-
-
-TIMEOUT = typer.Option(2.0, "--timeout", help="Seconds to wait for the member's reply.")
-
-
-JSON = typer.Option(False, "--json", help="Print JSON.")
-
-
-KEYS = typer.Option(None, "--keys", help="Key directory (members run with --keys): our client key and the "
-                    "members' public keys.")
-
-
-KEY_NAME = typer.Option(None, "--key-name", help="Which client key in --keys (default: the only one).")
 
 
 def leader_line(view: dict) -> str:

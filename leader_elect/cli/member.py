@@ -10,11 +10,8 @@ from pathlib import Path
 import typer
 
 from ..core import defaults
-from .common import (
-    app,
-    check_name,
-    fail,
-)
+from .app import app
+from .common import check_name, fail
 
 
 @app.command()

@@ -6,12 +6,8 @@ from pathlib import Path
 
 import typer
 
-from .common import (
-    JSON,
-    app,
-    emit,
-    fail,
-)
+from .app import JSON, app
+from .common import emit, fail
 
 logs_app = typer.Typer(no_args_is_help=True, help="Inspect and mend MCAP recordings.")
 

@@ -8,14 +8,8 @@ from pathlib import Path
 import typer
 
 from ..core import defaults
-from .common import (
-    JSON,
-    app,
-    emit,
-    fail,
-    load_spec,
-    with_progress,
-)
+from .app import JSON, app
+from .common import emit, fail, load_spec, with_progress
 
 
 @app.command()

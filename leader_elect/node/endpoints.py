@@ -19,3 +19,15 @@ def check_endpoint(value: Any, what: str) -> str:
     if not host or not port.isdigit() or not 0 < int(port) < 65536:
         raise SettingsError(f"{what} must look like tcp://HOST:PORT with a port in 1..65535, got {value!r}")
     return value
+
+
+def parse_id(value: Any) -> int:
+    """IDs are integers >= 1; '3' from a command line is fine, '3.5', '0', 'x' are not."""
+    if isinstance(value, str):
+        text = value.strip()
+        if not text.lstrip("+").isdigit():
+            raise SettingsError(f"member id must be an integer >= 1, got {value!r}")
+        value = int(text)
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise SettingsError(f"member id must be an integer >= 1, got {value!r}")
+    return value

@@ -18,7 +18,7 @@ from ..core.errors import ParameterError
 from ..core.excitation import DEFAULT_MOMENTUM, Excitation, excitation_from_dict
 from ..core.member import MemberConfig
 from ..record.writer import DEFAULT_MAX_AGE_S, DEFAULT_MAX_BYTES, Retention
-from .endpoints import SettingsError, check_endpoint
+from .endpoints import SettingsError, check_endpoint, parse_id
 from .faults import FaultInjector
 
 DEFAULT_TICK_MS = defaults.TICK_MS
@@ -65,18 +65,6 @@ def parse_limit(value: Any, units: dict[str, float], what: str, example: str) ->
     if match is None or unit is None or float(match[1]) <= 0:
         raise SettingsError(f"{what} must be a number with an optional unit ({example}) or 0, got {value!r}")
     return float(match[1]) * units[unit]
-
-
-def parse_id(value: Any) -> int:
-    """IDs are integers >= 1; '3' from a command line is fine, '3.5', '0', 'x' are not."""
-    if isinstance(value, str):
-        text = value.strip()
-        if not text.lstrip("+").isdigit():
-            raise SettingsError(f"member id must be an integer >= 1, got {value!r}")
-        value = int(text)
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise SettingsError(f"member id must be an integer >= 1, got {value!r}")
-    return value
 
 
 def load_config_file(path: str | Path) -> dict[str, Any]:

@@ -1,0 +1,102 @@
+"""What the control commands do, without typer: the typer commands (``control``) and the fast path
+(``fast``, which answers a script in a tenth of a second) both call these."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from .common import client_keys, control_request, emit, fail, leader_line, say
+
+WAIT_POLL_S = 0.1
+WAIT_TIMEOUT_S = 30.0
+DEFAULT_TIMEOUT_S = 2.0
+EXIT_NOT_LEADER = 1
+EXIT_UNREACHABLE = 3
+
+
+def leader(endpoint: str, as_json: bool, timeout: float | None, wait: bool, keys: Path | None,
+           key_name: str | None) -> None:
+    from ..core.protocol import LeaderRequest
+
+    if not wait:
+        view = control_request(endpoint, LeaderRequest(), timeout or DEFAULT_TIMEOUT_S, keys, key_name).data
+        emit(view, as_json, leader_line(view))
+        return
+    deadline = time.monotonic() + (timeout if timeout is not None else WAIT_TIMEOUT_S)
+    while True:
+        remaining = deadline - time.monotonic()
+        view = control_request(endpoint, LeaderRequest(), max(0.1, min(2.0, remaining)), keys, key_name).data
+        if view["state"] == "stable":
+            emit(view, as_json, leader_line(view))
+            return
+        if remaining <= 0:
+            fail(f"no stable leader at {endpoint} within {timeout if timeout is not None else WAIT_TIMEOUT_S:g} s "
+                 f"({leader_line(view)})", 1)
+        time.sleep(min(WAIT_POLL_S, max(0.0, remaining)))
+
+
+def is_leader(endpoint: str, timeout: float, keys: Path | None, key_name: str | None, quiet: bool) -> None:
+    from ..core.protocol import LeaderRequest
+    from ..node.client import Unreachable, request
+
+    curve = client_keys(endpoint, keys, key_name)
+    try:
+        view = request(endpoint, LeaderRequest(), timeout, curve).data
+    except Unreachable as error:
+        if not quiet:
+            say(f"error: {error}", err=True)
+        raise SystemExit(EXIT_UNREACHABLE) from None
+    if not quiet:
+        say(leader_line(view))
+    raise SystemExit(0 if view["is_leader"] else EXIT_NOT_LEADER)
+
+
+def status(endpoint: str, as_json: bool, timeout: float, keys: Path | None, key_name: str | None) -> None:
+    from ..core.protocol import StatusRequest
+
+    view = control_request(endpoint, StatusRequest(), timeout, keys, key_name).data
+    if emit(view, as_json, indent=2):
+        return
+    say(leader_line(view))
+    say(f"  endpoint {view['endpoint']}, tick {view['tick']}, uptime {view['uptime_s']:.1f} s")
+    if view.get("joining"):  # older members do not report it
+        say("  joining quietly: waiting for a neighbour's estimate to start from (docs/OPERATIONS.md)")
+    for n in view["neighbours"]:
+        estimate = "-" if n["estimate"] is None else f"{n['estimate']:.6g}"
+        say(f"  neighbour {n['id']:>6} at {n['endpoint']}: estimate {estimate}, age {n['age_ms']:.0f} ms")
+    p, c = view["parameters"], view["counters"]
+    say(f"  parameters: h {p['excitation']}, kappa {p['kappa']}, k {p['k']:.4g}, mu {p['mu']}, "
+        f"tick {p['tick_ms']:g} ms, staleness {p['staleness_ticks']} ticks, window {p['window']} ticks")
+    say(f"  messages in {c['messages_in']}, out {c['messages_out']}, send drops {c['send_drops']}, "
+        f"rejects {c['rejects_total']} {c['rejects'] or ''}")
+
+
+def step_down(endpoint: str, for_s: float, as_json: bool, timeout: float, keys: Path | None,
+              key_name: str | None) -> None:
+    from ..core.protocol import MAX_STEP_DOWN_S, StepDownRequest
+
+    if not 0 < for_s <= MAX_STEP_DOWN_S:
+        fail(f"--for must be in (0, {MAX_STEP_DOWN_S:g}] seconds, got {for_s!r}")
+    reply = control_request(endpoint, StepDownRequest(for_s), timeout, keys, key_name)
+    if reply.kind != "ok":
+        fail(reply.data.get("error", "refused"), 1)
+    emit(reply.data, as_json, f"member at {endpoint} steps down for {for_s:g} s, then takes id {reply.data['id']} "
+                              "back")
+
+
+def set_id(new_id: str, endpoint: str, as_json: bool, timeout: float, keys: Path | None,
+           key_name: str | None) -> None:
+    from ..core.protocol import SetIdRequest
+    from ..node.endpoints import SettingsError, parse_id
+
+    try:
+        value = parse_id(new_id)
+    except SettingsError as error:
+        fail(str(error))
+    reply = control_request(endpoint, SetIdRequest(value), timeout, keys, key_name)
+    if reply.kind != "ok":
+        fail(reply.data.get("error", "refused"), 1)
+    emit(reply.data, as_json, f"member at {endpoint} now has id {value}")
+
+
