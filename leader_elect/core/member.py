@@ -23,6 +23,7 @@ below (why: docs/OPERATIONS.md, docs/PROTOCOL.md):
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -41,6 +42,20 @@ ADVERT_TTL = 3
 #: replay runs it by the same rules; recordings made before revisions were named are rules 1.
 RULES = (1, 2)
 CURRENT_RULES = 2
+
+
+def steady_candidate(window: Iterable[tuple[float, int, float]]) -> int | None:
+    """The readout's steadiness rule over a full window of (x, candidate, h), oldest first: the
+    candidate, if it did not change, is an ID (>= 1), and x moved by less than both half of what the
+    excitation alone would have moved it and FALL_TOLERANCE; else None (electing)."""
+    window = list(window)
+    candidate = window[-1][1]
+    values = [x for x, _, _ in window]
+    low = min(values)
+    allowed = min(FALL_TOLERANCE, 0.5 * sum(h for _, _, h in window) * low)
+    if candidate < 1 or any(c != candidate for _, c, _ in window) or max(values) - low > allowed:
+        return None
+    return candidate
 
 
 @dataclass(frozen=True)
@@ -356,11 +371,8 @@ class Member:
         if self.config.rules >= 2 and not self.neighbours and not self.readout.is_leader and \
                 self.ticks - self._last_heard_anyone < self.config.isolation_ticks:
             return Readout(None, ELECTING, False)  # alone, but maybe only for a moment
-        candidate = window[-1][1]
-        values = [x for x, _, _ in window]
-        low = min(values)
-        allowed = min(FALL_TOLERANCE, 0.5 * sum(h for _, _, h in window) * low)
-        if candidate < 1 or any(c != candidate for _, c, _ in window) or max(values) - low > allowed:
+        candidate = steady_candidate(window)
+        if candidate is None:
             return Readout(None, ELECTING, False)
         return Readout(candidate, STABLE, self.x == self.member_id == candidate)
 

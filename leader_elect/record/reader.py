@@ -17,6 +17,7 @@ from typing import Any
 
 import zstandard
 from mcap.exceptions import McapError
+from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
@@ -123,7 +124,7 @@ def _scan_chunk(data: bytes, result: FileRead, topics: set[str] | None) -> None:
         position = body + length
         if position > end:
             raise ValueError("record runs past the end of its chunk")
-        if opcode == 0x05:
+        if opcode == Opcode.MESSAGE:
             channel_id = data[body] | data[body + 1] << 8
             counts[channel_id] = counts.get(channel_id, 0) + 1
             if channel_id == input_id and data.find(RECEIVE_MARK, body + 22, body + 70) >= 0:
@@ -132,14 +133,14 @@ def _scan_chunk(data: bytes, result: FileRead, topics: set[str] | None) -> None:
                 _, sequence, log_time, publish_time = _MESSAGE_HEAD.unpack_from(data, body)
                 result.entries.append(Entry(result.channels[channel_id].topic, log_time, publish_time, sequence,
                                             json.loads(data[body + 22:position])))
-        elif opcode == 0x04:
+        elif opcode == Opcode.CHANNEL:
             channel_id, schema_id, size = struct.unpack_from("<HHI", data, body)
             topic = data[body + 8:body + 8 + size].decode()
             result.channels[channel_id] = Channel(id=channel_id, schema_id=schema_id, topic=topic,
                                                   message_encoding="json", metadata={})
             wanted = _wanted(result, topics)
             input_id = next((i for i, c in result.channels.items() if c.topic == "/input"), None)
-        elif opcode == 0x03:
+        elif opcode == Opcode.SCHEMA:
             schema_id, size = struct.unpack_from("<HI", data, body)
             name = data[body + 6:body + 6 + size].decode()
             at = body + 6 + size

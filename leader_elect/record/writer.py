@@ -242,8 +242,14 @@ class Retention:
 def write_trajectory(trajectory: Any, scenario: Any, path: Path, tick_ms: float = defaults.TICK_MS) -> int:
     """simulate --mcap: one file, /tick records per member and iteration (t -> t * tick_ms)."""
     import math
+    from collections import deque
+
+    from ..core.member import steady_candidate
 
     specs = {m.name: m for m in scenario.all_members()}
+    # Each member's readout by the daemons' rule (a steady window of the default length), so that
+    # `analyze` reads a simulated run as it reads a real one.
+    windows: dict[str, deque] = {name: deque(maxlen=defaults.WINDOW) for name in trajectory.names}
     count = 0
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "wb") as stream:
@@ -256,6 +262,7 @@ def write_trajectory(trajectory: Any, scenario: Any, path: Path, tick_ms: float 
             for i, name in enumerate(trajectory.names):
                 x = trajectory.x[t, i]
                 if math.isnan(x):
+                    windows[name].clear()  # absent: its readout starts again when it returns
                     continue
                 spec = specs[name]
                 previous = trajectory.x[t - 1, i] if t else x
@@ -263,10 +270,13 @@ def write_trajectory(trajectory: Any, scenario: Any, path: Path, tick_ms: float 
                     previous = x
                 # h in force at iteration t (applied to x^t); adaptive designs read x^t and x^(t-1).
                 h = spec.h.h(t, float(x), float(previous))
+                window = windows[name]
+                window.append((float(x), defaults.candidate(x), h))
+                leader = steady_candidate(window) if len(window) == window.maxlen else None
                 record = {"member": name, "tick": t, "x_before": float(previous),
                           "x_after": float(x), "M": float(trajectory.M[t, i]), "mu": spec.mu,
                           "k": spec.k if spec.k is not None else -1.0, "h": h, "neighbours": [],
-                          "leader": defaults.candidate(x), "state": "stable"}
+                          "leader": leader, "state": "electing" if leader is None else "stable"}
                 stamp = int(t * tick_ms * 1e6)
                 writer.add_message(channel, stamp, json.dumps(record, separators=(",", ":")).encode(), stamp, count)
                 count += 1
