@@ -20,7 +20,7 @@ import signal
 import subprocess
 from collections.abc import Callable
 
-from ..ops.processes import parent_death_hook
+from .children import parent_death_hook
 
 DEFAULT_GRACE_S = 5.0
 RESTART_S = 1.0

@@ -9,16 +9,16 @@ first and then waits, so stopping N members takes one timeout, not N.
 
 from __future__ import annotations
 
-import ctypes
 import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 
+from ..node.children import parent_death_hook
+
 STOP_TIMEOUT_S = 5.0
-PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
 def member_command(config: Path, name: str, run_id: str, log_dir: Path, record: bool = True,
@@ -48,26 +48,6 @@ def toml_value(value: object) -> str:
     if isinstance(value, list):
         return "[" + ", ".join(toml_value(v) for v in value) + "]"
     return repr(value)
-
-
-def parent_death_hook(signum: int = signal.SIGTERM) -> Callable[[], None] | None:
-    """A preexec_fn that asks for ``signum`` (SIGTERM: a member's graceful leave) when the parent dies,
-    however it dies.
-
-    libc is looked up here, in the parent: the child, forked from a process with ZeroMQ's
-    threads, only makes the one call. None off Linux.
-    """
-    if not sys.platform.startswith("linux"):
-        return None
-    try:
-        prctl = ctypes.CDLL(None, use_errno=True).prctl
-    except (OSError, AttributeError):
-        return None
-
-    def hook() -> None:  # pragma: no cover - runs in the child between fork and exec
-        prctl(PR_SET_PDEATHSIG, int(signum))
-
-    return hook
 
 
 def spawn(command: list[str], log: Path, env: Mapping[str, str] | None = None, own_session: bool = False,
