@@ -1,6 +1,6 @@
 """`leader-elect run`: exactly one command runs across a cluster, through failures and changes.
 
-Five real `run` members; each command is a small Python process that writes a pid file while
+Five real `run` members in a full mesh; each command is a small Python process that writes a pid file while
 it lives. The test counts live commands from those files, every few milliseconds, through a
 kill -9 of the leader, a lower joiner, an ID change and a graceful leave.
 """
@@ -85,7 +85,10 @@ def test_exactly_one_command_runs_through_kill_join_id_change_and_leave(tmp_path
                 "__no_record__": True}
     children = Children(pids)
     with LocalCluster(tmp_path, dict(settings)) as cluster:
-        members = cluster.ring([3, 6, 4, 8, 5])
+        # A full mesh: no kill or leave below splits it (a split would rightly give each part a leader).
+        members: list[LocalMember] = []
+        for member_id in (3, 6, 4, 8, 5):
+            members.append(cluster.add(member_id, list(members)))
         cluster.wait_for_leader(3, timeout=90)
         children.wait_for(3)
         three = members[0]
@@ -93,7 +96,7 @@ def test_exactly_one_command_runs_through_kill_join_id_change_and_leave(tmp_path
         three.signal(signal.SIGKILL)  # the member dies: its command must die with it
         children.wait_for(4)
         assert not _alive(three_child)
-        joiner: LocalMember = cluster.add(2, [members[1]])
+        joiner = cluster.add(2, [members[1], members[3]])
         children.wait_for(2)
         client.request(joiner.endpoint, SetIdRequest(9), 5.0)
         children.wait_for(4)
