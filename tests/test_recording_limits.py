@@ -140,9 +140,9 @@ def test_a_full_disk_pauses_recording_the_member_keeps_leading_and_resumes_when_
                         handle.flush()
                 except OSError as error:
                     assert error.errno == errno.ENOSPC
-            status = wait_until(lambda: (s := leader.status())["recording"] == "paused" and s, timeout=60,
-                                what="recording to pause on the full disk")
-            assert status["counters"]["records_lost"] > 0 and leader.process.poll() is None
+            wait_until(lambda: (s := leader.status())["recording"] == "paused" and s["counters"]["records_lost"] > 0,
+                       timeout=60, what="recording to pause on the full disk, counting what it lost")
+            assert leader.process.poll() is None
             cluster.wait_for_leader(3, timeout=30)  # still electing, still answering
             cut = chain_files(disk / "run", f"m{leader.port}")[-1]
             filler.unlink()

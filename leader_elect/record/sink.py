@@ -62,6 +62,7 @@ class RecordingSink:
 
     def _paused_by(self, error: OSError) -> None:
         if self.recorder is not None:
+            self.records_lost += self.recorder.unflushed  # accepted, but they never reached the disk
             self.recorder.abandon()
             self.recorder = None
         self.last_error = f"{error.strerror or error}" + (f": {error.filename}" if error.filename else "")

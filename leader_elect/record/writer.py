@@ -144,6 +144,8 @@ class Recorder:
     def _open(self, seq: int) -> None:
         self.seq = seq
         self._chunks = 0
+        #: Records accepted since the last flush reached the OS: what a write error loses with them.
+        self.unflushed = 0
         self.path = chain_path(self.directory, self.member, seq)
         self._stream = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         self._writer = Writer(self._stream, compression=CompressionType.ZSTD, chunk_size=256 * 1024)
@@ -167,6 +169,7 @@ class Recorder:
                                  publish_time=now if publish_ns is None else publish_ns,
                                  sequence=self.sequences[topic])
         self.bytes_written += len(data)
+        self.unflushed += 1
 
     def now_ns(self) -> int:
         return self._wall_anchor_ns + (time.monotonic_ns() - self._monotonic_anchor_ns)
@@ -176,6 +179,8 @@ class Recorder:
         if time.monotonic() - self._last_flush < self.flush_s:
             return
         self._writer.flush()
+        self._stream.flush()  # to the OS now: a full disk shows here, not at some later write
+        self.unflushed = 0
         self._chunks += 1
         self._last_flush = time.monotonic()
         if self._stream.tell() >= self.rotate_bytes or self._chunks >= self.rotate_chunks:
