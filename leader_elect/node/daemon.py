@@ -67,6 +67,7 @@ class MemberDaemon:
         self.events_log = EventLog(config.member_id, log_format, quiet)
         self.tick_lag_s = 0.0
         self.late_ticks = 0
+        self.ticks = 0  # ticks fed to the member (each one adds one to its own count, listening or not)
         self.messages_in = 0
         self.rejects: Counter[str] = Counter()
         self.input_seq = 0
@@ -122,9 +123,10 @@ class MemberDaemon:
                 if now >= next_tick:
                     self.tick_lag_s = now - next_tick
                     step = self._feed("tick", self.member.tick)
+                    self.ticks += 1
                     self.job.follow(step.readout.is_leader, self.member.member_id, now)
                     self.control.due(now)
-                    if self.member.leader_view()["tick"] % METRICS_EVERY_TICKS == 0:
+                    if self.ticks % METRICS_EVERY_TICKS == 0:
                         self.metrics.publish(self.metrics_snapshot())
                     self.sink.maybe_flush()
                     next_tick += self.tick_s

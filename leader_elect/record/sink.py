@@ -21,7 +21,7 @@ from collections.abc import Callable
 from typing import Any
 
 from ..core.member import Step, tick_fields
-from .writer import MAX_RAW_BYTES, Recorder, b64, group_sends
+from .writer import MAX_RAW_BYTES, Recorder, b64, encode_record, group_sends
 
 RETRY_S = 5.0
 LOG_EVERY_S = 60.0
@@ -77,14 +77,7 @@ class RecordingSink:
                      f"the election goes on, retrying every {RETRY_S:g} s")
 
     def _write(self, topic: str, record: dict[str, Any]) -> None:
-        if self.recorder is None:
-            self.records_lost += 1
-            return
-        try:
-            self.recorder.write(topic, record)
-        except OSError as error:
-            self.records_lost += 1
-            self._paused_by(error)
+        self._write_raw(topic, encode_record(record))
 
     def _write_raw(self, topic: str, data: bytes) -> None:
         if self.recorder is None:

@@ -103,6 +103,11 @@ def b64(data: bytes, limit: int | None = None) -> str:
     return base64.b64encode(bytes(data[:limit] if limit else data)).decode("ascii")
 
 
+def encode_record(record: dict[str, Any]) -> bytes:
+    """A record as the channels hold it: compact JSON, no NaN (floats round-trip exactly)."""
+    return json.dumps(record, separators=(",", ":"), allow_nan=False).encode()
+
+
 def chain_files(directory: Path, member: str) -> list[Path]:
     """This member's chain in ``directory``, oldest first (another member's files never match)."""
     return sorted(directory.glob(f"{member}.[0-9][0-9][0-9][0-9].mcap"))
@@ -159,7 +164,7 @@ class Recorder:
 
     def write(self, topic: str, record: dict[str, Any], log_ns: int | None = None,
               publish_ns: int | None = None) -> None:
-        self.write_raw(topic, json.dumps(record, separators=(",", ":"), allow_nan=False).encode(), log_ns, publish_ns)
+        self.write_raw(topic, encode_record(record), log_ns, publish_ns)
 
     def write_raw(self, topic: str, data: bytes, log_ns: int | None = None, publish_ns: int | None = None) -> None:
         """Write an already encoded JSON record (the caller vouches that it is valid JSON)."""
