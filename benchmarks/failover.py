@@ -8,7 +8,7 @@ SIGKILL and measures the time until every surviving member reports leader 2 as s
 and exactly one claims it; the killed member is then restarted and the cluster returns
 to leader 1 before the next trial. Prints p50 and p95 in ms and in ticks, the CPU per
 member (user + system time over the run, from /proc), and the safety ledger over every
-trial (leader_elect/ops/safety.py: seconds with two claims, seconds stable on a departed or
+trial (leader_elect/core/safety.py: seconds with two claims, seconds stable on a departed or
 non-minimum leader after staleness + window, the longest stretch without one stable
 leader). Asserts nothing.
 
@@ -27,10 +27,10 @@ import numpy as np
 
 from leader_elect.core import topology
 from leader_elect.core.excitation import excitation_from_json
+from leader_elect.core.safety import SafetyLedger, components_of, one_stable_leader
 from leader_elect.node import client
 from leader_elect.node.settings import DEFAULT_EXCITATION
 from leader_elect.ops.local import LocalCluster, cpu_seconds, wait_until
-from leader_elect.ops.safety import SafetyLedger, components_of, one_stable_leader
 from leader_elect.sim import graphs
 from leader_elect.sim.tuning import largest_amplitude_for, settled_error_for
 

@@ -4,7 +4,9 @@ A hub member with 4 (then 16) real neighbour processes, 10 ms ticks; the hub run
 alternately with recording on and off (same neighbours, same run), ``--rounds`` times
 each, for ``--seconds`` each; its CPU (user + system from /proc) is compared. Then the
 recorded hub file is replayed and the run analysed, in messages per second, and the
-time to analyse a one-hour 16-member run is extrapolated from that rate. Asserts nothing.
+time to analyse a one-hour 16-member run is extrapolated from the member-seconds analysed
+(benchmarks/fleet_analysis.py measures it on a full hour). Replay speed is given in MCAP
+records and in inputs (received messages and ticks) per second. Asserts nothing.
 
     python benchmarks/recording.py [--neighbours 4 16] [--seconds 20] [--rounds 2]
 """
@@ -19,7 +21,7 @@ from pathlib import Path
 
 from leader_elect.ops.local import LocalCluster, cpu_seconds
 from leader_elect.record.analysis import analyze
-from leader_elect.record.reader import member_files, read_file
+from leader_elect.record.reader import read_file
 from leader_elect.record.replay import replay
 
 
@@ -46,7 +48,7 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=2)
     args = parser.parse_args()
     print(f"{'nbrs':>4} {'CPU off':>8} {'CPU on':>8} {'overhead':>9} {'MB/member-hour':>15} "
-          f"{'replay msg/s':>13} {'analyze msg/s':>14} {'1 h x 16 members':>17}", flush=True)
+          f"{'replay rec/s':>13} {'replay in/s':>12} {'analyze rec/s':>14} {'1 h x 16 members':>17}", flush=True)
     for count in args.neighbours:
         with tempfile.TemporaryDirectory() as folder:
             workdir = Path(folder)
@@ -58,27 +60,25 @@ def main() -> None:
                 for _ in range(args.rounds):
                     off.append(hub_cpu(cluster, workdir, neighbours, False, args.seconds))
                     on.append(hub_cpu(cluster, workdir, neighbours, True, args.seconds))
-            hub_files = [f for f in (workdir / "run").glob("*.mcap")
-                         if read_file(f).topic("/config")[0].data["config"]["member_id"] == 1]
-            chains = member_files(workdir / "run")
+            reads = {f: read_file(f) for f in (workdir / "run").glob("*.mcap")}
+            hub_files = [f for f, read in reads.items() if read.topic("/config")[0].data["config"]["member_id"] == 1]
             size = sum(f.stat().st_size for f in hub_files)
-            spans = [read_file(f).entries for f in hub_files]
-            recorded_s = sum((e[-1].log_time - e[0].log_time) / 1e9 for e in spans)
+            recorded_s = sum((reads[f].last_log_time - reads[f].entries[0].log_time) / 1e9 for f in hub_files)
+            member_s = sum((r.last_log_time - r.entries[0].log_time) / 1e9 for r in reads.values())
+            records = sum(sum(r.counts.values()) for r in reads.values())
             started = time.perf_counter()
             result = replay(workdir / "run")
             replay_s = time.perf_counter() - started
-            messages = sum(len(read_file(f).entries) for files in chains.values() for f in files)
             started = time.perf_counter()
             analyze(workdir / "run")
             analyze_s = time.perf_counter() - started
             assert result["match"], result
-            hub_messages = sum(len(read_file(f).entries) for f in hub_files)
-            per_member_hour = hub_messages / recorded_s * 3600
-            hour_16 = 16 * per_member_hour / (messages / analyze_s)
+            inputs = sum(m["inputs"] for m in result["members"])
+            hour_16 = 16 * 3600 * analyze_s / member_s  # analysis time scales with member-seconds recorded
             print(f"{count:>4} {statistics.median(off):>8.1%} {statistics.median(on):>8.1%} "
                   f"{statistics.median(on) / statistics.median(off) - 1:>9.1%} "
-                  f"{size / recorded_s * 3600 / 1e6:>15.1f} {messages / replay_s:>13.0f} "
-                  f"{messages / analyze_s:>14.0f} {hour_16:>15.0f} s", flush=True)
+                  f"{size / recorded_s * 3600 / 1e6:>15.1f} {records / replay_s:>13.0f} {inputs / replay_s:>12.0f} "
+                  f"{records / analyze_s:>14.0f} {hour_16:>15.0f} s", flush=True)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ Printed (figures, no assertions):
 - agreement: the fraction of samples in which every live member names the minimum ID of
   the live members as stable (a member just restarted and still electing counts against);
 - the longest stretch without agreement, in seconds;
-- the safety ledger (leader_elect/ops/safety.py): seconds with two connected members both
+- the safety ledger (leader_elect/core/safety.py): seconds with two connected members both
   claiming ``is_leader``; seconds with a member stable on a departed or non-minimum leader
   after its component was unchanged for staleness + window; the longest stretch a
   component had no single stable leader;
@@ -20,7 +20,7 @@ Printed (figures, no assertions):
   after its start, past its first file rotation, to its end, at least 120 s), in MB per
   hour: median and largest; and the resident set of every member at the end;
 - MCAP loss on kill -9: wall time from the last record that made it into the killed
-  member's file to the kill (bounded by the 200 ms flush), median and largest, and
+  member's file to the kill (bounded by the 500 ms flush), median and largest, and
   whether every killed file was readable.
 
     python benchmarks/soak.py [--members 16] [--seconds 600] [--churn-s 10] [--loss 0.05] [--setting K=V ...]
@@ -38,9 +38,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from leader_elect.core.member import MemberConfig
+from leader_elect.core.safety import SafetyLedger, components_of
 from leader_elect.node import client
 from leader_elect.ops.local import LocalCluster, LocalMember, wait_until
-from leader_elect.ops.safety import SafetyLedger, components_of
 from leader_elect.record.reader import member_files, read_file
 
 #: Memory is measured from just after a member's first file rotation (recordings rotate every 1500

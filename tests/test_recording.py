@@ -13,7 +13,7 @@ from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
 from leader_elect.ops.local import LocalCluster, wait_until
-from leader_elect.record.reader import member_files, read_file
+from leader_elect.record.reader import inputs, member_files, read_file
 
 pytestmark = pytest.mark.processes  # real member, launcher or CLI processes
 
@@ -60,9 +60,9 @@ def test_recorded_run_replays_and_files_agree(tmp_path: Path, recorded: tuple[Pa
     sender, receiver = members[1], members[2]
     sent = [e.data["body"] for e in read_file(run / f"m{sender.port}.0000.mcap").topic("/sent")
             if receiver.endpoint in e.data["to"] and e.data["type"] == "ESTIMATE"]
-    received = [e.data["message"] for e in read_file(run / f"m{receiver.port}.0000.mcap").topic("/input")
-                if e.data["kind"] == "receive" and e.data["message"]["endpoint"] == sender.endpoint
-                and e.data["type"] == "ESTIMATE"]
+    received = [i["message"] for e in read_file(run / f"m{receiver.port}.0000.mcap").topic("/input")
+                for i in inputs(e.data)
+                if i["kind"] == "receive" and i["message"]["endpoint"] == sender.endpoint and i["type"] == "ESTIMATE"]
     assert len(received) > 50
     assert received == sent[:len(received)]  # in order; the tail may still have been in flight at the stop
     assert len(sent) - len(received) <= 3

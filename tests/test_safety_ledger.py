@@ -1,8 +1,8 @@
-"""Unit tests of the safety ledger (leader_elect/ops/safety.py): each broken promise is timed."""
+"""Unit tests of the safety ledger (leader_elect/core/safety.py): each broken promise is timed."""
 
 from __future__ import annotations
 
-from leader_elect.ops.safety import SafetyLedger, components_of
+from leader_elect.core.safety import SafetyLedger, components_of
 
 
 def view(leader: int | None, stable: bool = True, claims: bool = False) -> dict:
@@ -36,6 +36,7 @@ def test_a_departed_leader_named_stable_counts_only_after_the_grace() -> None:
     for t in (0.25, 0.5, 0.75, 1.0):  # a left at 0.25; b and c still name 1
         ledger.observe(t, [{"b", "c"}], rest, {"b": view(1), "c": view(1)})
     assert ledger.wrong_stable_s == 0.5  # from 0.75 (0.5 after the change) to 1.0, sampled at 0.75 and 1.0
+    assert ledger.departed_stable_s == 0.5  # 1 is nobody's ID any more
     assert ledger.longest_leaderless_s == 1.0  # nobody claims: leaderless from the first sample without a
 
 
@@ -52,3 +53,10 @@ def test_components_of_the_live_members() -> None:
     edges = [("a", "b"), ("b", "c"), ("c", "d")]
     assert components_of(["a", "b", "c", "d"], edges) == [{"a", "b", "c", "d"}]
     assert components_of(["a", "c", "d"], edges) == [{"a"}, {"c", "d"}]
+
+
+def test_a_live_but_wrong_leader_is_wrong_without_being_departed() -> None:
+    ledger = SafetyLedger(grace_s=0.0)
+    for t in (0.0, 1.0):
+        ledger.observe(t, [{"a", "b", "c"}], IDS, {"a": view(2), "b": view(2, claims=True), "c": view(2)})
+    assert (ledger.wrong_stable_s, ledger.departed_stable_s) == (1.0, 0.0)

@@ -56,21 +56,50 @@ def replay(path: Path = typer.Argument(..., help="A run folder or one member's .
     raise typer.Exit(0 if result["match"] else 1)
 
 
+def _window_time(text: str | None, flag: str, path: Path) -> float | None:
+    """``--from``/``--to``: seconds from the run's first record (``90``, ``1.5``) or a wall-clock time
+    (ISO 8601, ``2026-12-13T08:47:06`` local or with an offset, the members' log times)."""
+    if text is None:
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        pass
+    from datetime import datetime
+
+    from ..record.analysis import run_start_ns
+
+    try:
+        moment = datetime.fromisoformat(text)
+    except ValueError:
+        fail(f"{flag} {text!r}: give seconds from the run's start (for example 90) or an ISO time "
+             "(for example 2026-12-13T08:47:06)")
+    start = run_start_ns(path)
+    if start is None:
+        fail(f"{path}: no records to place {flag} against")
+    return moment.timestamp() - start / 1e9
+
+
 @app.command()
 def analyze(
     path: Path = typer.Argument(..., help="A run folder, one member's .mcap, or a simulate --mcap file."),
-    plot: Path | None = typer.Option(None, "--plot", help="PNG of every estimate over time, M* dashed."),
+    plot: Path | None = typer.Option(None, "--plot", help="PNG: every estimate over time, M* dashed, and a row "
+                                                          "per member coloured by the leader it named."),
     csv_out: Path | None = typer.Option(None, "--csv", help="Long CSV: t_s,member,x,M,mstar,leader,stable."),
+    start: str | None = typer.Option(None, "--from", help="Start of the window: seconds from the run's first "
+                                                          "record, or an ISO time."),
+    end: str | None = typer.Option(None, "--to", help="End of the window (as --from)."),
     as_json: bool = JSON,
 ) -> None:
-    """Merge a run's members on one time axis: leader timeline, time to agree, errors, counts."""
+    """Merge a run's members on one time axis: leader timeline, time to agree, the safety ledger, counts."""
     from ..record.analysis import analyze as run
-    from ..record.analysis import write_csv, write_plot
+    from ..record.analysis import write_csv
+    from ..record.plot import write_plot
 
     if not path.exists():
         fail(f"{path}: no such file or folder")
     try:
-        result = run(path)
+        result = run(path, start_s=_window_time(start, "--from", path), end_s=_window_time(end, "--to", path))
     except ValueError as error:
         fail(str(error))
     if plot is not None:
@@ -80,13 +109,22 @@ def analyze(
     result.pop("_series")
     if emit(result, as_json, indent=2):
         return
-    typer.echo(f"{result['path']}: {len(result['members'])} members over {result['duration_s']:.1f} s, "
-               f"all agreed on the right leader {result['agreed_fraction']:.1%} of the time")
+    low, high = result["window_s"]
+    safety = result["safety"]
+    typer.echo(f"{result['path']}: {len(result['members'])} members, {low:.1f} to {high:.1f} s; all agreed on the "
+               f"right leader {result['agreed_fraction']:.1%} of the time")
+    typer.echo(f"  safety: two members claiming the lead {safety['two_claims_s']:.3f} s, a departed leader named "
+               f"stable {safety['departed_stable_s']:.3f} s, a wrong stable leader {safety['wrong_stable_s']:.3f} s, "
+               f"longest without one stable leader {safety['longest_leaderless_s']:.3f} s "
+               f"(components: {safety['components']})")
     for change in result["changes"]:
         agreed = change["agreed_after_s"]
-        took = f"all agreed after {agreed:.2f} s, residual error {change['residual_error']:.3g}" \
-            if agreed is not None else "never all agreed"
-        typer.echo(f"  {change['t_s']:8.2f} s  M* = {change['mstar']:g}: {took}")
+        took = f"all named it stable after {agreed:.2f} s, residual error {change['residual_error']:.3g}" \
+            if agreed is not None else "never all named it stable"
+        ledger = change["safety"]
+        typer.echo(f"  {change['t_s']:8.2f} s  leader {change['leader']}: {took}; two claims "
+                   f"{ledger['two_claims_s']:.3f} s, departed named {ledger['departed_stable_s']:.3f} s, "
+                   f"longest leaderless {ledger['longest_leaderless_s']:.3f} s")
     for member, counts in result["counts"].items():
         typer.echo(f"  {member}: {counts['ticks']} ticks, {counts['received']} received, {counts['sent']} sent, "
                    f"{counts['rejects']} rejects")

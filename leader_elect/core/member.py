@@ -48,14 +48,13 @@ def steady_candidate(window: Iterable[tuple[float, int, float]]) -> int | None:
     """The readout's steadiness rule over a full window of (x, candidate, h), oldest first: the
     candidate, if it did not change, is an ID (>= 1), and x moved by less than both half of what the
     excitation alone would have moved it and FALL_TOLERANCE; else None (electing)."""
-    window = list(window)
-    candidate = window[-1][1]
-    values = [x for x, _, _ in window]
-    low = min(values)
-    allowed = min(FALL_TOLERANCE, 0.5 * sum(h for _, _, h in window) * low)
-    if candidate < 1 or any(c != candidate for _, c, _ in window) or max(values) - low > allowed:
+    values, candidates, excitations = zip(*window, strict=True)  # one pass in C: on every tick
+    candidate = candidates[-1]
+    if candidate < 1 or candidates.count(candidate) != len(candidates):
         return None
-    return candidate
+    low = min(values)
+    allowed = min(FALL_TOLERANCE, 0.5 * sum(excitations) * low)
+    return None if max(values) - low > allowed else candidate
 
 
 @dataclass(frozen=True)

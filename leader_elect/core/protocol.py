@@ -172,6 +172,12 @@ def decode(frames: list[bytes]) -> Message:
         raise
     except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as error:
         raise ProtocolError("json", str(error)[:80]) from None
+    return from_body(cls, body)
+
+
+def from_body(cls: type[Message], body: Any) -> Message:
+    """A decoded JSON body -> a message of ``cls``, with every check ``decode`` makes on the fields
+    (replay rebuilds recorded messages here without encoding them to JSON again)."""
     if not isinstance(body, dict):
         raise ProtocolError("json", "body is not an object")
     expected = field_names(cls)

@@ -29,12 +29,12 @@ from typing import Any
 
 from ..core import defaults
 from ..core.protocol import SetIdRequest
+from ..core.safety import one_stable_leader
 from ..core.scenario import Event, MemberSpec, Phase, Scenario
 from ..node import client
 from ..node.keys import ClientKeys, generate, keys_for_client
 from .ports import free_port
 from .processes import STOP_TIMEOUT_S, member_command, spawn, stop_all, toml_value, write_member_config
-from .safety import one_stable_leader
 
 CLUSTER_KEYS = {"tick_ms", "staleness_ticks", "window", "hello_every", "keys"}
 OPERATOR_KEY = "operator"

@@ -19,10 +19,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
 
+from ..core.safety import one_stable_leader
 from ..node import client
 from .ports import free_port
 from .processes import member_command, spawn, stop_all, toml_value, write_member_config
-from .safety import one_stable_leader
 
 T = TypeVar("T")
 OPERATOR_KEY = "ops"

@@ -4,9 +4,15 @@ From the ``/tick`` records of every member (real daemons or ``simulate --mcap``)
 whom each member believed and when, M* over time (the minimum ID among the members
 alive then: a member is alive from its first to its last recorded tick), for each
 change of M* the time until every alive member named the new leader as stable, the
-residual error after settling, the windows of disagreement, and message and reject
-counts. It reads the files itself (``record.reader``), one process per member in a pool, and
-computes over the decoded entries.
+residual error after settling, the safety ledger (core/safety.py) over the whole run and
+per change, the windows of disagreement, and message and reject counts. It reads the
+files itself (``record.reader``), one process per core, and computes over arrays; a time
+window (``start_s``/``end_s``) skips the chunks outside it without decompressing them.
+
+Who can reach whom comes from the recording too: each tick names the neighbours whose
+estimates it used, so a partitioned run is judged per connected component (one leader
+per component is the promise). A simulator file has no neighbours: its members are one
+component.
 """
 
 from __future__ import annotations
@@ -20,12 +26,15 @@ from typing import Any
 
 import numpy as np
 
-from .reader import member_files, read_file
+from ..core import defaults
+from ..core.safety import SafetyLedger, components_of
+from .reader import first_log_time, member_files, read_file
 
 GRID_S = 0.01
 ALIVE_GAP_S = 0.5
 TICK_SLACK_S = 0.05
 MIN_STRETCH_S = 0.5  # changes of M* closer than this (members starting one by one) are merged
+LOOKBACK_S = 1.0  # read this much before a window's start: the state at its start comes from there
 
 
 @dataclass
@@ -38,6 +47,10 @@ class MemberTrack:
     M: np.ndarray = field(default_factory=lambda: np.zeros(0))
     leader: np.ndarray = field(default_factory=lambda: np.zeros(0))
     stable: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    heard: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # index into heard_sets
+    heard_sets: list[tuple[str, ...]] = field(default_factory=list)  # neighbours' endpoints per index
+    endpoint: str | None = None
+    grace_s: float | None = None
     received: int = 0
     sent: int = 0
     rejects: int = 0
@@ -45,11 +58,21 @@ class MemberTrack:
     notes: list[str] = field(default_factory=list)
 
 
-def _file_ticks(file: Path) -> dict[str, Any]:
+def _file_ticks(file: Path, between: tuple[int, int] | None = None) -> dict[str, Any]:
     """The /tick records of one file as compact arrays (cheap to send back from a worker)."""
-    read = read_file(file, topics={"/tick"})
-    ticks = read.entries
+    read = read_file(file, topics={"/tick", "/config"}, between=between)
+    ticks = read.topic("/tick")
+    configs = read.topic("/config")
     counts = read.counts
+    sets: dict[tuple[str, ...], int] = {}
+    heard = np.array([sets.setdefault(tuple(n[0] for n in e.data["neighbours"]), len(sets)) for e in ticks],
+                     dtype=np.int64)
+    header = configs[0].data if configs else {}
+    config = header.get("config", {})
+    grace = None
+    if config:  # a member's own promise: a departed neighbour is noticed within staleness + window ticks
+        grace = (config.get("staleness_ticks", defaults.STALENESS_TICKS) + config.get("window", defaults.WINDOW)) \
+            * header.get("tick_ms", defaults.TICK_MS) / 1000.0
     return {
         "file": file, "complete": read.complete, "note": read.note,
         "received": read.receives, "sent": counts["/sent"], "rejects": counts["/rejects"],
@@ -58,21 +81,37 @@ def _file_ticks(file: Path) -> dict[str, Any]:
         "M": np.array([e.data["M"] for e in ticks], dtype=float),
         "leader": np.array([np.nan if e.data.get("leader") is None else e.data["leader"] for e in ticks], dtype=float),
         "stable": np.array([e.data.get("state") == "stable" for e in ticks], dtype=bool),
+        "heard": heard, "heard_sets": list(sets),
         "member": [e.data.get("member") for e in ticks] if any("member" in e.data for e in ticks[:1]) else None,
+        "endpoint": config.get("endpoint"), "grace_s": grace,
     }
 
 
-def load_tracks(path: str | Path) -> tuple[dict[str, MemberTrack], int]:
-    """Tracks per member; files are read in parallel (one worker per core) when there are several."""
-    jobs = [(member, file) for member, files in sorted(member_files(path).items()) for file in files]
-    files = [file for _, file in jobs]
+def run_start_ns(path: str | Path) -> int | None:
+    """The log time of the run's first record (what the analysis's times count from)."""
+    starts = [t for files in member_files(path).values() for f in files if (t := first_log_time(f)) is not None]
+    return min(starts) if starts else None
+
+
+def _read_all(files: list[Path], between: tuple[int, int] | None) -> list[dict[str, Any]]:
     if len(files) > 1 and (os.cpu_count() or 1) > 1:
         with ProcessPoolExecutor(max_workers=min(len(files), os.cpu_count() or 1)) as pool:
-            results = list(pool.map(_file_ticks, files))
-    else:
-        results = [_file_ticks(file) for file in files]
-    starts = [int(r["log_time"].min()) for r in results if r["log_time"].size]
-    t0 = min(starts) if starts else 0
+            return list(pool.map(_file_ticks, files, [between] * len(files)))
+    return [_file_ticks(file, between) for file in files]
+
+
+def load_tracks(path: str | Path, start_s: float | None = None,
+                end_s: float | None = None) -> tuple[dict[str, MemberTrack], int]:
+    """Tracks per member; files are read in parallel (one worker per core) when there are several.
+    With a window, only the chunks that overlap it (and LOOKBACK_S before it) are read."""
+    jobs = [(member, file) for member, files in sorted(member_files(path).items()) for file in files]
+    t0 = run_start_ns(path) or 0
+    between = None
+    if start_s is not None or end_s is not None:
+        low = t0 + int(((start_s or 0.0) - LOOKBACK_S) * 1e9)
+        high = t0 + int(end_s * 1e9) if end_s is not None else 2**63 - 1
+        between = (low, high)
+    results = _read_all([file for _, file in jobs], between)
     parts: dict[str, list[dict[str, Any]]] = {}
     tracks: dict[str, MemberTrack] = {}
     for (member, file), result in zip(jobs, results, strict=True):
@@ -81,6 +120,9 @@ def load_tracks(path: str | Path) -> tuple[dict[str, MemberTrack], int]:
         track.received += result["received"]
         track.sent += result["sent"]
         track.rejects += result["rejects"]
+        track.endpoint = track.endpoint or result["endpoint"]
+        if result["grace_s"] is not None:
+            track.grace_s = max(track.grace_s or 0.0, result["grace_s"])
         if not result["complete"]:
             track.notes.append(f"{file.name}: {result['note']}")
         if result["member"] is None:
@@ -89,13 +131,20 @@ def load_tracks(path: str | Path) -> tuple[dict[str, MemberTrack], int]:
         names = np.array(result["member"])
         for name in dict.fromkeys(result["member"]):  # a simulate --mcap file holds every member
             mask = names == name
-            parts.setdefault(str(name), []).append({k: result[k][mask] for k in ("log_time", "x", "M", "leader",
-                                                                                 "stable")})
+            piece = {k: result[k][mask] for k in ("log_time", "x", "M", "leader", "stable", "heard")}
+            parts.setdefault(str(name), []).append({**piece, "heard_sets": result["heard_sets"]})
     for name, pieces in parts.items():
         track = tracks.setdefault(name, MemberTrack(name))
+        sets: dict[tuple[str, ...], int] = {}
+        heard = []
+        for piece in pieces:  # one index of neighbour sets per member, over all its files
+            remap = np.array([sets.setdefault(s, len(sets)) for s in piece["heard_sets"]] or [0], dtype=np.int64)
+            heard.append(remap[piece["heard"]] if piece["heard"].size else piece["heard"])
+        track.heard_sets = list(sets)
         log_time = np.concatenate([p["log_time"] for p in pieces])
         order = np.argsort(log_time, kind="stable")
         track.t = (log_time[order] - t0) / 1e9
+        track.heard = np.concatenate(heard)[order]
         for key in ("x", "M", "leader", "stable"):
             setattr(track, key, np.concatenate([p[key] for p in pieces])[order])
     return {n: t for n, t in tracks.items() if t.t.size}, t0
@@ -114,15 +163,86 @@ def _sample(track: MemberTrack, grid: np.ndarray) -> dict[str, np.ndarray]:
     def pick(values: np.ndarray) -> np.ndarray:
         return np.where(alive, values.astype(float)[safe], np.nan)
 
-    return {"x": pick(track.x), "M": pick(track.M), "leader": pick(track.leader), "stable": pick(track.stable)}
+    return {"x": pick(track.x), "M": pick(track.M), "leader": pick(track.leader), "stable": pick(track.stable),
+            "heard": np.where(alive, track.heard[safe], -1)}
 
 
-def analyze(path: str | Path, grid_s: float = GRID_S) -> dict[str, Any]:
-    tracks, _ = load_tracks(path)
+def stretches(values: np.ndarray) -> list[tuple[int, int, float]]:
+    """(start, stop, value) of each run of equal values (NaN equal to NaN)."""
+    if values.size == 0:
+        return []
+    filled = np.nan_to_num(values, nan=-np.inf)
+    edges = [0, *(np.flatnonzero(filled[1:] != filled[:-1]) + 1).tolist(), values.size]
+    return [(a, b, float(values[a])) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+
+
+class _Views:
+    """What the ledger needs at a grid index: the live members, their components, IDs and readouts."""
+
+    def __init__(self, names: list[str], tracks: dict[str, MemberTrack], sampled: dict[str, dict[str, np.ndarray]]):
+        self.names = names
+        self.sampled = sampled
+        self.one_component = not any(t.endpoint for t in tracks.values())  # a simulator file: no links recorded
+        by_endpoint = {t.endpoint: n for n, t in tracks.items() if t.endpoint}
+        self.heard_names = {n: [tuple(by_endpoint[e] for e in s if e in by_endpoint) for s in tracks[n].heard_sets]
+                            for n in names}
+        self._components: dict[tuple[int, ...], list[set[str]]] = {}
+
+    def at(self, j: int) -> tuple[list[set[str]], dict[str, int], dict[str, dict[str, Any]]]:
+        ids, views, heard = {}, {}, []
+        for n in self.names:
+            column = self.sampled[n]
+            code = int(column["heard"][j])
+            heard.append(code)
+            if code < 0:
+                continue
+            ids[n] = int(column["M"][j])
+            leader = column["leader"][j]
+            stable = column["stable"][j] == 1
+            named = None if np.isnan(leader) else int(leader)
+            views[n] = {"leader": named, "state": "stable" if stable else "electing",
+                        "is_leader": bool(stable and named == ids[n])}
+        key = tuple(heard)
+        if key not in self._components:
+            if self.one_component:
+                self._components[key] = [set(ids)] if ids else []
+            else:
+                edges = [(n, m) for n, code in zip(self.names, key, strict=True) if code >= 0
+                         for m in self.heard_names[n][code]]
+                self._components[key] = components_of(ids, edges)
+        return self._components[key], ids, views
+
+
+def _ledger_points(signature: np.ndarray, grace_steps: int, starts: list[int]) -> np.ndarray:
+    """The grid indices the ledger must see to give what it gives on every index: where the state
+    changes (and the index before), where a change's grace ends (and before), and the ``starts``."""
+    size = signature.shape[1]
+    changed = np.zeros(size, dtype=bool)
+    changed[0] = True
+    if size > 1:
+        changed[1:] = np.any(signature[:, 1:] != signature[:, :-1], axis=0)
+    points = np.flatnonzero(changed)
+    keep = {0, size - 1, *starts, *points.tolist(), *(points - 1).tolist()}
+    for shift in (grace_steps - 1, grace_steps, grace_steps + 1):
+        keep.update((points + shift).tolist())
+    return np.array(sorted(k for k in keep if 0 <= k < size), dtype=np.int64)
+
+
+def analyze(path: str | Path, grid_s: float = GRID_S, start_s: float | None = None,
+            end_s: float | None = None) -> dict[str, Any]:
+    """The report (see the module docstring); ``start_s``/``end_s``: a window, in seconds from the
+    run's first record."""
+    if start_s is not None and end_s is not None and end_s <= start_s:
+        raise ValueError(f"the window ends ({end_s:g} s) before it starts ({start_s:g} s)")
+    tracks, _ = load_tracks(path, start_s, end_s)
     if not tracks:
-        raise ValueError(f"{path}: no tick records to analyse")
+        raise ValueError(f"{path}: no tick records to analyse" + (" in that window" if start_s or end_s else ""))
+    first = max(0.0, start_s or 0.0)
     end = max(float(t.t[-1]) for t in tracks.values())
-    grid = np.arange(0.0, end + grid_s / 2, grid_s)
+    end = min(end, end_s) if end_s is not None else end
+    if end < first:
+        raise ValueError(f"{path}: the run ends at {end:.3f} s, before the window starts")
+    grid = np.arange(first, end + grid_s / 2, grid_s)
     names = sorted(tracks)
     sampled = {n: _sample(tracks[n], grid) for n in names}
     M = np.vstack([sampled[n]["M"] for n in names])
@@ -133,51 +253,70 @@ def analyze(path: str | Path, grid_s: float = GRID_S) -> dict[str, Any]:
     with np.errstate(all="ignore"):
         mstar = np.where(alive.any(axis=0), np.nanmin(np.where(alive, M, np.inf), axis=0), np.nan)
     agreed = np.all(~alive | ((stable == 1) & (leader == mstar)), axis=0) & alive.any(axis=0)
-    raw_changes = [0, *(np.flatnonzero(np.diff(mstar) != 0) + 1).tolist(), grid.size]
-    changes = []
-    for i, start in enumerate(raw_changes[:-1]):
-        lasts = (raw_changes[i + 1] - start) * grid_s >= MIN_STRETCH_S
-        if lasts and not np.isnan(mstar[start]):
-            changes.append(start)
+    lasting = [(a, b, level) for a, b, level in stretches(mstar) if (b - a) * grid_s >= MIN_STRETCH_S]
+    changes = [a for a, _, level in lasting if not np.isnan(level)]
+    grace_s = max((t.grace_s for t in tracks.values() if t.grace_s is not None),
+                  default=(defaults.STALENESS_TICKS + defaults.WINDOW) * defaults.TICK_MS / 1000.0)
+    heard = np.vstack([sampled[n]["heard"] for n in names])
+    signature = np.vstack([np.nan_to_num(M, nan=-1), np.nan_to_num(leader, nan=-1), np.nan_to_num(stable, nan=-1),
+                           heard])
+    views = _Views(names, tracks, sampled)
+    overall = SafetyLedger(grace_s)
+    per_change = [SafetyLedger(grace_s) for _ in changes]
+    bounds = [*changes, grid.size]
+    which = 0
+    for j in _ledger_points(signature, int(np.ceil(grace_s / grid_s)), changes).tolist():
+        state = views.at(j)
+        overall.observe(float(grid[j]), *state)
+        while which + 1 < len(bounds) and j >= bounds[which + 1]:
+            which += 1
+        if changes and j >= changes[0]:
+            per_change[which].observe(float(grid[j]), *state)
     result_changes = []
     for i, start in enumerate(changes):
-        stop = changes[i + 1] if i + 1 < len(changes) else grid.size
+        stop = bounds[i + 1]
         window = np.flatnonzero(agreed[start:stop])
         settled_at = start + int(window[0]) if window.size else None
         residual = None
         if settled_at is not None:
-            span = np.flatnonzero(agreed[start:stop]) + start
+            span = window + start
             residual = float(np.nanmax(np.abs(np.where(alive[:, span], x[:, span] - mstar[span], np.nan))))
+        ledger = per_change[i].to_dict()
         result_changes.append({
-            "t_s": round(float(grid[start]), 3), "mstar": float(mstar[start]),
+            "t_s": round(float(grid[start]), 3), "mstar": float(mstar[start]), "leader": int(mstar[start]),
             "agreed_after_s": None if settled_at is None else round(float(grid[settled_at] - grid[start]), 3),
-            "residual_error": residual})
+            "residual_error": residual,
+            "safety": {k: round(ledger[k], 3) for k in ("two_claims_s", "departed_stable_s", "wrong_stable_s",
+                                                        "longest_leaderless_s")}})
     disagreements = []
-    bad = ~agreed
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], bad.astype(int), [0]])))
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], (~agreed).astype(int), [0]])))
     for a, b in zip(edges[::2], edges[1::2], strict=True):
         disagreements.append({"from_s": round(float(grid[a]), 3), "to_s": round(float(grid[min(b, grid.size - 1)]), 3),
                               "duration_s": round(float((b - a) * grid_s), 3)})
-    timeline = []
-    for n in names:
-        beliefs = []
-        track = tracks[n]
-        for t, lead, ok in zip(track.t.tolist(), track.leader.tolist(), track.stable.tolist(), strict=True):
-            view = int(lead) if ok and lead == lead else None
-            if not beliefs or beliefs[-1]["leader"] != view:
-                beliefs.append({"from_s": round(t, 3), "leader": view})
-        timeline.append({"member": n, "beliefs": beliefs})
+    safety = overall.to_dict()
     return {
         "path": str(path), "duration_s": round(float(end), 3), "members": names,
+        "window_s": [round(float(grid[0]), 3), round(float(grid[-1]), 3)],
         "changes": result_changes, "disagreements": disagreements,
         "agreed_fraction": float(np.mean(agreed)),
+        "safety": {**{k: round(v, 3) for k, v in safety.items() if k.endswith("_s")},
+                   "components": "one" if views.one_component else "from the neighbours each tick heard"},
         "counts": {n: {"ticks": len(tracks[n].t), "received": tracks[n].received, "sent": tracks[n].sent,
                        "rejects": tracks[n].rejects} for n in names},
-        "beliefs": timeline,
+        "beliefs": [{"member": n, "beliefs": _beliefs(tracks[n], first, end)} for n in names],
         "notes": [note for n in names for note in tracks[n].notes],
         "_series": {"grid": grid, "x": x, "mstar": mstar, "names": names, "M": M, "leader": leader,
-                    "stable": stable},
+                    "stable": stable, "lasting": lasting},
     }
+
+
+def _beliefs(track: MemberTrack, first: float, end: float) -> list[dict[str, Any]]:
+    """Whom a member named as stable leader, from when (None: electing), within the window."""
+    inside = (track.t >= first - 1e-9) & (track.t <= end + 1e-9)
+    t, lead, ok = track.t[inside], track.leader[inside], track.stable[inside]
+    view = np.where(ok, lead, np.nan)
+    return [{"from_s": round(float(t[a]), 3), "leader": None if np.isnan(v) else int(v)}
+            for a, _, v in stretches(view)]
 
 
 def write_csv(result: dict[str, Any], path: str | Path) -> int:
@@ -196,28 +335,3 @@ def write_csv(result: dict[str, Any], path: str | Path) -> int:
                               int(series["stable"][i, j] == 1)])
                 rows += 1
     return rows
-
-
-def write_plot(result: dict[str, Any], path: str | Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    series = result["_series"]
-    fig, axis = plt.subplots(figsize=(11, 4))
-    for i, name in enumerate(series["names"]):
-        axis.plot(series["grid"], series["x"][i], linewidth=1.0, label=name)
-    axis.plot(series["grid"], series["mstar"], "--", color="gray", linewidth=1.4, label="M*")
-    for change in result["changes"][1:]:
-        axis.axvline(change["t_s"], color="red", alpha=0.35, linewidth=1)
-        axis.annotate(f"M*={change['mstar']:g}", (change["t_s"], float(np.nanmax(series["mstar"]))),
-                      fontsize=8, color="red", rotation=90, va="top")
-    axis.set_xlabel("time (s)")
-    axis.set_ylabel("estimate")
-    axis.set_title(f"{Path(result['path']).name}: estimates of every member, M* dashed, changes of M* in red")
-    axis.grid(True, alpha=0.3)
-    axis.legend(loc="upper right", fontsize="small", ncol=min(len(series["names"]) + 1, 6))
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)

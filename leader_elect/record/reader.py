@@ -24,7 +24,8 @@ from mcap.writer import CompressionType, Writer
 
 from .writer import PROFILE
 
-#: How an /input record of a received message starts (the recorder writes seq, then kind).
+#: How the recorder writes a received message's input: counting these in an /input record counts
+#: its received messages without decoding it (inside a JSON string the quotes would be escaped).
 RECEIVE_MARK = b'"kind":"receive"'
 
 
@@ -61,18 +62,27 @@ class FileRead:
         return [e for e in self.entries if e.topic == name]
 
 
-def read_file(path: str | Path, topics: set[str] | None = None) -> FileRead:
+def read_file(path: str | Path, topics: set[str] | None = None,
+              between: tuple[int, int] | None = None) -> FileRead:
     """Stream every complete record; never trusts (or needs) the summary section.
 
     ``topics``: decode only these (the rest are only counted, which is what makes a long
-    run quick to analyse); None decodes everything.
+    run quick to analyse); None decodes everything. ``between``: (first, last) log time in ns:
+    chunks entirely outside are skipped without being decompressed (the first chunk is always
+    read: it holds the file's /config).
     """
     result = FileRead(Path(path))
     size = result.path.stat().st_size
+    first_chunk = True
     with open(path, "rb") as handle:
         try:
             for record in StreamReader(handle, emit_chunks=True, record_size_limit=256 * 2**20).records:
                 if isinstance(record, Chunk):
+                    outside = between is not None and (record.message_end_time < between[0] or
+                                                       record.message_start_time > between[1])
+                    if outside and not first_chunk:
+                        continue
+                    first_chunk = False
                     _scan_chunk(_decompress(record), result, topics)
                     result.last_log_time = max(result.last_log_time or 0, record.message_end_time)
                 elif isinstance(record, Schema):
@@ -93,6 +103,18 @@ def read_file(path: str | Path, topics: set[str] | None = None) -> FileRead:
     if not result.complete and not result.note:
         result.note = f"no end of data section: kept {len(result.entries)} messages"
     return result
+
+
+def first_log_time(path: str | Path) -> int | None:
+    """The log time of a file's first message, from its first chunk's header (nothing decompressed)."""
+    with open(path, "rb") as handle:
+        try:
+            for record in StreamReader(handle, emit_chunks=True, record_size_limit=256 * 2**20).records:
+                if isinstance(record, Chunk | Message):
+                    return record.message_start_time if isinstance(record, Chunk) else record.log_time
+        except (McapError, struct.error, EOFError, ValueError, OSError):
+            return None
+    return None
 
 
 def _decompress(chunk: Chunk) -> bytes:
@@ -116,6 +138,8 @@ def _scan_chunk(data: bytes, result: FileRead, topics: set[str] | None) -> None:
     """
     position, end = 0, len(data)
     counts = result.channel_counts
+    heads: list[tuple[int, int, int, int]] = []  # channel, sequence, log time, publish time
+    bodies: list[bytes] = []
     wanted = _wanted(result, topics)
     input_id = next((i for i, c in result.channels.items() if c.topic == "/input"), None)
     while position + 9 <= end:
@@ -127,12 +151,11 @@ def _scan_chunk(data: bytes, result: FileRead, topics: set[str] | None) -> None:
         if opcode == Opcode.MESSAGE:
             channel_id = data[body] | data[body + 1] << 8
             counts[channel_id] = counts.get(channel_id, 0) + 1
-            if channel_id == input_id and data.find(RECEIVE_MARK, body + 22, body + 70) >= 0:
-                result.receives += 1
+            if channel_id == input_id:
+                result.receives += data.count(RECEIVE_MARK, body + 22, position)
             if channel_id in wanted:
-                _, sequence, log_time, publish_time = _MESSAGE_HEAD.unpack_from(data, body)
-                result.entries.append(Entry(result.channels[channel_id].topic, log_time, publish_time, sequence,
-                                            json.loads(data[body + 22:position])))
+                heads.append((channel_id, *_MESSAGE_HEAD.unpack_from(data, body)[1:]))
+                bodies.append(data[body + 22:position])
         elif opcode == Opcode.CHANNEL:
             channel_id, schema_id, size = struct.unpack_from("<HHI", data, body)
             topic = data[body + 8:body + 8 + size].decode()
@@ -150,6 +173,12 @@ def _scan_chunk(data: bytes, result: FileRead, topics: set[str] | None) -> None:
             (data_size,) = struct.unpack_from("<I", data, at)
             result.schemas[schema_id] = Schema(id=schema_id, name=name, encoding=encoding,
                                                data=data[at + 4:at + 4 + data_size])
+    if bodies:  # one JSON document per chunk: a parse per message cost more than the parsing itself
+        records = json.loads(b"[" + b",".join(bodies) + b"]")
+        topics_by_id = {i: c.topic for i, c in result.channels.items()}
+        result.entries.extend(Entry(topics_by_id[channel_id], log_time, publish_time, sequence, record)
+                              for (channel_id, sequence, log_time, publish_time), record
+                              in zip(heads, records, strict=True))
 
 
 def _wanted(result: FileRead, topics: set[str] | None) -> set[int]:
@@ -164,10 +193,19 @@ def _add_message(result: FileRead, topics: set[str] | None, channel_id: int, seq
         return
     result.channel_counts[channel_id] = result.channel_counts.get(channel_id, 0) + 1
     result.last_log_time = max(result.last_log_time or 0, log_time)
-    if channel.topic == "/input" and RECEIVE_MARK in data[:70]:
-        result.receives += 1
+    if channel.topic == "/input":
+        result.receives += data.count(RECEIVE_MARK)
     if topics is None or channel.topic in topics:
         result.entries.append(Entry(channel.topic, log_time, publish_time, sequence, json.loads(data)))
+
+
+def inputs(record: dict[str, Any]) -> list[dict[str, Any]]:
+    """The inputs of one /input record, each with its ``seq``: a batch holds several, numbered on
+    from the batch's ``seq``; a recording made before batching holds one per record."""
+    if "inputs" not in record:
+        return [record]
+    first = record["seq"]
+    return [{"seq": first + i, **item} for i, item in enumerate(record["inputs"])]
 
 
 def member_files(path: str | Path) -> dict[str, list[Path]]:

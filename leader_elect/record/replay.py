@@ -11,14 +11,17 @@ kill -9 (the tail after the last flush) is not counted as a difference.
 from __future__ import annotations
 
 import base64
+import os
 from collections import defaultdict
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from ..core.member import Member, MemberConfig, tick_fields
-from ..core.protocol import decode
+from ..core.protocol import MESSAGE_TYPES, Message, decode, from_body
 from .reader import Entry, member_files, read_file
+from .reader import inputs as record_inputs
 from .writer import group_sends
 
 TICK_KEYS = ("tick", "x_before", "x_after", "M", "mu", "k", "h", "neighbours")
@@ -91,7 +94,7 @@ def _replay_process(report: MemberReplay, header: dict[str, Any], body: list[Ent
     inputs: list[dict[str, Any]] = []
     for entry in body:
         if entry.topic == "/input":
-            inputs.append(entry.data)
+            inputs.extend(record_inputs(entry.data))
         elif entry.topic == "/tick":
             ticks[entry.data["input_seq"]] = entry.data
         elif entry.topic == "/sent":
@@ -135,7 +138,7 @@ def _apply(member: Member, record: dict[str, Any]):  # noqa: ANN202
     if kind == "tick":
         return member.tick()
     if kind == "receive":
-        message = decode([base64.b64decode(f) for f in record["frames_b64"]])
+        message = received_message(record)
         return member.receive(message)
     if kind == "set-id":
         return member.set_id(record["new_id"])
@@ -144,11 +147,29 @@ def _apply(member: Member, record: dict[str, Any]):  # noqa: ANN202
     raise ValueError(f"unknown input kind {kind!r}")
 
 
+def received_message(record: dict[str, Any]) -> Message:
+    """A received message as the member decoded it: from the raw frames where a recording has them
+    (before batching), else from its recorded fields, with the same checks (the other two frames of
+    an accepted message are the protocol tag and the type)."""
+    if "frames_b64" in record:
+        return decode([base64.b64decode(f) for f in record["frames_b64"]])
+    cls = MESSAGE_TYPES.get(record["type"].encode())
+    if cls is None:
+        raise ValueError(f"unknown message type {record['type']!r}")
+    return from_body(cls, record["message"])
+
+
 def replay(path: str | Path) -> dict[str, Any]:
     chains = member_files(path)
     if not chains:
         raise FileNotFoundError(f"no .mcap files at {path}")
-    reports = [replay_member(member, files) for member, files in sorted(chains.items())]
+    jobs = sorted(chains.items())
+    workers = min(len(jobs), os.cpu_count() or 1)
+    if workers > 1:  # members replay independently: one process per core
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            reports = list(pool.map(replay_member, *zip(*jobs, strict=True)))
+    else:
+        reports = [replay_member(member, files) for member, files in jobs]
     return {"path": str(path), "members": [r.to_dict() for r in reports],
             "match": all(r.difference is None for r in reports),
             "ticks_replayed": sum(r.ticks for r in reports)}

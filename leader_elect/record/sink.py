@@ -1,7 +1,9 @@
 """What a member daemon records, and in which shape: the one place the daemon's records are built.
 
 Topics (docs/RECORDING.md): ``/input`` every input in the order it reached the member (what
-replay feeds back), ``/tick`` the law's inputs and result with the readout, ``/sent`` the
+replay feeds back), written as one record per batch: the peer messages received since the last
+tick and the tick itself (one record instead of five per tick at four neighbours is most of what
+keeps a member-hour small), ``/tick`` the law's inputs and result with the readout, ``/sent`` the
 messages sent per input, ``/events``, ``/rejects`` refused frames, ``/control`` control
 requests and replies. ``NullSink`` is the sink of a member run with ``--no-record``.
 
@@ -40,6 +42,8 @@ class RecordingSink:
         self.last_error = ""
         self._retry_at = 0.0
         self._logged_at: float | None = None
+        self._batch: list[bytes] = []  # encoded inputs not yet written, in order
+        self._batch_seq = 0  # the seq of the first of them
         self._try_open()
 
     @property
@@ -79,28 +83,47 @@ class RecordingSink:
     def _write(self, topic: str, record: dict[str, Any]) -> None:
         self._write_raw(topic, encode_record(record))
 
-    def _write_raw(self, topic: str, data: bytes) -> None:
+    def _write_raw(self, topic: str, data: bytes, count: int = 1) -> None:
+        """``count``: how many records ``data`` holds (an /input batch holds one per input)."""
         if self.recorder is None:
-            self.records_lost += 1
+            self.records_lost += count
             return
         try:
-            self.recorder.write_raw(topic, data)
+            self.recorder.write_raw(topic, data, count=count)
         except OSError as error:
-            self.records_lost += 1
+            self.records_lost += count
             self._paused_by(error)
 
     # --- what is recorded -------------------------------------------------------------
 
     def input(self, seq: int, kind: str, details: dict[str, Any] | None = None) -> None:
-        self._write("/input", {"seq": seq, "kind": kind, **(details or {})})
+        """Any input but a received message: it ends the batch, which is written with it."""
+        self._add_input(seq, encode_record({"kind": kind, **(details or {})}))
+        self._write_batch()
 
     def received(self, seq: int, type_: bytes, payload: list[bytes], sender: bytes) -> None:
-        """A peer message's input record. The body frame is the decoded fields' JSON, validated
-        just now: it is embedded as it is rather than encoded again (the hottest recording path)."""
-        frames = ",".join(f'"{b64(f)}"' for f in payload)
-        raw = (b'"type":"' + type_ + b'","message":' + bytes(payload[2]) +
-               f',"frames_b64":[{frames}],"sender_b64":"{b64(sender)}"'.encode())
-        self._write_raw("/input", b'{"seq":%d,"kind":"receive",%s}' % (seq, raw))
+        """A peer message's input, held for the batch that the next tick writes. The body frame is
+        the message's JSON, validated just now: it is embedded as it is (the hottest recording
+        path), and it is all replay needs, since the other two frames of an accepted message are
+        the protocol tag and ``type`` (docs/PROTOCOL.md)."""
+        self._add_input(seq, b'{"kind":"receive","type":"' + type_ + b'","message":' + bytes(payload[2]) +
+                        b',"sender_b64":"' + b64(sender).encode() + b'"}')
+
+    def _add_input(self, seq: int, item: bytes) -> None:
+        if not self._batch:
+            self._batch_seq = seq
+        self._batch.append(item)
+
+    def _write_batch(self) -> None:
+        """The inputs held so far as one /input record: ``seq`` is the first one's, the rest follow."""
+        if not self._batch:
+            return
+        items, self._batch = self._batch, []
+        if self.recorder is None:
+            self.records_lost += len(items)
+            return
+        self._write_raw("/input", b'{"seq":%d,"inputs":[%s]}' % (self._batch_seq, b",".join(items)),
+                        count=len(items))
 
     def step(self, seq: int, step: Step) -> None:
         """The outputs of input ``seq``: its tick record, its sends, its events."""
@@ -123,6 +146,7 @@ class RecordingSink:
 
     def maybe_flush(self) -> None:
         """Flush or rotate when due; while paused, retry a new file every RETRY_S (and say so once a minute)."""
+        self._write_batch()  # received messages wait for the next tick, but not past a flush
         if self.recorder is None:
             if self.clock() >= self._retry_at:
                 self._try_open()
@@ -137,6 +161,7 @@ class RecordingSink:
             self._paused_by(error)
 
     def close(self) -> None:
+        self._write_batch()
         if self.recorder is None:
             return
         try:

@@ -6,8 +6,9 @@ the chain). Messages are JSON with a JSON Schema per channel, in zstd chunks, so
 Foxglove and any MCAP reader open them. Channels:
 
 - ``/config``   the configuration at start (once per file);
-- ``/input``    every input to the state machine, in order: start, tick, receive (with the
-                raw frames, the decoded fields and the sender's routing id), set-id, leave;
+- ``/input``    every input to the state machine, in order: start, tick, receive (the message
+                and the sender's routing id), set-id, leave; one record per batch (the messages
+                received since the last tick, then the tick);
 - ``/tick``     every tick's update with its inputs (x before and after, M, mu, k, h, the
                 neighbour values used);
 - ``/sent``     every message sent (to whom: all recipients of one message in one record, type,
@@ -31,18 +32,22 @@ from __future__ import annotations
 import base64
 import json
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType, IndexType, Writer
 
 from ..core import defaults
 
 PROFILE = "leader-elect/1"
-DEFAULT_FLUSH_MS = 200
+#: Every flush closes a zstd chunk, which starts compressing from nothing: at a 10 ms tick with four
+#: neighbours a member-hour took 30.6 MB with 200 ms chunks (benchmarks/recording.py) and about 25 MB
+#: with 500 ms ones. A kill -9 loses at most this tail of the killed member's own records.
+DEFAULT_FLUSH_MS = 500
 DEFAULT_ROTATE_BYTES = 64 * 1024 * 1024
-DEFAULT_ROTATE_CHUNKS = 1500  # about 1.2 MB of in-memory chunk index (measured: ~830 bytes per chunk)
+DEFAULT_ROTATE_CHUNKS = 600  # 5 minutes a file: the in-memory chunk index stays well under 1 MB
 #: Per member: 8 GiB holds a day or so of a member with 16 neighbours (281 MB an hour, measured by
 #: benchmarks/recording.py) and about three days at 4 neighbours (98 MB an hour); 48 h of age.
 DEFAULT_MAX_BYTES = 8 * 1024**3
@@ -53,16 +58,21 @@ _INT = {"type": "integer"}
 _STR = {"type": "string"}
 _OBJ = {"type": "object"}
 
+#: One input to the state machine. Recordings before batching (RECORDING.md) held one of these per
+#: /input record, with its own ``seq`` and, for a receive, the raw frames in ``frames_b64`` too.
+_INPUT = {"type": "object",
+          "properties": {"kind": {"enum": ["start", "tick", "receive", "set-id", "leave"]}, "type": _STR,
+                         "message": _OBJ, "sender_b64": _STR, "new_id": _INT},
+          "required": ["kind"]}
+
 SCHEMAS: dict[str, dict[str, Any]] = {
     "/config": {"title": "leader_elect.Config", "type": "object",
                 "properties": {"member": _STR, "run_id": _STR, "file_seq": _INT, "config": _OBJ,
                                "seeds": {"type": "array", "items": _STR}, "tick_ms": _NUMBER, "bind": _STR},
                 "required": ["member", "config", "seeds"]},
-    "/input": {"title": "leader_elect.Input", "type": "object",
-               "properties": {"seq": _INT, "kind": {"enum": ["start", "tick", "receive", "set-id", "leave"]},
-                              "message": _OBJ, "type": _STR, "frames_b64": {"type": "array", "items": _STR},
-                              "sender_b64": _STR, "new_id": _INT},
-               "required": ["seq", "kind"]},
+    "/input": {"title": "leader_elect.Inputs", "type": "object",
+               "properties": {"seq": _INT, "inputs": {"type": "array", "items": _INPUT}},
+               "required": ["seq", "inputs"]},
     "/tick": {"title": "leader_elect.Tick", "type": "object",
               "properties": {"input_seq": _INT, "tick": _INT, "x_before": _NUMBER, "x_after": _NUMBER, "M": _NUMBER,
                              "mu": _NUMBER, "k": _NUMBER, "h": _NUMBER,
@@ -127,8 +137,12 @@ class Recorder:
 
     def __init__(self, directory: Path, member: str, run_id: str, header: dict[str, Any],
                  flush_ms: float = DEFAULT_FLUSH_MS, rotate_bytes: int = DEFAULT_ROTATE_BYTES,
-                 rotate_chunks: int = DEFAULT_ROTATE_CHUNKS, retention: Retention | None = None) -> None:
+                 rotate_chunks: int = DEFAULT_ROTATE_CHUNKS, retention: Retention | None = None,
+                 clock_ns: Callable[[], int] | None = None) -> None:
+        """``clock_ns``: where log times come from when not given per write (default: the wall clock at
+        start plus monotonic time since); a simulation passes its virtual clock."""
         self.directory = directory
+        self._clock_ns = clock_ns
         self.retention = retention or Retention()
         self.member = member
         self.run_id = run_id
@@ -153,7 +167,10 @@ class Recorder:
         self.unflushed = 0
         self.path = chain_path(self.directory, self.member, seq)
         self._stream = open(self.path, "wb")  # noqa: SIM115 - closed in close()
-        self._writer = Writer(self._stream, compression=CompressionType.ZSTD, chunk_size=256 * 1024)
+        # Chunk indexes only: a message index costs 16 bytes a message, uncompressed (40% of a file
+        # before), and readers find messages without it (the chunk index gives every chunk's times).
+        self._writer = Writer(self._stream, compression=CompressionType.ZSTD, chunk_size=256 * 1024,
+                              index_types=IndexType.CHUNK)
         self._writer.start(profile=PROFILE, library="leader_elect")
         self._channels = {}
         for topic, schema in SCHEMAS.items():
@@ -166,17 +183,21 @@ class Recorder:
               publish_ns: int | None = None) -> None:
         self.write_raw(topic, encode_record(record), log_ns, publish_ns)
 
-    def write_raw(self, topic: str, data: bytes, log_ns: int | None = None, publish_ns: int | None = None) -> None:
-        """Write an already encoded JSON record (the caller vouches that it is valid JSON)."""
+    def write_raw(self, topic: str, data: bytes, log_ns: int | None = None, publish_ns: int | None = None,
+                  count: int = 1) -> None:
+        """Write an already encoded JSON record (the caller vouches that it is valid JSON); ``count``:
+        the records it holds, which a write error loses with it."""
         now = self.now_ns() if log_ns is None else log_ns
         self.sequences[topic] += 1
         self._writer.add_message(self._channels[topic], log_time=now, data=data,
                                  publish_time=now if publish_ns is None else publish_ns,
                                  sequence=self.sequences[topic])
         self.bytes_written += len(data)
-        self.unflushed += 1
+        self.unflushed += count
 
     def now_ns(self) -> int:
+        if self._clock_ns is not None:
+            return self._clock_ns()
         return self._wall_anchor_ns + (time.monotonic_ns() - self._monotonic_anchor_ns)
 
     def maybe_flush(self) -> None:

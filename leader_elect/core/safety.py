@@ -7,7 +7,8 @@ connected), it sums three times:
 (b) ``wrong_stable_s``: a member reports ``stable`` with a leader that is not a live member,
     or not the minimum ID of its component, once that component has been unchanged for
     ``grace_s`` (a departed leader cannot be noticed before its neighbours expire it, so the
-    grace is staleness plus the readout window: docs/OPERATIONS.md);
+    grace is staleness plus the readout window: docs/OPERATIONS.md); ``departed_stable_s`` is the
+    part of it in which the leader named is no live member at all;
 (c) ``longest_leaderless_s``: the longest stretch in which a component did not have one stable
     leader (every member stable on the same leader, exactly one claiming it).
 
@@ -28,6 +29,7 @@ class SafetyLedger:
     grace_s: float
     two_claims_s: float = 0.0
     wrong_stable_s: float = 0.0
+    departed_stable_s: float = 0.0
     longest_leaderless_s: float = 0.0
     samples: int = 0
     _last_t: float | None = None
@@ -43,7 +45,7 @@ class SafetyLedger:
         live = set(ids.values())
         since: dict[frozenset, float] = {}
         leaderless: dict[frozenset, float] = {}
-        two_claims = wrong = False
+        two_claims = wrong = departed = False
         for component in components:
             members = sorted(component, key=repr)
             key = frozenset((m, ids[m]) for m in members)
@@ -52,21 +54,22 @@ class SafetyLedger:
             if sum(1 for v in answered if v is not None and v.get("is_leader")) >= 2:
                 two_claims = True
             minimum = min(ids[m] for m in members)
-            if t - since[key] >= self.grace_s and any(
-                    v is not None and v.get("state") == "stable" and (v.get("leader") not in live or
-                                                                      v.get("leader") != minimum)
-                    for v in answered):
-                wrong = True
+            if t - since[key] >= self.grace_s:
+                named = [v.get("leader") for v in answered if v is not None and v.get("state") == "stable"]
+                wrong = wrong or any(leader != minimum for leader in named)
+                departed = departed or any(leader not in live for leader in named)
             if one_stable_leader(answered):
                 continue
             leaderless[key] = self._leaderless.get(key, 0.0) + dt
             self.longest_leaderless_s = max(self.longest_leaderless_s, leaderless[key])
         self.two_claims_s += dt if two_claims else 0.0
         self.wrong_stable_s += dt if wrong else 0.0
+        self.departed_stable_s += dt if departed else 0.0
         self._since, self._leaderless = since, leaderless
 
     def to_dict(self) -> dict[str, Any]:
         return {"two_claims_s": self.two_claims_s, "wrong_stable_s": self.wrong_stable_s,
+                "departed_stable_s": self.departed_stable_s,
                 "longest_leaderless_s": self.longest_leaderless_s, "grace_s": self.grace_s,
                 "samples": self.samples}
 

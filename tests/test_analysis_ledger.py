@@ -1,0 +1,110 @@
+"""`analyze` on recordings with known histories: the safety ledger per change of leader, per
+connected component (from the neighbours each tick heard), and the --from/--to window.
+
+The recordings are written by the real Recorder with chosen log times (10 ms ticks), read
+back by the real reader, and analysed by the real CLI where the output format matters.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from leader_elect.record.analysis import analyze
+from leader_elect.record.writer import Recorder
+
+TICK_NS = 10_000_000
+START_NS = 1_800_000_000 * 10**9  # a wall-clock time, as real log times are
+CONFIG = {"staleness_ticks": 25, "window": 40}  # grace: (25 + 40) ticks of 10 ms = 0.65 s
+
+
+def record_member(run: Path, name: str, member_id: int, ticks: list[tuple[float, list[str], int | None, bool]]) -> None:
+    """One member's file: a tick every 10 ms with (t_s, endpoints heard, leader named, stable)."""
+    header = {"config": {"member_id": member_id, "endpoint": f"ep-{name}", **CONFIG}, "seeds": [], "tick_ms": 10,
+              "bind": f"ep-{name}"}
+    now = [START_NS]
+    recorder = Recorder(run, name, "run", header, flush_ms=0, clock_ns=lambda: now[0])
+    for tick, (t_s, heard, leader, stable) in enumerate(ticks):
+        now[0] = START_NS + int(round(t_s * 1e9))
+        record = {"input_seq": tick, "tick": tick, "x_before": float(member_id), "x_after": float(member_id),
+                  "M": float(member_id), "mu": 0.5, "k": 0.5, "h": 0.0, "neighbours": [[e, 1.0] for e in heard],
+                  "leader": leader, "state": "stable" if stable else "electing"}
+        recorder.write("/tick", record)
+        recorder.maybe_flush()
+    recorder.close()
+
+
+def times(start_s: float, stop_s: float) -> list[float]:
+    return [i * TICK_NS / 1e9 for i in range(int(round(start_s * 100)), int(round(stop_s * 100)))]
+
+
+@pytest.fixture
+def departed_run(tmp_path: Path) -> Path:
+    """a (ID 1) leads and dies at 5 s; b (ID 2) names 1 as stable until 7 s, elects, and leads from 8 s."""
+    run = tmp_path / "run"
+    record_member(run, "a", 1, [(t, ["ep-b"], 1, True) for t in times(0, 5)])
+    record_member(run, "b", 2, [(t, ["ep-a"] if t < 5 else [], 1 if t < 7 else (None if t < 8 else 2), not 7 <= t < 8)
+                                for t in times(0, 10)])
+    return run
+
+
+def test_a_departed_leader_named_stable_is_timed_after_the_grace(departed_run: Path) -> None:
+    report = analyze(departed_run)
+    # a is gone from its last tick (4.99 s) plus 50 ms; the grace is 0.65 s; b names 1 until 7 s.
+    assert report["safety"]["departed_stable_s"] == pytest.approx(7.0 - (5.04 + 0.65), abs=0.03)
+    assert report["safety"]["two_claims_s"] == 0.0
+    assert report["safety"]["longest_leaderless_s"] == pytest.approx(8.0 - 5.04, abs=0.03)
+    first, second = report["changes"]
+    assert (first["leader"], second["leader"]) == (1, 2)
+    assert first["safety"]["departed_stable_s"] == 0.0
+    assert second["safety"]["departed_stable_s"] == pytest.approx(report["safety"]["departed_stable_s"], abs=1e-6)
+    assert second["agreed_after_s"] == pytest.approx(8.0 - 5.04, abs=0.03)
+
+
+def test_two_claims_count_only_between_members_that_hear_each_other(tmp_path: Path) -> None:
+    connected, apart = tmp_path / "connected", tmp_path / "apart"
+    for run, links in ((connected, True), (apart, False)):
+        record_member(run, "a", 1, [(t, ["ep-b"] if links else [], 1, True) for t in times(0, 3)])
+        record_member(run, "b", 2, [(t, ["ep-a"] if links else [], 2, True) for t in times(0, 3)])
+    assert analyze(connected)["safety"]["two_claims_s"] == pytest.approx(2.99, abs=0.02)
+    separate = analyze(apart)
+    assert separate["safety"]["two_claims_s"] == 0.0  # a partition: one leader per side is the promise
+    assert separate["safety"]["wrong_stable_s"] == 0.0
+
+
+def test_a_window_reports_only_what_happened_in_it(departed_run: Path) -> None:
+    before = analyze(departed_run, start_s=1.0, end_s=4.0)
+    assert before["window_s"] == [1.0, 4.0]
+    assert before["safety"]["departed_stable_s"] == 0.0 and before["agreed_fraction"] == 1.0
+    assert [c["leader"] for c in before["changes"]] == [1]
+    during = analyze(departed_run, start_s=4.5, end_s=9.5)
+    assert [c["leader"] for c in during["changes"]] == [1, 2]
+    assert during["safety"]["departed_stable_s"] == pytest.approx(1.31, abs=0.03)
+    assert all(b["beliefs"][0]["from_s"] >= 4.5 for b in during["beliefs"])
+
+
+def test_the_cli_takes_a_window_in_seconds_or_as_a_wall_time(departed_run: Path, tmp_path: Path) -> None:
+    from datetime import datetime
+
+    def run(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "leader_elect", "analyze", str(departed_run), *args],
+                              capture_output=True, text=True, timeout=120)
+
+    by_seconds = run("--from", "6", "--to", "9", "--json")
+    assert by_seconds.returncode == 0, by_seconds.stderr
+    report = json.loads(by_seconds.stdout)
+    assert report["window_s"] == [6.0, 9.0]
+    wall = datetime.fromtimestamp(START_NS / 1e9 + 6.0).isoformat()
+    by_wall = run("--from", wall, "--to", "9", "--json")
+    assert by_wall.returncode == 0, by_wall.stderr
+    assert json.loads(by_wall.stdout)["window_s"] == [6.0, 9.0]
+    text = run("--from", "4", "--plot", str(tmp_path / "p.png"))
+    assert text.returncode == 0 and "departed leader named stable" in text.stdout
+    assert (tmp_path / "p.png").read_bytes()[:4] == b"\x89PNG"
+    for bad in (["--from", "yesterday"], ["--from", "8", "--to", "6"], ["--from", "50"]):
+        refused = run(*bad)
+        assert refused.returncode == 2 and refused.stderr.strip(), (bad, refused.stdout)
