@@ -10,9 +10,14 @@ to leader 1 before the next trial. Prints p50 and p95 in ms and in ticks, the CP
 member (user + system time over the run, from /proc), and the safety ledger over every
 trial (leader_elect/core/safety.py: seconds with two claims, seconds stable on a departed or
 non-minimum leader after staleness + window, the longest stretch without one stable
-leader). Asserts nothing.
+leader). IDs are 1..N or, with ``--ids scattered``, N IDs scattered over 1..1000. Beside them, in
+the same run, a 3-member etcd (benchmarks/etcd_cluster.py; skipped with a note when etcd is not
+installed) at its default timing (heartbeat 100 ms, election 1000 ms) and tuned (10 ms / 100 ms):
+kill -9 of its leader until a survivor reports itself leader, the same number of trials.
+Asserts nothing.
 
-    python benchmarks/failover.py [--sizes 4 16 32] [--trials 10] [--tick-ms 10]
+    python benchmarks/failover.py [--sizes 4 16 32] [--topologies random ring] [--ids dense scattered]
+        [--designs default] [--trials 10] [--tick-ms 10] [--no-etcd]
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import etcd_cluster
 import numpy as np
 
 from leader_elect.core import topology
@@ -50,12 +56,19 @@ def build(n: int, kind: str, rng: np.random.Generator) -> graphs.Edges:
             return edges
 
 
-def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: str) -> dict:
+def member_ids(n: int, spread: str, rng: np.random.Generator) -> list[int]:
+    """Member i (name str(i + 1)) gets the i-th ID: 1..N, or N distinct IDs scattered over 1..1000."""
+    if spread == "dense":
+        return list(range(1, n + 1))
+    return sorted(int(v) for v in rng.choice(np.arange(1, 1001), size=n, replace=False))
+
+
+def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: str, spread: str = "dense") -> dict:
     rng = np.random.default_rng(seed)
     edges = build(n, kind, rng)
-    ids = list(range(1, n + 1))
-    everyone = {str(i): i for i in ids}
-    survivors = {str(i): i for i in ids if i != 1}
+    ids = member_ids(n, spread, rng)
+    everyone = {str(i + 1): v for i, v in enumerate(ids)}
+    survivors = {name: v for name, v in everyone.items() if name != "1"}
     configurations = [(edges, everyone), ([e for e in edges if "1" not in e], survivors)]
     if design == "tuned-constant":
         excitation, error = largest_amplitude_for(configurations)
@@ -66,12 +79,12 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
     settings = {"tick_ms": tick_ms, "h": excitation.to_toml(), "staleness_ticks": 25, "window": 40}
     times_ms: list[float] = []
     with tempfile.TemporaryDirectory() as workdir, LocalCluster(Path(workdir), settings) as cluster:
-        members = [cluster.add(i, start=False) for i in ids]
+        members = [cluster.add(v, start=False) for v in ids]
         for a, b in edges:
             members[int(b) - 1].peers.append(members[int(a) - 1].endpoint)
         for member in members:
             member.start()
-        cluster.wait_for_leader(1, timeout=300)
+        cluster.wait_for_leader(ids[0], timeout=300)
         started = time.monotonic()
         cpu_start = {m.port: cpu_seconds(m.process.pid) for m in members[1:]}
         ledger = SafetyLedger((settings["staleness_ticks"] + settings["window"]) * tick_ms / 1000.0)
@@ -94,43 +107,62 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
             leader = members[0]
             killed_at = time.monotonic()
             leader.signal(9)
-            wait_until(lambda: agreed_on(2), timeout=300, interval=0.01)
+            wait_until(lambda: agreed_on(ids[1]), timeout=300, interval=0.01)
             times_ms.append((time.monotonic() - killed_at) * 1000.0)
             leader.start()
-            wait_until(lambda: agreed_on(1), timeout=300, interval=0.01)
+            wait_until(lambda: agreed_on(ids[0]), timeout=300, interval=0.01)
         elapsed = time.monotonic() - started
         cpu = [(cpu_seconds(m.process.pid) - cpu_start[m.port]) / elapsed for m in members[1:]]
     label = design if len(design) <= 22 else excitation.describe()[:22]
-    return {"n": n, "topology": kind, "diameter": diameter, "h": label, "amplitude": excitation.describe(),
-            "settled_error": error,
+    return {"n": n, "topology": kind, "ids": spread, "diameter": diameter, "h": label,
+            "amplitude": excitation.describe(), "settled_error": error,
             "p50_ms": percentile(times_ms, 50), "p95_ms": percentile(times_ms, 95),
             "p50_ticks": percentile(times_ms, 50) / tick_ms, "p95_ticks": percentile(times_ms, 95) / tick_ms,
             "cpu_per_member": statistics.mean(cpu), "trials": trials, "safety": ledger.to_dict()}
+
+
+def etcd_rows(trials: int) -> None:
+    """The anchor in the same run: a 3-member etcd, default and tuned timing, kill -9 of its leader."""
+    if not etcd_cluster.available():
+        print("etcd: skipped, etcd is not on the PATH (Debian packages etcd-server, etcd-client)", flush=True)
+        return
+    for heartbeat, election in (etcd_cluster.DEFAULT_TIMING, etcd_cluster.TUNED_TIMING):
+        with etcd_cluster.EtcdCluster(heartbeat, election) as etcd:
+            times_ms = [etcd.kill_leader_ms() for _ in range(trials)]
+        label = f"etcd hb {heartbeat}/el {election}"
+        print(f"{3:>3} {'etcd':>8} {'':>9} {label:>22} {'':>6} {percentile(times_ms, 50):>8.0f} "
+              f"{percentile(times_ms, 95):>8.0f}", flush=True)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[4, 16, 32])
     parser.add_argument("--topologies", nargs="+", default=["random", "ring"])
+    parser.add_argument("--ids", nargs="+", default=["dense"], choices=["dense", "scattered"],
+                        help="IDs 1..N, or N IDs scattered over 1..1000")
     parser.add_argument("--trials", type=int, default=10)
     parser.add_argument("--tick-ms", type=float, default=10.0)
     parser.add_argument("--designs", nargs="+", default=["default", "tuned-constant"],
                         help="default (the daemons' default excitation, untuned), tuned-constant, or a "
                              "design as JSON, e.g. '{\"kind\": \"constant\", \"amplitude\": 1e-3}'")
+    parser.add_argument("--no-etcd", action="store_true", help="leave out the etcd rows")
     args = parser.parse_args()
-    print(f"{'N':>3} {'topology':>8} {'D':>3} {'h':>22} {'err':>6} {'p50 ms':>8} {'p95 ms':>8} "
+    print(f"{'N':>3} {'topology':>8} {'ids':>5} {'D':>3} {'h':>22} {'err':>6} {'p50 ms':>8} {'p95 ms':>8} "
           f"{'p50 tk':>7} {'p95 tk':>7} {'CPU/mem':>8} {'2claim s':>8} {'wrong s':>7} {'no-ldr s':>8}", flush=True)
+    if not args.no_etcd:
+        etcd_rows(args.trials)
     for n in args.sizes:
         for kind in args.topologies:
-          for design in args.designs:
-            row = measure(n, kind, args.trials, args.tick_ms, seed=n, design=design)
-            print(f"{row['n']:>3} {row['topology']:>8} {row['diameter']:>3} {row['h']:>22} "
-                  f"{row['settled_error']:>6.3f} {row['p50_ms']:>8.0f} {row['p95_ms']:>8.0f} "
-                  f"{row['p50_ticks']:>7.0f} {row['p95_ticks']:>7.0f} {row['cpu_per_member']:>7.1%} "
-                  f"{row['safety']['two_claims_s']:>8.2f} {row['safety']['wrong_stable_s']:>7.2f} "
-                  f"{row['safety']['longest_leaderless_s']:>8.2f}", flush=True)
-            if design == "tuned-constant":
-                print(f"{'':>16} tuned constant h = {row['amplitude']}", flush=True)
+            for spread in args.ids:
+                for design in args.designs:
+                    row = measure(n, kind, args.trials, args.tick_ms, seed=n, design=design, spread=spread)
+                    print(f"{row['n']:>3} {row['topology']:>8} {spread[:5]:>5} {row['diameter']:>3} {row['h']:>22} "
+                          f"{row['settled_error']:>6.3f} {row['p50_ms']:>8.0f} {row['p95_ms']:>8.0f} "
+                          f"{row['p50_ticks']:>7.0f} {row['p95_ticks']:>7.0f} {row['cpu_per_member']:>7.1%} "
+                          f"{row['safety']['two_claims_s']:>8.2f} {row['safety']['wrong_stable_s']:>7.2f} "
+                          f"{row['safety']['longest_leaderless_s']:>8.2f}", flush=True)
+                    if design == "tuned-constant":
+                        print(f"{'':>16} tuned constant h = {row['amplitude']}", flush=True)
 
 
 if __name__ == "__main__":

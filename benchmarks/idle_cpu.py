@@ -14,16 +14,14 @@ median and the largest per member; asserts nothing.
 from __future__ import annotations
 
 import argparse
-import shutil
 import statistics
-import subprocess
 import tempfile
 import time
 from pathlib import Path
 
-from leader_elect.ops.local import LocalCluster, cpu_seconds, wait_until
-from leader_elect.ops.ports import free_port
-from leader_elect.ops.processes import stop_all
+import etcd_cluster
+
+from leader_elect.ops.local import LocalCluster, cpu_seconds
 
 
 def ring_edges(n: int, neighbours: int) -> list[tuple[int, int]]:
@@ -59,35 +57,11 @@ def members_row(n: int, neighbours: int, seconds: float, record: bool) -> list[f
 
 
 def etcd_row(seconds: float) -> list[float] | None:
-    etcd = shutil.which("etcd")
-    if etcd is None:
+    if not etcd_cluster.available():
         return None
-    ports = [(free_port(), free_port()) for _ in range(3)]
-    cluster = ",".join(f"e{i}=http://127.0.0.1:{peer}" for i, (_, peer) in enumerate(ports))
-    processes: list[subprocess.Popen] = []
-    with tempfile.TemporaryDirectory() as workdir:
-        try:
-            for i, (client, peer) in enumerate(ports):
-                processes.append(subprocess.Popen(
-                    [etcd, "--name", f"e{i}", "--data-dir", f"{workdir}/e{i}",
-                     "--listen-client-urls", f"http://127.0.0.1:{client}",
-                     "--advertise-client-urls", f"http://127.0.0.1:{client}",
-                     "--listen-peer-urls", f"http://127.0.0.1:{peer}",
-                     "--initial-advertise-peer-urls", f"http://127.0.0.1:{peer}",
-                     "--initial-cluster", cluster, "--initial-cluster-state", "new"],
-                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-            etcdctl = shutil.which("etcdctl")
-            if etcdctl is not None:
-                endpoints = ",".join(f"http://127.0.0.1:{c}" for c, _ in ports)
-                wait_until(lambda: subprocess.run([etcdctl, "--endpoints", endpoints, "endpoint", "status"],
-                                                  capture_output=True, timeout=10).returncode == 0,
-                           timeout=60, interval=0.5, what="etcd to have a leader")
-            else:
-                time.sleep(5.0)
-            time.sleep(2.0)
-            return cpu_share([p.pid for p in processes], seconds)
-        finally:
-            stop_all(processes, graceful=True)
+    with etcd_cluster.EtcdCluster() as etcd:  # default timing, heartbeat 100 ms
+        time.sleep(2.0)
+        return cpu_share(etcd.pids(), seconds)
 
 
 def show(label: str, shares: list[float] | None) -> None:

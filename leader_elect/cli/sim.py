@@ -94,3 +94,42 @@ def tune(
     typer.echo(f"h = {result.excitation}, kappa = {kappa}")
     typer.echo(f"  settled error {result.settled_error:.3g} IDs (target {target}), failover 1 -> 2: {failover}")
     typer.echo(f"  config: h = {json.dumps(result.excitation)}")
+
+
+@app.command()
+def explore(
+    seeds: int = typer.Option(200, "--seeds", min=1, help="How many schedules, seeds FIRST .. FIRST + SEEDS - 1."),
+    first: int = typer.Option(0, "--first", min=0, help="The first seed."),
+    seed: int | None = typer.Option(None, "--seed", min=0, help="Run this one schedule (a failing seed's replay)."),
+    verbose: bool = typer.Option(False, "--verbose", help="Print every event and violation of each schedule."),
+    as_json: bool = JSON,
+) -> None:
+    """Run seeded random schedules of real members on the virtual-time network and check every
+    promise of a leader election (leader_elect/sim/schedules.py); exit 1 if any schedule broke one."""
+    import time
+
+    from ..sim.schedules import explore as run
+
+    chosen = [seed] if seed is not None else list(range(first, first + seeds))
+    started = time.perf_counter()
+    outcomes = [run(s) for s in chosen]
+    elapsed = time.perf_counter() - started
+    failing = [o for o in outcomes if not o.ok]
+    result = {"schedules": len(outcomes), "failing": [o.to_dict() for o in failing], "seconds": round(elapsed, 2),
+              "virtual_s": round(sum(o.virtual_ms for o in outcomes) / 1000.0, 1),
+              "checks": sum(o.checks for o in outcomes)}
+    if verbose:
+        result["outcomes"] = [o.to_dict() for o in outcomes]
+    if not emit(result, as_json, indent=2):
+        typer.echo(f"{len(outcomes)} schedules ({result['virtual_s']} s of virtual time, {result['checks']} checks) "
+                   f"in {elapsed:.1f} s: {len(failing)} broke a promise")
+        for outcome in outcomes if verbose else failing:
+            typer.echo(f"  seed {outcome.seed}: {outcome.members} members, "
+                       f"{'ok' if outcome.ok else f'{len(outcome.violations)} violations'}; replay: "
+                       f"{outcome.replay_command()}")
+            if verbose:
+                for event in outcome.events:
+                    typer.echo(f"    {event}")
+            for violation in outcome.violations[:10]:
+                typer.echo(f"    {violation.t_ms:.0f} ms {violation.kind}: {violation.detail}")
+    raise typer.Exit(1 if failing else 0)

@@ -208,8 +208,12 @@ class MemberDaemon:
             self.sink.input(seq, kind, details)
         step = call()
         self.sink.step(seq, step)
+        encoded: dict[int, list[bytes]] = {}  # a tick's estimate goes to every neighbour: encode it once
         for endpoint, message in step.sends:
-            self.transport.send_peer(endpoint, encode(message))
+            frames = encoded.get(id(message))
+            if frames is None:
+                frames = encoded[id(message)] = encode(message)
+            self.transport.send_peer(endpoint, frames)
         for event in step.events:
             self._on_event(event)
         return step

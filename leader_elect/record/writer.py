@@ -176,7 +176,7 @@ class Recorder:
         for topic, schema in SCHEMAS.items():
             schema_id = self._writer.register_schema(schema["title"], "jsonschema", json.dumps(schema).encode())
             self._channels[topic] = self._writer.register_channel(topic, "json", schema_id)
-        self._last_flush = time.monotonic()
+        self._last_flush = self._seconds()
         self.write("/config", {**self.header, "member": self.member, "run_id": self.run_id, "file_seq": seq})
 
     def write(self, topic: str, record: dict[str, Any], log_ns: int | None = None,
@@ -200,15 +200,20 @@ class Recorder:
             return self._clock_ns()
         return self._wall_anchor_ns + (time.monotonic_ns() - self._monotonic_anchor_ns)
 
+    def _seconds(self) -> float:
+        """The flush cadence's clock: monotonic, or the given clock (a simulation's chunks then span
+        the virtual time a real member's would)."""
+        return time.monotonic() if self._clock_ns is None else self._clock_ns() / 1e9
+
     def maybe_flush(self) -> None:
         """Flush every flush_ms (bounding what a kill -9 loses); rotate when the file is big."""
-        if time.monotonic() - self._last_flush < self.flush_s:
+        if self._seconds() - self._last_flush < self.flush_s:
             return
         self._writer.flush()
         self._stream.flush()  # to the OS now: a full disk shows here, not at some later write
         self.unflushed = 0
         self._chunks += 1
-        self._last_flush = time.monotonic()
+        self._last_flush = self._seconds()
         if self._stream.tell() >= self.rotate_bytes or self._chunks >= self.rotate_chunks:
             self._finish()
             self._open(self.seq + 1)

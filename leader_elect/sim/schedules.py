@@ -1,0 +1,213 @@
+"""Seeded random schedules of the real members on the virtual-time network, checked for safety.
+
+One seed gives one schedule: a few members on a random connected topology, each ticking at
+its own period, links with their own delays (so messages reorder), loss and duplication, and
+a random sequence of crashes, restarts, graceful leaves, joins of new members, ID changes up
+and down, partitions and heals. ``explore`` runs a schedule and checks, after every 10 ms of
+virtual time, the promises of a leader election (the safety ledger's, core/safety.py), in
+every connected component that has been unchanged (same members, same IDs) for the grace
+of staleness + window ticks of its slowest member:
+
+- ``split``: two members stable on different leaders;
+- ``two-claims``: two members claiming ``is_leader``;
+- ``departed``: a member stable on a leader that is no live member's ID (a departed member,
+  an old ID, a value passed on the way);
+- ``not-minimum``: a member stable on a live member that is not the component's minimum.
+
+The same seed replays the same schedule exactly (one ``random.Random`` drives it all), so a
+failing seed is one command away: ``leader-elect explore --seed N --verbose``.
+"""
+
+from __future__ import annotations
+
+import random
+from dataclasses import dataclass, field
+from typing import Any
+
+from ..core import defaults
+from ..core.member import STABLE, MemberConfig
+from ..core.safety import components_of
+from .virtual import Network, VirtualNet
+
+MS = 1_000_000
+CHECK_EVERY_MS = 10
+KINDS = ("crash", "restart", "leave", "join", "set-id-down", "set-id-up", "partition", "heal")
+
+
+@dataclass
+class Violation:
+    t_ms: float
+    kind: str
+    detail: str
+
+
+@dataclass
+class Outcome:
+    seed: int
+    members: int
+    events: list[str] = field(default_factory=list)
+    violations: list[Violation] = field(default_factory=list)
+    checks: int = 0
+    virtual_ms: float = 0.0
+    delivered: int = 0
+
+    @property
+    def ok(self) -> bool:
+        return not self.violations
+
+    def replay_command(self) -> str:
+        return f"leader-elect explore --seed {self.seed} --verbose"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"seed": self.seed, "ok": self.ok, "members": self.members, "events": self.events,
+                "violations": [v.__dict__ for v in self.violations[:20]], "checks": self.checks,
+                "virtual_ms": self.virtual_ms, "messages_delivered": self.delivered,
+                "replay": self.replay_command()}
+
+
+class _World:
+    """The schedule's bookkeeping: who exists, their IDs, the seed links, the cut links."""
+
+    def __init__(self, seed: int) -> None:
+        self.rng = random.Random(seed)
+        self.net = VirtualNet(self.rng.getrandbits(64), Network(
+            delay_min_ms=self.rng.uniform(0.05, 1.0), delay_max_ms=self.rng.uniform(1.0, 12.0),
+            loss=self.rng.choice([0.0, 0.0, 0.05, 0.2]), duplicate=self.rng.choice([0.0, 0.0, 0.05])))
+        self.ids: dict[str, int] = {}
+        self.ticks_ms: dict[str, float] = {}
+        self.links: set[frozenset[str]] = set()
+        self.used_ids: set[int] = set()
+        self.joined = 0
+        self.groups: tuple[set[str], ...] | None = None
+
+    def fresh_id(self) -> int:
+        while True:
+            candidate = self.rng.randint(1, 60)
+            if candidate not in self.used_ids:
+                self.used_ids.add(candidate)
+                return candidate
+
+    def start(self, endpoint: str, member_id: int, seeds: tuple[str, ...]) -> None:
+        config = MemberConfig(member_id, endpoint)
+        self.ids[endpoint] = member_id
+        self.ticks_ms.setdefault(endpoint, self.rng.uniform(8.0, 13.0))
+        self.net.add(config, seeds, tick_ms=self.ticks_ms[endpoint])
+
+    def join(self) -> str:
+        endpoint = f"tcp://sim-{self.joined}:7000"
+        self.joined += 1
+        others = [e for e, n in self.net.nodes.items() if n.alive]
+        seeds = tuple(self.rng.sample(others, k=min(len(others), self.rng.randint(1, 2))))
+        self.links.update(frozenset((endpoint, s)) for s in seeds)
+        self.start(endpoint, self.fresh_id(), seeds)
+        return endpoint
+
+    def seeds_of(self, endpoint: str) -> tuple[str, ...]:
+        return tuple(sorted(next(iter(link - {endpoint})) for link in self.links if endpoint in link))
+
+    def live(self) -> list[str]:
+        return sorted(e for e, n in self.net.nodes.items() if n.alive)
+
+    def components(self) -> list[set[str]]:
+        live = self.live()
+        edges = [tuple(link) for link in self.links if link not in self.net.cut]
+        return components_of(live, edges)  # type: ignore[arg-type]
+
+
+def _act(world: _World, kind: str) -> str | None:
+    """Carry out one event of ``kind`` if it makes sense now; what happened, or None."""
+    rng, net = world.rng, world.net
+    live = world.live()
+    dead = sorted(e for e, n in net.nodes.items() if not n.alive)
+    if kind in ("crash", "leave") and len(live) >= 2:
+        victim = min(live, key=world.ids.get) if rng.random() < 0.6 else rng.choice(live)  # often the leader
+        (net.crash if kind == "crash" else net.leave)(victim)
+        return f"{kind} {victim} (id {world.ids[victim]})"
+    if kind == "restart" and dead:
+        back = rng.choice(dead)
+        new_id = world.ids[back] if rng.random() < 0.5 else world.fresh_id()
+        world.start(back, new_id, world.seeds_of(back))
+        return f"restart {back} as id {new_id}"
+    if kind == "join" and len(world.ids) < 9:
+        endpoint = world.join()
+        return f"join {endpoint} (id {world.ids[endpoint]}, seeds {world.seeds_of(endpoint)})"
+    if kind.startswith("set-id") and live:
+        who = min(live, key=world.ids.get) if rng.random() < 0.5 else rng.choice(live)
+        old = world.ids[who]
+        candidates = [i for i in range(1, 61) if i not in world.used_ids and (i < old if kind == "set-id-down"
+                                                                              else i > old)]
+        if not candidates:
+            return None
+        new_id = rng.choice(candidates)
+        world.used_ids.add(new_id)
+        world.ids[who] = new_id
+        net.set_id(who, new_id)
+        return f"set-id {who} {old} -> {new_id}"
+    if kind == "partition" and len(live) >= 2:
+        shuffled = live[:]
+        rng.shuffle(shuffled)
+        cut = rng.randint(1, len(shuffled) - 1)
+        groups = (set(shuffled[:cut]), set(shuffled[cut:]))
+        net.partition(*groups)
+        return f"partition {sorted(groups[0])} | {sorted(groups[1])}"
+    if kind == "heal" and net.cut:
+        net.heal()
+        return "heal"
+    return None
+
+
+def _check(world: _World, now_ms: float, since: dict[frozenset, float], outcome: Outcome) -> dict[frozenset, float]:
+    """The promises, in every component unchanged for its grace; returns the components' first-seen times."""
+    fresh: dict[frozenset, float] = {}
+    live_ids = {world.ids[e] for e in world.live()}
+    for component in world.components():
+        key = frozenset((e, world.ids[e]) for e in component)
+        fresh[key] = since.get(key, now_ms)
+        slowest = max(world.ticks_ms[e] for e in component)
+        grace = (defaults.STALENESS_TICKS + defaults.WINDOW) * slowest
+        if now_ms - fresh[key] < grace:
+            continue
+        outcome.checks += 1
+        readouts = {e: world.net.nodes[e].readout for e in component}
+        stable = {e: r.leader for e, r in readouts.items() if r.state == STABLE}
+        minimum = min(world.ids[e] for e in component)
+        problems = []
+        if len(set(stable.values())) > 1:
+            problems.append(("split", f"stable on {sorted(set(stable.values()))}"))
+        claims = [e for e, r in readouts.items() if r.is_leader]
+        if len(claims) > 1:
+            problems.append(("two-claims", f"{claims}"))
+        for e, leader in sorted(stable.items()):
+            if leader not in live_ids:
+                problems.append(("departed", f"{e} stable on {leader}, no live member's ID"))
+            elif leader != minimum:
+                problems.append(("not-minimum", f"{e} stable on {leader}, component minimum {minimum}"))
+        for kind, detail in problems:
+            outcome.violations.append(Violation(now_ms, kind, f"{detail} in {sorted(component)}"))
+    return fresh
+
+
+def explore(seed: int, max_virtual_s: float = 12.0) -> Outcome:
+    """Generate schedule ``seed``, run it, and check it (module docstring)."""
+    world = _World(seed)
+    for _ in range(world.rng.randint(2, 6)):
+        world.join()
+    outcome = Outcome(seed, len(world.ids))
+    horizon_ms = world.rng.uniform(4.0, max_virtual_s) * 1000.0
+    next_event_ms = world.rng.uniform(500.0, 3000.0)
+    since: dict[frozenset, float] = {}
+    now_ms = 0.0
+    while now_ms < horizon_ms:
+        now_ms += CHECK_EVERY_MS
+        world.net.run_until(int(now_ms * MS))
+        if now_ms >= next_event_ms:
+            happened = _act(world, world.rng.choice(KINDS))
+            if happened:
+                outcome.events.append(f"{now_ms:.0f} ms: {happened}")
+            next_event_ms = now_ms + world.rng.choice([world.rng.uniform(50, 700), world.rng.uniform(700, 4000)])
+        since = _check(world, now_ms, since, outcome)
+        if len(outcome.violations) >= 50:
+            break
+    outcome.virtual_ms = now_ms
+    outcome.delivered = world.net.delivered
+    return outcome

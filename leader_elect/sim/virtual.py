@@ -1,0 +1,183 @@
+"""Real Member state machines on a virtual clock, over a network that misbehaves on purpose.
+
+The daemons' logic without their I/O, driven by one seeded random generator: every member
+ticks at its own period (with its own phase), every message takes its own delay (so
+messages reorder), and may be lost or duplicated; links can be cut (partitions), members
+crash, restart and change IDs. The same seed gives the same run, event for event, which
+is what lets a failing schedule be replayed from one number. Nothing here reads a clock,
+a socket or a file: a ``sink`` given per member (the daemon's RecordingSink, for
+example) sees each input and its outputs exactly as the daemon's would.
+"""
+
+from __future__ import annotations
+
+import heapq
+import random
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from ..core.member import Member, MemberConfig, Readout, Step
+from ..core.protocol import Message, encode
+
+
+class Sink(Protocol):
+    """What a member's recorder is told (record.sink.RecordingSink has this shape)."""
+
+    def input(self, seq: int, kind: str, details: dict[str, Any] | None = None) -> None: ...
+    def received(self, seq: int, type_: bytes, payload: list[bytes], sender: bytes) -> None: ...
+    def step(self, seq: int, step: Step) -> None: ...
+    def maybe_flush(self) -> None: ...
+    def close(self) -> None: ...
+
+
+@dataclass
+class Network:
+    """How the links behave: delay uniform in [delay_min_ms, delay_max_ms], then loss and duplication."""
+
+    delay_min_ms: float = 0.1
+    delay_max_ms: float = 1.0
+    loss: float = 0.0
+    duplicate: float = 0.0
+
+
+@dataclass
+class Node:
+    member: Member
+    tick_ns: int
+    sink: Sink | None = None
+    alive: bool = True
+    generation: int = 0  # a restart starts a new tick chain; ticks of the old one are dropped
+    input_seq: int = 0
+    readout: Readout = field(default_factory=lambda: Readout(None, "electing", False))
+    routing_id: bytes = b""
+
+
+class VirtualNet:
+    """Members by endpoint; ``run_until`` advances virtual time, event by event, in a fixed order."""
+
+    def __init__(self, seed: int, network: Network | None = None) -> None:
+        self.rng = random.Random(seed)
+        self.network = network or Network()
+        self.now_ns = 0
+        self.nodes: dict[str, Node] = {}
+        self.cut: set[frozenset[str]] = set()  # links that drop everything (a partition)
+        self._queue: list[tuple[int, int, str, str, Any]] = []
+        self._order = 0
+        self.delivered = self.lost = self.duplicated = 0
+
+    def clock_ns(self) -> int:
+        return self.now_ns
+
+    # --- the cast ---------------------------------------------------------------
+
+    def add(self, config: MemberConfig, seeds: tuple[str, ...] = (), tick_ms: float = 10.0,
+            sink: Sink | None = None) -> Node:
+        """Start a member now (its first tick after a random phase within one period). Endpoints are
+        labels (nothing is dialled) but must be valid on the wire (``tcp://``): messages are handed
+        over decoded, and a recording of this run must decode them again in replay."""
+        if not config.endpoint.startswith("tcp://"):
+            raise ValueError(f"endpoint {config.endpoint!r}: the protocol takes tcp:// endpoints only")
+        node = Node(Member(config, seeds), int(tick_ms * 1e6), sink, routing_id=self.rng.randbytes(5))
+        previous = self.nodes.get(config.endpoint)
+        node.generation = previous.generation + 1 if previous else 0
+        self.nodes[config.endpoint] = node
+        self._feed(node, "start", node.member.start)
+        self._schedule(self.now_ns + self.rng.randrange(1, node.tick_ns + 1), "tick", config.endpoint,
+                       node.generation)
+        return node
+
+    def crash(self, endpoint: str) -> None:
+        """kill -9: no BYE, nothing more from it, nothing delivered to it."""
+        node = self.nodes[endpoint]
+        node.alive = False
+        node.generation += 1
+        if node.sink is not None:
+            node.sink.close()
+
+    def leave(self, endpoint: str) -> None:
+        """A graceful stop: BYE to its neighbours, then gone."""
+        node = self.nodes[endpoint]
+        self._feed(node, "leave", node.member.leave)
+        self.crash(endpoint)
+
+    def set_id(self, endpoint: str, new_id: int) -> None:
+        node = self.nodes[endpoint]
+        self._feed(node, "set-id", lambda: node.member.set_id(new_id), {"new_id": new_id})
+
+    def partition(self, *groups: set[str]) -> None:
+        """Cut every link between members of different groups (members in no group keep their links)."""
+        placed = {e: i for i, group in enumerate(groups) for e in group}
+        self.cut = {frozenset((a, b)) for a in placed for b in placed if placed[a] != placed[b]}
+
+    def heal(self) -> None:
+        self.cut = set()
+
+    def live(self) -> dict[str, Node]:
+        return {e: n for e, n in self.nodes.items() if n.alive}
+
+    # --- time ---------------------------------------------------------------------
+
+    def run_until(self, t_ns: int, observe: Callable[[int], None] | None = None) -> None:
+        """Process every event up to ``t_ns``; ``observe(now)`` after each tick of any member."""
+        while self._queue and self._queue[0][0] <= t_ns:
+            when, _, kind, endpoint, payload = heapq.heappop(self._queue)
+            self.now_ns = when
+            node = self.nodes.get(endpoint)
+            if node is None or not node.alive:
+                continue
+            if kind == "tick":
+                if payload != node.generation:
+                    continue
+                self._feed(node, "tick", node.member.tick)
+                if node.sink is not None:
+                    node.sink.maybe_flush()
+                self._schedule(when + node.tick_ns, "tick", endpoint, node.generation)
+                if observe is not None:
+                    observe(when)
+            else:
+                self._deliver(node, *payload)
+        self.now_ns = max(self.now_ns, t_ns)
+
+    def _deliver(self, node: Node, sender: bytes, message: Message, frames: list[bytes]) -> None:
+        self.delivered += 1
+        sink = node.sink
+        self._feed(node, "receive", lambda: node.member.receive(message),
+                   record=None if sink is None else lambda seq: sink.received(seq, message.type, frames, sender))
+
+    def _schedule(self, when: int, kind: str, endpoint: str, payload: Any) -> None:
+        self._order += 1
+        heapq.heappush(self._queue, (when, self._order, kind, endpoint, payload))
+
+    def _feed(self, node: Node, kind: str, call: Callable[[], Step], details: dict[str, Any] | None = None,
+              record: Callable[[int], None] | None = None) -> Step:
+        """The daemon's one door (node/daemon.py ``_feed``): record the input, run it, record and send."""
+        node.input_seq += 1
+        seq = node.input_seq
+        if node.sink is not None:
+            if record is not None:
+                record(seq)
+            else:
+                node.sink.input(seq, kind, details)
+        step = call()
+        node.readout = step.readout
+        if node.sink is not None:
+            node.sink.step(seq, step)
+        encoded: dict[int, list[bytes]] = {}  # a tick's estimate goes to every neighbour: encode it once
+        for endpoint, message in step.sends:
+            frames = encoded.get(id(message))
+            if frames is None:
+                frames = encoded[id(message)] = encode(message)
+            self._send(node, endpoint, message, frames)
+        return step
+
+    def _send(self, sender: Node, endpoint: str, message: Message, frames: list[bytes]) -> None:
+        network = self.network
+        if frozenset((sender.member.config.endpoint, endpoint)) in self.cut or self.rng.random() < network.loss:
+            self.lost += 1
+            return
+        copies = 2 if network.duplicate and self.rng.random() < network.duplicate else 1
+        self.duplicated += copies - 1
+        for _ in range(copies):
+            delay = self.rng.uniform(network.delay_min_ms, network.delay_max_ms)
+            self._schedule(self.now_ns + int(delay * 1e6), "deliver", endpoint, (sender.routing_id, message, frames))

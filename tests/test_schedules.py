@@ -1,0 +1,80 @@
+"""Seeded random schedules of the real members on the virtual-time network (sim/schedules.py):
+no schedule breaks a promise, a seed replays exactly, the checker catches a broken readout, and
+a recorded virtual run replays bit for bit."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import leader_elect.core.member as member_module
+from leader_elect.core.member import MemberConfig
+from leader_elect.record.replay import replay
+from leader_elect.record.sink import RecordingSink
+from leader_elect.record.writer import Recorder
+from leader_elect.sim.schedules import explore
+from leader_elect.sim.virtual import Network, VirtualNet
+
+CI_SEEDS = range(300)
+
+
+@pytest.mark.parametrize("block", range(6))
+def test_no_schedule_breaks_a_promise(block: int) -> None:
+    seeds = [s for s in CI_SEEDS if s % 6 == block]
+    failing = [o.to_dict() for o in map(explore, seeds) if not o.ok]
+    assert not failing, json.dumps(failing[:2], indent=1)
+
+
+def test_a_seed_replays_exactly() -> None:
+    first, again = explore(7), explore(7)
+    assert first.events and first.events == again.events
+    assert (first.checks, first.delivered, first.virtual_ms) == (again.checks, again.delivered, again.virtual_ms)
+
+
+def test_the_checker_catches_a_readout_that_names_passing_values(monkeypatch: pytest.MonkeyPatch) -> None:
+    def sloppy(window):  # stable as soon as a quarter of the window agrees: names integers on the way
+        candidates = [c for _, c, _ in window]
+        return candidates[-1] if candidates[-1] >= 1 and candidates.count(candidates[-1]) >= len(candidates) // 4 \
+            else None
+
+    monkeypatch.setattr(member_module, "steady_candidate", sloppy)
+    broken = [o for o in map(explore, range(40)) if not o.ok]
+    assert broken, "a readout this sloppy must be caught"
+    assert {v.kind for o in broken for v in o.violations} & {"departed", "not-minimum", "split"}
+
+
+def test_the_cli_runs_schedules_and_names_the_replay_command() -> None:
+    result = subprocess.run([sys.executable, "-m", "leader_elect", "explore", "--seeds", "3", "--first", "11",
+                             "--json", "--verbose"], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["schedules"] == 3 and report["failing"] == []
+    assert [o["replay"] for o in report["outcomes"]][0] == "leader-elect explore --seed 11 --verbose"
+
+
+def test_a_recorded_virtual_run_replays_bit_for_bit(tmp_path: Path) -> None:
+    """Loss, duplication and reordering, a crash and an ID change, recorded by the daemon's sink."""
+    net = VirtualNet(5, Network(delay_min_ms=0.1, delay_max_ms=15.0, loss=0.1, duplicate=0.05))
+    endpoints = [f"tcp://sim-{i}:7000" for i in range(4)]
+    for i, endpoint in enumerate(endpoints):
+        config = MemberConfig(i + 2, endpoint)
+        header = {"config": config.to_dict(), "seeds": endpoints[:i], "tick_ms": 10.0, "bind": endpoint,
+                  "process": endpoint}
+        sink = RecordingSink(lambda extra, h=header, e=endpoint: Recorder(
+            tmp_path, e[6:11], "run", {**h, **extra}, clock_ns=net.clock_ns), log=print)
+        net.add(config, tuple(endpoints[:i]), tick_ms=9.0 + i, sink=sink)
+    net.run_until(3_000_000_000)
+    net.crash(endpoints[0])
+    net.run_until(5_000_000_000)
+    net.set_id(endpoints[1], 1)
+    net.run_until(8_000_000_000)
+    for node in net.live().values():
+        node.sink.close()
+    assert net.lost and net.duplicated
+    result = replay(tmp_path)
+    assert result["match"], result
+    assert all(m["ticks_replayed"] > 250 for m in result["members"])
