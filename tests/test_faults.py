@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from leader_elect.core.protocol import StatusRequest
+from leader_elect.core.protocol import TAG, StatusRequest
 from leader_elect.node import client
 from leader_elect.node.faults import FaultInjector
 from leader_elect.ops.local import FAST_SETTINGS, LocalCluster, send_and_count, wait_steady, wait_until
@@ -114,7 +114,7 @@ def test_a_hundred_thousand_bad_frames_change_nothing(tmp_path: Path) -> None:
         wait_steady(target)
         wait_steady(twin)
         frames = _fuzz_frames(100_000, seed=11)
-        assert sum(1 for f in frames if len(f) == 3 and f[0] == b"LE/1") > 1000  # many are near-valid
+        assert sum(1 for f in frames if len(f) == 3 and f[0] == TAG) > 1000  # many are near-valid
         before, after = send_and_count(target, frames, timeout=180)
         expected = before["counters"]["rejects_total"] + len(frames)
         assert target.alive

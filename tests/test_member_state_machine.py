@@ -15,6 +15,7 @@ from leader_elect.core.protocol import (
     TAG,
     Bye,
     Estimate,
+    EstimateV1,
     Hello,
     LeaderRequest,
     ProtocolError,
@@ -213,14 +214,29 @@ def test_codec_round_trip() -> None:
         assert frames[0] == TAG and decode(frames) == message
 
 
+NEWS = b'"low": null, "low_from": 0, "low_tick": 0, "low_hops": 0, "ceiling": 0, "ceiling_tick": 0, "ceiling_hops": 0'
+
+
+def estimate_body(head: bytes, news: bytes = NEWS) -> bytes:
+    return b"{" + head + b", " + news + b"}"
+
+
 @pytest.mark.parametrize(("frames", "reason"), [
     ([TAG, b"ESTIMATE"], "frame-count"),
-    ([b"LE/2", b"ESTIMATE", b"{}"], "version"),
+    ([b"LE/1", b"ESTIMATE", b'{"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1.0}'], "version"),
+    ([b"LE/3", b"ESTIMATE", b"{}"], "version"),
     ([TAG, b"WHAT", b"{}"], "type"),
     ([TAG, b"ESTIMATE", b"x" * 20000], "size"),
-    ([TAG, b"ESTIMATE", b'{"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": Infinity}'], "non-finite"),
-    ([TAG, b"ESTIMATE", b'{"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1e999}'], "x"),
-    ([TAG, b"ESTIMATE", b'{"id": true, "endpoint": "tcp://a:1", "tick": 1, "x": 1}'], "id"),
+    ([TAG, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": Infinity')], "non-finite"),
+    ([TAG, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1e999')], "x"),
+    ([TAG, b"ESTIMATE", estimate_body(b'"id": true, "endpoint": "tcp://a:1", "tick": 1, "x": 1')], "id"),
+    ([TAG, b"ESTIMATE", b'{"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1.0}'], "fields"),  # a v1 body
+    ([TAG, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1',
+                                      NEWS.replace(b'"low_hops": 0', b'"low_hops": -1'))], "low_hops"),
+    ([TAG, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1',
+                                      NEWS.replace(b'"ceiling": 0', b'"ceiling": 2.5'))], "ceiling"),
+    ([TAG, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1',
+                                      NEWS.replace(b'"low": null', b'"low": "1"'))], "x"),
     ([TAG, b"HELLO", b'{"id": 1, "endpoint": "udp://a:1", "reply": false}'], "endpoint"),
     ([TAG, b"BYE", b'{"id": 1}'], "fields"),
     ([TAG, b"BYE", b"[]"], "json"),
@@ -230,6 +246,12 @@ def test_strict_decoding(frames: list[bytes], reason: str) -> None:
     with pytest.raises(ProtocolError) as error:
         decode(frames)
     assert error.value.reason == reason
+
+
+def test_replay_of_old_recordings_still_decodes_protocol_v1() -> None:
+    v1 = [b"LE/1", b"ESTIMATE", b'{"id": 4, "endpoint": "tcp://a:1", "tick": 9, "x": 4.5}']
+    assert decode(v1, legacy=True) == EstimateV1(4, "tcp://a:1", 9, 4.5)
+    assert decode(encode(Hello(4, A, True)), legacy=True) == Hello(4, A, True)
 
 
 @settings(max_examples=300, deadline=None)

@@ -11,7 +11,7 @@ from conftest import random_scenario
 
 from leader_elect.core.errors import ParameterError
 from leader_elect.core.excitation import DEFAULT_MOMENTUM, Momentum, excitation_from_dict, excitation_from_json
-from leader_elect.core.member import Member, MemberConfig
+from leader_elect.core.member import CURRENT_RULES, Member, MemberConfig
 from leader_elect.core.protocol import Estimate
 from leader_elect.sim import graphs
 from leader_elect.sim.arrays import simulate
@@ -54,18 +54,21 @@ def test_the_deadband_ignores_a_creep_below_it_and_is_validated() -> None:
 RING_IDS = [3, 11, 1, 15, 7, 6, 4, 9, 8, 12, 16, 2, 13, 14, 10, 5]
 
 
-def _ring_cluster(design: Momentum) -> tuple[Net, dict[str, str]]:
+def _ring_cluster(design: Momentum, rules: int = CURRENT_RULES) -> tuple[Net, dict[str, str]]:
     """16 members on a ring, IDs scattered, run until every readout is stable on 1."""
     names = graphs.names(16)
-    net, endpoints = Net.from_edges(graphs.ring(16), dict(zip(names, RING_IDS, strict=True)), excitation=design)
+    net, endpoints = Net.from_edges(graphs.ring(16), dict(zip(names, RING_IDS, strict=True)), excitation=design,
+                                    rules=rules)
     net.settle(1, limit=10_000, extra=0)
     return net, endpoints
 
 
-@pytest.mark.parametrize("deadband", [0.0, DEFAULT_MOMENTUM.deadband])
-def test_a_restarted_member_that_is_not_the_leader_leaves_the_others_stable(deadband: float) -> None:
-    """Without the deadband the small creep of the settled profile grows into an overshoot."""
-    net, endpoints = _ring_cluster(replace(DEFAULT_MOMENTUM, deadband=deadband))
+@pytest.mark.parametrize(("deadband", "rules"), [(0.0, 2), (0.0, CURRENT_RULES), (DEFAULT_MOMENTUM.deadband, 2),
+                                                 (DEFAULT_MOMENTUM.deadband, CURRENT_RULES)])
+def test_a_restarted_member_that_is_not_the_leader_leaves_the_others_stable(deadband: float, rules: int) -> None:
+    """Without the deadband the small creep of the settled profile grows into an overshoot, which the
+    steadiness readout of rules 2 took for a climb; the confirmed readout of rules 3 does not."""
+    net, endpoints = _ring_cluster(replace(DEFAULT_MOMENTUM, deadband=deadband), rules)
     victim = endpoints[str(RING_IDS.index(16) + 1)]
     gone = net.remove(victim)
     for _ in range(1500):  # its neighbours drop it and the profile settles without it
@@ -77,7 +80,7 @@ def test_a_restarted_member_that_is_not_the_leader_leaves_the_others_stable(dead
         net.round()
         others_unsettled += not net.stable_on(1, but=victim)
     assert net.stable_on(1)
-    if deadband:
+    if deadband or rules >= 3:
         assert others_unsettled == 0
     else:
         assert others_unsettled > 50

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from leader_elect.node.settings import build_settings, load_config_file
+from leader_elect.core.protocol import TAG
+from leader_elect.node.settings import SettingsError, build_settings, load_config_file
 from leader_elect.ops.local import FAST_SETTINGS, LocalCluster, send_and_count, wait_until
 from leader_elect.ops.ports import free_port
 
@@ -39,7 +40,7 @@ def test_metrics_and_json_logs_of_a_real_member(tmp_path: Path) -> None:
         assert metrics["leader_elect_ticks_total"] >= FAST_SETTINGS["window"]
         assert metrics["leader_elect_messages_in_total"] > 0
         assert 0 <= metrics["leader_elect_tick_lag_seconds"] < 5
-        send_and_count(first, [[b"LE/1", b"NOPE", b"{}"]] * 3)
+        send_and_count(first, [[TAG, b"NOPE", b"{}"]] * 3)
         wait_until(lambda: scrape(port).get('leader_elect_rejects_total{reason="type"}') == 3, timeout=30,
                    what="the rejects in the metrics")
         records = [json.loads(line) for line in (tmp_path / f"member-{first.port}.log").read_text().splitlines()]
@@ -52,3 +53,15 @@ def test_the_example_config_is_valid() -> None:
     example = Path(__file__).resolve().parents[1] / "services" / "member.example.toml"
     settings = build_settings(load_config_file(example))
     assert settings.config.member_id == 17 and settings.keys is None and settings.log_format == "text"
+
+
+def test_failure_detection_is_given_in_milliseconds_or_ticks() -> None:
+    base = {"id": 3, "bind": "tcp://127.0.0.1:7703", "tick_ms": 10}
+    assert build_settings({**base, "detect_ms": 120}).config.staleness_ticks == 12
+    assert build_settings({**base, "detect_ms": 121}).config.staleness_ticks == 13  # whole ticks, rounded up
+    assert build_settings({**base, "tick_ms": 4, "detect_ms": 100}).config.staleness_ticks == 25
+    assert build_settings(base).config.staleness_ticks == 25
+    for bad, message in (({"detect_ms": 0}, "positive"), ({"detect_ms": "1s"}, "positive"),
+                         ({"detect_ms": 100, "staleness_ticks": 10}, "not both")):
+        with pytest.raises(SettingsError, match=message):
+            build_settings({**base, **bad})

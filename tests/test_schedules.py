@@ -36,12 +36,11 @@ def test_a_seed_replays_exactly() -> None:
 
 
 def test_the_checker_catches_a_readout_that_names_passing_values(monkeypatch: pytest.MonkeyPatch) -> None:
-    def sloppy(window):  # stable as soon as a quarter of the window agrees: names integers on the way
-        candidates = [c for _, c, _ in window]
-        return candidates[-1] if candidates[-1] >= 1 and candidates.count(candidates[-1]) >= len(candidates) // 4 \
-            else None
+    def sloppy(self: member_module.Member) -> int | None:  # names floor(x), confirmed or not
+        candidate = self._candidate(self.x)
+        return candidate if candidate >= 1 else None
 
-    monkeypatch.setattr(member_module, "steady_candidate", sloppy)
+    monkeypatch.setattr(member_module.Member, "_confirmed", sloppy)
     broken = [o for o in map(explore, range(40)) if not o.ok]
     assert broken, "a readout this sloppy must be caught"
     assert {v.kind for o in broken for v in o.violations} & {"departed", "not-minimum", "split"}

@@ -13,10 +13,12 @@ below (why: docs/OPERATIONS.md, docs/PROTOCOL.md):
 3. Quiet join: without an initial estimate, a member sends no ESTIMATE until it hears one
    (or ``listen_ticks`` pass), starts from the lowest heard clipped into [mu, M_i], and says
    HELLO to its neighbours meanwhile.                                (``_listen``, ``_start_from``)
-4. Readout: candidate floor(x + 1e-9) (``defaults.candidate``); ``stable`` only after a steady
-   ``window``; alone, only after ``isolation_ticks`` of silence unless it already led.
-                                                                        (``_compute_readout``)
-5. ``rules`` names the revision: recordings made with rules 1 replay by rules 1.
+4. Readout: candidate floor(x + 1e-9) (``defaults.candidate``); ``stable`` only once confirmed by
+   the news every ESTIMATE carries (rules 3: a member with that ID sits at it, no estimate known
+   is below it; rules 1-2: a steady ``window``); alone, only after ``isolation_ticks`` of silence
+   unless it already led.                   (``_within_reach``, ``_confirmed``, ``_compute_readout``)
+5. ``rules`` names the revision: recordings made with rules 1 or 2 replay by their rules (and
+   decode their protocol v1 messages).
 """
 
 
@@ -29,7 +31,7 @@ from typing import Any
 
 from . import defaults, law
 from .excitation import DEFAULT_MOMENTUM, Excitation, excitation_from_dict
-from .protocol import Advert, Bye, Estimate, Hello, Message, check_advert
+from .protocol import Advert, Bye, Estimate, EstimateV1, Hello, Message, check_advert
 
 STABLE = "stable"
 ELECTING = "electing"
@@ -40,8 +42,12 @@ FALL_TOLERANCE = 0.01
 ADVERT_TTL = 3
 #: Behaviour revisions (module docstring). A recording names the revision it was made with, so
 #: replay runs it by the same rules; recordings made before revisions were named are rules 1.
-RULES = (1, 2)
-CURRENT_RULES = 2
+RULES = (1, 2, 3)
+CURRENT_RULES = 3
+#: Rules 3: a confirmed readout must hold this many ticks in a row before it says ``stable``.
+CONFIRM_TICKS = 3
+#: Rules 3: news no longer believed is remembered for this many staleness periods (``_within_reach``).
+NEWS_MEMORY = 3
 
 
 def steady_candidate(window: Iterable[tuple[float, int, float]]) -> int | None:
@@ -124,6 +130,7 @@ class Neighbour:
     x: float | None
     last_heard: int
     since: int
+    tick: int = 0  # its tick as of its last ESTIMATE
 
 
 @dataclass(frozen=True)
@@ -203,6 +210,13 @@ class Member:
         self._last_heard_anyone = 0  # rules 2: the tick of the last message heard (or of the start)
         self._adverts: dict[int, tuple[str, int]] = {}  # advertiser's ID -> (value, tick heard)
         self._shown_value: str | None = None  # the leader's value as last reported (leader-value events)
+        #: Rules 3: news by the member it is about: (value, its tick, hops, our tick when it last advanced).
+        self._lows: dict[int, tuple[float, int, int, int]] = {}  # origin -> (value, tick, hops, heard at)
+        self._ceilings: dict[int, tuple[float, int, int, int]] = {}
+        #: Rules 3: what we know (``_within_reach``), sent with every ESTIMATE.
+        self._known: tuple[float | None, int, int, int, int, int, int] = (None, 0, 0, 0, 0, 0, 0)
+        self._confirmations = 0  # consecutive ticks that confirmed _last_confirmed
+        self._last_confirmed: int | None = None
 
     # --- inputs ---------------------------------------------------------------
 
@@ -234,6 +248,11 @@ class Member:
         known.id = message.id  # type: ignore[attr-defined]
         step.events.extend(self._check_duplicate(endpoint, known.id))
         if isinstance(message, Estimate):
+            known.x = message.x
+            known.tick = message.tick
+            if self.config.rules >= 3:
+                self._hear_news(message)
+        elif isinstance(message, EstimateV1):
             known.x = message.x
         if isinstance(message, Advert) and message.origin != self.member_id:
             self._adverts[message.origin] = (message.value, self.ticks)
@@ -275,8 +294,13 @@ class Member:
         self._last_k = k
         self._history.append((self.x, self._candidate(self.x), h))
         self.ticks += 1
+        if self.config.rules >= 3:
+            self._known = self._within_reach()
         step.events.extend(self._update_readout())
-        estimate = Estimate(self.member_id, self.config.endpoint, self.ticks, self.x)
+        if self.config.rules >= 3:
+            estimate: Message = Estimate(self.member_id, self.config.endpoint, self.ticks, self.x, *self._known)
+        else:
+            estimate = EstimateV1(self.member_id, self.config.endpoint, self.ticks, self.x)
         step.sends.extend((endpoint, estimate) for endpoint in sorted(self.neighbours))
         step.sends.extend(self._hellos_due())
         step.sends.extend(self._adverts_due())
@@ -363,6 +387,62 @@ class Member:
     def _candidate(x: float) -> int:
         return defaults.candidate(x)
 
+    def _hear_news(self, message: Estimate) -> None:
+        """Rules 3: note the news the sender relays, keyed by the member it is about; only a later tick
+        of that member replaces what we have (a slower path brings older news), and news that has
+        come NEWS_HOPS hops is not taken. What the sender says of itself is its estimate, which the
+        neighbour table holds."""
+        if message.low is not None and message.low_from not in (0, message.id):
+            self._note(self._lows, message.low_from, message.low_tick, message.low_hops + 1, message.low)
+        if message.ceiling and message.ceiling != message.id:
+            self._note(self._ceilings, message.ceiling, message.ceiling_tick, message.ceiling_hops + 1, 0.0)
+
+    def _note(self, table: dict[int, tuple[float, int, int, int]], origin: int, tick: int, hops: int,
+              value: float) -> None:
+        if origin == self.member_id or hops > defaults.NEWS_HOPS:
+            return  # our own news is our own state, never hearsay; news from too far is not taken
+        held = table.get(origin)
+        if held is None or tick > held[1]:
+            table[origin] = (value, tick, hops, self.ticks)
+
+    def _within_reach(self) -> tuple[float | None, int, int, int, int, int, int]:
+        """Rules 3: (low, low_from, low_tick, low_hops, ceiling, ceiling_tick, ceiling_hops): the lowest
+        estimate we know of and the lowest ID we know of sitting at its own ID, from us, our neighbours
+        and the news they relay. News of a member whose tick has not advanced for ``staleness_ticks``
+        (it left, crashed, is cut off, or its estimate left its ID) is no longer believed, as a silent
+        neighbour is dropped; it is remembered, so that the same old news relayed again cannot revive
+        it, for NEWS_MEMORY staleness periods, and no news travels more than NEWS_HOPS hops, so none
+        circulates for ever on a cycle. This makes a departed leader's news die out on any topology."""
+        stale = self.ticks - self.config.staleness_ticks
+        forgotten = self.ticks - NEWS_MEMORY * self.config.staleness_ticks
+        for table in (self._lows, self._ceilings):
+            for origin in [o for o, entry in table.items() if entry[3] < forgotten]:
+                del table[origin]
+        # Candidates as (value, origin, -tick, hops): the lowest wins, and of the same news the latest.
+        lows = [(self.x, self.member_id, -self.ticks, 0)]
+        lows += [(value, origin, -tick, hops) for origin, (value, tick, hops, heard) in self._lows.items()
+                 if heard >= stale]
+        ceilings = [(self.member_id, -self.ticks, 0)] if self.x == self.member_id else []
+        ceilings += [(origin, -tick, hops) for origin, (_, tick, hops, heard) in self._ceilings.items()
+                     if heard >= stale]
+        for neighbour in self.neighbours.values():
+            if neighbour.x is not None:
+                lows.append((neighbour.x, neighbour.id, -neighbour.tick, 1))
+                if neighbour.x == neighbour.id:
+                    ceilings.append((neighbour.id, -neighbour.tick, 1))
+        low, low_from, low_tick, low_hops = min(lows)
+        ceiling, ceiling_tick, ceiling_hops = min(ceilings) if ceilings else (0, 0, 0)
+        return low, low_from, -low_tick, low_hops, ceiling, -ceiling_tick, ceiling_hops
+
+    def _confirmed(self) -> int | None:
+        """Rules 3: the candidate, if every estimate within reach is at least it and a member with it as
+        its ID sits at its ID within reach (docs/SAFETY.md); else None."""
+        low, ceiling = self._known[0], self._known[4]
+        candidate = self._candidate(self.x)
+        if candidate < 1 or ceiling != candidate or low is None:
+            return None
+        return candidate if low >= candidate - defaults.READOUT_TOLERANCE else None
+
     def _compute_readout(self) -> Readout:
         window = self._history
         if len(window) < self.config.window or (self.config.rules < 2 and self.seeds and not self.neighbours):
@@ -370,7 +450,14 @@ class Member:
         if self.config.rules >= 2 and not self.neighbours and not self.readout.is_leader and \
                 self.ticks - self._last_heard_anyone < self.config.isolation_ticks:
             return Readout(None, ELECTING, False)  # alone, but maybe only for a moment
-        candidate = steady_candidate(window)
+        if self.config.rules >= 3:
+            confirmed = self._confirmed()
+            self._confirmations = self._confirmations + 1 if confirmed is not None and \
+                confirmed == self._last_confirmed else (1 if confirmed is not None else 0)
+            self._last_confirmed = confirmed
+            candidate = confirmed if self._confirmations >= CONFIRM_TICKS else None
+        else:
+            candidate = steady_candidate(window)
         if candidate is None:
             return Readout(None, ELECTING, False)
         return Readout(candidate, STABLE, self.x == self.member_id == candidate)

@@ -1,8 +1,11 @@
-"""Wire protocol v1: versioned multipart frames with a strict decoder (docs/PROTOCOL.md).
+"""Wire protocol v2: versioned multipart frames with a strict decoder (docs/PROTOCOL.md).
 
 Every message is three ZeroMQ frames:
 
-    [ b"LE/1", TYPE (ASCII), BODY (UTF-8 JSON object) ]
+    [ b"LE/2", TYPE (ASCII), BODY (UTF-8 JSON object) ]
+
+Members of protocol v1 (``LE/1``, whose ESTIMATE had no confirmation fields) are refused with
+the reason ``version``; replay of their recordings still decodes v1 (``legacy``).
 
 Decoding is strict: exact frame count, tag and type; size limits; a JSON object
 with exactly the expected fields, of the expected types, finite and in range.
@@ -18,7 +21,9 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any, ClassVar
 
-TAG = b"LE/1"
+TAG = b"LE/2"
+TAG_V1 = b"LE/1"  # recordings made before the ESTIMATE carried its confirmation fields
+MAX_HOPS = 4096
 MAX_BODY_BYTES = 16 * 1024
 MAX_ENDPOINT_CHARS = 256
 MAX_ID = 2**53  # IDs are exact integers in JSON doubles up to here
@@ -59,7 +64,31 @@ class Hello(Message):
 
 @dataclass(frozen=True)
 class Estimate(Message):
-    """My estimate ``x`` after my tick ``tick``."""
+    """My estimate ``x`` after my tick ``tick``, and the freshest news I relay: ``low``, the lowest
+    estimate I know of (None: none but mine), held by member ``low_from`` at its tick ``low_tick``,
+    ``low_hops`` hops from me; ``ceiling``, the lowest ID I know of whose member's estimate sits at
+    that ID (0: none), as of that member's tick ``ceiling_tick``, ``ceiling_hops`` hops from me. The
+    readout confirms a leader with them (docs/SAFETY.md)."""
+
+    id: int
+    endpoint: str
+    tick: int
+    x: float
+    low: float | None = None
+    low_from: int = 0
+    low_tick: int = 0
+    low_hops: int = 0
+    ceiling: int = 0
+    ceiling_tick: int = 0
+    ceiling_hops: int = 0
+    type: ClassVar[bytes] = b"ESTIMATE"
+    peer: ClassVar[bool] = True
+
+
+@dataclass(frozen=True)
+class EstimateV1(Message):
+    """The ESTIMATE of protocol v1 (``LE/1``), without the confirmation fields: what members of rules
+    1 and 2 sent. Only replay of their recordings decodes it; members on the wire refuse LE/1."""
 
     id: int
     endpoint: str
@@ -146,6 +175,13 @@ MESSAGE_TYPES: dict[bytes, type[Message]] = {
 }
 
 
+def message_type(kind: bytes, legacy: bool = False) -> type[Message] | None:
+    """The class of a message type; ``legacy``: as protocol v1 had it (replay of old recordings)."""
+    if legacy and kind == EstimateV1.type:
+        return EstimateV1
+    return MESSAGE_TYPES.get(kind)
+
+
 def encode(message: Message) -> list[bytes]:
     return [TAG, message.type, json.dumps(message.body(), separators=(",", ":"), allow_nan=False).encode()]
 
@@ -154,14 +190,15 @@ def _reject_constant(token: str) -> float:
     raise ProtocolError("non-finite", token)
 
 
-def decode(frames: list[bytes]) -> Message:
-    """Frames -> Message, or ProtocolError. Never trusts anything from the network."""
+def decode(frames: list[bytes], legacy: bool = False) -> Message:
+    """Frames -> Message, or ProtocolError. Never trusts anything from the network. ``legacy``
+    (replay of a recording made under protocol v1 only): also take LE/1 frames, as v1 messages."""
     if len(frames) != 3:
         raise ProtocolError("frame-count", f"{len(frames)} frames, expected 3")
     tag, kind, raw = frames
-    if tag != TAG:
+    if tag != TAG and not (legacy and tag == TAG_V1):
         raise ProtocolError("version", repr(bytes(tag[:16])))
-    cls = MESSAGE_TYPES.get(bytes(kind))
+    cls = message_type(bytes(kind), legacy=tag == TAG_V1)
     if cls is None:
         raise ProtocolError("type", repr(bytes(kind[:16])))
     if len(raw) > MAX_BODY_BYTES:
@@ -220,6 +257,18 @@ def _field(name: str, value: Any) -> Any:
     if name == "endpoint":
         if not isinstance(value, str) or not value.startswith("tcp://") or len(value) > MAX_ENDPOINT_CHARS:
             raise ProtocolError("endpoint", repr(value)[:60])
+        return value
+    if name == "low":
+        return None if value is None else _field("x", value)
+    if name in ("low_tick", "ceiling_tick"):
+        return _field("tick", value)
+    if name in ("low_hops", "ceiling_hops"):
+        if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_HOPS:
+            raise ProtocolError(name, repr(value)[:40])
+        return value
+    if name in ("ceiling", "low_from"):
+        if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_ID:
+            raise ProtocolError(name, f"{value!r} is not 0 or an ID")
         return value
     if name == "reply":
         if not isinstance(value, bool):

@@ -7,6 +7,7 @@ start with one clear line.
 
 from __future__ import annotations
 
+import math
 import re
 import tomllib
 from dataclasses import dataclass
@@ -30,7 +31,7 @@ DEFAULT_WINDOW = defaults.WINDOW
 DEFAULT_LISTEN_TICKS = defaults.LISTEN_TICKS
 
 CONFIG_KEYS = {
-    "id", "bind", "peers", "tick_ms", "mu", "kappa", "h", "staleness_ticks", "window", "hello_every",
+    "id", "bind", "peers", "tick_ms", "mu", "kappa", "h", "staleness_ticks", "detect_ms", "window", "hello_every",
     "initial_estimate", "listen_ticks", "isolation_ticks", "drop_probability", "delay_ms", "fault_seed",
     "keys", "metrics_port", "metrics_host", "log_format", "log_max_bytes", "log_max_age", "advertise"
 }
@@ -82,6 +83,19 @@ def load_config_file(path: str | Path) -> dict[str, Any]:
     return dict(table)
 
 
+def staleness_from(values: dict[str, Any], tick_ms: float) -> Any:
+    """Failure detection: ``detect_ms`` (milliseconds of silence before a neighbour is dropped, rounded
+    up to whole ticks) or ``staleness_ticks``; not both."""
+    detect_ms = values.get("detect_ms")
+    if detect_ms is None:
+        return values.get("staleness_ticks", DEFAULT_STALENESS_TICKS)
+    if "staleness_ticks" in values:
+        raise SettingsError("give detect_ms or staleness_ticks, not both")
+    if isinstance(detect_ms, bool) or not isinstance(detect_ms, (int, float)) or not detect_ms > 0:
+        raise SettingsError(f"detect_ms must be a positive number of milliseconds, got {detect_ms!r}")
+    return max(1, math.ceil(detect_ms / tick_ms - 1e-9))
+
+
 def build_settings(values: dict[str, Any]) -> DaemonSettings:
     """Merge, check and freeze the settings of one member."""
     if "id" not in values or values["id"] is None:
@@ -94,6 +108,7 @@ def build_settings(values: dict[str, Any]) -> DaemonSettings:
     tick_ms = values.get("tick_ms", DEFAULT_TICK_MS)
     if isinstance(tick_ms, bool) or not isinstance(tick_ms, (int, float)) or not 0.1 <= tick_ms <= 60_000:
         raise SettingsError(f"tick_ms must be a number in [0.1, 60000], got {tick_ms!r}")
+    staleness_ticks = staleness_from(values, float(tick_ms))
     try:
         h = values.get("h", DEFAULT_EXCITATION)
         excitation = h if isinstance(h, Excitation) else excitation_from_dict(h)
@@ -103,7 +118,7 @@ def build_settings(values: dict[str, Any]) -> DaemonSettings:
             mu=float(values.get("mu", DEFAULT_MU)),
             kappa=float(values.get("kappa", DEFAULT_KAPPA)),
             excitation=excitation,
-            staleness_ticks=values.get("staleness_ticks", DEFAULT_STALENESS_TICKS),
+            staleness_ticks=staleness_ticks,
             window=values.get("window", DEFAULT_WINDOW),
             hello_every=values.get("hello_every", 20),
             initial_estimate=values.get("initial_estimate"),

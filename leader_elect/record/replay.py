@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from ..core.member import Member, MemberConfig, tick_fields
-from ..core.protocol import MESSAGE_TYPES, Message, decode, from_body
+from ..core.protocol import Message, decode, from_body, message_type
 from .reader import Entry, member_files, read_file
 from .reader import inputs as record_inputs
 from .writer import group_sends
@@ -138,7 +138,7 @@ def _apply(member: Member, record: dict[str, Any]):  # noqa: ANN202
     if kind == "tick":
         return member.tick()
     if kind == "receive":
-        message = received_message(record)
+        message = received_message(record, legacy=member.config.rules < 3)
         return member.receive(message)
     if kind == "set-id":
         return member.set_id(record["new_id"])
@@ -147,13 +147,14 @@ def _apply(member: Member, record: dict[str, Any]):  # noqa: ANN202
     raise ValueError(f"unknown input kind {kind!r}")
 
 
-def received_message(record: dict[str, Any]) -> Message:
+def received_message(record: dict[str, Any], legacy: bool = False) -> Message:
     """A received message as the member decoded it: from the raw frames where a recording has them
     (before batching), else from its recorded fields, with the same checks (the other two frames of
-    an accepted message are the protocol tag and the type)."""
+    an accepted message are the protocol tag and the type). ``legacy``: a member of rules 1 or 2,
+    which spoke protocol v1."""
     if "frames_b64" in record:
-        return decode([base64.b64decode(f) for f in record["frames_b64"]])
-    cls = MESSAGE_TYPES.get(record["type"].encode())
+        return decode([base64.b64decode(f) for f in record["frames_b64"]], legacy=legacy)
+    cls = message_type(record["type"].encode(), legacy=legacy)
     if cls is None:
         raise ValueError(f"unknown message type {record['type']!r}")
     return from_body(cls, record["message"])
