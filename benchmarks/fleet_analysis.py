@@ -3,7 +3,7 @@
 The recording is synthesised, not run in real time: the real Member state machines on the
 virtual-time network (leader_elect/sim/virtual.py: 10 ms ticks with random phases, message
 delays of 0.1-1 ms), each recorded by the daemon's own RecordingSink and Recorder on the
-virtual clock (so chunks span the 500 ms a live member's do). Every ``--churn-min``
+virtual clock (so chunks span the second a live member's do). Every ``--churn-min``
 minutes the leader is killed (-9) and comes back 20 s later. Then the real ``analyze``
 (all of it, and a 5-minute window) and ``replay`` run over it, timed. Asserts nothing.
 

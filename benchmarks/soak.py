@@ -20,7 +20,7 @@ Printed (figures, no assertions):
   after its start, past its first file rotation, to its end, at least 120 s), in MB per
   hour: median and largest; and the resident set of every member at the end;
 - MCAP loss on kill -9: wall time from the last record that made it into the killed
-  member's file to the kill (bounded by the 500 ms flush), median and largest, and
+  member's file to the kill (bounded by the 1 s flush), median and largest, and
   whether every killed file was readable.
 
     python benchmarks/soak.py [--members 16] [--seconds 600] [--churn-s 10] [--loss 0.05] [--setting K=V ...]

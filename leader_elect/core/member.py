@@ -298,7 +298,7 @@ class Member:
             self._known = self._within_reach()
         step.events.extend(self._update_readout())
         if self.config.rules >= 3:
-            estimate: Message = Estimate(self.member_id, self.config.endpoint, self.ticks, self.x, *self._known)
+            estimate: Message = Estimate(self.member_id, self.config.endpoint, self.ticks, self.x, *self._news())
         else:
             estimate = EstimateV1(self.member_id, self.config.endpoint, self.ticks, self.x)
         step.sends.extend((endpoint, estimate) for endpoint in sorted(self.neighbours))
@@ -433,6 +433,16 @@ class Member:
         low, low_from, low_tick, low_hops = min(lows)
         ceiling, ceiling_tick, ceiling_hops = min(ceilings) if ceilings else (0, 0, 0)
         return low, low_from, -low_tick, low_hops, ceiling, -ceiling_tick, ceiling_hops
+
+    def _news(self) -> tuple[float | None, int, int, int, int, int, int]:
+        """What we relay: our ``_known``, except what our own fields already say (news about us is our
+        x, our ID and our tick), which is left out (None / 0) so it costs nothing on the wire or on disk."""
+        low, low_from, low_tick, low_hops, ceiling, ceiling_tick, ceiling_hops = self._known
+        if low_from == self.member_id:
+            low, low_from, low_tick, low_hops = None, 0, 0, 0
+        if ceiling == self.member_id:
+            ceiling, ceiling_tick, ceiling_hops = 0, 0, 0
+        return low, low_from, low_tick, low_hops, ceiling, ceiling_tick, ceiling_hops
 
     def _confirmed(self) -> int | None:
         """Rules 3: the candidate, if every estimate within reach is at least it and a member with it as

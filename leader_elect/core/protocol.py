@@ -65,9 +65,9 @@ class Hello(Message):
 @dataclass(frozen=True)
 class Estimate(Message):
     """My estimate ``x`` after my tick ``tick``, and the freshest news I relay: ``low``, the lowest
-    estimate I know of (None: none but mine), held by member ``low_from`` at its tick ``low_tick``,
+    estimate I know of (None: it is mine), held by member ``low_from`` at its tick ``low_tick``,
     ``low_hops`` hops from me; ``ceiling``, the lowest ID I know of whose member's estimate sits at
-    that ID (0: none), as of that member's tick ``ceiling_tick``, ``ceiling_hops`` hops from me. The
+    that ID (0: none, or mine), as of that member's tick ``ceiling_tick``, ``ceiling_hops`` hops from me. The
     readout confirms a leader with them (docs/SAFETY.md)."""
 
     id: int

@@ -43,11 +43,12 @@ from ..core import defaults
 
 PROFILE = "leader-elect/1"
 #: Every flush closes a zstd chunk, which starts compressing from nothing: at a 10 ms tick with four
-#: neighbours a member-hour took 30.6 MB with 200 ms chunks (benchmarks/recording.py) and about 25 MB
-#: with 500 ms ones. A kill -9 loses at most this tail of the killed member's own records.
-DEFAULT_FLUSH_MS = 500
+#: neighbours a member-hour took 30.6 MB with 200 ms chunks and 30.4 MB with 500 ms ones once
+#: protocol v2's ESTIMATE carried its confirmation news (benchmarks/recording.py), and 1 s chunks take
+#: about a tenth off that. A kill -9 loses at most this tail of the killed member's own records.
+DEFAULT_FLUSH_MS = 1000
 DEFAULT_ROTATE_BYTES = 64 * 1024 * 1024
-DEFAULT_ROTATE_CHUNKS = 600  # 5 minutes a file: the in-memory chunk index stays well under 1 MB
+DEFAULT_ROTATE_CHUNKS = 300  # 5 minutes a file: the in-memory chunk index stays well under 1 MB
 #: Per member: 8 GiB holds a day or so of a member with 16 neighbours (281 MB an hour, measured by
 #: benchmarks/recording.py) and about three days at 4 neighbours (98 MB an hour); 48 h of age.
 DEFAULT_MAX_BYTES = 8 * 1024**3
