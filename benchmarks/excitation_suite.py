@@ -16,6 +16,7 @@ diameter D (the physical floor). Cases run in parallel (``--jobs``).
 Prints a table and the medians; asserts nothing.
 
     python benchmarks/excitation_suite.py [--horizon 20000] [--hold 1000] [--quick]
+    python benchmarks/excitation_suite.py --graphs 20     # the tails: p95 and worst over 20 graphs a family
 """
 
 from __future__ import annotations
@@ -74,35 +75,78 @@ def _non_cut(names: list[str], edges: graphs.Edges, rng: np.random.Generator) ->
 
 def build_cases(seed: int = 1) -> list[Case]:
     rng = np.random.default_rng(seed)
+    return [case for name, edges in topologies(rng).items() for case in cases_for(name, edges, rng)]
+
+
+def cases_for(name: str, edges: graphs.Edges, rng: np.random.Generator) -> list[Case]:
+    """Every case of one topology, at the three ID scales."""
     cases = []
-    for name, edges in topologies(rng).items():
-        n = max(max(int(a), int(b)) for a, b in edges)
-        names = graphs.names(n)
-        diameter = topology.diameter(_structure(names, edges))
-        for scale, top in (("dense", n), ("1e3", 1000), ("1e6", 10**6)):
-            values = rng.permutation(np.arange(1, n + 1)) if scale == "dense" else \
-                rng.choice(np.arange(2, top + 1), size=n, replace=False)
-            ids = {nm: int(v) for nm, v in zip(names, values, strict=True)}
-            leaver = _non_cut(names, edges, rng)
-            lowest = min(ids, key=ids.get)  # type: ignore[arg-type]
-            ids[leaver], ids[lowest] = ids[lowest], ids[leaver]  # the leader can leave cleanly
-            rest = [m for m in names if m != leaver]
-            after_leave = {m: ids[m] for m in rest}
-            kept = [e for e in edges if leaver not in e]
-            cases.append(Case(name, scale, "leader leaves", names, edges, ids, kept, after_leave, "converged",
-                              diameter))
-            # A lower ID joins: the leaver's seat is taken by a newcomer with ID 1, below everyone
-            # (the others hold 2.. in every scale, the leaver having held the minimum).
-            joined = after_leave | {leaver: 1}
-            cases.append(Case(name, scale, "lower joins", names, kept, after_leave, edges, joined, "converged",
-                              diameter))
-            raised = dict(ids)
-            raised[leaver] = max(ids.values()) + 1
-            cases.append(Case(name, scale, "leader raises", names, edges, ids, edges, raised, "converged",
-                              diameter))
-            for start in ("random", "mu", "high"):
-                cases.append(Case(name, scale, f"start {start}", names, edges, None, edges, ids, start, diameter))
+    n = max(max(int(a), int(b)) for a, b in edges)
+    names = graphs.names(n)
+    diameter = topology.diameter(_structure(names, edges))
+    for scale, top in (("dense", n), ("1e3", 1000), ("1e6", 10**6)):
+        values = rng.permutation(np.arange(1, n + 1)) if scale == "dense" else \
+            rng.choice(np.arange(2, top + 1), size=n, replace=False)
+        ids = {nm: int(v) for nm, v in zip(names, values, strict=True)}
+        leaver = _non_cut(names, edges, rng)
+        lowest = min(ids, key=ids.get)  # type: ignore[arg-type]
+        ids[leaver], ids[lowest] = ids[lowest], ids[leaver]  # the leader can leave cleanly
+        rest = [m for m in names if m != leaver]
+        after_leave = {m: ids[m] for m in rest}
+        kept = [e for e in edges if leaver not in e]
+        cases.append(Case(name, scale, "leader leaves", names, edges, ids, kept, after_leave, "converged",
+                          diameter))
+        # A lower ID joins: the leaver's seat is taken by a newcomer with ID 1, below everyone
+        # (the others hold 2.. in every scale, the leaver having held the minimum).
+        joined = after_leave | {leaver: 1}
+        cases.append(Case(name, scale, "lower joins", names, kept, after_leave, edges, joined, "converged",
+                          diameter))
+        raised = dict(ids)
+        raised[leaver] = max(ids.values()) + 1
+        cases.append(Case(name, scale, "leader raises", names, edges, ids, edges, raised, "converged",
+                          diameter))
+        for start in ("random", "mu", "high"):
+            cases.append(Case(name, scale, f"start {start}", names, edges, None, edges, ids, start, diameter))
     return cases
+
+
+#: The random families, each drawn ``--graphs`` times in the tail mode.
+FAMILIES: dict[str, Callable[[np.random.Generator], graphs.Edges]] = {
+    "rgg64": lambda rng: graphs.random_geometric(64, rng),
+    "reg4-256": lambda rng: graphs.random_regular(256, 4, rng),
+    "random16": lambda rng: graphs.random_connected(16, 8, rng),
+}
+TAIL_KINDS = ("leader leaves", "lower joins")
+
+
+def momentum_only(case: Case, horizon: int, hold: int) -> tuple[int | None, float, float]:
+    return run_case(case, DEFAULT_MOMENTUM, horizon, hold)
+
+
+def tails(graph_count: int, horizon: int, hold: int, jobs: int) -> None:
+    """The default design over ``graph_count`` graphs of each random family: median, p95 and worst."""
+    cases = []
+    for family, draw in FAMILIES.items():
+        for g in range(graph_count):
+            rng = np.random.default_rng(1000 + g)
+            cases += [c for c in cases_for(family, draw(rng), rng) if c.kind in TAIL_KINDS]
+    print(f"momentum = {DEFAULT_MOMENTUM.describe()} over {graph_count} graphs per family; rounds until every "
+          f"readout floor(x) is right for {hold} rounds; errors: at rest, and the largest in the hold's second half")
+    print(f"{'family':9} {'IDs':5} {'case':14} | {'median':>7} {'p95':>7} {'worst':>7} {'unsettled':>9} | "
+          f"{'rest p95':>8} {'rest max':>8} | {'hold max':>8}")
+    with ProcessPoolExecutor(jobs) as pool:
+        results = list(pool.map(momentum_only, cases, [horizon] * len(cases), [hold] * len(cases)))
+    groups: dict[tuple[str, str, str], list[tuple[int | None, float, float]]] = {}
+    for case, result in zip(cases, results, strict=True):
+        groups.setdefault((case.topology, case.scale, case.kind), []).append(result)
+    for (family, scale, kind), rows in groups.items():
+        rounds = [float(horizon) if r is None else float(r) for r, _, _ in rows]
+        rests = [rest for r, _, rest in rows if r is not None]
+        holds = [worst for r, worst, _ in rows if r is not None]
+        print(f"{family:9} {scale:5} {kind:14} | {statistics.median(rounds):>7.0f} {np.percentile(rounds, 95):>7.0f} "
+              f"{max(rounds):>7.0f} {sum(r is None for r, _, _ in rows):>9} | "
+              f"{np.percentile(rests, 95) if rests else float('nan'):>8.3f} {max(rests, default=float('nan')):>8.3f} | "
+              f"{max(holds, default=float('nan')):>8.3f}", flush=True)
 
 
 class Network:
@@ -200,7 +244,12 @@ def main() -> None:
     parser.add_argument("--hold", type=int, default=1000)
     parser.add_argument("--quick", action="store_true", help="only the leader-leaves cases")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="cases evaluated in parallel")
+    parser.add_argument("--graphs", type=int, default=0, help="instead: the default design's median, p95 and "
+                        "worst over this many graphs of each random family (rgg64, reg4-256, random16)")
     args = parser.parse_args()
+    if args.graphs:
+        tails(args.graphs, args.horizon, args.hold, args.jobs)
+        return
     cases = [c for c in build_cases() if not args.quick or c.kind == "leader leaves"]
     print(f"momentum = {DEFAULT_MOMENTUM.describe()}; cells: rounds (error at rest / largest error in the "
           f"hold's second half) [best amplitude]")

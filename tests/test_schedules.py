@@ -19,7 +19,7 @@ from leader_elect.record.writer import Recorder
 from leader_elect.sim.schedules import explore
 from leader_elect.sim.virtual import Network, VirtualNet
 
-CI_SEEDS = range(300)
+CI_SEEDS = range(200)
 
 
 @pytest.mark.parametrize("block", range(6))

@@ -46,8 +46,10 @@ RULES = (1, 2, 3)
 CURRENT_RULES = 3
 #: Rules 3: a confirmed readout must hold this many ticks in a row before it says ``stable``.
 CONFIRM_TICKS = 3
-#: Rules 3: news no longer believed is remembered for this many staleness periods (``_within_reach``).
-NEWS_MEMORY = 3
+#: Rules 3: news no longer believed is remembered this many ticks per hop it may travel, beyond
+#: staleness (``_within_reach``): longer than old news can take to come back by any path, so that
+#: none is ever taken again once forgotten.
+NEWS_MEMORY_TICKS_PER_HOP = 2
 
 
 def steady_candidate(window: Iterable[tuple[float, int, float]]) -> int | None:
@@ -410,11 +412,12 @@ class Member:
         estimate we know of and the lowest ID we know of sitting at its own ID, from us, our neighbours
         and the news they relay. News of a member whose tick has not advanced for ``staleness_ticks``
         (it left, crashed, is cut off, or its estimate left its ID) is no longer believed, as a silent
-        neighbour is dropped; it is remembered, so that the same old news relayed again cannot revive
-        it, for NEWS_MEMORY staleness periods, and no news travels more than NEWS_HOPS hops, so none
-        circulates for ever on a cycle. This makes a departed leader's news die out on any topology."""
+        neighbour is dropped. It is remembered for longer than it can take to come back (NEWS_HOPS hops
+        at NEWS_MEMORY_TICKS_PER_HOP ticks each), so that the same old news relayed again round a cycle
+        is not taken again; without this, forgotten news taken again kept a grid electing for seconds.
+        This makes a departed leader's news die out on any topology."""
         stale = self.ticks - self.config.staleness_ticks
-        forgotten = self.ticks - NEWS_MEMORY * self.config.staleness_ticks
+        forgotten = self.ticks - self.config.staleness_ticks - NEWS_MEMORY_TICKS_PER_HOP * defaults.NEWS_HOPS
         for table in (self._lows, self._ceilings):
             for origin in [o for o, entry in table.items() if entry[3] < forgotten]:
                 del table[origin]

@@ -186,6 +186,19 @@ def encode(message: Message) -> list[bytes]:
     return [TAG, message.type, json.dumps(message.body(), separators=(",", ":"), allow_nan=False).encode()]
 
 
+def encode_sends(sends: list[tuple[str, Message]]) -> list[tuple[str, Message, list[bytes]]]:
+    """A step's sends with their frames; a message sent to several endpoints (a tick's estimate goes
+    to every neighbour) is encoded once."""
+    encoded: dict[int, list[bytes]] = {}
+    result = []
+    for endpoint, message in sends:
+        frames = encoded.get(id(message))
+        if frames is None:
+            frames = encoded[id(message)] = encode(message)
+        result.append((endpoint, message, frames))
+    return result
+
+
 def _reject_constant(token: str) -> float:
     raise ProtocolError("non-finite", token)
 

@@ -33,7 +33,7 @@ import zmq
 
 from ..core import defaults
 from ..core.member import Member, MemberConfig, MemberEvent, Step
-from ..core.protocol import ProtocolError, Reply, decode, encode
+from ..core.protocol import ProtocolError, Reply, decode, encode_sends
 from ..record.sink import NullSink, RecordingSink
 from ..record.writer import Recorder
 from .auth import CurveGuard, Guard, OpenDoor, Refusal
@@ -208,11 +208,7 @@ class MemberDaemon:
             self.sink.input(seq, kind, details)
         step = call()
         self.sink.step(seq, step)
-        encoded: dict[int, list[bytes]] = {}  # a tick's estimate goes to every neighbour: encode it once
-        for endpoint, message in step.sends:
-            frames = encoded.get(id(message))
-            if frames is None:
-                frames = encoded[id(message)] = encode(message)
+        for endpoint, _, frames in encode_sends(step.sends):
             self.transport.send_peer(endpoint, frames)
         for event in step.events:
             self._on_event(event)

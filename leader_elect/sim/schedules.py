@@ -12,7 +12,10 @@ of staleness + window ticks of its slowest member:
 - ``two-claims``: two members claiming ``is_leader``;
 - ``departed``: a member stable on a leader that is no live member's ID (a departed member,
   an old ID, a value passed on the way);
-- ``not-minimum``: a member stable on a live member that is not the component's minimum.
+- ``not-minimum``: a member stable on a live member that is not the component's minimum;
+
+and, for liveness, that SETTLE_MS after the last event (links healed) every component has one
+stable leader, its minimum, claimed by exactly one member (``no-leader``).
 
 The same seed replays the same schedule exactly (one ``random.Random`` drives it all), so a
 failing seed is one command away: ``leader-elect explore --seed N --verbose``.
@@ -31,6 +34,7 @@ from .virtual import Network, VirtualNet
 
 MS = 1_000_000
 CHECK_EVERY_MS = 10
+SETTLE_MS = 10_000  # after the last event, links healed: by then every component has its one leader
 KINDS = ("crash", "restart", "leave", "join", "set-id-down", "set-id-up", "partition", "heal")
 
 
@@ -208,6 +212,20 @@ def explore(seed: int, max_virtual_s: float = 12.0) -> Outcome:
         since = _check(world, now_ms, since, outcome)
         if len(outcome.violations) >= 50:
             break
+    # Liveness: heal, let it settle, and ask every component for its one stable leader.
+    world.net.heal()
+    settle_until = now_ms + SETTLE_MS
+    while now_ms < settle_until and len(outcome.violations) < 50:
+        now_ms += CHECK_EVERY_MS
+        world.net.run_until(int(now_ms * MS))
+        since = _check(world, now_ms, since, outcome)
+    for component in world.components():
+        readouts = [world.net.nodes[e].readout for e in component]
+        minimum = min(world.ids[e] for e in component)
+        if not all(r.state == STABLE and r.leader == minimum for r in readouts) or \
+                sum(r.is_leader for r in readouts) != 1:
+            outcome.violations.append(Violation(now_ms, "no-leader", f"{sorted(component)} not all stable on "
+                                                f"{minimum} {SETTLE_MS / 1000:g} s after the last event"))
     outcome.virtual_ms = now_ms
     outcome.delivered = world.net.delivered
     return outcome

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from ..core.member import Member, MemberConfig, Readout, Step
-from ..core.protocol import Message, encode
+from ..core.protocol import Message, encode_sends
 
 
 class Sink(Protocol):
@@ -163,11 +163,7 @@ class VirtualNet:
         node.readout = step.readout
         if node.sink is not None:
             node.sink.step(seq, step)
-        encoded: dict[int, list[bytes]] = {}  # a tick's estimate goes to every neighbour: encode it once
-        for endpoint, message in step.sends:
-            frames = encoded.get(id(message))
-            if frames is None:
-                frames = encoded[id(message)] = encode(message)
+        for endpoint, message, frames in encode_sends(step.sends):
             self._send(node, endpoint, message, frames)
         return step
 
