@@ -33,8 +33,10 @@ def http(port: int, path: str) -> tuple[int, dict]:
 def test_wait_is_leader_and_http_probes(tmp_path: Path) -> None:
     ports = {3: free_port(), 6: free_port()}
     with LocalCluster(tmp_path) as cluster:
-        three = cluster.add(3, extra={"metrics_port": ports[3]})
-        # A lone member does not lead itself before isolation_ticks: --wait gives up with exit 1.
+        # Alone, member 3 does not lead itself before isolation_ticks (30 s here, so that a slow start on a
+        # loaded machine cannot use them up): --wait gives up with exit 1, once it answers at all.
+        three = cluster.add(3, extra={"metrics_port": ports[3], "isolation_ticks": 3000})
+        wait_until(three.view, timeout=60, what="member 3 to answer")
         waited = cli("leader", "--connect", three.endpoint, "--wait", "--timeout", "0.5")
         assert waited.returncode == 1 and "no stable leader" in waited.stderr, waited.stderr
         six = cluster.add(6, [three], extra={"metrics_port": ports[6]})

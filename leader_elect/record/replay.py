@@ -59,9 +59,12 @@ def _processes(entries: list[Entry]) -> list[tuple[dict[str, Any], list[Entry]]]
 
 
 def _resumes_after_a_hole(segments: list[tuple[dict[str, Any], list[Entry]]], index: int) -> bool:
+    """A segment that a process began after records were lost: its state there is not in the recording
+    (also when nothing of that process before the hole reached the disk at all)."""
     header = segments[index][0]
-    return index > 0 and bool(header.get("records_lost")) and \
-        segments[index - 1][0].get("process") == header.get("process")
+    if not header.get("records_lost"):
+        return False
+    return index == 0 or segments[index - 1][0].get("process") == header.get("process")
 
 
 def replay_member(member: str, files: list[Path]) -> MemberReplay:
