@@ -14,10 +14,12 @@ leader). IDs are 1..N or, with ``--ids scattered``, N IDs scattered over 1..1000
 the same run, a 3-member etcd (benchmarks/etcd_cluster.py; skipped with a note when etcd is not
 installed) at its default timing (heartbeat 100 ms, election 1000 ms) and tuned (10 ms / 100 ms):
 kill -9 of its leader until a survivor reports itself leader, the same number of trials.
-Asserts nothing.
+Members rest when settled (docs/OPERATIONS.md, "Rest"), as an idle cluster does: each trial waits
+until every member rests before the kill (up to REST_WAIT_S; column ``rest``: trials killed from
+rest); ``--rest-ms 0`` runs members that never rest. Asserts nothing.
 
     python benchmarks/failover.py [--sizes 4 16 32] [--topologies random ring] [--ids dense scattered]
-        [--designs default] [--trials 10] [--tick-ms 10] [--no-etcd]
+        [--designs default] [--trials 10] [--tick-ms 10] [--no-etcd] [--rest-ms 0 ...]
 """
 
 from __future__ import annotations
@@ -63,7 +65,18 @@ def member_ids(n: int, spread: str, rng: np.random.Generator) -> list[int]:
     return sorted(int(v) for v in rng.choice(np.arange(1, 1001), size=n, replace=False))
 
 
-def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: str, spread: str = "dense") -> dict:
+REST_WAIT_S = 120.0  # the longest a trial waits for every member to rest before it kills the leader anyway
+
+
+def all_resting(members: list) -> bool:
+    try:
+        return all(m.status()["pace_ticks"] > 1 for m in members)
+    except client.Unreachable:
+        return False
+
+
+def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: str, spread: str = "dense",
+            rest_ms: float | None = None) -> dict:
     rng = np.random.default_rng(seed)
     edges = build(n, kind, rng)
     ids = member_ids(n, spread, rng)
@@ -77,6 +90,9 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
         error = settled_error_for(configurations, excitation)
     diameter = topology.diameter(topology.from_edges(graphs.names(n), edges))
     settings = {"tick_ms": tick_ms, "h": excitation.to_toml(), "staleness_ticks": 25, "window": 40}
+    if rest_ms is not None:
+        settings["rest_ms"] = rest_ms
+    from_rest = 0  # trials whose kill found every member at rest
     times_ms: list[float] = []
     with tempfile.TemporaryDirectory() as workdir, LocalCluster(Path(workdir), settings) as cluster:
         members = [cluster.add(v, start=False) for v in ids]
@@ -104,6 +120,11 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
             return one_stable_leader(views.values()) and next(iter(views.values()))["leader"] == leader_id
 
         for _ in range(trials):
+            if rest_ms != 0:  # an idle cluster rests: kill its leader from there, as in production
+                deadline = time.monotonic() + REST_WAIT_S
+                while not all_resting(members) and time.monotonic() < deadline:
+                    time.sleep(0.1)
+                from_rest += all_resting(members)
             leader = members[0]
             killed_at = time.monotonic()
             leader.signal(9)
@@ -118,7 +139,8 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
             "amplitude": excitation.describe(), "settled_error": error,
             "p50_ms": percentile(times_ms, 50), "p95_ms": percentile(times_ms, 95),
             "p50_ticks": percentile(times_ms, 50) / tick_ms, "p95_ticks": percentile(times_ms, 95) / tick_ms,
-            "cpu_per_member": statistics.mean(cpu), "trials": trials, "safety": ledger.to_dict()}
+            "cpu_per_member": statistics.mean(cpu), "trials": trials, "from_rest": from_rest,
+            "safety": ledger.to_dict()}
 
 
 def etcd_rows(trials: int) -> None:
@@ -146,21 +168,27 @@ def main() -> None:
                         help="default (the daemons' default excitation, untuned), tuned-constant, or a "
                              "design as JSON, e.g. '{\"kind\": \"constant\", \"amplitude\": 1e-3}'")
     parser.add_argument("--no-etcd", action="store_true", help="leave out the etcd rows")
+    parser.add_argument("--rest-ms", type=float, nargs="+", default=[None],
+                        help="the members' rest_ms, one row each (default: theirs; 0: never rest); "
+                             "resting members are killed from rest")
     args = parser.parse_args()
     print(f"{'N':>3} {'topology':>8} {'ids':>5} {'D':>3} {'h':>22} {'err':>6} {'p50 ms':>8} {'p95 ms':>8} "
-          f"{'p50 tk':>7} {'p95 tk':>7} {'CPU/mem':>8} {'2claim s':>8} {'wrong s':>7} {'no-ldr s':>8}", flush=True)
+          f"{'p50 tk':>7} {'p95 tk':>7} {'CPU/mem':>8} {'2claim s':>8} {'wrong s':>7} {'no-ldr s':>8} {'rest':>9}",
+          flush=True)
     if not args.no_etcd:
         etcd_rows(args.trials)
     for n in args.sizes:
         for kind in args.topologies:
             for spread in args.ids:
-                for design in args.designs:
-                    row = measure(n, kind, args.trials, args.tick_ms, seed=n, design=design, spread=spread)
+                for design, rest_ms in ((d, r) for d in args.designs for r in args.rest_ms):
+                    row = measure(n, kind, args.trials, args.tick_ms, seed=n, design=design, spread=spread,
+                                  rest_ms=rest_ms)
+                    rest = "never" if rest_ms == 0 else f"{row['from_rest']}/{row['trials']}"
                     print(f"{row['n']:>3} {row['topology']:>8} {spread[:5]:>5} {row['diameter']:>3} {row['h']:>22} "
                           f"{row['settled_error']:>6.3f} {row['p50_ms']:>8.0f} {row['p95_ms']:>8.0f} "
                           f"{row['p50_ticks']:>7.0f} {row['p95_ticks']:>7.0f} {row['cpu_per_member']:>7.1%} "
                           f"{row['safety']['two_claims_s']:>8.2f} {row['safety']['wrong_stable_s']:>7.2f} "
-                          f"{row['safety']['longest_leaderless_s']:>8.2f}", flush=True)
+                          f"{row['safety']['longest_leaderless_s']:>8.2f} {rest:>9}", flush=True)
                     if design == "tuned-constant":
                         print(f"{'':>16} tuned constant h = {row['amplitude']}", flush=True)
 

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import etcd_cluster
 
-from leader_elect.ops.local import LocalCluster, cpu_seconds
+from leader_elect.ops.local import LocalCluster, cpu_seconds, wait_until
 
 
 def ring_edges(n: int, neighbours: int) -> list[tuple[int, int]]:
@@ -41,8 +41,10 @@ def cpu_share(pids: list[int], seconds: float) -> list[float]:
     return [(cpu_seconds(pid) - start[pid]) / elapsed for pid in pids]
 
 
-def members_row(n: int, neighbours: int, seconds: float, record: bool) -> list[float]:
-    settings = {"tick_ms": 10}
+def members_row(n: int, neighbours: int, seconds: float, record: bool, rest_ms: float | None = None) -> list[float]:
+    settings: dict = {"tick_ms": 10}
+    if rest_ms is not None:
+        settings["rest_ms"] = rest_ms
     if not record:
         settings["__no_record__"] = True
     with tempfile.TemporaryDirectory() as workdir, LocalCluster(Path(workdir), settings) as cluster:
@@ -52,6 +54,9 @@ def members_row(n: int, neighbours: int, seconds: float, record: bool) -> list[f
         for member in members:
             member.start()
         cluster.wait_for_leader(1, timeout=300)
+        if rest_ms != 0:  # measure members at rest, as a settled cluster is (status shows their pace)
+            wait_until(lambda: all(m.status()["pace_ticks"] > 1 for m in members), timeout=300,
+                       what="every member at rest")
         time.sleep(2.0)  # let the last joins settle before measuring
         return cpu_share([m.process.pid for m in members], seconds)  # type: ignore[union-attr]
 
@@ -66,9 +71,9 @@ def etcd_row(seconds: float) -> list[float] | None:
 
 def show(label: str, shares: list[float] | None) -> None:
     if shares is None:
-        print(f"{label:<44} skipped: etcd is not on the PATH (Debian package etcd-server)")
+        print(f"{label:<60} skipped: etcd is not on the PATH (Debian package etcd-server)")
         return
-    print(f"{label:<44} median {statistics.median(shares):6.1%}   max {max(shares):6.1%}   ({len(shares)} processes)",
+    print(f"{label:<60} median {statistics.median(shares):6.1%}   max {max(shares):6.1%}   ({len(shares)} processes)",
           flush=True)
 
 
@@ -79,10 +84,11 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=20.0)
     args = parser.parse_args()
     print(f"idle CPU per process over {args.seconds:g} s, one after the other on this machine")
-    show(f"{args.members} members, {args.neighbours} neighbours, recording on",
-         members_row(args.members, args.neighbours, args.seconds, record=True))
-    show(f"{args.members} members, {args.neighbours} neighbours, recording off",
-         members_row(args.members, args.neighbours, args.seconds, record=False))
+    for record in (True, False):
+        for rest_ms in (None, 0):
+            label = f"{args.members} members, {args.neighbours} nbrs, recording {'on' if record else 'off'}, " + \
+                ("resting (default)" if rest_ms is None else "never resting")
+            show(label, members_row(args.members, args.neighbours, args.seconds, record, rest_ms))
     show("etcd, 3 members, default timing", etcd_row(args.seconds))
 
 

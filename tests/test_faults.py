@@ -204,6 +204,8 @@ def test_a_wall_clock_jump_changes_neither_ticks_nor_the_election(tmp_path: Path
         leader.signal(signal.SIGTERM)
     # The recording's log times kept going forward through both jumps.
     (path,) = member_files(tmp_path / "run")[f"m{leader.port}"]
-    times = [entry.log_time for entry in read_file(path, topics={"/tick"}).topic("/tick")]
-    assert len(times) > 400 and all(b >= a for a, b in zip(times, times[1:], strict=False))
+    ticks = read_file(path, topics={"/tick"}).topic("/tick")
+    times = [entry.log_time for entry in ticks]
+    assert ticks[-1].data["tick"] - ticks[0].data["tick"] > 400  # rounds of a resting member count several
+    assert all(b >= a for a, b in zip(times, times[1:], strict=False))
     assert times[-1] - times[0] < 600e9  # no hour or day was added

@@ -230,6 +230,10 @@ def estimate_body(head: bytes, news: bytes = NEWS) -> bytes:
     ([TAG, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": Infinity')], "non-finite"),
     ([TAG, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1e999')], "x"),
     ([TAG, b"ESTIMATE", estimate_body(b'"id": true, "endpoint": "tcp://a:1", "tick": 1, "x": 1')], "id"),
+    # an integer too large for a float: once an OverflowError that took the member down
+    ([TAG, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1' + b"0" * 400)], "x"),
+    ([TAG, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1',
+                                      NEWS.replace(b'"low": null', b'"low": 1' + b"0" * 400))], "x"),
     ([TAG, b"ESTIMATE", b'{"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1.0}'], "fields"),  # a v1 body
     ([TAG, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1',
                                       NEWS.replace(b'"low_hops": 0', b'"low_hops": -1'))], "low_hops"),
@@ -328,3 +332,11 @@ def test_every_step_is_the_whole_output_of_its_input() -> None:
             assert (step.tick is None) == member.listening or step.tick.x_before == before
             pending.extend(step.sends)
     assert a.set_id(2).readout == a.readout and a.leave().readout == a.readout
+
+
+def test_a_neighbour_that_expires_while_we_listen_is_reported() -> None:
+    """The daemon forgets a neighbour's connection on this event, joining quietly or not."""
+    member = Member(config(5, A, listen_ticks=40))
+    member.receive(Hello(7, B, False))
+    events = [e.kind for _ in range(10) for e in member.tick().events]
+    assert member.listening and "neighbour-expired" in events and not member.neighbours

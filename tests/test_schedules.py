@@ -13,6 +13,8 @@ import pytest
 
 import leader_elect.core.member as member_module
 from leader_elect.core.member import MemberConfig
+from leader_elect.record.reader import inputs as record_inputs
+from leader_elect.record.reader import read_file
 from leader_elect.record.replay import replay
 from leader_elect.record.sink import RecordingSink
 from leader_elect.record.writer import Recorder
@@ -55,17 +57,29 @@ def test_the_cli_runs_schedules_and_names_the_replay_command() -> None:
     assert [o["replay"] for o in report["outcomes"]][0] == "leader-elect explore --seed 11 --verbose"
 
 
-def test_a_recorded_virtual_run_replays_bit_for_bit(tmp_path: Path) -> None:
-    """Loss, duplication and reordering, a crash and an ID change, recorded by the daemon's sink."""
-    net = VirtualNet(5, Network(delay_min_ms=0.1, delay_max_ms=15.0, loss=0.1, duplicate=0.05))
-    endpoints = [f"tcp://sim-{i}:7000" for i in range(4)]
-    for i, endpoint in enumerate(endpoints):
-        config = MemberConfig(i + 2, endpoint)
+def _recorded_net(tmp_path: Path, network: Network, ids: list[int]) -> tuple[VirtualNet, list[str]]:
+    """Members on a line of seeds, each recorded by the daemon's own sink on the virtual clock."""
+    net = VirtualNet(5, network)
+    endpoints = [f"tcp://sim-{i}:7000" for i in range(len(ids))]
+    for i, (endpoint, member_id) in enumerate(zip(endpoints, ids, strict=True)):
+        config = MemberConfig(member_id, endpoint)
         header = {"config": config.to_dict(), "seeds": endpoints[:i], "tick_ms": 10.0, "bind": endpoint,
                   "process": endpoint}
         sink = RecordingSink(lambda extra, h=header, e=endpoint: Recorder(
             tmp_path, e[6:11], "run", {**h, **extra}, clock_ns=net.clock_ns), log=print)
         net.add(config, tuple(endpoints[:i]), tick_ms=9.0 + i, sink=sink)
+    return net, endpoints
+
+
+def _resting_ticks(path: Path) -> list[dict]:
+    return [item for file in sorted(path.rglob("*.mcap")) for entry in read_file(file).entries
+            if entry.topic == "/input" for item in record_inputs(entry.data) if item.get("elapsed", 1) > 1]
+
+
+def test_a_recorded_virtual_run_replays_bit_for_bit(tmp_path: Path) -> None:
+    """Loss, duplication and reordering, a crash and an ID change, recorded by the daemon's sink."""
+    net, endpoints = _recorded_net(tmp_path, Network(delay_min_ms=0.1, delay_max_ms=15.0, loss=0.1, duplicate=0.05),
+                                   [2, 3, 4, 5])
     net.run_until(3_000_000_000)
     net.crash(endpoints[0])
     net.run_until(5_000_000_000)
@@ -74,6 +88,25 @@ def test_a_recorded_virtual_run_replays_bit_for_bit(tmp_path: Path) -> None:
     for node in net.live().values():
         node.sink.close()
     assert net.lost and net.duplicated
+    assert not _resting_ticks(tmp_path), "a member rested on links that lose messages"
     result = replay(tmp_path)
     assert result["match"], result
     assert all(m["ticks_replayed"] > 250 for m in result["members"])
+
+
+def test_members_rest_fail_over_from_rest_and_replay_bit_for_bit(tmp_path: Path) -> None:
+    """On links that lose nothing a settled cluster rests (rounds every few ticks); a crash of the
+    leader is still seen and a new leader named by all; the resting ticks replay exactly."""
+    net, endpoints = _recorded_net(tmp_path, Network(delay_min_ms=0.1, delay_max_ms=1.0), [2, 3, 4, 5])
+    net.run_until(20_000_000_000)
+    resting = {e: n.member.pace for e, n in net.live().items()}
+    assert all(pace > 1 for pace in resting.values()), resting
+    net.crash(endpoints[0])
+    net.run_until(30_000_000_000)
+    readouts = {e: n.readout for e, n in net.live().items()}
+    assert all(r.state == "stable" and r.leader == 3 for r in readouts.values()), readouts
+    for node in net.live().values():
+        node.sink.close()
+    assert _resting_ticks(tmp_path)
+    result = replay(tmp_path)
+    assert result["match"], result

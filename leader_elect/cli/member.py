@@ -23,6 +23,9 @@ def member(
                                          help=f"Tick period in milliseconds (default {defaults.TICK_MS:g})."),
     detect_ms: float | None = typer.Option(None, "--detect-ms", help="Failure detection: drop a neighbour "
                                            "silent this many milliseconds (default staleness_ticks x tick, 250)."),
+    rest_ms: float | None = typer.Option(None, "--rest-ms", help="At rest (nothing moving, leader stable) run a "
+                                         f"round only this often (default {defaults.REST_TICKS} ticks, shorter "
+                                         "when --detect-ms is short; 0: never rest)."),
     config: Path | None = typer.Option(None, "--config", help="Member config TOML (services/member.example.toml)."),
     log_dir: Path = typer.Option(Path("logs"), "--log-dir", help="Record to LOG_DIR/RUN_ID/NAME.NNNN.mcap."),
     no_record: bool = typer.Option(False, "--no-record", help="Do not record (recording is on by default)."),
@@ -55,7 +58,8 @@ def member(
 
     try:
         values = load_config_file(config) if config is not None else {}
-        overrides = {"id": member_id, "bind": bind, "tick_ms": tick_ms, "detect_ms": detect_ms, "peers": peer or None,
+        overrides = {"id": member_id, "bind": bind, "tick_ms": tick_ms, "detect_ms": detect_ms, "rest_ms": rest_ms,
+                     "peers": peer or None,
                      "drop_probability": drop_probability, "delay_ms": delay_ms, "keys": keys,
                      "metrics_port": metrics_port, "metrics_host": metrics_host, "log_format": log_format,
                      "log_max_bytes": log_max_bytes, "log_max_age": log_max_age, "advertise": advertise}

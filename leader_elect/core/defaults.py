@@ -20,6 +20,32 @@ LISTEN_TICKS = 40  # ticks a new member listens before it starts at its own ID (
 #: Longer than staleness + window: a lossy link's TCP retransmission backoff can silence a live
 #: neighbour for a second or two, and a member must not take that for being cut off.
 ISOLATION_TICKS = 300
+#: A member at rest (its estimate and its neighbours' still, its readout stable: member.py, ``pace``)
+#: runs a round only every REST_TICKS ticks, as etcd's leader heartbeats only every 100 ms: idle CPU
+#: falls about as much, and every timer still counts ticks, so failure detection is as fast.
+REST_TICKS = 5
+#: At rest a neighbour must still be heard at least this many times within staleness: rest is
+#: shortened (down to 1, no rest) when staleness is short (``rest_ticks_for``).
+REST_HEARD_PER_STALENESS = 5
+#: A round moving the estimate by at most this (IDs) is calm; REST_CALM_ROUNDS calm rounds in a row
+#: with a stable readout make a member rest. A neighbour's estimate moving by more than REST_WAKE_MOVE
+#: between two of its messages (a climb moves it by at least the excitation's base, 3e-4) wakes it.
+REST_MOVE = 1e-5
+REST_WAKE_MOVE = 1e-4
+REST_CALM_ROUNDS = 10
+#: A member sends an ESTIMATE every round, so its ticks as heard advance by 1, or by its rest: any
+#: other step means messages were lost (or duplicated, or reordered). A member that sees one does not
+#: rest for this many ticks, so that a lossy link is never also a quiet one (at rest, five messages
+#: lost in a row would drop a live neighbour; awake, it takes twenty-five).
+REST_AFTER_LOSS_TICKS = 6000
+
+
+def rest_ticks_for(staleness_ticks: int) -> int:
+    """Ticks between rounds at rest for that staleness: REST_TICKS, or fewer so that a resting neighbour
+    is still heard REST_HEARD_PER_STALENESS times before it would be dropped."""
+    return max(1, min(REST_TICKS, staleness_ticks // REST_HEARD_PER_STALENESS))
+
+
 #: The farthest, in hops, that the readout's confirmation news travels (docs/SAFETY.md): a member
 #: farther than this from the leader cannot confirm it, so this bounds the diameter served.
 NEWS_HOPS = 64

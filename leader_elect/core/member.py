@@ -5,6 +5,8 @@ one ``Step`` (its docstring is the output contract). Time is the member's own ti
 same inputs in the same order give the same Steps, bit for bit. The rules, each written once
 below (why: docs/OPERATIONS.md, docs/PROTOCOL.md):
 
+0. Time is the member's tick count: ``tick(elapsed)`` advances it by ``elapsed`` (1, or more while
+   the member rests, ``pace``); every timer below counts ticks.
 1. Neighbours are keyed by endpoint: added by a HELLO or a first ESTIMATE, dropped by a BYE or
    after ``staleness_ticks`` without a message. The last ESTIMATE to arrive is a neighbour's
    estimate, whatever its ``tick``.                                          (``receive``)
@@ -82,6 +84,8 @@ class MemberConfig:
     isolation_ticks: int = defaults.ISOLATION_TICKS
     advertise: str | None = None  # what this member tells the others while it leads (an address)
     rules: int = CURRENT_RULES
+    #: Ticks between rounds at rest (``Member.pace``); None: ``defaults.rest_ticks_for(staleness_ticks)``.
+    rest_ticks: int | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.member_id, bool) or not isinstance(self.member_id, int) or self.member_id < 1:
@@ -108,6 +112,19 @@ class MemberConfig:
             raise ValueError(f"rules must be one of {RULES}, got {self.rules!r}")
         if self.initial_estimate is not None:
             law.check_estimate(str(self.member_id), self.initial_estimate)
+        if self.rest_ticks is not None:
+            if isinstance(self.rest_ticks, bool) or not isinstance(self.rest_ticks, int) or self.rest_ticks < 1:
+                raise ValueError(f"rest_ticks must be an integer >= 1, got {self.rest_ticks!r}")
+            heard = defaults.REST_HEARD_PER_STALENESS
+            if self.rest_ticks > 1 and self.rest_ticks * heard > self.staleness_ticks:
+                raise ValueError(f"rest_ticks {self.rest_ticks} is too long for staleness_ticks "
+                                 f"{self.staleness_ticks}: a resting neighbour must be heard {heard} times before "
+                                 f"it would be dropped (at most {self.staleness_ticks // heard})")
+
+    @property
+    def rest(self) -> int:
+        """Ticks between rounds at rest."""
+        return defaults.rest_ticks_for(self.staleness_ticks) if self.rest_ticks is None else self.rest_ticks
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> MemberConfig:
@@ -122,7 +139,7 @@ class MemberConfig:
             "excitation": self.excitation.to_dict(), "staleness_ticks": self.staleness_ticks,
             "window": self.window, "hello_every": self.hello_every, "initial_estimate": self.initial_estimate,
             "listen_ticks": self.listen_ticks, "isolation_ticks": self.isolation_ticks, "advertise": self.advertise,
-            "rules": self.rules,
+            "rules": self.rules, "rest_ticks": self.rest_ticks,
         }
 
 
@@ -219,6 +236,10 @@ class Member:
         self._known: tuple[float | None, int, int, int, int, int, int] = (None, 0, 0, 0, 0, 0, 0)
         self._confirmations = 0  # consecutive ticks that confirmed _last_confirmed
         self._last_confirmed: int | None = None
+        self._calm = 0  # consecutive calm rounds (``pace``)
+        self._stirred = False  # something arrived since the last tick that ends a rest
+        self._awake_until = 0  # no rest before this tick: messages were lost lately (``pace``)
+        self._clock_before = 0  # our tick count before the current tick advanced it (``_due``)
 
     # --- inputs ---------------------------------------------------------------
 
@@ -237,19 +258,26 @@ class Member:
         if isinstance(message, Bye):
             self.duplicates.discard(endpoint)
             if self.neighbours.pop(endpoint, None) is not None:
+                self._stirred = True
                 step.events.append(MemberEvent("neighbour-left", {"endpoint": endpoint, "id": message.id}))
             return self._done(step)
         known = self.neighbours.get(endpoint)
         self._last_heard_anyone = self.ticks
         if known is None:
             known = self.neighbours[endpoint] = Neighbour(message.id, None, self.ticks, self.ticks)  # type: ignore[attr-defined]
+            self._stirred = True
             step.events.append(MemberEvent("neighbour-joined", {"endpoint": endpoint, "id": message.id}))  # type: ignore[attr-defined]
             if isinstance(message, Hello) and message.reply:
                 step.sends.append((endpoint, self._hello(reply=False)))
         known.last_heard = self.ticks
         known.id = message.id  # type: ignore[attr-defined]
         step.events.extend(self._check_duplicate(endpoint, known.id))
+        if isinstance(message, (Estimate, EstimateV1)) and \
+                (known.x is None or abs(message.x - known.x) > defaults.REST_WAKE_MOVE):
+            self._stirred = True
         if isinstance(message, Estimate):
+            if known.tick and message.tick - known.tick not in (1, self.config.rest):
+                self._awake_until = self.ticks + defaults.REST_AFTER_LOSS_TICKS
             known.x = message.x
             known.tick = message.tick
             if self.config.rules >= 3:
@@ -271,8 +299,13 @@ class Member:
         self.duplicates.add(endpoint)
         return [MemberEvent("duplicate-id", {"endpoint": endpoint, "id": neighbour_id})]
 
-    def tick(self) -> Step:
-        """One round: expire silent neighbours, update x by the law, read out, broadcast."""
+    def tick(self, elapsed: int = 1) -> Step:
+        """One round, ``elapsed`` ticks after the last one (1, or ``pace`` when resting): expire silent
+        neighbours, update x by the law, read out, broadcast. Every timer counts ticks, not rounds."""
+        if isinstance(elapsed, bool) or not isinstance(elapsed, int) or elapsed < 1:
+            raise ValueError(f"elapsed must be an integer >= 1, got {elapsed!r}")
+        self._clock_before = self.ticks
+        self.ticks += elapsed - 1
         step = Step()
         for endpoint in sorted(self.neighbours):
             neighbour = self.neighbours[endpoint]
@@ -286,7 +319,8 @@ class Member:
             elif self.ticks >= self.config.listen_ticks:
                 self.listening = False  # nobody to learn from: start at M_i, as the paper's members do
             else:
-                return self._listen()
+                return self._listen(step.events)
+        expired = bool(step.events)
         k = self.config.kappa / len(heard) if heard else self.config.kappa
         before = self.x
         h = self.config.excitation.h(self.ticks, before, self._previous_x)
@@ -299,6 +333,10 @@ class Member:
         if self.config.rules >= 3:
             self._known = self._within_reach()
         step.events.extend(self._update_readout())
+        calm = not expired and not self._stirred and abs(self.x - before) <= defaults.REST_MOVE and \
+            self.readout.state == STABLE
+        self._calm = self._calm + 1 if calm else 0
+        self._stirred = False
         if self.config.rules >= 3:
             estimate: Message = Estimate(self.member_id, self.config.endpoint, self.ticks, self.x, *self._news())
         else:
@@ -312,7 +350,7 @@ class Member:
     def _adverts_due(self) -> list[tuple[str, Message]]:
         """Every ``hello_every`` ticks, to every neighbour: our own value if we are the stable leader, else
         the value of the member we read as the stable leader, if we heard it lately (relayed hop by hop)."""
-        if self.ticks % self.config.hello_every or self.readout.state != STABLE:
+        if not self._due(self.config.hello_every) or self.readout.state != STABLE:
             return []
         leader = self.readout.leader
         value = self.leader_value()
@@ -343,9 +381,27 @@ class Member:
 
     def _hellos_due(self) -> list[tuple[str, Message]]:
         """Every ``hello_every`` ticks: HELLO to the seeds that are not (or no longer) neighbours."""
-        if self.ticks % self.config.hello_every:
+        if not self._due(self.config.hello_every):
             return []
         return [(s, self._hello(reply=True)) for s in self.seeds if s not in self.neighbours]
+
+    def _due(self, every: int) -> bool:
+        """True on the tick that reaches a multiple of ``every`` (or passed one while resting)."""
+        return self.ticks // every != self._clock_before // every
+
+    @property
+    def pace(self) -> int:
+        """Ticks until the next round is wanted: 1, or ``config.rest`` once REST_CALM_ROUNDS rounds in a
+        row were calm (the estimate moved by at most REST_MOVE, nothing joined, left or moved a
+        neighbour's estimate, the readout stable) and no message was lost lately (a neighbour's
+        ticks stepping by neither 1 nor its rest, REST_AFTER_LOSS_TICKS). Only 1 or the rest, so that
+        such a step is a loss. A hint to the caller, which passes what it waited as
+        ``tick(elapsed)``: the rules never read it, so replay does not need it. Failure detection is
+        late by at most a rest less one tick (a resting member checks expiry at its rounds)."""
+        if self._calm < defaults.REST_CALM_ROUNDS or self._stirred or self.listening or \
+                self.ticks < self._awake_until:
+            return 1
+        return self.config.rest
 
     def _start_from(self, lowest_heard: float) -> None:
         """End the quiet join: the initial state is the lowest estimate heard, within [mu, M_i]."""
@@ -353,14 +409,16 @@ class Member:
         self.x = self._previous_x = law.clip(lowest_heard, self.config.mu, float(self.member_id))
         self._history.clear()
 
-    def _listen(self) -> Step:
-        """A tick spent joining quietly: count it, keep saying HELLO, send no estimate."""
+    def _listen(self, expired: list[MemberEvent]) -> Step:
+        """A tick spent joining quietly: count it, keep saying HELLO, send no estimate (and report the
+        neighbours that expired, as any tick does)."""
         self.ticks += 1
+        self._calm = 0
         sends = self._hellos_due()
         if self.config.rules >= 2:  # keep our neighbours from expiring us while we listen
             hello = self._hello(reply=False)
             sends.extend((endpoint, hello) for endpoint in sorted(self.neighbours))
-        return self._done(Step(sends=sends))
+        return self._done(Step(sends=sends, events=expired))
 
     def set_id(self, new_id: int) -> Step:
         """Change M_i at run time; the estimate is clipped into the new [mu, M]."""
@@ -369,6 +427,7 @@ class Member:
         self.config, self.member_id = config, new_id
         self.x = law.clip(self.x, config.mu, float(new_id))
         self._history.clear()
+        self._stirred = True
         step = Step(events=[MemberEvent("id-changed", {"old": old, "new": new_id})])
         step.events.extend(self._update_readout())
         step.events.extend(self._update_value())
@@ -498,7 +557,7 @@ class Member:
     def status_view(self) -> dict[str, Any]:
         """What ``status`` shows of the member besides the leader fields (changes nothing)."""
         return {"joining": self.listening, "neighbours": self.neighbour_view(),
-                "duplicate_ids": sorted(self.duplicates), "k": self._last_k}
+                "duplicate_ids": sorted(self.duplicates), "k": self._last_k, "pace_ticks": self.pace}
 
     def neighbour_view(self) -> list[dict[str, Any]]:
         return [{"endpoint": e, "id": n.id, "estimate": n.x, "age_ticks": self.ticks - n.last_heard}

@@ -18,6 +18,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 from typing import Any, ClassVar
 
@@ -246,56 +247,86 @@ def check_advert(value: Any) -> str:
     return value
 
 
+def _integer(name: str, value: Any, low: int, high: int, what: str | None = None) -> int:
+    # type() rather than isinstance(): a JSON bool is not an integer here
+    if type(value) is not int or not low <= value <= high:
+        raise ProtocolError(name, f"{value!r} {what}" if what else repr(value)[:40])
+    return value
+
+
+def _number(name: str, value: Any) -> float:
+    if type(value) is float and math.isfinite(value):
+        return value
+    if type(value) is int:
+        try:
+            return float(value)
+        except OverflowError:  # an integer of hundreds of digits: too large for any estimate
+            pass
+    raise ProtocolError(name, repr(value)[:40])
+
+
+def _endpoint(value: Any) -> str:
+    if not isinstance(value, str) or not value.startswith("tcp://") or len(value) > MAX_ENDPOINT_CHARS:
+        raise ProtocolError("endpoint", repr(value)[:60])
+    return value
+
+
+def _for_s(value: Any) -> float:
+    if type(value) not in (int, float) or not 0 < value <= MAX_STEP_DOWN_S:
+        raise ProtocolError("for_s", f"{value!r}"[:40] + f" is not a number of seconds in (0, {MAX_STEP_DOWN_S}]")
+    return float(value)
+
+
+def _flag(value: Any) -> bool:
+    if not isinstance(value, bool):
+        raise ProtocolError("reply", repr(value)[:40])
+    return value
+
+
+def _kind(value: Any) -> str:
+    if not isinstance(value, str) or len(value) > 64:
+        raise ProtocolError("kind", repr(value)[:40])
+    return value
+
+
+def _data(value: Any) -> dict:
+    if not isinstance(value, dict):
+        raise ProtocolError("data", "not an object")
+    return value
+
+
+def _id(value: Any) -> int:
+    return _integer("id", value, 1, MAX_ID, "is not an integer in [1, 2^53]")
+
+
+#: The check of every field of every message, by name (one lookup a field: a member decodes each
+#: message it receives, and replay every message recorded).
+_FIELDS: dict[str, Callable[[Any], Any]] = {
+    "value": check_advert,
+    "id": _id,
+    "origin": _id,
+    "tick": lambda value: _integer("tick", value, 0, MAX_ID),
+    "low_tick": lambda value: _integer("tick", value, 0, MAX_ID),
+    "ceiling_tick": lambda value: _integer("tick", value, 0, MAX_ID),
+    "for_s": _for_s,
+    "x": lambda value: _number("x", value),
+    "low": lambda value: None if value is None else _number("x", value),
+    "endpoint": _endpoint,
+    "low_hops": lambda value: _integer("low_hops", value, 0, MAX_HOPS),
+    "ceiling_hops": lambda value: _integer("ceiling_hops", value, 0, MAX_HOPS),
+    "ceiling": lambda value: _integer("ceiling", value, 0, MAX_ID, "is not 0 or an ID"),
+    "low_from": lambda value: _integer("low_from", value, 0, MAX_ID, "is not 0 or an ID"),
+    "reply": _flag,
+    "kind": _kind,
+    "data": _data,
+}
+
+
 def _field(name: str, value: Any) -> Any:
-    if name == "value":
-        return check_advert(value)
-    if name == "origin":
-        return _field("id", value)
-    if name == "id":
-        if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_ID:
-            raise ProtocolError("id", f"{value!r} is not an integer in [1, 2^53]")
-        return value
-    if name == "tick":
-        if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_ID:
-            raise ProtocolError("tick", repr(value)[:40])
-        return value
-    if name == "for_s":
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value <= MAX_STEP_DOWN_S:
-            raise ProtocolError("for_s", f"{value!r}"[:40] + f" is not a number of seconds in (0, {MAX_STEP_DOWN_S}]")
-        return float(value)
-    if name == "x":
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise ProtocolError("x", repr(value)[:40])
-        return float(value)
-    if name == "endpoint":
-        if not isinstance(value, str) or not value.startswith("tcp://") or len(value) > MAX_ENDPOINT_CHARS:
-            raise ProtocolError("endpoint", repr(value)[:60])
-        return value
-    if name == "low":
-        return None if value is None else _field("x", value)
-    if name in ("low_tick", "ceiling_tick"):
-        return _field("tick", value)
-    if name in ("low_hops", "ceiling_hops"):
-        if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_HOPS:
-            raise ProtocolError(name, repr(value)[:40])
-        return value
-    if name in ("ceiling", "low_from"):
-        if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_ID:
-            raise ProtocolError(name, f"{value!r} is not 0 or an ID")
-        return value
-    if name == "reply":
-        if not isinstance(value, bool):
-            raise ProtocolError("reply", repr(value)[:40])
-        return value
-    if name == "kind":
-        if not isinstance(value, str) or len(value) > 64:
-            raise ProtocolError("kind", repr(value)[:40])
-        return value
-    if name == "data":
-        if not isinstance(value, dict):
-            raise ProtocolError("data", "not an object")
-        return value
-    raise ProtocolError("fields", name)  # pragma: no cover - every field is listed above
+    check = _FIELDS.get(name)
+    if check is None:  # pragma: no cover - every field is listed above
+        raise ProtocolError("fields", name)
+    return check(value)
 
 
 def _depth(value: Any, level: int = 0) -> int:

@@ -97,6 +97,7 @@ class Control:
             **self.member.leader_view(),
             "endpoint": extras["endpoint"],
             "joining": view["joining"],
+            "pace_ticks": view["pace_ticks"],  # ticks between rounds: 1, or more while at rest
             "neighbours": neighbours,
             "parameters": {**self.member.config.to_dict(), "tick_ms": tick_ms, "k": view["k"]},
             "counters": extras["counters"],

@@ -6,7 +6,8 @@ The whole application loop::
     loop:  wait for input or the next tick (transport.wait)
            every message in:   a peer message -> step = member.receive(message)
                                a control request -> control.answer (SET-ID -> member.set_id)
-           the tick is due:    step = member.tick()
+           the tick is due:    step = member.tick(elapsed)   (elapsed: the member's pace when the
+                                                              last tick was done, 1 unless it rests)
            after every step:   record it (sink), send step.sends, act on step.events
     on SIGTERM/SIGINT:         step = member.leave() (BYE to every neighbour), exit 0
 
@@ -21,6 +22,7 @@ changes nothing. SIGHUP reloads the allowlist.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import signal
@@ -111,9 +113,13 @@ class MemberDaemon:
                   f"{', CURVE' if self.guard.keyed else ''})", "up", bind=self.bind)
         self.metrics.publish(self.metrics_snapshot())
         self._feed("start", self.member.start)
-        next_tick = time.monotonic() + self.tick_s
+        last_tick = time.monotonic()  # when the last tick was due
+        elapsed = 1  # ticks from last_tick to the next one: the member's pace when it was due
         try:
             while not self.stopping:
+                # Resting, it sleeps the whole rest: waking for each message cost a third more CPU
+                # at rest, and bought little (docs/OPERATIONS.md, "Rest").
+                next_tick = last_tick + elapsed * self.tick_s
                 if self.transport.wait(next_tick):
                     for frames, user in self.transport.drain():
                         self._handle(frames, user)
@@ -122,17 +128,19 @@ class MemberDaemon:
                 self.transport.send_due(now)
                 if now >= next_tick:
                     self.tick_lag_s = now - next_tick
-                    step = self._feed("tick", self.member.tick)
+                    step = self._feed("tick", functools.partial(self.member.tick, elapsed),
+                                      {"elapsed": elapsed} if elapsed != 1 else None)
                     self.ticks += 1
                     self.job.follow(step.readout.is_leader, self.member.member_id, now)
                     self.control.due(now)
                     if self.ticks % METRICS_EVERY_TICKS == 0:
                         self.metrics.publish(self.metrics_snapshot())
                     self.sink.maybe_flush()
-                    next_tick += self.tick_s
-                    if now - next_tick > MAX_LAG_TICKS * self.tick_s:  # far behind: skip, do not burst
+                    last_tick = next_tick
+                    elapsed = self.member.pace
+                    if now - last_tick > MAX_LAG_TICKS * self.tick_s:  # far behind: skip, do not burst
                         self.late_ticks += 1
-                        next_tick = now + self.tick_s
+                        last_tick = now
             step = self._feed("leave", self.member.leave)
             self._log(f"leaving: BYE to {len(step.sends)} neighbour(s)", "leaving")
             self.transport.linger_for_bye()

@@ -33,7 +33,7 @@ DEFAULT_LISTEN_TICKS = defaults.LISTEN_TICKS
 CONFIG_KEYS = {
     "id", "bind", "peers", "tick_ms", "mu", "kappa", "h", "staleness_ticks", "detect_ms", "window", "hello_every",
     "initial_estimate", "listen_ticks", "isolation_ticks", "drop_probability", "delay_ms", "fault_seed",
-    "keys", "metrics_port", "metrics_host", "log_format", "log_max_bytes", "log_max_age", "advertise"
+    "keys", "metrics_port", "metrics_host", "log_format", "log_max_bytes", "log_max_age", "advertise", "rest_ms"
 }
 
 
@@ -96,6 +96,17 @@ def staleness_from(values: dict[str, Any], tick_ms: float) -> Any:
     return max(1, math.ceil(detect_ms / tick_ms - 1e-9))
 
 
+def rest_from(values: dict[str, Any], tick_ms: float) -> int | None:
+    """Ticks between rounds at rest from ``rest_ms`` (rounded to whole ticks; 0 or one tick: never rest),
+    or None for the default (``defaults.rest_ticks_for`` the staleness)."""
+    rest_ms = values.get("rest_ms")
+    if rest_ms is None:
+        return None
+    if isinstance(rest_ms, bool) or not isinstance(rest_ms, (int, float)) or not rest_ms >= 0:
+        raise SettingsError(f"rest_ms must be a number of milliseconds >= 0, got {rest_ms!r}")
+    return max(1, round(rest_ms / tick_ms))
+
+
 def build_settings(values: dict[str, Any]) -> DaemonSettings:
     """Merge, check and freeze the settings of one member."""
     if "id" not in values or values["id"] is None:
@@ -125,6 +136,7 @@ def build_settings(values: dict[str, Any]) -> DaemonSettings:
             listen_ticks=values.get("listen_ticks", DEFAULT_LISTEN_TICKS),
             isolation_ticks=values.get("isolation_ticks", defaults.ISOLATION_TICKS),
             advertise=values.get("advertise"),
+            rest_ticks=rest_from(values, float(tick_ms)),
         )
     except (ParameterError, ValueError, TypeError) as error:
         raise SettingsError(str(error)) from None

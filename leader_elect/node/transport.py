@@ -78,7 +78,7 @@ class Transport:
         It does not wake for each message: the member reads its neighbours' estimates only at
         its tick, so waking once a tick and taking everything that arrived costs one poll per
         tick instead of one per message (the poll was most of an idle member's CPU, measured
-        with py-spy), and a control request waits at most one tick.
+        with py-spy), and a control request waits at most one tick (one rest, while it rests).
         """
         due = self.faults.next_due()
         wake = until if due is None else min(until, due)

@@ -139,7 +139,7 @@ def _apply(member: Member, record: dict[str, Any]):  # noqa: ANN202
     if kind == "start":
         return member.start()
     if kind == "tick":
-        return member.tick()
+        return member.tick(record.get("elapsed", 1))
     if kind == "receive":
         message = received_message(record, legacy=member.config.rules < 3)
         return member.receive(message)

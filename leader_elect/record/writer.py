@@ -63,7 +63,7 @@ _OBJ = {"type": "object"}
 #: /input record, with its own ``seq`` and, for a receive, the raw frames in ``frames_b64`` too.
 _INPUT = {"type": "object",
           "properties": {"kind": {"enum": ["start", "tick", "receive", "set-id", "leave"]}, "type": _STR,
-                         "message": _OBJ, "sender_b64": _STR, "new_id": _INT},
+                         "message": _OBJ, "sender_b64": _STR, "new_id": _INT, "elapsed": _INT},
           "required": ["kind"]}
 
 SCHEMAS: dict[str, dict[str, Any]] = {

@@ -6,7 +6,9 @@ a random sequence of crashes, restarts, graceful leaves, joins of new members, I
 and down, partitions and heals. ``explore`` runs a schedule and checks, after every 10 ms of
 virtual time, the promises of a leader election (the safety ledger's, core/safety.py), in
 every connected component that has been unchanged (same members, same IDs) for the grace
-of staleness + window ticks of its slowest member:
+of staleness + window ticks of its slowest member (connected: by links not cut over which one
+end holds the other as a neighbour, as the ledger reads a recording; a link whose HELLOs are
+all lost connects no one until one gets through):
 
 - ``split``: two members stable on different leaders;
 - ``two-claims``: two members claiming ``is_leader``;
@@ -112,10 +114,19 @@ class _World:
     def live(self) -> list[str]:
         return sorted(e for e, n in self.net.nodes.items() if n.alive)
 
-    def components(self) -> list[set[str]]:
+    def components(self, heard: bool = False) -> list[set[str]]:
+        """The live members joined by the links that are not cut; ``heard``: only by the links over which
+        one end holds the other as a neighbour (it heard it within staleness), as the safety ledger
+        of a recording reads them: a link whose HELLOs were all lost joins no one yet."""
         live = self.live()
-        edges = [tuple(link) for link in self.links if link not in self.net.cut]
+        edges = [tuple(link) for link in self.links if link not in self.net.cut and
+                 (not heard or self._heard(*link))]
         return components_of(live, edges)  # type: ignore[arg-type]
+
+    def _heard(self, a: str, b: str) -> bool:
+        nodes = self.net.nodes
+        return nodes[a].alive and nodes[b].alive and \
+            (b in nodes[a].member.neighbours or a in nodes[b].member.neighbours)
 
 
 def _act(world: _World, kind: str) -> str | None:
@@ -164,7 +175,7 @@ def _check(world: _World, now_ms: float, since: dict[frozenset, float], outcome:
     """The promises, in every component unchanged for its grace; returns the components' first-seen times."""
     fresh: dict[frozenset, float] = {}
     live_ids = {world.ids[e] for e in world.live()}
-    for component in world.components():
+    for component in world.components(heard=True):
         key = frozenset((e, world.ids[e]) for e in component)
         fresh[key] = since.get(key, now_ms)
         slowest = max(world.ticks_ms[e] for e in component)

@@ -11,6 +11,7 @@ example) sees each input and its outputs exactly as the daemon's would.
 
 from __future__ import annotations
 
+import functools
 import heapq
 import random
 from collections.abc import Callable
@@ -51,13 +52,19 @@ class Node:
     input_seq: int = 0
     readout: Readout = field(default_factory=lambda: Readout(None, "electing", False))
     routing_id: bytes = b""
+    last_tick_ns: int = 0  # when its last tick was (or, before the first, one period before it)
+    elapsed: int = 1  # ticks from last_tick_ns to the next one scheduled (the member's pace, as the daemon)
+    token: int = 0  # the next tick scheduled; a wake-up schedules an earlier one and drops this one
 
 
 class VirtualNet:
     """Members by endpoint; ``run_until`` advances virtual time, event by event, in a fixed order."""
 
-    def __init__(self, seed: int, network: Network | None = None) -> None:
+    def __init__(self, seed: int, network: Network | None = None, wake_on_input: bool = False) -> None:
+        """``wake_on_input``: a message or ID change that ends a member's rest brings its tick forward to
+        the next whole tick; False (the daemon's way): a resting member sleeps its whole rest."""
         self.rng = random.Random(seed)
+        self.wake_on_input = wake_on_input
         self.network = network or Network()
         self.now_ns = 0
         self.nodes: dict[str, Node] = {}
@@ -83,8 +90,8 @@ class VirtualNet:
         node.generation = previous.generation + 1 if previous else 0
         self.nodes[config.endpoint] = node
         self._feed(node, "start", node.member.start)
-        self._schedule(self.now_ns + self.rng.randrange(1, node.tick_ns + 1), "tick", config.endpoint,
-                       node.generation)
+        node.last_tick_ns = self.now_ns + self.rng.randrange(1, node.tick_ns + 1) - node.tick_ns
+        self._schedule_tick(node)
         return node
 
     def crash(self, endpoint: str) -> None:
@@ -104,6 +111,7 @@ class VirtualNet:
     def set_id(self, endpoint: str, new_id: int) -> None:
         node = self.nodes[endpoint]
         self._feed(node, "set-id", lambda: node.member.set_id(new_id), {"new_id": new_id})
+        self._wake(node)
 
     def partition(self, *groups: set[str]) -> None:
         """Cut every link between members of different groups (members in no group keep their links)."""
@@ -127,17 +135,34 @@ class VirtualNet:
             if node is None or not node.alive:
                 continue
             if kind == "tick":
-                if payload != node.generation:
+                if payload != (node.generation, node.token):
                     continue
-                self._feed(node, "tick", node.member.tick)
+                elapsed = node.elapsed
+                self._feed(node, "tick", functools.partial(node.member.tick, elapsed),
+                           {"elapsed": elapsed} if elapsed != 1 else None)
                 if node.sink is not None:
                     node.sink.maybe_flush()
-                self._schedule(when + node.tick_ns, "tick", endpoint, node.generation)
+                node.last_tick_ns, node.elapsed = when, node.member.pace
+                self._schedule_tick(node)
                 if observe is not None:
                     observe(when)
             else:
                 self._deliver(node, *payload)
+                self._wake(node)
         self.now_ns = max(self.now_ns, t_ns)
+
+    def _schedule_tick(self, node: Node) -> None:
+        node.token += 1
+        self._schedule(node.last_tick_ns + node.elapsed * node.tick_ns, "tick", node.member.config.endpoint,
+                       (node.generation, node.token))
+
+    def _wake(self, node: Node) -> None:
+        """With ``wake_on_input``: an input that ends the member's rest brings its tick forward."""
+        if node.member.pace >= node.elapsed or not self.wake_on_input:
+            return
+        waited = -(-(self.now_ns - node.last_tick_ns) // node.tick_ns)  # whole ticks, rounded up
+        node.elapsed = max(1, min(node.member.pace, waited))
+        self._schedule_tick(node)
 
     def _deliver(self, node: Node, sender: bytes, message: Message, frames: list[bytes]) -> None:
         self.delivered += 1

@@ -1,0 +1,100 @@
+"""Rest: a settled member runs a round only every few ticks (member.py ``pace``), every timer still
+counts ticks, anything that moves wakes it, and a lossy link never rests."""
+
+from __future__ import annotations
+
+import pytest
+
+from leader_elect.core import defaults
+from leader_elect.core.member import STABLE, Member, MemberConfig
+from leader_elect.core.protocol import Estimate, Hello
+from leader_elect.node.settings import SettingsError, build_settings
+from leader_elect.sim.virtual import Network, VirtualNet
+
+A, B, C = "tcp://127.0.0.1:1001", "tcp://127.0.0.1:1002", "tcp://127.0.0.1:1003"
+REST = defaults.REST_TICKS
+
+
+def settled_pair() -> tuple[Member, Member]:
+    """Two members with the defaults, on clean links, run until both rest."""
+    net = VirtualNet(3, Network(delay_min_ms=0.1, delay_max_ms=0.5))
+    net.add(MemberConfig(4, A))
+    net.add(MemberConfig(9, B), (A,))
+    net.run_until(30_000_000_000)
+    a, b = net.nodes[A].member, net.nodes[B].member
+    assert a.pace == b.pace == REST, (a.pace, b.pace)
+    assert a.readout.state == b.readout.state == STABLE and b.readout.leader == 4
+    return a, b
+
+
+def echo(member: Member, x: float, tick: int) -> Estimate:
+    """The ESTIMATE ``member`` would send at ``tick`` with estimate ``x`` (its news as it is)."""
+    return Estimate(member.member_id, member.config.endpoint, tick, x, *member._news())
+
+
+def test_a_settled_member_rests_and_whatever_moves_wakes_it() -> None:
+    a, b = settled_pair()
+    last = b.neighbours[A]
+    b.receive(echo(a, last.x, last.tick + REST))  # the same estimate, one rest later: still at rest
+    assert b.pace == REST
+    b.receive(echo(a, last.x + 2 * defaults.REST_WAKE_MOVE, last.tick + REST))  # the estimate moved
+    assert b.pace == 1
+    a2, b2 = settled_pair()
+    b2.receive(Hello(2, C, True))  # a new neighbour
+    assert b2.pace == 1
+    _, b3 = settled_pair()
+    b3.set_id(12)
+    assert b3.pace == 1
+
+
+def test_a_gap_in_a_neighbours_ticks_keeps_a_member_awake_for_long() -> None:
+    a, b = settled_pair()
+    last = b.neighbours[A]
+    b.receive(echo(a, last.x, last.tick + 2 * REST))  # one message of a resting neighbour lost
+    for _ in range(defaults.REST_CALM_ROUNDS * 3):
+        b.receive(echo(a, last.x, b.neighbours[A].tick + 1))
+        b.tick()
+    assert b.pace == 1
+    b.ticks += defaults.REST_AFTER_LOSS_TICKS  # long after: it may rest again
+    assert b.pace == REST
+
+
+def test_timers_count_ticks_not_rounds() -> None:
+    """Expiry after staleness ticks and HELLOs every hello_every ticks, whatever the steps."""
+    member = Member(MemberConfig(5, A, hello_every=20, listen_ticks=0), (B,))
+    member.start()
+    member.receive(Hello(7, C, False))
+    expired_at, hellos = None, 0
+    for _ in range(20):  # 100 ticks in steps of 5
+        step = member.tick(REST)
+        hellos += sum(1 for endpoint, message in step.sends if endpoint == B and isinstance(message, Hello))
+        if any(e.kind == "neighbour-expired" for e in step.events):
+            expired_at = member.ticks
+    assert hellos == 100 // 20
+    staleness = member.config.staleness_ticks
+    assert staleness < expired_at - 1 <= staleness + REST  # dropped at the first round past staleness
+
+
+def test_elapsed_and_rest_are_checked() -> None:
+    member = Member(MemberConfig(5, A))
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ValueError, match="elapsed"):
+            member.tick(bad)  # type: ignore[arg-type]
+    assert MemberConfig(5, A).rest == REST
+    assert MemberConfig(5, A, staleness_ticks=10).rest == 2  # heard often enough before expiry
+    assert MemberConfig(5, A, staleness_ticks=4).rest == 1
+    with pytest.raises(ValueError, match="too long for staleness"):
+        MemberConfig(5, A, rest_ticks=6)
+    with pytest.raises(ValueError, match="rest_ticks must be"):
+        MemberConfig(5, A, rest_ticks=0)
+
+
+def test_rest_is_given_in_milliseconds() -> None:
+    base = {"id": 3, "bind": "tcp://127.0.0.1:7703", "tick_ms": 10}
+    assert build_settings(base).config.rest == REST
+    assert build_settings({**base, "rest_ms": 30}).config.rest == 3
+    assert build_settings({**base, "rest_ms": 0}).config.rest == 1  # never rest
+    for bad, message in (({"rest_ms": -5}, ">= 0"), ({"rest_ms": "50ms"}, ">= 0"),
+                         ({"rest_ms": 100}, "too long for staleness")):
+        with pytest.raises(SettingsError, match=message):
+            build_settings({**base, **bad})
