@@ -168,9 +168,10 @@ def main() -> None:
                         help="default (the daemons' default excitation, untuned), tuned-constant, or a "
                              "design as JSON, e.g. '{\"kind\": \"constant\", \"amplitude\": 1e-3}'")
     parser.add_argument("--no-etcd", action="store_true", help="leave out the etcd rows")
-    parser.add_argument("--rest-ms", type=float, nargs="+", default=[None],
-                        help="the members' rest_ms, one row each (default: theirs; 0: never rest); "
-                             "resting members are killed from rest")
+    parser.add_argument("--rest-ms", nargs="+", default=["default"],
+                        type=lambda text: None if text == "default" else float(text),
+                        help="the members' rest_ms, one row each: 'default' (theirs) or milliseconds (0: never "
+                             "rest); resting members are killed from rest")
     args = parser.parse_args()
     print(f"{'N':>3} {'topology':>8} {'ids':>5} {'D':>3} {'h':>22} {'err':>6} {'p50 ms':>8} {'p95 ms':>8} "
           f"{'p50 tk':>7} {'p95 tk':>7} {'CPU/mem':>8} {'2claim s':>8} {'wrong s':>7} {'no-ldr s':>8} {'rest':>9}",

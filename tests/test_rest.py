@@ -98,3 +98,17 @@ def test_rest_is_given_in_milliseconds() -> None:
                          ({"rest_ms": 100}, "too long for staleness")):
         with pytest.raises(SettingsError, match=message):
             build_settings({**base, **bad})
+
+
+def test_what_a_new_neighbour_had_queued_is_not_taken_for_loss() -> None:
+    """A restarted member first receives what its neighbours queued for its old process (older ticks,
+    then a jump): no sign of a lossy link while the neighbour is new."""
+    a, b = settled_pair()
+    b.receive(Hello(2, C, False))
+    for tick in (900, 880, 1500):  # old queued estimates, then the live ones
+        b.receive(Estimate(2, C, tick, b.x, *b._news()))
+    for round_ in range(defaults.REST_CALM_ROUNDS + 15):
+        b.receive(echo(a, b.neighbours[A].x, b.neighbours[A].tick + 1))
+        b.receive(Estimate(2, C, 1501 + round_, b.x, *b._news()))
+        b.tick()
+    assert b.pace == REST

@@ -276,7 +276,10 @@ class Member:
                 (known.x is None or abs(message.x - known.x) > defaults.REST_WAKE_MOVE):
             self._stirred = True
         if isinstance(message, Estimate):
-            if known.tick and message.tick - known.tick not in (1, self.config.rest):
+            # Steps by neither 1 nor the rest: lost messages. Not while the neighbour is new: a restarted
+            # member first gets what its neighbours queued for its old process.
+            if known.tick and message.tick - known.tick not in (1, self.config.rest) and \
+                    self.ticks - known.since > self.config.staleness_ticks:
                 self._awake_until = self.ticks + defaults.REST_AFTER_LOSS_TICKS
             known.x = message.x
             known.tick = message.tick
