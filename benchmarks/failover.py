@@ -126,6 +126,7 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
                     time.sleep(0.1)
                 from_rest += all_resting(members)
             leader = members[0]
+            agreed_on(ids[0])  # the ledger's last look before the kill is now, not before the wait for rest
             killed_at = time.monotonic()
             leader.signal(9)
             wait_until(lambda: agreed_on(ids[1]), timeout=300, interval=0.01)
