@@ -340,3 +340,30 @@ def test_a_neighbour_that_expires_while_we_listen_is_reported() -> None:
     member.receive(Hello(7, B, False))
     events = [e.kind for _ in range(10) for e in member.tick().events]
     assert member.listening and "neighbour-expired" in events and not member.neighbours
+
+
+_FIELD_VALUES = st.one_of(st.none(), st.booleans(), st.integers(-3, 2**53 + 3), st.integers(4090, 4100),
+                          st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=8),
+                          st.sampled_from(["tcp://a:1", "udp://a:1", "tcp://" + "x" * 300]))
+
+
+_ESTIMATE_FIELDS = ("id", "endpoint", "tick", "x", "low", "low_from", "low_tick", "low_hops", "ceiling",
+                    "ceiling_tick", "ceiling_hops")
+
+
+@settings(max_examples=800, deadline=None)
+@given(st.fixed_dictionaries({name: _FIELD_VALUES for name in _ESTIMATE_FIELDS}), st.sampled_from(_ESTIMATE_FIELDS),
+       _FIELD_VALUES, st.booleans())
+def test_the_fast_estimate_check_accepts_only_what_the_field_checks_accept_as_the_same(body, name, value,
+                                                                                      typical) -> None:
+    """protocol._plain_estimate is a shortcut: whatever it takes, _from_fields takes as the same message."""
+    from leader_elect.core import protocol
+
+    if typical:  # a well-formed body with one field drawn at random
+        good = {"id": 3, "endpoint": "tcp://a:1", "tick": 9, "x": 3.5, "low": None, "low_from": 0, "low_tick": 0,
+                "low_hops": 0, "ceiling": 2, "ceiling_tick": 8, "ceiling_hops": 1}
+        body = {**good, name: value}
+    fast = protocol._plain_estimate(body)
+    if fast is not None:
+        slow = protocol._from_fields(Estimate, body)
+        assert slow == fast and all(type(getattr(fast, n)) is type(getattr(slow, n)) for n in body)

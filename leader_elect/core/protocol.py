@@ -229,6 +229,15 @@ def decode(frames: list[bytes], legacy: bool = False) -> Message:
 def from_body(cls: type[Message], body: Any) -> Message:
     """A decoded JSON body -> a message of ``cls``, with every check ``decode`` makes on the fields
     (replay rebuilds recorded messages here without encoding them to JSON again)."""
+    if cls is Estimate:  # most of what members receive and replay decodes
+        fast = _plain_estimate(body)
+        if fast is not None:
+            return fast
+    return _from_fields(cls, body)
+
+
+def _from_fields(cls: type[Message], body: Any) -> Message:
+    """``from_body`` field by field: the reference the fast path for ESTIMATE is tested against."""
     if not isinstance(body, dict):
         raise ProtocolError("json", "body is not an object")
     expected = field_names(cls)
@@ -238,6 +247,31 @@ def from_body(cls: type[Message], body: Any) -> Message:
     if cls is Reply and _depth(values["data"]) > 8:
         raise ProtocolError("json", "reply data nested too deep")
     return cls(**values)
+
+
+def _plain_estimate(body: Any) -> Estimate | None:
+    """An ESTIMATE whose every field has exactly its usual JSON type and lies in range, in one pass;
+    None for anything else, which the field-by-field checks then take (and, if it is bad, refuse
+    with the precise reason). It accepts a subset of what those accept, as the same message."""
+    try:
+        if len(body) != 11:
+            return None
+        id_, endpoint, tick, x, low = body["id"], body["endpoint"], body["tick"], body["x"], body["low"]
+        low_from, low_tick, low_hops = body["low_from"], body["low_tick"], body["low_hops"]
+        ceiling, ceiling_tick, ceiling_hops = body["ceiling"], body["ceiling_tick"], body["ceiling_hops"]
+    except (TypeError, KeyError):
+        return None
+    if type(id_) is int and 1 <= id_ <= MAX_ID and type(endpoint) is str and endpoint.startswith("tcp://") and \
+            len(endpoint) <= MAX_ENDPOINT_CHARS and type(x) is float and math.isfinite(x) and \
+            (low is None or (type(low) is float and math.isfinite(low))) and \
+            type(tick) is int and type(low_tick) is int and type(ceiling_tick) is int and \
+            0 <= tick <= MAX_ID and 0 <= low_tick <= MAX_ID and 0 <= ceiling_tick <= MAX_ID and \
+            type(low_from) is int and type(ceiling) is int and 0 <= low_from <= MAX_ID and 0 <= ceiling <= MAX_ID and \
+            type(low_hops) is int and type(ceiling_hops) is int and 0 <= low_hops <= MAX_HOPS and \
+            0 <= ceiling_hops <= MAX_HOPS:
+        return Estimate(id_, endpoint, tick, x, low, low_from, low_tick, low_hops, ceiling, ceiling_tick,
+                        ceiling_hops)
+    return None
 
 
 def check_advert(value: Any) -> str:
