@@ -9,7 +9,7 @@ it (what the excitation suite counts), the round at which every survivor's reado
 still read the departed leader as stable (bounded by staleness plus the news travelling).
 Exact and independent of the machine's load. Asserts nothing.
 
-    python benchmarks/readout_cost.py [--seeds 3]
+    python benchmarks/readout_cost.py [--seeds 3] [--rules 3 4]
 """
 
 from __future__ import annotations
@@ -22,14 +22,14 @@ import statistics
 import numpy as np
 
 from leader_elect.core import topology
-from leader_elect.core.member import STABLE
+from leader_elect.core.member import CURRENT_RULES, STABLE
 from leader_elect.sim import graphs
 from leader_elect.sim.members import MemoryNet
 
 LIMIT = 20_000
 
 
-def failover(edges: graphs.Edges, n: int, seed: int) -> tuple[int | None, int | None, int]:
+def failover(edges: graphs.Edges, n: int, seed: int, rules: int = CURRENT_RULES) -> tuple[int | None, int | None, int]:
     names = graphs.names(n)
     ids = list(range(1, n + 1))
     random.Random(seed).shuffle(ids)
@@ -38,7 +38,7 @@ def failover(edges: graphs.Edges, n: int, seed: int) -> tuple[int | None, int | 
     holder = next(m for m in names if id_of[m] == 1)
     leaver = next(m for m in [holder, *names] if topology.connected_without(names, edges, m))
     id_of[holder], id_of[leaver] = id_of[leaver], id_of[holder]
-    net, endpoint = MemoryNet.from_edges(edges, id_of)
+    net, endpoint = MemoryNet.from_edges(edges, id_of, rules=rules)
     net.settle(1, LIMIT)
     leader = next(m for m in names if id_of[m] == 1)
     net.remove(endpoint[leader])
@@ -59,15 +59,22 @@ def failover(edges: graphs.Edges, n: int, seed: int) -> tuple[int | None, int | 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--rules", type=int, nargs="+", default=[CURRENT_RULES],
+                        help="the members' rules (member.py RULES), one table each")
     args = parser.parse_args()
     rng = np.random.default_rng(2)
     tops = {"ring16": (graphs.ring(16), 16), "random16": (graphs.random_connected(16, 8, rng), 16),
             "grid8x8": (graphs.grid(8, 8), 64), "rgg64": (graphs.random_geometric(64, rng), 64)}
-    print("rounds after the leader vanished, median over seeds (IDs 1..N shuffled per seed)")
+    for rules in args.rules:
+        table(tops, args.seeds, rules)
+
+
+def table(tops: dict, seeds: int, rules: int) -> None:
+    print(f"rules {rules}: rounds after the leader vanished, median over seeds (IDs 1..N shuffled per seed)")
     print(f"{'topology':9} | {'estimates right':>15} | {'readout stable':>14} | {'readout share':>13} | "
           f"{'stale-stable member-rounds':>26}")
     for name, (edges, n) in tops.items():
-        runs = [failover(edges, n, seed) for seed in range(1, args.seeds + 1)]
+        runs = [failover(edges, n, seed, rules) for seed in range(1, seeds + 1)]
         if any(r[0] is None or r[1] is None for r in runs):
             print(f"{name:9} | did not settle within {LIMIT} rounds: {runs}")
             continue
