@@ -65,3 +65,28 @@ def test_failure_detection_is_given_in_milliseconds_or_ticks() -> None:
                          ({"detect_ms": 100, "staleness_ticks": 10}, "not both")):
         with pytest.raises(SettingsError, match=message):
             build_settings({**base, **bad})
+
+
+def test_a_settled_member_shows_its_rest_and_a_kill_is_seen_from_rest(tmp_path: Path) -> None:
+    """Status, its text and the metrics say when a member rests; a resting member still notices its
+    neighbour's kill -9 and leads itself (docs/OPERATIONS.md, "Rest")."""
+    import signal
+    import subprocess
+    import sys
+
+    port = free_port()
+    with LocalCluster(tmp_path) as cluster:
+        first = cluster.add(3)
+        second = cluster.add(6, [first], extra={"metrics_port": port})
+        cluster.wait_for_leader(3)
+        wait_until(lambda: first.status()["pace_ticks"] > 1 and second.status()["pace_ticks"] > 1, timeout=120,
+                   what="both members at rest")
+        wait_until(lambda: scrape(port).get("leader_elect_pace_ticks", 0) > 1, timeout=60,
+                   what="the rest in the metrics (published every few rounds)")
+        shown = subprocess.run([sys.executable, "-m", "leader_elect", "status", "--connect", second.endpoint],
+                               capture_output=True, text=True, timeout=60)
+        assert shown.returncode == 0 and "resting: a round every" in shown.stdout, shown.stdout
+        first.signal(signal.SIGKILL)
+        wait_until(lambda: (v := second.view())["leader"] == 6 and v["state"] == "stable", timeout=60,
+                   what="the survivor leading itself")
+        assert second.view()["is_leader"]

@@ -62,6 +62,8 @@ def status(endpoint: str, as_json: bool, timeout: float, keys: Path | None, key_
     say(f"  endpoint {view['endpoint']}, tick {view['tick']}, uptime {view['uptime_s']:.1f} s")
     if view.get("joining"):  # older members do not report it
         say("  joining quietly: waiting for a neighbour's estimate to start from (docs/OPERATIONS.md)")
+    if view.get("pace_ticks", 1) > 1:  # older members do not report it
+        say(f"  resting: a round every {view['pace_ticks']} ticks until something moves (docs/OPERATIONS.md)")
     for n in view["neighbours"]:
         estimate = "-" if n["estimate"] is None else f"{n['estimate']:.6g}"
         say(f"  neighbour {n['id']:>6} at {n['endpoint']}: estimate {estimate}, age {n['age_ms']:.0f} ms")

@@ -277,6 +277,7 @@ class MemberDaemon:
             "stable": int(view["state"] == "stable"), "is_leader": int(view["is_leader"]),
             "neighbours": len(status["neighbours"]), "duplicate_ids": len(status["duplicate_ids"]),
             "watchers": len(self.control.watchers), "tick_lag_seconds": self.tick_lag_s,
+            "pace_ticks": self.member.pace,
             "allowed_keys": self.guard.allowed_keys, "ticks": view["tick"],
             "injected_drops": self.faults.dropped, "recording_paused": int(self.sink.state == "paused"),
             "leader_value": view["leader_value"],

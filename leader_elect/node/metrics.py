@@ -33,6 +33,7 @@ GAUGES = {
     "duplicate_ids": "Neighbours that claim this member's own ID.",
     "watchers": "Control clients subscribed to leader changes.",
     "tick_lag_seconds": "How late the last tick ran after its scheduled time.",
+    "pace_ticks": "Ticks between this member's rounds: 1, or its rest while it rests.",
     "allowed_keys": "Keys on the CURVE allowlist (0 without --keys).",
     "recording_paused": "1 while recording is paused by a write error (a full disk), else 0.",
 }
