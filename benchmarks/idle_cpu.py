@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 import etcd_cluster
+from failover import all_resting
 
 from leader_elect.ops.local import LocalCluster, cpu_seconds, wait_until
 
@@ -55,8 +56,7 @@ def members_row(n: int, neighbours: int, seconds: float, record: bool, rest_ms: 
             member.start()
         cluster.wait_for_leader(1, timeout=300)
         if rest_ms != 0:  # measure members at rest, as a settled cluster is (status shows their pace)
-            wait_until(lambda: all(m.status()["pace_ticks"] > 1 for m in members), timeout=300,
-                       what="every member at rest")
+            wait_until(lambda: all_resting(members), timeout=300, what="every member at rest")
         time.sleep(2.0)  # let the last joins settle before measuring
         return cpu_share([m.process.pid for m in members], seconds)  # type: ignore[union-attr]
 

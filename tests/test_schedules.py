@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 import leader_elect.core.member as member_module
-from leader_elect.core.member import MemberConfig
+from leader_elect.core.member import MemberConfig, elapsed_of
 from leader_elect.record.reader import inputs as record_inputs
 from leader_elect.record.reader import read_file
 from leader_elect.record.replay import replay
@@ -73,7 +73,7 @@ def _recorded_net(tmp_path: Path, network: Network, ids: list[int]) -> tuple[Vir
 
 def _resting_ticks(path: Path) -> list[dict]:
     return [item for file in sorted(path.rglob("*.mcap")) for entry in read_file(file).entries
-            if entry.topic == "/input" for item in record_inputs(entry.data) if item.get("elapsed", 1) > 1]
+            if entry.topic == "/input" for item in record_inputs(entry.data) if elapsed_of(item) > 1]
 
 
 def test_a_recorded_virtual_run_replays_bit_for_bit(tmp_path: Path) -> None:

@@ -205,6 +205,16 @@ class Step:
     readout: Readout = Readout(None, ELECTING, False)
 
 
+def tick_details(elapsed: int) -> dict[str, int] | None:
+    """How a tick input is recorded: its ``elapsed`` when not 1 (``elapsed_of`` reads it back)."""
+    return {"elapsed": elapsed} if elapsed != 1 else None
+
+
+def elapsed_of(record: dict[str, Any]) -> int:
+    """The ``elapsed`` of a recorded tick input (1 when left out, as in recordings made before rest)."""
+    return record.get("elapsed", 1)
+
+
 def tick_fields(record: TickRecord) -> dict[str, Any]:
     """A TickRecord as JSON-ready fields (floats round-trip exactly through JSON)."""
     return {"tick": record.tick, "x_before": record.x_before, "x_after": record.x_after, "M": record.M,

@@ -34,7 +34,7 @@ from typing import Any
 import zmq
 
 from ..core import defaults
-from ..core.member import Member, MemberConfig, MemberEvent, Step
+from ..core.member import Member, MemberConfig, MemberEvent, Step, tick_details
 from ..core.protocol import ProtocolError, Reply, decode, encode_sends
 from ..record.sink import NullSink, RecordingSink
 from ..record.writer import Recorder
@@ -129,7 +129,7 @@ class MemberDaemon:
                 if now >= next_tick:
                     self.tick_lag_s = now - next_tick
                     step = self._feed("tick", functools.partial(self.member.tick, elapsed),
-                                      {"elapsed": elapsed} if elapsed != 1 else None)
+                                      tick_details(elapsed))
                     self.ticks += 1
                     self.job.follow(step.readout.is_leader, self.member.member_id, now)
                     self.control.due(now)

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..core.member import Member, MemberConfig, tick_fields
+from ..core.member import Member, MemberConfig, elapsed_of, tick_fields
 from ..core.protocol import Message, decode, from_body, message_type
 from .reader import Entry, member_files, read_file
 from .reader import inputs as record_inputs
@@ -139,7 +139,7 @@ def _apply(member: Member, record: dict[str, Any]):  # noqa: ANN202
     if kind == "start":
         return member.start()
     if kind == "tick":
-        return member.tick(record.get("elapsed", 1))
+        return member.tick(elapsed_of(record))
     if kind == "receive":
         message = received_message(record, legacy=member.config.rules < 3)
         return member.receive(message)

@@ -18,7 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from ..core.member import Member, MemberConfig, Readout, Step
+from ..core.member import Member, MemberConfig, Readout, Step, tick_details
 from ..core.protocol import Message, encode_sends
 
 
@@ -139,7 +139,7 @@ class VirtualNet:
                     continue
                 elapsed = node.elapsed
                 self._feed(node, "tick", functools.partial(node.member.tick, elapsed),
-                           {"elapsed": elapsed} if elapsed != 1 else None)
+                           tick_details(elapsed))
                 if node.sink is not None:
                     node.sink.maybe_flush()
                 node.last_tick_ns, node.elapsed = when, node.member.pace
