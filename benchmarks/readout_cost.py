@@ -70,9 +70,10 @@ def main() -> None:
 
 
 def table(tops: dict, seeds: int, rules: int) -> None:
-    print(f"rules {rules}: rounds after the leader vanished, median over seeds (IDs 1..N shuffled per seed)")
-    print(f"{'topology':9} | {'estimates right':>15} | {'readout stable':>14} | {'readout share':>13} | "
-          f"{'stale-stable member-rounds':>26}")
+    print(f"rules {rules}: rounds after the leader vanished, median (and worst) over seeds "
+          "(IDs 1..N shuffled per seed)")
+    print(f"{'topology':9} | {'estimates right':>15} | {'readout stable':>14} | {'worst stable':>12} | "
+          f"{'readout share':>13} | {'stale-stable member-rounds':>26}")
     for name, (edges, n) in tops.items():
         runs = [failover(edges, n, seed, rules) for seed in range(1, seeds + 1)]
         if any(r[0] is None or r[1] is None for r in runs):
@@ -80,9 +81,10 @@ def table(tops: dict, seeds: int, rules: int) -> None:
             continue
         right = statistics.median(r[0] for r in runs)  # type: ignore[misc]
         stable = statistics.median(r[1] for r in runs)  # type: ignore[misc]
+        worst = max(r[1] for r in runs)  # type: ignore[type-var]
         stale = statistics.median(r[2] for r in runs)
-        print(f"{name:9} | {right:>15.0f} | {stable:>14.0f} | {1 - right / stable:>12.0%} | {stale:>26.0f}",
-              flush=True)
+        print(f"{name:9} | {right:>15.0f} | {stable:>14.0f} | {worst:>12} | {1 - right / stable:>12.0%} | "
+              f"{stale:>26.0f}", flush=True)
 
 
 if __name__ == "__main__":

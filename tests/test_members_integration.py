@@ -163,11 +163,13 @@ def test_watch_streams_each_leader_change_until_its_count(tmp_path: Path) -> Non
             assert all(c["kind"] == "leader-changed" and c["member"] == 4 for c in changes)
             assert changes[0]["old_leader"] == 3 and changes[-1]["is_leader"]
             assert all(a["leader"] == b["old_leader"] for a, b in zip(changes, changes[1:], strict=False))
-        # --count N: the watcher exits 0 by itself after N changes.
+        # --count N: the watcher exits 0 by itself after N changes. The first change starts from what
+        # the subscription showed (not necessarily 4: a readout may step back to electing meanwhile).
         with watching(members[2].endpoint, "--count", "1") as watcher:
             assert cli("set-id", "--connect", members[0].endpoint, "2").returncode == 0
             record = watcher.next_record()
-            assert record is not None and record["kind"] == "leader-changed" and record["old_leader"] == 4
+            assert watcher.subscribed is not None and record is not None and record["kind"] == "leader-changed"
+            assert record["old_leader"] == watcher.subscribed["leader"]
             assert watcher.next_record() is None and watcher.process.wait(timeout=30) == 0
 
 

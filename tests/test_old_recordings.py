@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from leader_elect.core.member import MemberConfig
+from leader_elect.core.member import ELECTING, STABLE, Member, MemberConfig
 from leader_elect.record import replay as replay_module
 
 OLD_RUN = Path(__file__).parent / "data" / "rules1-run"
@@ -38,3 +38,32 @@ def test_it_replays_only_by_the_rules_it_was_made_with(monkeypatch: pytest.Monke
     result = replay_module.replay(OLD_RUN)
     by_member = {m["member"]: m for m in result["members"]}
     assert not by_member["b"]["match"] and by_member["b"]["first_difference"] is not None
+
+
+RULES3_RUN = Path(__file__).parent / "data" / "rules3-run"
+
+
+def _leader_changes(rules: int) -> list[tuple[int | None, str]]:
+    """The recorded member's readout changes when its recorded inputs are fed to a member of ``rules``."""
+    from leader_elect.record.reader import inputs, read_file
+
+    entries = read_file(next(RULES3_RUN.glob("*.mcap"))).entries
+    header = next(e.data for e in entries if e.topic == "/config")
+    member = Member(MemberConfig.from_dict({**header["config"], "rules": rules}), tuple(header["seeds"]))
+    changes = []
+    for entry in (e for e in entries if e.topic == "/input"):
+        for record in inputs(entry.data):
+            step = replay_module.apply_input(member, record)
+            changes += [(e.data["leader"], e.data["state"]) for e in step.events if e.kind == "leader-changed"]
+    return changes
+
+
+def test_a_rules_3_recording_replays_by_rules_3_and_rules_4_ends_its_flicker() -> None:
+    """tests/data/rules3-run: the member with ID 4 of a ring (3, 6, 4, 8, 5) in which 3 became 9, under
+    two CPU hogs, recorded by rules 3 (commit 47e65be). Hearsay older than what a neighbour had said
+    itself took its readout from stable on 4 back to electing for 27 ticks; fed the same inputs, a
+    member of rules 4 names 4 once and keeps it."""
+    result = replay_module.replay(RULES3_RUN)
+    assert [m["match"] for m in result["members"]] == [True]
+    assert _leader_changes(3) == [(3, STABLE), (None, ELECTING), (4, STABLE), (None, ELECTING), (4, STABLE)]
+    assert _leader_changes(4) == [(3, STABLE), (None, ELECTING), (4, STABLE)]

@@ -20,7 +20,8 @@ below (why: docs/OPERATIONS.md, docs/PROTOCOL.md):
    is below it; rules 1-2: a steady ``window``); alone, only after ``isolation_ticks`` of silence
    unless it already led.                   (``_within_reach``, ``_confirmed``, ``_compute_readout``)
 5. ``rules`` names the revision: recordings made with rules 1 or 2 replay by their rules (and
-   decode their protocol v1 messages).
+   decode their protocol v1 messages); rules 3 took hearsay about a neighbour older than its own
+   last estimate (``_hear_directly``).
 """
 
 
@@ -44,8 +45,8 @@ FALL_TOLERANCE = 0.01
 ADVERT_TTL = 3
 #: Behaviour revisions (module docstring). A recording names the revision it was made with, so
 #: replay runs it by the same rules; recordings made before revisions were named are rules 1.
-RULES = (1, 2, 3)
-CURRENT_RULES = 3
+RULES = (1, 2, 3, 4)
+CURRENT_RULES = 4
 #: Rules 3: a confirmed readout must hold this many ticks in a row before it says ``stable``.
 CONFIRM_TICKS = 3
 #: Rules 3: news no longer believed is remembered this many ticks per hop it may travel, beyond
@@ -241,7 +242,7 @@ class Member:
         self._shown_value: str | None = None  # the leader's value as last reported (leader-value events)
         #: Rules 3: news by the member it is about: (value, its tick, hops, our tick when it last advanced).
         self._lows: dict[int, tuple[float, int, int, int]] = {}  # origin -> (value, tick, hops, heard at)
-        self._ceilings: dict[int, tuple[float, int, int, int]] = {}
+        self._ceilings: dict[int, tuple[float, int, int, int]] = {}  # the value: 1.0 at its ID, else 0.0
         #: Rules 3: what we know (``_within_reach``), sent with every ESTIMATE.
         self._known: tuple[float | None, int, int, int, int, int, int] = (None, 0, 0, 0, 0, 0, 0)
         self._confirmations = 0  # consecutive ticks that confirmed _last_confirmed
@@ -293,6 +294,8 @@ class Member:
                 self._awake_until = self.ticks + defaults.REST_AFTER_LOSS_TICKS
             known.x = message.x
             known.tick = message.tick
+            if self.config.rules >= 4:
+                self._hear_directly(message)
             if self.config.rules >= 3:
                 self._hear_news(message)
         elif isinstance(message, EstimateV1):
@@ -469,7 +472,15 @@ class Member:
         if message.low is not None and message.low_from not in (0, message.id):
             self._note(self._lows, message.low_from, message.low_tick, message.low_hops + 1, message.low)
         if message.ceiling and message.ceiling != message.id:
-            self._note(self._ceilings, message.ceiling, message.ceiling_tick, message.ceiling_hops + 1, 0.0)
+            self._note(self._ceilings, message.ceiling, message.ceiling_tick, message.ceiling_hops + 1, 1.0)
+
+    def _hear_directly(self, message: Estimate) -> None:
+        """Rules 4: a neighbour's own estimate is the latest news about it, so it goes into the news
+        tables too: relayed news about it from an earlier tick of its own is then refused by ``_note``
+        (a slower path brings older news), whoever relays it, also after the neighbour is gone.
+        Without this, a neighbour that has risen stayed low, as hearsay, for staleness ticks."""
+        self._note(self._lows, message.id, message.tick, 1, message.x)
+        self._note(self._ceilings, message.id, message.tick, 1, 1.0 if message.x == message.id else 0.0)
 
     def _note(self, table: dict[int, tuple[float, int, int, int]], origin: int, tick: int, hops: int,
               value: float) -> None:
@@ -498,8 +509,8 @@ class Member:
         lows += [(value, origin, -tick, hops) for origin, (value, tick, hops, heard) in self._lows.items()
                  if heard >= stale]
         ceilings = [(self.member_id, -self.ticks, 0)] if self.x == self.member_id else []
-        ceilings += [(origin, -tick, hops) for origin, (_, tick, hops, heard) in self._ceilings.items()
-                     if heard >= stale]
+        ceilings += [(origin, -tick, hops) for origin, (at_id, tick, hops, heard) in self._ceilings.items()
+                     if at_id and heard >= stale]
         for neighbour in self.neighbours.values():
             if neighbour.x is not None:
                 lows.append((neighbour.x, neighbour.id, -neighbour.tick, 1))

@@ -166,6 +166,7 @@ class WatchProcess:
         self.process = subprocess.Popen([sys.executable, "-m", "leader_elect", "watch", "--connect", endpoint,
                                          "--json", *options], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         self._buffer = b""
+        self.subscribed: dict[str, Any] | None = None  # the subscription's answer (``watching``)
 
     def next_record(self, timeout: float = 60.0) -> dict[str, Any] | None:
         """The next JSON line, or None once the process has exited and its output is read."""
@@ -200,6 +201,7 @@ def watching(endpoint: str, *options: str, timeout: float = 60.0) -> Iterator[Wa
             watcher.process.wait(timeout=30)
             raise AssertionError(f"watch answered {first!r}, exit {watcher.process.returncode}: "
                                  f"{watcher.process.stderr.read()!r}")  # type: ignore[union-attr]
+        watcher.subscribed = first
         yield watcher
     finally:
         if watcher.process.poll() is None:

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..core.member import Member, MemberConfig, elapsed_of, tick_fields
+from ..core.member import Member, MemberConfig, Step, elapsed_of, tick_fields
 from ..core.protocol import Message, decode, from_body, message_type
 from .reader import Entry, member_files, read_file
 from .reader import inputs as record_inputs
@@ -109,7 +109,7 @@ def _replay_process(report: MemberReplay, header: dict[str, Any], body: list[Ent
             report.notes.append(f"stopped at input {seq}: its outputs were after the last flush")
             break
         try:
-            step = _apply(member, record)
+            step = apply_input(member, record)
         except ValueError:
             step = None  # e.g. a refused set-id: it was refused when recorded too
         report.inputs += 1
@@ -134,7 +134,8 @@ def _replay_process(report: MemberReplay, header: dict[str, Any], body: list[Ent
     return True
 
 
-def _apply(member: Member, record: dict[str, Any]):  # noqa: ANN202
+def apply_input(member: Member, record: dict[str, Any]) -> Step:
+    """Feed one recorded input to ``member``; its Step."""
     kind = record["kind"]
     if kind == "start":
         return member.start()
