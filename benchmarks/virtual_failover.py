@@ -10,7 +10,7 @@ Three variants in one run: members that never rest, resting members that sleep t
 real processes: benchmarks/failover.py. Prints the median and the largest; asserts nothing.
 
     python benchmarks/virtual_failover.py [--sizes 4 16] [--topologies random ring] [--ids dense scattered]
-        [--trials 10]
+        [--trials 10] [--rules 3 4]
 """
 
 from __future__ import annotations
@@ -21,14 +21,15 @@ import statistics
 import numpy as np
 from failover import build, member_ids
 
-from leader_elect.core.member import STABLE, MemberConfig
+from leader_elect.core.member import CURRENT_RULES, STABLE, MemberConfig
 from leader_elect.sim.virtual import Network, VirtualNet
 
 MS = 1_000_000
 LIMIT_MS = 600_000  # a trial that has not settled by then is reported, not waited for
 
 
-def trials_ms(n: int, kind: str, spread: str, trials: int, rest: bool, wake: bool, seed: int = 1) -> list[float]:
+def trials_ms(n: int, kind: str, spread: str, trials: int, rest: bool, wake: bool, seed: int = 1,
+              rules: int = CURRENT_RULES) -> list[float]:
     rng = np.random.default_rng(seed)
     edges = build(n, kind, rng)
     ids = member_ids(n, spread, rng)
@@ -39,7 +40,7 @@ def trials_ms(n: int, kind: str, spread: str, trials: int, rest: bool, wake: boo
         seeds[b].append(endpoints[a])
 
     def start(i: int) -> None:
-        config = MemberConfig(ids[i], endpoints[str(i + 1)], rest_ticks=None if rest else 1)
+        config = MemberConfig(ids[i], endpoints[str(i + 1)], rest_ticks=None if rest else 1, rules=rules)
         net.add(config, tuple(seeds[str(i + 1)]))
 
     def run_while(condition: object, step_ms: float) -> None:
@@ -74,15 +75,23 @@ def main() -> None:
     parser.add_argument("--topologies", nargs="+", default=["random", "ring"])
     parser.add_argument("--ids", nargs="+", default=["dense"], choices=["dense", "scattered"])
     parser.add_argument("--trials", type=int, default=10)
+    parser.add_argument("--rules", type=int, nargs="+", default=[CURRENT_RULES],
+                        help="the members' rules (member.py RULES), one table each")
     args = parser.parse_args()
+    for rules in args.rules:
+        table(args, rules)
+
+
+def table(args: argparse.Namespace, rules: int) -> None:
     variants = (("never resting", False, False), ("resting, sleeping", True, False), ("resting, woken", True, True))
+    print(f"rules {rules}")
     print(f"{'N':>3} {'topology':>8} {'ids':>9}" + "".join(f" {label + ' p50 / max ms':>32}" for label, *_ in variants))
     for n in args.sizes:
         for kind in args.topologies:
             for spread in args.ids:
                 cells = []
                 for _, rest, wake in variants:
-                    times = trials_ms(n, kind, spread, args.trials, rest, wake)
+                    times = trials_ms(n, kind, spread, args.trials, rest, wake, rules=rules)
                     cells.append(f"{statistics.median(times):>8.0f} / {max(times):<8.0f}")
                 print(f"{n:>3} {kind:>8} {spread:>9}" + "".join(f" {cell:>32}" for cell in cells), flush=True)
 

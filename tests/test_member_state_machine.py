@@ -390,3 +390,30 @@ def test_news_older_than_what_a_neighbour_said_itself_is_refused_from_rules_4(ru
         member.receive(fresher_relay)
         member.tick()
     assert member.readout.state == ELECTING
+
+
+def _relayed_low(step) -> tuple[float | None, int]:  # noqa: ANN001
+    estimate = next(message for _, message in step.sends if isinstance(message, Estimate))
+    return estimate.low, estimate.low_from
+
+
+@pytest.mark.parametrize("rules", [3, 4])
+def test_news_is_relayed_the_round_after_it_arrived_not_when_lower_news_dies_from_rules_4(rules: int) -> None:
+    """Member 6's news arrives while member 5's lower news is believed, so it is not the lowest. Rules 3
+    relayed 6's news once 5's died, as if it were fresh: down a grid, news of a member that had long
+    risen then lived staleness ticks more at every hop. Rules 4 relays news the round after it arrived
+    (the lowest of what arrived), and never later."""
+    member = Member(config(10, A, initial_estimate=9.0, rules=rules), ())
+    member.receive(Estimate(20, B, 1, 9.0, low=1.0, low_from=5, low_tick=100, low_hops=1))
+    assert _relayed_low(member.tick()) == (1.0, 5)
+    member.receive(Estimate(20, B, 2, 9.0, low=2.0, low_from=6, low_tick=100, low_hops=1))
+    assert _relayed_low(member.tick()) == ((1.0, 5) if rules == 3 else (2.0, 6))
+    relayed = []
+    for tick in range(3, 12):
+        member.receive(Estimate(20, B, tick, 9.0))
+        relayed.append(_relayed_low(member.tick()))
+    origins = [origin for _, origin in relayed]
+    if rules == 3:
+        assert origins.index(6) > origins.index(5)  # 6's news, relayed after 5's died
+    else:
+        assert 5 not in origins and 6 not in origins

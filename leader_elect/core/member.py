@@ -504,26 +504,48 @@ class Member:
         for table in (self._lows, self._ceilings):
             for origin in [o for o, entry in table.items() if entry[3] < forgotten]:
                 del table[origin]
-        # Candidates as (value, origin, -tick, hops): the lowest wins, and of the same news the latest.
-        lows = [(self.x, self.member_id, -self.ticks, 0)]
-        lows += [(value, origin, -tick, hops) for origin, (value, tick, hops, heard) in self._lows.items()
-                 if heard >= stale]
-        ceilings = [(self.member_id, -self.ticks, 0)] if self.x == self.member_id else []
-        ceilings += [(origin, -tick, hops) for origin, (at_id, tick, hops, heard) in self._ceilings.items()
-                     if at_id and heard >= stale]
+        lows, ceilings = self._candidates(stale)
         for neighbour in self.neighbours.values():
             if neighbour.x is not None:
                 lows.append((neighbour.x, neighbour.id, -neighbour.tick, 1))
                 if neighbour.x == neighbour.id:
                     ceilings.append((neighbour.id, -neighbour.tick, 1))
+        return self._lowest(lows, ceilings)
+
+    def _to_relay(self) -> tuple[float | None, int, int, int, int, int, int]:
+        """Rules 4: what we relay is the lowest of the news that advanced since our last round (and our
+        own state), not of all we believe: news is relayed once per hop, the round after it arrived.
+        News we held without relaying (something lower hid it) and relayed when that died passed for
+        fresh at every hop after, and lived staleness ticks more at each: on a grid, news of a member
+        that had long risen kept readouts electing for a hundred rounds. A live member's news advances
+        every round of its, so it still flows; and a member's readout still reads all it believes."""
+        lows, ceilings = self._candidates(self._clock_before)
+        return self._lowest(lows, ceilings)
+
+    def _candidates(self, since: int) -> tuple[list[tuple[float, int, int, int]], list[tuple[int, int, int]]]:
+        """Our own state and the news noted (advanced) at our tick ``since`` or later, as candidates
+        (value, origin, -tick, hops) and (ID, -tick, hops): the lowest wins, and of the same news the latest."""
+        lows = [(self.x, self.member_id, -self.ticks, 0)]
+        lows += [(value, origin, -tick, hops) for origin, (value, tick, hops, heard) in self._lows.items()
+                 if heard >= since]
+        ceilings = [(self.member_id, -self.ticks, 0)] if self.x == self.member_id else []
+        ceilings += [(origin, -tick, hops) for origin, (at_id, tick, hops, heard) in self._ceilings.items()
+                     if at_id and heard >= since]
+        return lows, ceilings
+
+    @staticmethod
+    def _lowest(lows: list[tuple[float, int, int, int]], ceilings: list[tuple[int, int, int]]) \
+            -> tuple[float | None, int, int, int, int, int, int]:
         low, low_from, low_tick, low_hops = min(lows)
         ceiling, ceiling_tick, ceiling_hops = min(ceilings) if ceilings else (0, 0, 0)
         return low, low_from, -low_tick, low_hops, ceiling, -ceiling_tick, ceiling_hops
 
     def _news(self) -> tuple[float | None, int, int, int, int, int, int]:
-        """What we relay: our ``_known``, except what our own fields already say (news about us is our
-        x, our ID and our tick), which is left out (None / 0) so it costs nothing on the wire or on disk."""
-        low, low_from, low_tick, low_hops, ceiling, ceiling_tick, ceiling_hops = self._known
+        """What we relay: our ``_known`` (rules 4: ``_to_relay``), except what our own fields already say
+        (news about us is our x, our ID and our tick), which is left out (None / 0) so it costs nothing
+        on the wire or on disk."""
+        relayed = self._to_relay() if self.config.rules >= 4 else self._known
+        low, low_from, low_tick, low_hops, ceiling, ceiling_tick, ceiling_hops = relayed
         if low_from == self.member_id:
             low, low_from, low_tick, low_hops = None, 0, 0, 0
         if ceiling == self.member_id:
