@@ -372,7 +372,7 @@ def test_the_fast_estimate_check_accepts_only_what_the_field_checks_accept_as_th
 @pytest.mark.parametrize("rules", [3, 4])
 def test_news_older_than_what_a_neighbour_said_itself_is_refused_from_rules_4(rules: int) -> None:
     """A leader at its ID hears neighbour 6 directly (risen above 4), then, by a slower path, old news
-    that 6 was below 4. Rules 3 believed the hearsay for staleness ticks and the readout fell to
+    that 6 was below 3. Rules 3 believed the hearsay for staleness ticks and the readout fell to
     electing (a watcher saw 4, none, 4 under load); rules 4 knows 6's later tick and refuses it.
     Hearsay from after 6's last word still counts, and is taken."""
     member = Member(config(4, A, initial_estimate=4.0, rules=rules), ())
@@ -381,11 +381,11 @@ def test_news_older_than_what_a_neighbour_said_itself_is_refused_from_rules_4(ru
         member.receive(Estimate(8, C, tick, 4.06))
         member.tick()
     assert (member.readout.leader, member.readout.state, member.readout.is_leader) == (4, STABLE, True)
-    stale_relay = Estimate(8, C, 30, 4.06, low=3.97, low_from=6, low_tick=20, low_hops=1)
+    stale_relay = Estimate(8, C, 30, 4.06, low=2.97, low_from=6, low_tick=20, low_hops=1)
     member.receive(stale_relay)
     member.tick()
     assert member.readout.state == (ELECTING if rules == 3 else STABLE)
-    fresher_relay = Estimate(8, C, 31, 4.06, low=3.97, low_from=6, low_tick=40, low_hops=1)
+    fresher_relay = Estimate(8, C, 31, 4.06, low=2.97, low_from=6, low_tick=40, low_hops=1)
     for _ in range(2):
         member.receive(fresher_relay)
         member.tick()

@@ -554,8 +554,13 @@ class Member:
 
     def _confirmed(self) -> int | None:
         """Rules 3: the candidate, if every estimate within reach is at least it and a member with it as
-        its ID sits at its ID within reach (docs/SAFETY.md); else None."""
+        its ID sits at its ID within reach (docs/SAFETY.md); else None. Rules 4: the lowest ID within
+        reach sitting at its ID, if no estimate within reach is at or below the ID under it: a member
+        with a lower ID d holds x <= d, so that is enough, whatever our own estimate or the others'
+        still climbing (after a leader left) or falling (towards a lower joiner) on their way."""
         low, ceiling = self._known[0], self._known[4]
+        if self.config.rules >= 4:
+            return ceiling if ceiling >= 1 and low is not None and low > ceiling - 1 else None
         candidate = self._candidate(self.x)
         if candidate < 1 or ceiling != candidate or low is None:
             return None
