@@ -169,7 +169,7 @@ def main() -> None:
                         help="default (the daemons' default excitation, untuned), tuned-constant, or a "
                              "design as JSON, e.g. '{\"kind\": \"constant\", \"amplitude\": 1e-3}'")
     parser.add_argument("--no-etcd", action="store_true", help="leave out the etcd rows")
-    parser.add_argument("--rest-ms", nargs="+", default=["default"],
+    parser.add_argument("--rest-ms", nargs="+", default=[None],  # argparse does not convert a list default
                         type=lambda text: None if text == "default" else float(text),
                         help="the members' rest_ms, one row each: 'default' (theirs) or milliseconds (0: never "
                              "rest); resting members are killed from rest")

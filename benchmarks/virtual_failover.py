@@ -2,7 +2,8 @@
 
 The same topologies and IDs as benchmarks/failover.py (its ``build`` and ``member_ids``), the
 members at the daemons' defaults on links with 0.1-0.5 ms delays that lose nothing. Each trial
-waits until every member rests (docs/OPERATIONS.md, "Rest"), crashes the leader, and measures
+waits until every member rests (docs/OPERATIONS.md, "Rest"), crashes the leader (as kill -9 does:
+its links close, and its neighbours hear so; ``--silent``: as a dead host, found by staleness), and measures
 the virtual time until every survivor reads the next ID as stable; the leader then restarts.
 Three variants in one run: members that never rest, resting members that sleep their whole rest
 (the daemon's way), and resting members woken by any input that ends their rest. Deterministic
@@ -10,7 +11,7 @@ Three variants in one run: members that never rest, resting members that sleep t
 real processes: benchmarks/failover.py. Prints the median and the largest; asserts nothing.
 
     python benchmarks/virtual_failover.py [--sizes 4 16] [--topologies random ring] [--ids dense scattered]
-        [--trials 10] [--rules 3 4]
+        [--trials 10] [--rules 3 4] [--silent]
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ LIMIT_MS = 600_000  # a trial that has not settled by then is reported, not wait
 
 
 def trials_ms(n: int, kind: str, spread: str, trials: int, rest: bool, wake: bool, seed: int = 1,
-              rules: int = CURRENT_RULES) -> list[float]:
+              rules: int = CURRENT_RULES, silent: bool = False) -> list[float]:
     rng = np.random.default_rng(seed)
     edges = build(n, kind, rng)
     ids = member_ids(n, spread, rng)
@@ -62,7 +63,7 @@ def trials_ms(n: int, kind: str, spread: str, trials: int, rest: bool, wake: boo
         run_while(lambda: not all_on(ids[0], resting=rest), 10)
         net.run_until(net.now_ns + 1000 * MS)
         killed = net.now_ns
-        net.crash(endpoints["1"])
+        net.crash(endpoints["1"], closes_links=not silent)
         run_while(lambda: not all_on(ids[1], resting=False), 1)
         times.append((net.now_ns - killed) / MS)
         start(0)
@@ -77,6 +78,7 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=10)
     parser.add_argument("--rules", type=int, nargs="+", default=[CURRENT_RULES],
                         help="the members' rules (member.py RULES), one table each")
+    parser.add_argument("--silent", action="store_true", help="the leader dies without closing its links")
     args = parser.parse_args()
     for rules in args.rules:
         table(args, rules)
@@ -84,14 +86,14 @@ def main() -> None:
 
 def table(args: argparse.Namespace, rules: int) -> None:
     variants = (("never resting", False, False), ("resting, sleeping", True, False), ("resting, woken", True, True))
-    print(f"rules {rules}")
+    print(f"rules {rules}, {'silent crash' if args.silent else 'kill -9 (links close)'}")
     print(f"{'N':>3} {'topology':>8} {'ids':>9}" + "".join(f" {label + ' p50 / max ms':>32}" for label, *_ in variants))
     for n in args.sizes:
         for kind in args.topologies:
             for spread in args.ids:
                 cells = []
                 for _, rest, wake in variants:
-                    times = trials_ms(n, kind, spread, args.trials, rest, wake, rules=rules)
+                    times = trials_ms(n, kind, spread, args.trials, rest, wake, rules=rules, silent=args.silent)
                     cells.append(f"{statistics.median(times):>8.0f} / {max(times):<8.0f}")
                 print(f"{n:>3} {kind:>8} {spread:>9}" + "".join(f" {cell:>32}" for cell in cells), flush=True)
 

@@ -417,3 +417,34 @@ def test_news_is_relayed_the_round_after_it_arrived_not_when_lower_news_dies_fro
         assert origins.index(6) > origins.index(5)  # 6's news, relayed after 5's died
     else:
         assert 5 not in origins and 6 not in origins
+
+
+def test_a_lost_link_drops_the_neighbour_at_once_and_only_a_neighbour() -> None:
+    member = Member(config(4, A), (B,))
+    member.receive(Hello(9, B, reply=False))
+    member.tick()
+    step = member.link_lost(B)
+    assert [(e.kind, e.data) for e in step.events] == [("neighbour-lost", {"endpoint": B, "id": 9})]
+    assert B not in member.neighbours and member.pace == 1
+    assert member.link_lost(B).events == [] and member.link_lost(C).events == []
+    member.receive(Hello(9, B, reply=False))  # alive after all: its next message adds it again
+    assert B in member.neighbours
+
+
+def test_the_ceiling_is_named_only_while_no_estimate_is_at_or_below_the_id_under_it() -> None:
+    """Member 5 sits at its ID, but member 3, still climbing after a leader left, is at 2.5: the
+    lowest ID at its ID is not the minimum, and the readout must not name it (docs/SAFETY.md). An
+    estimate above 4, the ID under 5, holds nothing back: the others may still be on their way."""
+    def readouts(other_id: int, other_x: float) -> set[tuple[int | None, str]]:
+        member = Member(config(8, A, initial_estimate=6.0), ())
+        seen = set()
+        for tick in range(1, 60):
+            member.receive(Estimate(5, B, tick, 5.0))
+            member.receive(Estimate(other_id, C, tick, other_x))
+            member.tick()
+            seen.add((member.readout.leader, member.readout.state))
+        return seen
+
+    assert readouts(3, 2.5) == {(None, ELECTING)}
+    assert readouts(7, 4.0) == {(None, ELECTING)}  # 4.0 is what a member with ID 4 at its ID would say
+    assert readouts(7, 4.2) == {(None, ELECTING), (5, STABLE)}

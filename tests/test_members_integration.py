@@ -100,6 +100,25 @@ def test_graceful_leave_sends_bye_and_exits_0(tmp_path: Path) -> None:
             assert not any("neighbour-expired" in line for line in lines), lines
 
 
+def test_a_killed_member_is_dropped_by_its_lost_links_and_the_run_replays(tmp_path: Path) -> None:
+    """kill -9 closes the process's sockets: its neighbours' DEALERs see the link close and drop it at
+    once (neighbour-lost), not after the staleness timeout; the input is recorded and replays."""
+    from leader_elect.record.replay import replay
+
+    with LocalCluster(tmp_path) as cluster:
+        members = cluster.ring(IDS)
+        cluster.wait_for_leader(3)
+        members[0].signal(signal.SIGKILL)
+        cluster.wait_for_leader(4)
+        for neighbour in (members[1], members[4]):
+            lines = [line for line in (tmp_path / f"member-{neighbour.port}.log").read_text().splitlines()
+                     if members[0].endpoint in line and "neighbour-" in line]
+            assert any("neighbour-lost" in line for line in lines), lines
+            assert not any("neighbour-expired" in line for line in lines), lines
+    result = replay(tmp_path / "run")
+    assert result["match"], result
+
+
 def test_garbage_is_counted_and_changes_nothing(tmp_path: Path) -> None:
     with LocalCluster(tmp_path) as cluster:
         members = cluster.ring(IDS)

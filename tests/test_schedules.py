@@ -94,6 +94,33 @@ def test_a_recorded_virtual_run_replays_bit_for_bit(tmp_path: Path) -> None:
     assert all(m["ticks_replayed"] > 250 for m in result["members"])
 
 
+def test_a_crash_that_closes_links_is_seen_at_once_and_replays(tmp_path: Path) -> None:
+    """A killed process's kernel closes its links: its neighbours drop it a network delay later, where
+    a silent crash (a dead host) is found only after staleness; the lost-link inputs replay exactly."""
+    net, endpoints = _recorded_net(tmp_path, Network(delay_min_ms=0.1, delay_max_ms=1.0), [2, 3, 4, 5])
+    net.run_until(20_000_000_000)
+    holders = [e for e, n in net.live().items() if endpoints[0] in n.member.neighbours]
+    assert holders
+    net.crash(endpoints[0], closes_links=True)
+    net.run_until(net.now_ns + 5_000_000)
+    assert not [e for e in holders if endpoints[0] in net.nodes[e].member.neighbours]
+    net.run_until(net.now_ns + 10_000_000_000)
+    silent = [e for e, n in net.live().items() if endpoints[1] in n.member.neighbours]
+    net.crash(endpoints[1])
+    net.run_until(net.now_ns + 5_000_000)
+    assert silent and all(endpoints[1] in net.nodes[e].member.neighbours for e in silent)
+    net.run_until(net.now_ns + 10_000_000_000)
+    readouts = {e: n.readout for e, n in net.live().items()}
+    assert all(r.state == "stable" and r.leader == 4 for r in readouts.values()), readouts
+    for node in net.live().values():
+        node.sink.close()
+    lost = [i for f in tmp_path.rglob("*.mcap") for e in read_file(f).topic("/input") for i in record_inputs(e.data)
+            if i["kind"] == "link-lost"]
+    assert len(lost) == len(holders)
+    result = replay(tmp_path)
+    assert result["match"], result
+
+
 def test_members_rest_fail_over_from_rest_and_replay_bit_for_bit(tmp_path: Path) -> None:
     """On links that lose nothing a settled cluster rests (rounds every few ticks); a crash of the
     leader is still seen and a new leader named by all; the resting ticks replay exactly."""

@@ -1,14 +1,14 @@
 """The member state machine: sans-I/O, deterministic, replayable.
 
-Inputs ``start()``, ``tick()``, ``receive(message)``, ``set_id(new)``, ``leave()``; each returns
-one ``Step`` (its docstring is the output contract). Time is the member's own tick count: the
+Inputs ``start()``, ``tick()``, ``receive(message)``, ``link_lost(endpoint)``, ``set_id(new)``,
+``leave()``; each returns one ``Step`` (its docstring is the output contract). Time is the member's own tick count: the
 same inputs in the same order give the same Steps, bit for bit. The rules, each written once
 below (why: docs/OPERATIONS.md, docs/PROTOCOL.md):
 
 0. Time is the member's tick count: ``tick(elapsed)`` advances it by ``elapsed`` (1, or more while
    the member rests, ``pace``); every timer below counts ticks.
-1. Neighbours are keyed by endpoint: added by a HELLO or a first ESTIMATE, dropped by a BYE or
-   after ``staleness_ticks`` without a message. The last ESTIMATE to arrive is a neighbour's
+1. Neighbours are keyed by endpoint: added by a HELLO or a first ESTIMATE, dropped by a BYE, a
+   lost link or after ``staleness_ticks`` without a message. The last ESTIMATE to arrive is a neighbour's
    estimate, whatever its ``tick``.                                          (``receive``)
 2. Each tick runs the paper's law on the latest estimates, k = kappa / |N_i|, h from the
    excitation's ``h(t, x, previous)``.                                          (``tick``)
@@ -435,6 +435,19 @@ class Member:
             hello = self._hello(reply=False)
             sends.extend((endpoint, hello) for endpoint in sorted(self.neighbours))
         return self._done(Step(sends=sends, events=expired))
+
+    def link_lost(self, endpoint: str) -> Step:
+        """Our connection to ``endpoint`` closed after it had been up: its process is gone (a kill -9
+        closes its sockets, and TCP says so at once) or it closed the link. A neighbour is dropped
+        now, as by a BYE, not after ``staleness_ticks`` of silence; were it alive, its next message
+        would add it again. A host that dies or a cut link closes nothing: staleness finds those."""
+        step = Step()
+        neighbour = self.neighbours.pop(endpoint, None)
+        if neighbour is not None:
+            self._stirred = True
+            self.duplicates.discard(endpoint)
+            step.events.append(MemberEvent("neighbour-lost", {"endpoint": endpoint, "id": neighbour.id}))
+        return self._done(step)
 
     def set_id(self, new_id: int) -> Step:
         """Change M_i at run time; the estimate is clipped into the new [mu, M]."""

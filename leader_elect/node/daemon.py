@@ -6,6 +6,7 @@ The whole application loop::
     loop:  wait for input or the next tick (transport.wait)
            every message in:   a peer message -> step = member.receive(message)
                                a control request -> control.answer (SET-ID -> member.set_id)
+           a link that closed: step = member.link_lost(endpoint)
            the tick is due:    step = member.tick(elapsed)   (elapsed: the member's pace when the
                                                               last tick was done, 1 unless it rests)
            after every step:   record it (sink), send step.sends, act on step.events
@@ -123,6 +124,9 @@ class MemberDaemon:
                 if self.transport.wait(next_tick):
                     for frames, user in self.transport.drain():
                         self._handle(frames, user)
+                for endpoint in self.transport.take_lost():  # after what the neighbour sent before it went
+                    self._feed("link-lost", functools.partial(self.member.link_lost, endpoint),
+                               {"endpoint": endpoint})
                 now = time.monotonic()
                 self._reload_keys(now)
                 self.transport.send_due(now)
@@ -226,7 +230,7 @@ class MemberDaemon:
         endpoint = event.data.get("endpoint")
         if event.kind == "neighbour-joined":
             self.neighbours.add(endpoint)
-        if event.kind in ("neighbour-left", "neighbour-expired"):
+        if event.kind in ("neighbour-left", "neighbour-lost", "neighbour-expired"):
             self.neighbours.discard(endpoint)
             if endpoint not in self.seeds:
                 self.transport.forget(endpoint)

@@ -4,8 +4,10 @@ Routing identities are ZeroMQ's own, one per connection (no ``ZMQ_IDENTITY`` on 
 ``ROUTER_HANDOVER``): a neighbour is whoever its messages say it is, so nothing a sender does
 with identities can steal or strand a connection (docs/PROTOCOL.md, "Links"). ZMTP
 heartbeats close a connection whose peer stopped answering (a cut link, a frozen process)
-and DEALERs redial. The guard (``auth.CurveGuard`` with ``--keys``, else ``auth.OpenDoor``)
-makes every socket CurveZMQ and answers ZAP; the fault injector (inactive unless asked)
+and DEALERs redial. A socket monitor on each DEALER reports a connection that closes after its
+handshake (a neighbour's process died: the kernel closes its sockets) as a lost link. The guard
+(``auth.CurveGuard`` with ``--keys``, else ``auth.OpenDoor``) makes every socket CurveZMQ and
+answers ZAP; the fault injector (inactive unless asked)
 drops or delays what goes out. Nothing here knows the member's state machine.
 """
 
@@ -15,6 +17,7 @@ import time
 from collections.abc import Callable, Iterator
 
 import zmq
+from zmq.utils.monitor import recv_monitor_message
 
 from .auth import Guard
 from .faults import FaultInjector
@@ -33,6 +36,10 @@ HEARTBEAT_TIMEOUT_MS = 1500
 #: retried RECONNECT_IVL_MS later, so a healed link is used again within about a second.
 CONNECT_TIMEOUT_MS = 1000
 RECONNECT_IVL_MS = 100
+
+#: What a DEALER's monitor reports: a link is up once its handshake (CURVE's too) succeeded, and
+#: lost when that connection closes; a dial that fails (nobody listening yet) is neither.
+LINK_EVENTS = zmq.EVENT_HANDSHAKE_SUCCEEDED | zmq.EVENT_DISCONNECTED
 
 Incoming = tuple[list[bytes], bytes | None]  # frames (envelope first), the CURVE key it came with
 
@@ -62,6 +69,10 @@ class Transport:
         guard.serve(self.router)
         self.router.bind(bind)
         self.peers: dict[str, zmq.Socket] = {}
+        self.monitors: dict[str, zmq.Socket] = {}  # endpoint -> its DEALER's monitor (PAIR)
+        self.monitored: dict[zmq.Socket, str] = {}  # and back, for the poller
+        self.links_up: set[str] = set()
+        self.lost: list[str] = []  # links lost since take_lost
         self.dialled_at: dict[str, float] = {}
         self.unkeyed: set[str] = set()
         self.poller = zmq.Poller()
@@ -87,9 +98,26 @@ class Transport:
             time.sleep(pause)
         ready = dict(self.poller.poll(0))
         for socket in ready:
-            if socket is not self.router:
+            if socket in self.monitored:
+                self._link_events(socket)
+            elif socket is not self.router:
                 self.guard.handle(socket)
         return self.router in ready
+
+    def _link_events(self, monitor: zmq.Socket) -> None:
+        endpoint = self.monitored[monitor]
+        while monitor.get(zmq.EVENTS) & zmq.POLLIN:
+            event = recv_monitor_message(monitor, zmq.NOBLOCK)["event"]
+            if event == zmq.EVENT_HANDSHAKE_SUCCEEDED:
+                self.links_up.add(endpoint)
+            elif event == zmq.EVENT_DISCONNECTED and endpoint in self.links_up:
+                self.links_up.discard(endpoint)
+                self.lost.append(endpoint)
+
+    def take_lost(self) -> list[str]:
+        """The endpoints whose link closed after it had been up, since the last call."""
+        lost, self.lost = self.lost, []
+        return lost
 
     def drain(self) -> Iterator[Incoming]:
         """What the ROUTER holds now, at most MAX_DRAIN messages."""
@@ -148,6 +176,9 @@ class Transport:
                 self.unkeyed.add(endpoint)
                 self.on_unkeyed(endpoint)
             return None
+        monitor = socket.get_monitor_socket(LINK_EVENTS)
+        self.monitors[endpoint], self.monitored[monitor] = monitor, endpoint
+        self.poller.register(monitor, zmq.POLLIN)
         socket.connect(endpoint)
         self.dialled_at[endpoint] = time.monotonic()
         self.peers[endpoint] = socket
@@ -167,7 +198,16 @@ class Transport:
         """Close our DEALER to ``endpoint`` (a neighbour gone, a revoked key)."""
         socket = self.peers.pop(endpoint, None)
         if socket is not None:
+            self._unmonitor(endpoint, socket)
             socket.close()
+
+    def _unmonitor(self, endpoint: str, socket: zmq.Socket) -> None:
+        monitor = self.monitors.pop(endpoint)
+        del self.monitored[monitor]
+        self.poller.unregister(monitor)
+        socket.disable_monitor()
+        monitor.close(linger=0)
+        self.links_up.discard(endpoint)
 
     def reload_keys(self, now: float, force: bool) -> list[str]:
         """Re-read the allowlist when due; the endpoints whose connections it revoked (now closed)."""
@@ -183,7 +223,8 @@ class Transport:
             socket.setsockopt(zmq.LINGER, BYE_LINGER_MS)
 
     def close(self) -> None:
-        for socket in self.peers.values():
+        for endpoint, socket in self.peers.items():
+            self._unmonitor(endpoint, socket)
             socket.close()
         self.peers.clear()
         self.router.close(linger=0)

@@ -144,6 +144,8 @@ def apply_input(member: Member, record: dict[str, Any]) -> Step:
     if kind == "receive":
         message = received_message(record, legacy=member.config.rules < 3)
         return member.receive(message)
+    if kind == "link-lost":
+        return member.link_lost(record["endpoint"])
     if kind == "set-id":
         return member.set_id(record["new_id"])
     if kind == "leave":

@@ -7,8 +7,8 @@ Foxglove and any MCAP reader open them. Channels:
 
 - ``/config``   the configuration at start (once per file);
 - ``/input``    every input to the state machine, in order: start, tick, receive (the message
-                and the sender's routing id), set-id, leave; one record per batch (the messages
-                received since the last tick, then the tick);
+                and the sender's routing id), link-lost (the endpoint), set-id, leave; one record
+                per batch (the messages received since the last tick, then the tick);
 - ``/tick``     every tick's update with its inputs (x before and after, M, mu, k, h, the
                 neighbour values used);
 - ``/sent``     every message sent (to whom: all recipients of one message in one record, type,
@@ -62,8 +62,9 @@ _OBJ = {"type": "object"}
 #: One input to the state machine. Recordings before batching (RECORDING.md) held one of these per
 #: /input record, with its own ``seq`` and, for a receive, the raw frames in ``frames_b64`` too.
 _INPUT = {"type": "object",
-          "properties": {"kind": {"enum": ["start", "tick", "receive", "set-id", "leave"]}, "type": _STR,
-                         "message": _OBJ, "sender_b64": _STR, "new_id": _INT, "elapsed": _INT},
+          "properties": {"kind": {"enum": ["start", "tick", "receive", "link-lost", "set-id", "leave"]},
+                         "type": _STR, "message": _OBJ, "sender_b64": _STR, "endpoint": _STR, "new_id": _INT,
+                         "elapsed": _INT},
           "required": ["kind"]}
 
 SCHEMAS: dict[str, dict[str, Any]] = {

@@ -136,8 +136,12 @@ def _act(world: _World, kind: str) -> str | None:
     dead = sorted(e for e, n in net.nodes.items() if not n.alive)
     if kind in ("crash", "leave") and len(live) >= 2:
         victim = min(live, key=world.ids.get) if rng.random() < 0.6 else rng.choice(live)  # often the leader
-        (net.crash if kind == "crash" else net.leave)(victim)
-        return f"{kind} {victim} (id {world.ids[victim]})"
+        if kind == "crash":
+            closes = rng.random() < 0.5  # a killed process (its kernel closes its links), or a dead host
+            net.crash(victim, closes_links=closes)
+            return f"crash {victim} (id {world.ids[victim]}{', links closed' if closes else ''})"
+        net.leave(victim)
+        return f"leave {victim} (id {world.ids[victim]})"
     if kind == "restart" and dead:
         back = rng.choice(dead)
         new_id = world.ids[back] if rng.random() < 0.5 else world.fresh_id()

@@ -3,7 +3,8 @@
 The daemons' logic without their I/O, driven by one seeded random generator: every member
 ticks at its own period (with its own phase), every message takes its own delay (so
 messages reorder), and may be lost or duplicated; links can be cut (partitions), members
-crash, restart and change IDs. The same seed gives the same run, event for event, which
+crash (closing their links, as a killed process does, or silently, as a dead host), restart and
+change IDs. The same seed gives the same run, event for event, which
 is what lets a failing schedule be replayed from one number. Nothing here reads a clock,
 a socket or a file: a ``sink`` given per member (the daemon's RecordingSink, for
 example) sees each input and its outputs exactly as the daemon's would.
@@ -94,9 +95,17 @@ class VirtualNet:
         self._schedule_tick(node)
         return node
 
-    def crash(self, endpoint: str) -> None:
-        """kill -9: no BYE, nothing more from it, nothing delivered to it."""
+    def crash(self, endpoint: str, closes_links: bool = False) -> None:
+        """kill -9: no BYE, nothing more from it, nothing delivered to it. ``closes_links``: a process
+        that died on a host that lives on, whose kernel closes its connections: each member holding
+        it as a neighbour over a link that is not cut hears of the lost link (the daemon's socket
+        monitor) a network delay later. Without (a host or its network gone), only staleness tells."""
         node = self.nodes[endpoint]
+        if closes_links:
+            later = self.now_ns + int(self.network.delay_max_ms * 1e6)
+            for other, peer in self.nodes.items():
+                if peer.alive and endpoint in peer.member.neighbours and frozenset((other, endpoint)) not in self.cut:
+                    self._schedule(later, "link-lost", other, endpoint)
         node.alive = False
         node.generation += 1
         if node.sink is not None:
@@ -146,6 +155,10 @@ class VirtualNet:
                 self._schedule_tick(node)
                 if observe is not None:
                     observe(when)
+            elif kind == "link-lost":
+                self._feed(node, "link-lost", functools.partial(node.member.link_lost, payload),
+                           {"endpoint": payload})
+                self._wake(node)
             else:
                 self._deliver(node, *payload)
                 self._wake(node)
