@@ -1,27 +1,29 @@
 """The member state machine: sans-I/O, deterministic, replayable.
 
 Inputs ``start()``, ``tick()``, ``receive(message)``, ``link_lost(endpoint)``, ``set_id(new)``,
-``leave()``; each returns one ``Step`` (its docstring is the output contract). Time is the member's own tick count: the
-same inputs in the same order give the same Steps, bit for bit. The rules, each written once
-below (why: docs/OPERATIONS.md, docs/PROTOCOL.md):
+``leave()``; each returns one ``Step`` (its docstring is the output contract). Time is the
+member's own tick count: the same inputs in the same order give the same Steps, bit for bit.
+The rules, each written once below (why: docs/OPERATIONS.md, docs/PROTOCOL.md, docs/SAFETY.md):
 
 0. Time is the member's tick count: ``tick(elapsed)`` advances it by ``elapsed`` (1, or more while
    the member rests, ``pace``); every timer below counts ticks.
 1. Neighbours are keyed by endpoint: added by a HELLO or a first ESTIMATE, dropped by a BYE, a
-   lost link or after ``staleness_ticks`` without a message. The last ESTIMATE to arrive is a neighbour's
-   estimate, whatever its ``tick``.                                          (``receive``)
+   lost link or after ``staleness_ticks`` without a message. The last ESTIMATE to arrive is a
+   neighbour's estimate, whatever its ``tick``.                   (``receive``, ``link_lost``)
 2. Each tick runs the paper's law on the latest estimates, k = kappa / |N_i|, h from the
    excitation's ``h(t, x, previous)``.                                          (``tick``)
 3. Quiet join: without an initial estimate, a member sends no ESTIMATE until it hears one
    (or ``listen_ticks`` pass), starts from the lowest heard clipped into [mu, M_i], and says
    HELLO to its neighbours meanwhile.                                (``_listen``, ``_start_from``)
-4. Readout: candidate floor(x + 1e-9) (``defaults.candidate``); ``stable`` only once confirmed by
-   the news every ESTIMATE carries (rules 3: a member with that ID sits at it, no estimate known
-   is below it; rules 1-2: a steady ``window``); alone, only after ``isolation_ticks`` of silence
-   unless it already led.                   (``_within_reach``, ``_confirmed``, ``_compute_readout``)
-5. ``rules`` names the revision: recordings made with rules 1 or 2 replay by their rules (and
-   decode their protocol v1 messages); rules 3 took hearsay about a neighbour older than its own
-   last estimate (``_hear_directly``).
+4. Readout, from the news every ESTIMATE carries (a neighbour's own estimate is news about it,
+   and news is relayed the round after it arrived): ``stable`` on the lowest ID known to sit at
+   its ID once no estimate known is at or below the ID under it; alone, only after
+   ``isolation_ticks`` of silence unless it already led.
+                               (``_within_reach``, ``_to_relay``, ``_confirmed``, ``_compute_readout``)
+5. ``rules`` names the revision; recordings replay by theirs. Rules 1-2 (protocol v1): stable
+   after a steady ``window``. Rules 3: on floor(x + 1e-9) (``defaults.candidate``) once it sat at
+   its ID and no estimate known was below it; hearsay older than a neighbour's own estimate was
+   taken, and the lowest of all news believed was relayed.
 """
 
 
@@ -531,7 +533,7 @@ class Member:
         News we held without relaying (something lower hid it) and relayed when that died passed for
         fresh at every hop after, and lived staleness ticks more at each: on a grid, news of a member
         that had long risen kept readouts electing for a hundred rounds. A live member's news advances
-        every round of its, so it still flows; and a member's readout still reads all it believes."""
+        every round it runs, so it still flows; and a member's readout still reads all it believes."""
         lows, ceilings = self._candidates(self._clock_before)
         return self._lowest(lows, ceilings)
 
