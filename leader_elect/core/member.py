@@ -218,6 +218,11 @@ def elapsed_of(record: dict[str, Any]) -> int:
     return record.get("elapsed", 1)
 
 
+def link_lost_details(endpoint: str) -> dict[str, str]:
+    """How a link-lost input is recorded: the endpoint whose link closed (replay passes it back)."""
+    return {"endpoint": endpoint}
+
+
 def tick_fields(record: TickRecord) -> dict[str, Any]:
     """A TickRecord as JSON-ready fields (floats round-trip exactly through JSON)."""
     return {"tick": record.tick, "x_before": record.x_before, "x_after": record.x_after, "M": record.M,

@@ -35,7 +35,7 @@ from typing import Any
 import zmq
 
 from ..core import defaults
-from ..core.member import Member, MemberConfig, MemberEvent, Step, tick_details
+from ..core.member import Member, MemberConfig, MemberEvent, Step, link_lost_details, tick_details
 from ..core.protocol import ProtocolError, Reply, decode, encode_sends
 from ..record.sink import NullSink, RecordingSink
 from ..record.writer import Recorder
@@ -126,7 +126,7 @@ class MemberDaemon:
                         self._handle(frames, user)
                 for endpoint in self.transport.take_lost():  # after what the neighbour sent before it went
                     self._feed("link-lost", functools.partial(self.member.link_lost, endpoint),
-                               {"endpoint": endpoint})
+                               link_lost_details(endpoint))
                 now = time.monotonic()
                 self._reload_keys(now)
                 self.transport.send_due(now)

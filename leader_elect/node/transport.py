@@ -7,8 +7,8 @@ heartbeats close a connection whose peer stopped answering (a cut link, a frozen
 and DEALERs redial. A socket monitor on each DEALER reports a connection that closes after its
 handshake (a neighbour's process died: the kernel closes its sockets) as a lost link. The guard
 (``auth.CurveGuard`` with ``--keys``, else ``auth.OpenDoor``) makes every socket CurveZMQ and
-answers ZAP; the fault injector (inactive unless asked)
-drops or delays what goes out. Nothing here knows the member's state machine.
+answers ZAP; the fault injector (inactive unless asked) drops or delays what goes out. Nothing
+here knows the member's state machine.
 """
 
 from __future__ import annotations

@@ -19,7 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from ..core.member import Member, MemberConfig, Readout, Step, tick_details
+from ..core.member import Member, MemberConfig, Readout, Step, link_lost_details, tick_details
 from ..core.protocol import Message, encode_sends
 
 
@@ -157,7 +157,7 @@ class VirtualNet:
                     observe(when)
             elif kind == "link-lost":
                 self._feed(node, "link-lost", functools.partial(node.member.link_lost, payload),
-                           {"endpoint": payload})
+                           link_lost_details(payload))
                 self._wake(node)
             else:
                 self._deliver(node, *payload)
