@@ -102,19 +102,30 @@ def test_graceful_leave_sends_bye_and_exits_0(tmp_path: Path) -> None:
 
 def test_a_killed_member_is_dropped_by_its_lost_links_and_the_run_replays(tmp_path: Path) -> None:
     """kill -9 closes the process's sockets: its neighbours' DEALERs see the link close and drop it at
-    once (neighbour-lost), not after the staleness timeout; the input is recorded and replays."""
+    once (neighbour-lost), not after the staleness timeout, and, resting, run their next round one tick
+    after their last instead of a rest after it; the input is recorded and replays."""
+    from leader_elect.core.member import elapsed_of
+    from leader_elect.record.reader import inputs, read_file
     from leader_elect.record.replay import replay
 
     with LocalCluster(tmp_path) as cluster:
         members = cluster.ring(IDS)
         cluster.wait_for_leader(3)
+        neighbours = (members[1], members[4])
+        wait_until(lambda: all(m.status()["pace_ticks"] > 1 for m in neighbours), timeout=120, what="rest")
         members[0].signal(signal.SIGKILL)
         cluster.wait_for_leader(4)
-        for neighbour in (members[1], members[4]):
+        for neighbour in neighbours:
             lines = [line for line in (tmp_path / f"member-{neighbour.port}.log").read_text().splitlines()
                      if members[0].endpoint in line and "neighbour-" in line]
             assert any("neighbour-lost" in line for line in lines), lines
             assert not any("neighbour-expired" in line for line in lines), lines
+    for neighbour in neighbours:
+        recorded = [item for file in sorted((tmp_path / "run").glob(f"m{neighbour.port}.*.mcap"))
+                    for entry in read_file(file).entries if entry.topic == "/input" for item in inputs(entry.data)]
+        lost = next(i for i, item in enumerate(recorded) if item["kind"] == "link-lost")
+        woken = next(item for item in recorded[lost:] if item["kind"] == "tick")
+        assert elapsed_of(woken) == 1, woken
     result = replay(tmp_path / "run")
     assert result["match"], result
 

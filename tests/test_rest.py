@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from leader_elect.core import defaults
-from leader_elect.core.member import STABLE, Member, MemberConfig
+from leader_elect.core.member import STABLE, Member, MemberConfig, woken_elapsed
 from leader_elect.core.protocol import Estimate, Hello
 from leader_elect.node.settings import SettingsError, build_settings
 from leader_elect.sim.virtual import Network, VirtualNet
@@ -112,3 +112,33 @@ def test_what_a_new_neighbour_had_queued_is_not_taken_for_loss() -> None:
         b.receive(Estimate(2, C, 1501 + round_, b.x, *b._news()))
         b.tick()
     assert b.pace == REST
+
+
+def test_an_input_that_ends_a_rest_brings_the_next_round_one_tick_after_the_last() -> None:
+    assert woken_elapsed(pace=1, scheduled=REST) == 1  # the rest ended: the ticks due run at once
+    assert woken_elapsed(pace=REST, scheduled=REST) == REST  # still resting
+    assert woken_elapsed(pace=1, scheduled=1) == 1
+
+
+def test_a_lost_link_ends_a_rest_at_once_and_the_ticks_still_step_by_one() -> None:
+    """A resting member whose neighbour's process dies runs its next round within a tick of hearing
+    of the lost link, not up to a rest later; the ticks it skipped run at once, so what its
+    neighbours hear steps by 1 (a step of 2 to 4 would read as lost messages and keep them awake)."""
+    net = VirtualNet(5, Network(delay_min_ms=0.1, delay_max_ms=0.5))
+    ends = [f"tcp://127.0.0.1:{1001 + i}" for i in range(6)]
+    for i, end in enumerate(ends):  # a ring
+        net.add(MemberConfig(i + 1, end), (ends[i - 1],))
+    net.run_until(30_000_000_000)
+    survivors = [net.nodes[end] for end in ends[1:]]
+    holders = [node for node in survivors if ends[0] in node.member.neighbours]
+    assert len(holders) == 2 and all(node.member.pace == REST for node in survivors)
+    before = {node.member.member_id: node.member.ticks for node in holders}
+    net.crash(ends[0], closes_links=True)
+    tick_ns = holders[0].tick_ns
+    net.run_until(net.now_ns + int(net.network.delay_max_ms * 1e6) + tick_ns)
+    assert all(node.member.ticks > before[node.member.member_id] for node in holders), \
+        {node.member.member_id: (before[node.member.member_id], node.member.ticks) for node in holders}
+    assert all(node.member.pace == 1 and node.last_tick_ns <= net.now_ns < node.last_tick_ns + tick_ns
+               for node in holders)
+    net.run_until(net.now_ns + 100 * tick_ns)
+    assert all(node.member._awake_until == 0 for node in survivors)  # nobody read a step as lost messages

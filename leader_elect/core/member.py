@@ -218,6 +218,15 @@ def elapsed_of(record: dict[str, Any]) -> int:
     return record.get("elapsed", 1)
 
 
+def woken_elapsed(pace: int, scheduled: int) -> int:
+    """The ``elapsed`` of the next tick once an input has come in: ``scheduled``, unless that input ended
+    a rest (``pace`` fell below it); then 1, the next round one tick after the last, and the caller
+    runs the ticks already due at once, as after any lateness. So the ticks a neighbour hears still
+    step by 1 or the rest, which a lost message would not (``receive``). The daemon wakes so for a
+    lost link; the virtual network for the same and, if asked, for any input."""
+    return scheduled if pace >= scheduled else 1
+
+
 def link_lost_details(endpoint: str) -> dict[str, str]:
     """How a link-lost input is recorded: the endpoint whose link closed (replay passes it back)."""
     return {"endpoint": endpoint}

@@ -35,7 +35,7 @@ from typing import Any
 import zmq
 
 from ..core import defaults
-from ..core.member import Member, MemberConfig, MemberEvent, Step, link_lost_details, tick_details
+from ..core.member import Member, MemberConfig, MemberEvent, Step, link_lost_details, tick_details, woken_elapsed
 from ..core.protocol import ProtocolError, Reply, decode, encode_sends
 from ..record.sink import NullSink, RecordingSink
 from ..record.writer import Recorder
@@ -119,15 +119,19 @@ class MemberDaemon:
         try:
             while not self.stopping:
                 # Resting, it sleeps the whole rest: waking for each message cost a third more CPU
-                # at rest, and bought little (docs/OPERATIONS.md, "Rest").
+                # at rest, and bought little (docs/OPERATIONS.md, "Rest"). A lost link ends it.
                 next_tick = last_tick + elapsed * self.tick_s
                 if self.transport.wait(next_tick):
                     for frames, user in self.transport.drain():
                         self._handle(frames, user)
-                for endpoint in self.transport.take_lost():  # after what the neighbour sent before it went
+                lost = self.transport.take_lost()
+                for endpoint in lost:  # after what the neighbour sent before it went
                     self._feed("link-lost", functools.partial(self.member.link_lost, endpoint),
                                link_lost_details(endpoint))
                 now = time.monotonic()
+                if lost:
+                    elapsed = woken_elapsed(self.member.pace, elapsed)
+                    next_tick = last_tick + elapsed * self.tick_s
                 self._reload_keys(now)
                 self.transport.send_due(now)
                 if now >= next_tick:

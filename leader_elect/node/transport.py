@@ -77,6 +77,7 @@ class Transport:
         self.unkeyed: set[str] = set()
         self.poller = zmq.Poller()
         self.poller.register(self.router, zmq.POLLIN)
+        self.link_poller = zmq.Poller()  # the monitors only: what ``wait`` wakes for
         for socket in guard.sockets():
             self.poller.register(socket, zmq.POLLIN)
 
@@ -90,10 +91,17 @@ class Transport:
         its tick, so waking once a tick and taking everything that arrived costs one poll per
         tick instead of one per message (the poll was most of an idle member's CPU, measured
         with py-spy), and a control request waits at most one tick (one rest, while it rests).
+        It does wake for a link that comes or goes (the monitors, quiet otherwise): a lost
+        link ends a rest at once (the daemon's loop), instead of up to a rest later.
         """
         due = self.faults.next_due()
         wake = until if due is None else min(until, due)
         pause = wake - time.monotonic()
+        if pause > 0 and self.monitored:
+            if self.link_poller.poll(int(pause * 1000)):
+                pause = 0.0  # a link event: take it now
+            else:
+                pause = wake - time.monotonic()  # the poll's timeout is in whole milliseconds
         if pause > 0:
             time.sleep(pause)
         ready = dict(self.poller.poll(0))
@@ -179,6 +187,7 @@ class Transport:
         monitor = socket.get_monitor_socket(LINK_EVENTS)
         self.monitors[endpoint], self.monitored[monitor] = monitor, endpoint
         self.poller.register(monitor, zmq.POLLIN)
+        self.link_poller.register(monitor, zmq.POLLIN)
         socket.connect(endpoint)
         self.dialled_at[endpoint] = time.monotonic()
         self.peers[endpoint] = socket
@@ -205,6 +214,7 @@ class Transport:
         monitor = self.monitors.pop(endpoint)
         del self.monitored[monitor]
         self.poller.unregister(monitor)
+        self.link_poller.unregister(monitor)
         socket.disable_monitor()
         monitor.close(linger=0)
         self.links_up.discard(endpoint)

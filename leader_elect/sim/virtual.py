@@ -19,7 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from ..core.member import Member, MemberConfig, Readout, Step, link_lost_details, tick_details
+from ..core.member import Member, MemberConfig, Readout, Step, link_lost_details, tick_details, woken_elapsed
 from ..core.protocol import Message, encode_sends
 
 
@@ -53,7 +53,7 @@ class Node:
     input_seq: int = 0
     readout: Readout = field(default_factory=lambda: Readout(None, "electing", False))
     routing_id: bytes = b""
-    last_tick_ns: int = 0  # when its last tick was (or, before the first, one period before it)
+    last_tick_ns: int = 0  # when its last tick was due (or, before the first, one period before it)
     elapsed: int = 1  # ticks from last_tick_ns to the next one scheduled (the member's pace, as the daemon)
     token: int = 0  # the next tick scheduled; a wake-up schedules an earlier one and drops this one
 
@@ -63,7 +63,8 @@ class VirtualNet:
 
     def __init__(self, seed: int, network: Network | None = None, wake_on_input: bool = False) -> None:
         """``wake_on_input``: a message or ID change that ends a member's rest brings its tick forward to
-        the next whole tick; False (the daemon's way): a resting member sleeps its whole rest."""
+        the next whole tick; False (the daemon's way): a resting member sleeps its whole rest unless a
+        link it holds is lost."""
         self.rng = random.Random(seed)
         self.wake_on_input = wake_on_input
         self.network = network or Network()
@@ -120,7 +121,8 @@ class VirtualNet:
     def set_id(self, endpoint: str, new_id: int) -> None:
         node = self.nodes[endpoint]
         self._feed(node, "set-id", lambda: node.member.set_id(new_id), {"new_id": new_id})
-        self._wake(node)
+        if self.wake_on_input:
+            self._wake(node)
 
     def partition(self, *groups: set[str]) -> None:
         """Cut every link between members of different groups (members in no group keep their links)."""
@@ -144,14 +146,15 @@ class VirtualNet:
             if node is None or not node.alive:
                 continue
             if kind == "tick":
-                if payload != (node.generation, node.token):
+                generation, token, due = payload
+                if (generation, token) != (node.generation, node.token):
                     continue
                 elapsed = node.elapsed
                 self._feed(node, "tick", functools.partial(node.member.tick, elapsed),
                            tick_details(elapsed))
                 if node.sink is not None:
                     node.sink.maybe_flush()
-                node.last_tick_ns, node.elapsed = when, node.member.pace
+                node.last_tick_ns, node.elapsed = due, node.member.pace
                 self._schedule_tick(node)
                 if observe is not None:
                     observe(when)
@@ -161,21 +164,24 @@ class VirtualNet:
                 self._wake(node)
             else:
                 self._deliver(node, *payload)
-                self._wake(node)
+                if self.wake_on_input:
+                    self._wake(node)
         self.now_ns = max(self.now_ns, t_ns)
 
     def _schedule_tick(self, node: Node) -> None:
+        """The next tick is due ``elapsed`` ticks after the last was due; one due already (after a wake)
+        runs now, and the due times stay on the member's grid, as the daemon's ``last_tick`` does."""
         node.token += 1
-        self._schedule(node.last_tick_ns + node.elapsed * node.tick_ns, "tick", node.member.config.endpoint,
-                       (node.generation, node.token))
+        due = node.last_tick_ns + node.elapsed * node.tick_ns
+        self._schedule(max(due, self.now_ns), "tick", node.member.config.endpoint, (node.generation, node.token, due))
 
     def _wake(self, node: Node) -> None:
-        """With ``wake_on_input``: an input that ends the member's rest brings its tick forward."""
-        if node.member.pace >= node.elapsed or not self.wake_on_input:
-            return
-        waited = -(-(self.now_ns - node.last_tick_ns) // node.tick_ns)  # whole ticks, rounded up
-        node.elapsed = max(1, min(node.member.pace, waited))
-        self._schedule_tick(node)
+        """An input that ends the member's rest brings its tick forward: a lost link, as the daemon's;
+        with ``wake_on_input``, any input."""
+        elapsed = woken_elapsed(node.member.pace, node.elapsed)
+        if elapsed != node.elapsed:
+            node.elapsed = elapsed
+            self._schedule_tick(node)
 
     def _deliver(self, node: Node, sender: bytes, message: Message, frames: list[bytes]) -> None:
         self.delivered += 1
