@@ -448,3 +448,40 @@ def test_the_ceiling_is_named_only_while_no_estimate_is_at_or_below_the_id_under
     assert readouts(3, 2.5) == {(None, ELECTING)}
     assert readouts(7, 4.0) == {(None, ELECTING)}  # 4.0 is what a member with ID 4 at its ID would say
     assert readouts(7, 4.2) == {(None, ELECTING), (5, STABLE)}
+
+
+@pytest.mark.parametrize("rules", [4, 5])
+def test_news_that_stopped_advancing_is_believed_a_few_of_its_periods_from_rules_5(rules: int) -> None:
+    """Member 30, climbing after a leader left, was the lowest while it was below 4, and news of it came
+    every round; then it rose, and lower news (5, at its ID) went in its place. Rules 4 believed the
+    last news of 30 for staleness ticks and held the readout back that long; rules 5 believes news
+    that came every round for NEWS_BELIEF_MIN_TICKS after it stopped, and names 5 then. News that
+    keeps coming is believed as long as it comes, at any period up to staleness."""
+    from leader_elect.core.member import CONFIRM_TICKS, NEWS_BELIEF_MIN_TICKS
+
+    member = Member(config(20, A, initial_estimate=6.0, rules=rules, staleness_ticks=25), ())
+    for tick in range(1, 50):
+        member.receive(Estimate(5, B, tick, 5.0, low=3.0 + tick / 100, low_from=30, low_tick=tick, low_hops=1))
+        member.tick()
+    assert member.readout.state == ELECTING  # 30 at 3.5 is at or below 4, the ID under 5
+    stopped = member.ticks
+    while member.readout.state == ELECTING and member.ticks < stopped + 100:
+        member.receive(Estimate(5, B, member.ticks, 5.0))
+        member.tick()
+    waited = member.ticks - stopped
+    assert member.readout.leader == 5 and member.readout.state == STABLE
+    staleness = member.config.staleness_ticks
+    if rules == 4:
+        assert waited > staleness
+    else:
+        assert NEWS_BELIEF_MIN_TICKS < waited <= NEWS_BELIEF_MIN_TICKS + CONFIRM_TICKS + 1 < staleness
+
+    slow = Member(config(20, A, initial_estimate=6.0, rules=rules, staleness_ticks=25), ())
+    for tick in range(1, 200):  # news every 20 ticks, twice the minimum apart: believed once its pace is seen
+        if tick % 20 == 0:
+            slow.receive(Estimate(5, B, tick, 5.0, low=3.5, low_from=30, low_tick=tick, low_hops=1))
+        else:
+            slow.receive(Estimate(5, B, tick, 5.0))
+        slow.tick()
+        if tick > 45:
+            assert slow.readout.state == ELECTING, tick

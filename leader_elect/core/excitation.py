@@ -299,7 +299,7 @@ class Momentum(Excitation):
 #: The daemons' default (docs/EXCITATION.md: chosen on the suite's leader-leaves cases; settled
 #: error at most 0.17 ID there, 0.32 on the tuner's diameter-16 spine; the deadband keeps
 #: benign membership changes from disturbing a converged cluster).
-DEFAULT_MOMENTUM = Momentum(base=3e-4, gain=1.15, ceiling=0.01, deadband=0.5)
+DEFAULT_MOMENTUM = Momentum(base=3e-4, gain=1.15, ceiling=0.05, deadband=0.5)
 
 
 def _never_on(signal: Excitation, period: float) -> bool:

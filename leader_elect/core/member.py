@@ -16,14 +16,15 @@ The rules, each written once below (why: docs/OPERATIONS.md, docs/PROTOCOL.md, d
    (or ``listen_ticks`` pass), starts from the lowest heard clipped into [mu, M_i], and says
    HELLO to its neighbours meanwhile.                                (``_listen``, ``_start_from``)
 4. Readout, from the news every ESTIMATE carries (a neighbour's own estimate is news about it,
-   and news is relayed the round after it arrived): ``stable`` on the lowest ID known to sit at
-   its ID once no estimate known is at or below the ID under it; alone, only after
-   ``isolation_ticks`` of silence unless it already led.
-                               (``_within_reach``, ``_to_relay``, ``_confirmed``, ``_compute_readout``)
+   news is relayed the round after it arrived, and believed for a few of its own periods after it
+   last advanced): ``stable`` on the lowest ID known to sit at its ID once no estimate known is at
+   or below the ID under it; alone, only after ``isolation_ticks`` of silence unless it already led.
+                   (``_within_reach``, ``_belief``, ``_to_relay``, ``_confirmed``, ``_compute_readout``)
 5. ``rules`` names the revision; recordings replay by theirs. Rules 1-2 (protocol v1): stable
    after a steady ``window``. Rules 3: on floor(x + 1e-9) (``defaults.candidate``) once it sat at
    its ID and no estimate known was below it; hearsay older than a neighbour's own estimate was
-   taken, and the lowest of all news believed was relayed.
+   taken, and the lowest of all news believed was relayed. Rules 4: news was believed for
+   ``staleness_ticks`` after it last advanced, whatever its period.
 """
 
 
@@ -47,14 +48,21 @@ FALL_TOLERANCE = 0.01
 ADVERT_TTL = 3
 #: Behaviour revisions (module docstring). A recording names the revision it was made with, so
 #: replay runs it by the same rules; recordings made before revisions were named are rules 1.
-RULES = (1, 2, 3, 4)
-CURRENT_RULES = 4
+RULES = (1, 2, 3, 4, 5)
+CURRENT_RULES = 5
 #: Rules 3: a confirmed readout must hold this many ticks in a row before it says ``stable``.
 CONFIRM_TICKS = 3
 #: Rules 3: news no longer believed is remembered this many ticks per hop it may travel, beyond
 #: staleness (``_within_reach``): longer than old news can take to come back by any path, so that
 #: none is ever taken again once forgotten.
 NEWS_MEMORY_TICKS_PER_HOP = 2
+#: Rules 5: news is believed for NEWS_BELIEF_PERIODS times the ticks between its last two advances
+#: (the pace it arrives at: every round while it flows, every rest at rest), at least
+#: NEWS_BELIEF_MIN_TICKS (a few messages lost in a row), at most ``staleness_ticks`` (``_belief``).
+NEWS_BELIEF_PERIODS = 3
+NEWS_BELIEF_MIN_TICKS = 10
+#: A news table's entry (``Member._lows``, ``Member._ceilings``).
+News = tuple[float, int, int, int, int]
 
 
 def steady_candidate(window: Iterable[tuple[float, int, float]]) -> int | None:
@@ -256,9 +264,10 @@ class Member:
         self._last_heard_anyone = 0  # rules 2: the tick of the last message heard (or of the start)
         self._adverts: dict[int, tuple[str, int]] = {}  # advertiser's ID -> (value, tick heard)
         self._shown_value: str | None = None  # the leader's value as last reported (leader-value events)
-        #: Rules 3: news by the member it is about: (value, its tick, hops, our tick when it last advanced).
-        self._lows: dict[int, tuple[float, int, int, int]] = {}  # origin -> (value, tick, hops, heard at)
-        self._ceilings: dict[int, tuple[float, int, int, int]] = {}  # the value: 1.0 at its ID, else 0.0
+        #: Rules 3: news by the member it is about: (value, its tick, hops, our tick when it last advanced,
+        #: our ticks between its last two advances; for news new to us, a rest: the slowest it flows).
+        self._lows: dict[int, News] = {}  # origin -> (value, tick, hops, heard at, period)
+        self._ceilings: dict[int, News] = {}  # the value: 1.0 at its ID, else 0.0
         #: Rules 3: what we know (``_within_reach``), sent with every ESTIMATE.
         self._known: tuple[float | None, int, int, int, int, int, int] = (None, 0, 0, 0, 0, 0, 0)
         self._confirmations = 0  # consecutive ticks that confirmed _last_confirmed
@@ -511,13 +520,23 @@ class Member:
         self._note(self._lows, message.id, message.tick, 1, message.x)
         self._note(self._ceilings, message.id, message.tick, 1, 1.0 if message.x == message.id else 0.0)
 
-    def _note(self, table: dict[int, tuple[float, int, int, int]], origin: int, tick: int, hops: int,
-              value: float) -> None:
+    def _note(self, table: dict[int, News], origin: int, tick: int, hops: int, value: float) -> None:
         if origin == self.member_id or hops > defaults.NEWS_HOPS:
             return  # our own news is our own state, never hearsay; news from too far is not taken
         held = table.get(origin)
         if held is None or tick > held[1]:
-            table[origin] = (value, tick, hops, self.ticks)
+            period = self.config.rest if held is None else self.ticks - held[3]
+            table[origin] = (value, tick, hops, self.ticks, period)
+
+    def _belief(self, period: int) -> int:
+        """Rules 5: for how many ticks after it last advanced news is believed, given the ticks between
+        its last two advances. A live member's news advances at every hop each round it runs (it is
+        relayed the round after it arrived), so news that stopped for a few of its own periods has
+        stopped: its member left, or rose above lower news that now goes in its place. Believed for
+        staleness, a climbing member's estimate held the readout back for a whole staleness after it
+        had passed the ID that mattered. Never less than NEWS_BELIEF_MIN_TICKS: news lost on a lossy
+        link for a few rounds is still believed (docs/SAFETY.md)."""
+        return min(self.config.staleness_ticks, max(NEWS_BELIEF_MIN_TICKS, NEWS_BELIEF_PERIODS * period))
 
     def _within_reach(self) -> tuple[float | None, int, int, int, int, int, int]:
         """Rules 3: (low, low_from, low_tick, low_hops, ceiling, ceiling_tick, ceiling_hops): the lowest
@@ -528,12 +547,12 @@ class Member:
         at NEWS_MEMORY_TICKS_PER_HOP ticks each), so that the same old news relayed again round a cycle
         is not taken again; without this, forgotten news taken again kept a grid electing for seconds.
         This makes a departed leader's news die out on any topology."""
-        stale = self.ticks - self.config.staleness_ticks
         forgotten = self.ticks - self.config.staleness_ticks - NEWS_MEMORY_TICKS_PER_HOP * defaults.NEWS_HOPS
         for table in (self._lows, self._ceilings):
             for origin in [o for o, entry in table.items() if entry[3] < forgotten]:
                 del table[origin]
-        lows, ceilings = self._candidates(stale)
+        lows, ceilings = self._candidates(None if self.config.rules >= 5 else
+                                          self.ticks - self.config.staleness_ticks)
         for neighbour in self.neighbours.values():
             if neighbour.x is not None:
                 lows.append((neighbour.x, neighbour.id, -neighbour.tick, 1))
@@ -551,15 +570,17 @@ class Member:
         lows, ceilings = self._candidates(self._clock_before)
         return self._lowest(lows, ceilings)
 
-    def _candidates(self, since: int) -> tuple[list[tuple[float, int, int, int]], list[tuple[int, int, int]]]:
-        """Our own state and the news noted (advanced) at our tick ``since`` or later, as candidates
-        (value, origin, -tick, hops) and (ID, -tick, hops): the lowest wins, and of the same news the latest."""
+    def _candidates(self, since: int | None) -> tuple[list[tuple[float, int, int, int]], list[tuple[int, int, int]]]:
+        """Our own state and the news noted (advanced) at our tick ``since`` or later (None: the news still
+        believed by ``_belief``), as candidates (value, origin, -tick, hops) and (ID, -tick, hops): the
+        lowest wins, and of the same news the latest."""
+        now, belief = self.ticks, self._belief
         lows = [(self.x, self.member_id, -self.ticks, 0)]
-        lows += [(value, origin, -tick, hops) for origin, (value, tick, hops, heard) in self._lows.items()
-                 if heard >= since]
+        lows += [(value, origin, -tick, hops) for origin, (value, tick, hops, heard, period) in self._lows.items()
+                 if (heard >= since if since is not None else now - heard <= belief(period))]
         ceilings = [(self.member_id, -self.ticks, 0)] if self.x == self.member_id else []
-        ceilings += [(origin, -tick, hops) for origin, (at_id, tick, hops, heard) in self._ceilings.items()
-                     if at_id and heard >= since]
+        ceilings += [(origin, -tick, hops) for origin, (at_id, tick, hops, heard, period) in self._ceilings.items()
+                     if at_id and (heard >= since if since is not None else now - heard <= belief(period))]
         return lows, ceilings
 
     @staticmethod
