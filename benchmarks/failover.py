@@ -1,19 +1,19 @@
 """Failover of real member processes: kill -9 of the leader until every survivor agrees.
 
-For each N and topology (random connected, ring), tick 10 ms, IDs 1..N, and each design
-(the daemons' default excitation as it is, and the paper's constant design tuned for that
-topology by simulation: the largest amplitude with a settled error under 0.5 ID before and
-after the leader leaves), the cluster is started, and each trial kills the leader (ID 1) with
-SIGKILL and measures the time until every surviving member reports leader 2 as stable
-and exactly one claims it; the killed member is then restarted and the cluster returns
-to leader 1 before the next trial. Prints p50 and p95 in ms and in ticks, the CPU per
-member (user + system time over the run, from /proc), and the safety ledger over every
-trial (leader_elect/core/safety.py: seconds with two claims, seconds stable on a departed or
-non-minimum leader after staleness + window, the longest stretch without one stable
-leader). IDs are 1..N or, with ``--ids scattered``, N IDs scattered over 1..1000. Beside them, in
-the same run, a 3-member etcd (benchmarks/etcd_cluster.py; skipped with a note when etcd is not
-installed) at its default timing (heartbeat 100 ms, election 1000 ms) and tuned (10 ms / 100 ms):
-kill -9 of its leader until a survivor reports itself leader, the same number of trials.
+For each N and topology (random connected, ring), tick 10 ms, IDs 1..N, and each design (the
+daemons' default excitation as it is, and the paper's constant design tuned for that topology
+by simulation: the largest amplitude with a settled error under 0.5 ID before and after the
+leader leaves), the cluster is started, and each trial kills the leader (ID 1) with SIGKILL and
+measures the time until every surviving member reports leader 2 as stable and exactly one
+claims it (all members are asked at once, every 10 ms); the killed member is then restarted and
+the cluster returns to leader 1 before the next trial. Prints p50 and p95 in ms and in ticks,
+the CPU per member (user + system time over the run, from /proc), and the safety ledger over
+every trial (leader_elect/core/safety.py: seconds with two claims, seconds stable on a departed
+or non-minimum leader after staleness + window, the longest stretch without one stable leader).
+IDs are 1..N or, with ``--ids scattered``, N IDs scattered over 1..1000. Beside them, in the
+same run, a 3-member etcd (benchmarks/etcd_cluster.py; skipped with a note when etcd is not
+installed) at its default timing (heartbeat 100 ms, election 1000 ms) and tuned (10 ms / 100
+ms): kill -9 of its leader until a survivor reports itself leader, the same number of trials.
 Members rest when settled (docs/OPERATIONS.md, "Rest"), as an idle cluster does: each trial waits
 until every member rests before the kill (up to REST_WAIT_S; column ``rest``: trials killed from
 rest); ``--rest-ms 0`` runs members that never rest. Asserts nothing.
@@ -28,7 +28,9 @@ import argparse
 import statistics
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import Any
 
 import etcd_cluster
 import numpy as np
@@ -94,7 +96,8 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
         settings["rest_ms"] = rest_ms
     from_rest = 0  # trials whose kill found every member at rest
     times_ms: list[float] = []
-    with tempfile.TemporaryDirectory() as workdir, LocalCluster(Path(workdir), settings) as cluster:
+    with tempfile.TemporaryDirectory() as workdir, LocalCluster(Path(workdir), settings) as cluster, \
+            ThreadPoolExecutor(max_workers=n) as asking:
         members = [cluster.add(v, start=False) for v in ids]
         for a, b in edges:
             members[int(b) - 1].peers.append(members[int(a) - 1].endpoint)
@@ -106,15 +109,18 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
         ledger = SafetyLedger((settings["staleness_ticks"] + settings["window"]) * tick_ms / 1000.0)
         links = [(members[int(a) - 1].port, members[int(b) - 1].port) for a, b in edges]
 
+        def view(member: Any) -> dict | None:
+            try:
+                return client.leader(member.endpoint, 1.0)
+            except client.Unreachable:
+                return None
+
         def agreed_on(leader_id: int) -> bool:
-            """One sweep of every live member: fed to the ledger, and True if all agree on ``leader_id``."""
+            """One sweep of every live member, all asked at once (asked one after the other, 16 members
+            took a tick each, so the sweep itself added about 100 ms): fed to the ledger, and True if
+            all agree on ``leader_id``."""
             live = cluster.alive()
-            views = {}
-            for member in live:
-                try:
-                    views[member.port] = client.leader(member.endpoint, 1.0)
-                except client.Unreachable:
-                    views[member.port] = None
+            views = dict(zip((m.port for m in live), asking.map(view, live), strict=True))
             ledger.observe(time.monotonic(), components_of([m.port for m in live], links),
                            {m.port: m.member_id for m in live}, views)
             return one_stable_leader(views.values()) and next(iter(views.values()))["leader"] == leader_id

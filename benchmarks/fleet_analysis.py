@@ -39,13 +39,13 @@ def synthesise(run: Path, members: int, minutes: float, degree: int, churn_min: 
     seeds = {name: tuple(endpoint[b] for a, b in edges if a == name) for name in endpoint}
 
     def start(name: str) -> None:
-        config = MemberConfig(int(name), endpoint[name])
-        header = {"config": config.to_dict(), "seeds": list(seeds[name]), "tick_ms": 10.0, "bind": endpoint[name],
-                  "process": f"{name}-{net.now_ns}"}
-        sink = RecordingSink(lambda extra: Recorder(run, f"m{name}", "fleet", {**header, **extra},
-                                                    clock_ns=lambda: EPOCH_NS + net.now_ns),
-                             log=print, clock=lambda: net.now_ns / 1e9)
-        net.add(config, seeds[name], sink=sink)
+        def sink_for(config: MemberConfig) -> RecordingSink:
+            header = {"config": config.to_dict(), "seeds": list(seeds[name]), "tick_ms": 10.0,
+                      "bind": endpoint[name], "process": f"{name}-{net.now_ns}"}
+            return RecordingSink(lambda extra: Recorder(run, f"m{name}", "fleet", {**header, **extra},
+                                                        clock_ns=lambda: EPOCH_NS + net.now_ns),
+                                 log=print, clock=lambda: net.now_ns / 1e9)
+        net.add(MemberConfig(int(name), endpoint[name]), seeds[name], sink_for=sink_for)
 
     for name in endpoint:
         start(name)

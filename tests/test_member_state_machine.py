@@ -485,3 +485,17 @@ def test_news_that_stopped_advancing_is_believed_a_few_of_its_periods_from_rules
         slow.tick()
         if tick > 45:
             assert slow.readout.state == ELECTING, tick
+
+
+def test_ticks_on_the_wire_count_from_the_epoch_and_the_epoch_is_checked() -> None:
+    member = Member(config(4, A, tick_epoch=1_000, listen_ticks=0), (B,))
+    member.receive(Hello(9, B, reply=False))
+    estimate = next(m for _, m in member.tick().sends if isinstance(m, Estimate))
+    assert estimate.tick == 1_000 + member.ticks and member.ticks == 1  # the member's own timers are untouched
+    for bad in (-1, 1.5, True, 2**53):
+        with pytest.raises(ValueError, match="tick_epoch"):
+            config(4, A, tick_epoch=bad)
+    recorded = config(4, A).to_dict()
+    del recorded["tick_epoch"]  # a recording made before epochs
+    assert MemberConfig.from_dict(recorded).tick_epoch == 0
+    assert MemberConfig.from_dict(config(4, A, tick_epoch=7).to_dict()).tick_epoch == 7

@@ -60,10 +60,29 @@ def test_a_joiner_with_a_lower_id_takes_over_and_a_restart_rejoins(tmp_path: Pat
         cluster.wait_for_leader(3)
         joiner = cluster.add(2, [members[3]])
         cluster.wait_for_leader(2)
+        recorded = tmp_path / "run" / f"m{joiner.port}.0000.mcap"
+        wait_until(lambda: recorded.exists() and recorded.stat().st_size > 0, what="its first flush")
         joiner.signal(signal.SIGKILL)
         cluster.wait_for_leader(3)
         joiner.start()  # same ID, same endpoint, same peer: it rejoins and leads again
         cluster.wait_for_leader(2)
+        joiner.signal(signal.SIGTERM)  # its recording closed, not cut
+    # Its new process's ticks on the wire go on above its old one's (MemberConfig.tick_epoch), so what
+    # it says now is not taken for older than what it said before.
+    from leader_elect.record.reader import read_file
+
+    ticks: dict[str, list[int]] = {}
+    process = ""
+    for file in sorted((tmp_path / "run").glob(f"m{joiner.port}.*.mcap")):
+        for entry in read_file(file).entries:
+            if entry.topic == "/config":
+                process = entry.data["process"]
+            elif entry.topic == "/sent" and entry.data["type"] == "ESTIMATE":
+                body = entry.data["body"]
+                ticks.setdefault(process, []).append((json.loads(body) if isinstance(body, str) else body)["tick"])
+    assert len(ticks) == 2, list(ticks)
+    first, second = ticks.values()
+    assert min(second) > max(first)
 
 
 def test_set_id_up_and_down_moves_the_leadership(tmp_path: Path) -> None:

@@ -62,12 +62,11 @@ def _recorded_net(tmp_path: Path, network: Network, ids: list[int]) -> tuple[Vir
     net = VirtualNet(5, network)
     endpoints = [f"tcp://sim-{i}:7000" for i in range(len(ids))]
     for i, (endpoint, member_id) in enumerate(zip(endpoints, ids, strict=True)):
-        config = MemberConfig(member_id, endpoint)
-        header = {"config": config.to_dict(), "seeds": endpoints[:i], "tick_ms": 10.0, "bind": endpoint,
-                  "process": endpoint}
-        sink = RecordingSink(lambda extra, h=header, e=endpoint: Recorder(
-            tmp_path, e[6:11], "run", {**h, **extra}, clock_ns=net.clock_ns), log=print)
-        net.add(config, tuple(endpoints[:i]), tick_ms=9.0 + i, sink=sink)
+        def sink_for(config: MemberConfig, seeds: list[str] = endpoints[:i], e: str = endpoint) -> RecordingSink:
+            header = {"config": config.to_dict(), "seeds": seeds, "tick_ms": 10.0, "bind": e, "process": e}
+            return RecordingSink(lambda extra: Recorder(tmp_path, e[6:11], "run", {**header, **extra},
+                                                        clock_ns=net.clock_ns), log=print)
+        net.add(MemberConfig(member_id, endpoint), tuple(endpoints[:i]), tick_ms=9.0 + i, sink_for=sink_for)
     return net, endpoints
 
 
@@ -137,3 +136,49 @@ def test_members_rest_fail_over_from_rest_and_replay_bit_for_bit(tmp_path: Path)
     assert _resting_ticks(tmp_path)
     result = replay(tmp_path)
     assert result["match"], result
+
+
+def test_a_leader_restarted_right_after_its_failover_is_believed_beyond_its_neighbours() -> None:
+    """A ring of 16 with scattered IDs (the failover benchmark's, seed 16): the leader (14) is killed,
+    22 takes over while the others overshoot far above it, and 14 comes back at once. Its new
+    process's news must be taken by every member, not refused as older than its old process's: ticks
+    on the wire count from each process's start (MemberConfig.tick_epoch). When they restarted at 1,
+    members beyond its neighbours stayed stable on 22 past the grace, falling from the overshoot."""
+    from leader_elect.core.safety import SafetyLedger, components_of
+
+    ids = [14, 22, 73, 94, 298, 346, 426, 463, 525, 531, 559, 618, 759, 814, 855, 873]
+    ends = [f"tcp://ring-{i}:7000" for i in range(len(ids))]
+    links = [(ends[i], ends[(i + 1) % len(ends)]) for i in range(len(ends))]
+    net = VirtualNet(16, Network(delay_min_ms=0.1, delay_max_ms=0.5))
+
+    def start(i: int) -> None:
+        net.add(MemberConfig(ids[i], ends[i]), (ends[i - 1],))
+
+    for i in range(len(ids)):
+        start(i)
+    config = MemberConfig(1, "tcp://x:1")
+    ledger = SafetyLedger((config.staleness_ticks + config.window) * 0.01)
+
+    def run_until(condition: object, limit_s: float = 60.0) -> None:
+        deadline = net.now_ns + int(limit_s * 1e9)
+        while not condition() and net.now_ns < deadline:  # type: ignore[operator]
+            net.run_until(net.now_ns + 10_000_000)
+            live = net.live()
+            ledger.observe(net.now_ns / 1e9, components_of(list(live), links),
+                           {e: n.member.member_id for e, n in live.items()},
+                           {e: {"leader": n.readout.leader, "state": n.readout.state, "is_leader": n.readout.is_leader}
+                            for e, n in live.items()})
+        assert condition(), "not within the limit"  # type: ignore[operator]
+
+    def all_on(leader: int, resting: bool = False) -> bool:
+        return all(n.readout.state == "stable" and n.readout.leader == leader and (not resting or n.member.pace > 1)
+                   for n in net.live().values())
+
+    for _ in range(3):
+        run_until(lambda: all_on(14, resting=True))
+        net.crash(ends[0], closes_links=True)
+        run_until(lambda: all_on(22))
+        start(0)
+        run_until(lambda: all_on(14))
+    assert ledger.wrong_stable_s == 0.0 and ledger.departed_stable_s == 0.0 and ledger.two_claims_s == 0.0, \
+        ledger.to_dict()

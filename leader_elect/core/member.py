@@ -37,6 +37,7 @@ from typing import Any
 
 from . import defaults, law
 from .excitation import DEFAULT_MOMENTUM, Excitation, excitation_from_dict
+from .protocol import MAX_ID as MAX_TICK
 from .protocol import Advert, Bye, Estimate, EstimateV1, Hello, Message, check_advert
 
 STABLE = "stable"
@@ -61,6 +62,8 @@ NEWS_MEMORY_TICKS_PER_HOP = 2
 #: NEWS_BELIEF_MIN_TICKS (a few messages lost in a row), at most ``staleness_ticks`` (``_belief``).
 NEWS_BELIEF_PERIODS = 3
 NEWS_BELIEF_MIN_TICKS = 10
+#: Half the largest tick the protocol takes: room for 2**52 ticks after the latest epoch.
+MAX_TICK_EPOCH = MAX_TICK // 2
 #: A news table's entry (``Member._lows``, ``Member._ceilings``).
 News = tuple[float, int, int, int, int]
 
@@ -97,6 +100,11 @@ class MemberConfig:
     rules: int = CURRENT_RULES
     #: Ticks between rounds at rest (``Member.pace``); None: ``defaults.rest_ticks_for(staleness_ticks)``.
     rest_ticks: int | None = None
+    #: Where the ticks it sends count from: its own ticks plus this. A process that starts later must
+    #: send later ticks than any of its earlier processes did (the daemon: its start's wall-clock time
+    #: in ticks), or news of it is taken for older than what its earlier process said and refused,
+    #: beyond its neighbours, until that is forgotten (``_note``).
+    tick_epoch: int = 0
 
     def __post_init__(self) -> None:
         if isinstance(self.member_id, bool) or not isinstance(self.member_id, int) or self.member_id < 1:
@@ -123,6 +131,9 @@ class MemberConfig:
             raise ValueError(f"rules must be one of {RULES}, got {self.rules!r}")
         if self.initial_estimate is not None:
             law.check_estimate(str(self.member_id), self.initial_estimate)
+        if isinstance(self.tick_epoch, bool) or not isinstance(self.tick_epoch, int) or \
+                not 0 <= self.tick_epoch <= MAX_TICK_EPOCH:
+            raise ValueError(f"tick_epoch must be an integer in [0, {MAX_TICK_EPOCH}], got {self.tick_epoch!r}")
         if self.rest_ticks is not None:
             if isinstance(self.rest_ticks, bool) or not isinstance(self.rest_ticks, int) or self.rest_ticks < 1:
                 raise ValueError(f"rest_ticks must be an integer >= 1, got {self.rest_ticks!r}")
@@ -150,7 +161,7 @@ class MemberConfig:
             "excitation": self.excitation.to_dict(), "staleness_ticks": self.staleness_ticks,
             "window": self.window, "hello_every": self.hello_every, "initial_estimate": self.initial_estimate,
             "listen_ticks": self.listen_ticks, "isolation_ticks": self.isolation_ticks, "advertise": self.advertise,
-            "rules": self.rules, "rest_ticks": self.rest_ticks,
+            "rules": self.rules, "rest_ticks": self.rest_ticks, "tick_epoch": self.tick_epoch,
         }
 
 
@@ -379,7 +390,8 @@ class Member:
         self._calm = self._calm + 1 if calm else 0
         self._stirred = False
         if self.config.rules >= 3:
-            estimate: Message = Estimate(self.member_id, self.config.endpoint, self.ticks, self.x, *self._news())
+            estimate: Message = Estimate(self.member_id, self.config.endpoint, self.config.tick_epoch + self.ticks,
+                                         self.x, *self._news())
         else:
             estimate = EstimateV1(self.member_id, self.config.endpoint, self.ticks, self.x)
         step.sends.extend((endpoint, estimate) for endpoint in sorted(self.neighbours))

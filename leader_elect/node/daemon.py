@@ -30,6 +30,7 @@ import signal
 import time
 from collections import Counter
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import zmq
@@ -62,6 +63,9 @@ class MemberDaemon:
                  log_format: str = "text", metrics: MetricsServer | None = None,
                  job: LeaderJob | None = None,
                  on_leader_change: Callable[[dict[str, Any]], None] | None = None) -> None:
+        # Ticks on the wire count from this process's start, in ticks of wall-clock time, so that they
+        # continue above those of any earlier process of this member (MemberConfig.tick_epoch).
+        config = replace(config, tick_epoch=int(time.time() * 1000.0 / tick_ms))
         self.member = Member(config, seeds)
         self.seeds = set(self.member.seeds)
         self.neighbours: set[str] = set()  # kept from the member's events, for the transport

@@ -16,7 +16,7 @@ import functools
 import heapq
 import random
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 from ..core.member import Member, MemberConfig, Readout, Step, link_lost_details, tick_details, woken_elapsed
@@ -81,13 +81,18 @@ class VirtualNet:
     # --- the cast ---------------------------------------------------------------
 
     def add(self, config: MemberConfig, seeds: tuple[str, ...] = (), tick_ms: float = 10.0,
-            sink: Sink | None = None) -> Node:
+            sink_for: Callable[[MemberConfig], Sink] | None = None) -> Node:
         """Start a member now (its first tick after a random phase within one period). Endpoints are
         labels (nothing is dialled) but must be valid on the wire (``tcp://``): messages are handed
-        over decoded, and a recording of this run must decode them again in replay."""
+        over decoded, and a recording of this run must decode them again in replay. Its ticks on the
+        wire count from now, as the daemon's count from its start (``MemberConfig.tick_epoch``);
+        ``sink_for`` makes its recorder from the configuration it starts with."""
         if not config.endpoint.startswith("tcp://"):
             raise ValueError(f"endpoint {config.endpoint!r}: the protocol takes tcp:// endpoints only")
-        node = Node(Member(config, seeds), int(tick_ms * 1e6), sink, routing_id=self.rng.randbytes(5))
+        tick_ns = int(tick_ms * 1e6)
+        config = replace(config, tick_epoch=self.now_ns // tick_ns)
+        sink = None if sink_for is None else sink_for(config)
+        node = Node(Member(config, seeds), tick_ns, sink, routing_id=self.rng.randbytes(5))
         previous = self.nodes.get(config.endpoint)
         node.generation = previous.generation + 1 if previous else 0
         self.nodes[config.endpoint] = node
