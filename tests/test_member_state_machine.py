@@ -466,7 +466,7 @@ def test_news_that_stopped_advancing_is_believed_a_few_of_its_periods_from_rules
     assert member.readout.state == ELECTING  # 30 at 3.5 is at or below 4, the ID under 5
     stopped = member.ticks
     while member.readout.state == ELECTING and member.ticks < stopped + 100:
-        member.receive(Estimate(5, B, member.ticks, 5.0))
+        member.receive(Estimate(5, B, member.ticks + 1, 5.0))  # its ticks step by 1: nothing lost
         member.tick()
     waited = member.ticks - stopped
     assert member.readout.leader == 5 and member.readout.state == STABLE
@@ -499,3 +499,20 @@ def test_ticks_on_the_wire_count_from_the_epoch_and_the_epoch_is_checked() -> No
     del recorded["tick_epoch"]  # a recording made before epochs
     assert MemberConfig.from_dict(recorded).tick_epoch == 0
     assert MemberConfig.from_dict(config(4, A, tick_epoch=7).to_dict()).tick_epoch == 7
+
+
+def test_news_is_believed_for_staleness_while_links_lose_messages() -> None:
+    """On links that lose messages relayed news misses rounds at every lossy hop, so a member that has
+    seen loss lately (a neighbour's ticks stepping by neither 1 nor its rest) believes news for
+    staleness, not for a few of its periods: the readout does not flicker to electing."""
+    member = Member(config(20, A, initial_estimate=6.0, staleness_ticks=25), ())
+    for tick in range(1, 50):  # at tick 40 two of its messages were lost: its ticks jump by 3
+        member.receive(Estimate(5, B, tick + (2 if tick >= 40 else 0), 5.0, low=3.5, low_from=30, low_tick=tick,
+                                low_hops=1))
+        member.tick()
+    assert member.readout.state == ELECTING
+    stopped = member.ticks
+    while member.readout.state == ELECTING and member.ticks < stopped + 100:
+        member.receive(Estimate(5, B, member.ticks + 3, 5.0))
+        member.tick()
+    assert member.readout.leader == 5 and member.ticks - stopped > member.config.staleness_ticks

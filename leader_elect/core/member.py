@@ -546,8 +546,13 @@ class Member:
         relayed the round after it arrived), so news that stopped for a few of its own periods has
         stopped: its member left, or rose above lower news that now goes in its place. Believed for
         staleness, a climbing member's estimate held the readout back for a whole staleness after it
-        had passed the ID that mattered. Never less than NEWS_BELIEF_MIN_TICKS: news lost on a lossy
-        link for a few rounds is still believed (docs/SAFETY.md)."""
+        had passed the ID that mattered. Never less than NEWS_BELIEF_MIN_TICKS: news lost for a few
+        rounds is still believed; and staleness while our links lose messages (``_awake_until``, the
+        sign that keeps us from resting), where relayed news misses rounds at every lossy hop: on
+        links losing 20%, news believed for 10 ticks ran out now and then and the readout flickered
+        (docs/SAFETY.md)."""
+        if self.ticks < self._awake_until:
+            return self.config.staleness_ticks
         return min(self.config.staleness_ticks, max(NEWS_BELIEF_MIN_TICKS, NEWS_BELIEF_PERIODS * period))
 
     def _within_reach(self) -> tuple[float | None, int, int, int, int, int, int]:
