@@ -4,8 +4,9 @@ The members' own state machines (leader_elect.sim.members) in synchronous rounds
 defaults. From a converged cluster the leader (ID 1, given to a member whose loss does not split the
 network) vanishes; printed per topology: the
 round from which every survivor's floor(x + 1e-9) names the new minimum and keeps naming
-it (what the excitation suite counts), the round at which every survivor's readout says
-``stable`` with it (what an operator sees), and the member-rounds in which some member
+it (what the excitation suite counts; HOLD rounds), the round at which every survivor's readout
+says ``stable`` with it (what an operator sees; before the estimates are right when they
+overshoot, and then the readout share is negative), and the member-rounds in which some member
 still read the departed leader as stable (bounded by staleness plus the news travelling).
 Exact and independent of the machine's load. Asserts nothing.
 
@@ -27,6 +28,7 @@ from leader_elect.sim import graphs
 from leader_elect.sim.members import MemoryNet
 
 LIMIT = 20_000
+HOLD = 200  # rounds the estimates must stay right to count as right
 
 
 def failover(edges: graphs.Edges, n: int, seed: int, rules: int = CURRENT_RULES) -> tuple[int | None, int | None, int]:
@@ -43,6 +45,7 @@ def failover(edges: graphs.Edges, n: int, seed: int, rules: int = CURRENT_RULES)
     leader = next(m for m in names if id_of[m] == 1)
     net.remove(endpoint[leader])
     right_since: int | None = None
+    stable_at: int | None = None
     stale = 0
     for t in range(1, LIMIT):
         net.round()
@@ -51,9 +54,13 @@ def failover(edges: graphs.Edges, n: int, seed: int, rules: int = CURRENT_RULES)
         else:
             right_since = None
         stale += sum(1 for m in net.members.values() if m.readout.state == STABLE and m.readout.leader == 1)
-        if net.stable_on(2):
-            return right_since, t, stale
-    return right_since, None, stale
+        if stable_at is None and net.stable_on(2):
+            stable_at = t
+        # The readout may say stable before every estimate is in 2's integer (it does not wait for an
+        # overshoot to come back): run on until the estimates have been right for HOLD rounds too.
+        if stable_at is not None and right_since is not None and t - right_since >= HOLD:
+            return right_since, stable_at, stale
+    return right_since, stable_at, stale
 
 
 def main() -> None:
@@ -83,7 +90,7 @@ def table(tops: dict, seeds: int, rules: int) -> None:
         stable = statistics.median(r[1] for r in runs)  # type: ignore[misc]
         worst = max(r[1] for r in runs)  # type: ignore[type-var]
         stale = statistics.median(r[2] for r in runs)
-        print(f"{name:9} | {right:>15.0f} | {stable:>14.0f} | {worst:>12} | {1 - right / stable:>12.0%} | "
+        print(f"{name:9} | {right:>15.0f} | {stable:>14.0f} | {worst:>12} | {1 - right / stable:>13.0%} | "
               f"{stale:>26.0f}", flush=True)
 
 

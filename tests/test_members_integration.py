@@ -139,6 +139,7 @@ def test_a_killed_member_is_dropped_by_its_lost_links_and_the_run_replays(tmp_pa
                      if members[0].endpoint in line and "neighbour-" in line]
             assert any("neighbour-lost" in line for line in lines), lines
             assert not any("neighbour-expired" in line for line in lines), lines
+            neighbour.signal(signal.SIGTERM)  # its recording closed, not cut before the lost link reached disk
     for neighbour in neighbours:
         recorded = [item for file in sorted((tmp_path / "run").glob(f"m{neighbour.port}.*.mcap"))
                     for entry in read_file(file).entries if entry.topic == "/input" for item in inputs(entry.data)]
