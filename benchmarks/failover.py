@@ -115,18 +115,16 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
             except client.Unreachable:
                 return None
 
-        starting: set[int] = set()  # restarted, not yet answering: not yet in any component
-
         def agreed_on(leader_id: int) -> bool:
             """One sweep of every live member, all asked at once (asked one after the other, 16 members
             took a tick each, so the sweep itself added about 100 ms): fed to the ledger, and True if
-            all agree on ``leader_id``. A restarted member joins the ledger's components once it first
-            answers: its process takes 0.3-0.7 s to come up (more under load), and until then it has no
-            sockets, so the others cannot know of it (counted from its spawn, the grace ran out first)."""
+            all agree on ``leader_id``. A restarted member joins the ledger's components once it is up
+            (``LocalMember.up``): counted from its spawn, the grace ran out before it had sockets."""
             live = cluster.alive()
             views = dict(zip((m.port for m in live), asking.map(view, live), strict=True))
-            starting.difference_update(port for port, v in views.items() if v is not None)
-            up = [m for m in live if m.port not in starting]
+            for member in live:
+                member.saw(views[member.port])
+            up = [m for m in live if m.up]
             ledger.observe(time.monotonic(), components_of([m.port for m in up], links),
                            {m.port: m.member_id for m in up}, {m.port: views[m.port] for m in up})
             return one_stable_leader(views.values()) and next(iter(views.values()))["leader"] == leader_id
@@ -144,7 +142,6 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
             wait_until(lambda: agreed_on(ids[1]), timeout=300, interval=0.01)
             times_ms.append((time.monotonic() - killed_at) * 1000.0)
             leader.start()
-            starting.add(leader.port)
             wait_until(lambda: agreed_on(ids[0]), timeout=300, interval=0.01)
         elapsed = time.monotonic() - started
         cpu = [(cpu_seconds(m.process.pid) - cpu_start[m.port]) / elapsed for m in members[1:]]

@@ -97,11 +97,9 @@ class Soak:
     kill_count: int = 0
     edges: list[tuple[int, int]] = field(default_factory=list)  # by port
     ledger: SafetyLedger | None = None
-    starting: set[int] = field(default_factory=set)  # (re)started, not yet answering
 
     def start_life(self, member: LocalMember) -> None:
         self.lives.setdefault(member.port, Life(member, time.monotonic()))
-        self.starting.add(member.port)
 
     def expected(self) -> int:
         return min(m.member_id for m in self.members if m is not self.down)
@@ -116,9 +114,11 @@ class Soak:
                 views[member.port] = client.leader(member.endpoint, 1.0)
             except client.Unreachable:
                 views[member.port] = None
-        self.starting.difference_update(port for port, v in views.items() if v is not None)
-        if self.ledger is not None:  # a restarted member is in a component once it is up (failover.py)
-            up = [m for m in self.members if m is not self.down and m.port not in self.starting]
+        for member in self.members:
+            if member.port in views:
+                member.saw(views[member.port])
+        if self.ledger is not None:  # a restarted member is in a component once it is up (LocalMember.up)
+            up = [m for m in self.members if m is not self.down and m.up]
             self.ledger.observe(time.monotonic(), components_of([m.port for m in up], self.edges),
                                 {m.port: m.member_id for m in up}, {m.port: views[m.port] for m in up})
         return all(v is not None and v["state"] == "stable" and v["leader"] == expected for v in views.values()) \

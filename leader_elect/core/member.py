@@ -547,12 +547,8 @@ class Member:
         stopped: its member left, or rose above lower news that now goes in its place. Believed for
         staleness, a climbing member's estimate held the readout back for a whole staleness after it
         had passed the ID that mattered. Never less than NEWS_BELIEF_MIN_TICKS: news lost for a few
-        rounds is still believed; and staleness while our links lose messages (``_awake_until``, the
-        sign that keeps us from resting), where relayed news misses rounds at every lossy hop: on
-        links losing 20%, news believed for 10 ticks ran out now and then and the readout flickered
-        (docs/SAFETY.md)."""
-        if self.ticks < self._awake_until:
-            return self.config.staleness_ticks
+        rounds is still believed. (While our links lose messages, ``_within_reach`` believes all news
+        for staleness instead.)"""
         return min(self.config.staleness_ticks, max(NEWS_BELIEF_MIN_TICKS, NEWS_BELIEF_PERIODS * period))
 
     def _within_reach(self) -> tuple[float | None, int, int, int, int, int, int]:
@@ -568,8 +564,12 @@ class Member:
         for table in (self._lows, self._ceilings):
             for origin in [o for o, entry in table.items() if entry[3] < forgotten]:
                 del table[origin]
-        lows, ceilings = self._candidates(None if self.config.rules >= 5 else
-                                          self.ticks - self.config.staleness_ticks)
+        # Rules 5: news believed by its period (``_belief``), but for staleness, as before, while our
+        # links lose messages (``_awake_until``, the sign that keeps us from resting): relayed news
+        # misses rounds at every lossy hop, and on links losing 20% news believed for 10 ticks ran
+        # out now and then and the readout flickered (docs/SAFETY.md).
+        by_period = self.config.rules >= 5 and self.ticks >= self._awake_until
+        lows, ceilings = self._candidates(None if by_period else self.ticks - self.config.staleness_ticks)
         for neighbour in self.neighbours.values():
             if neighbour.x is not None:
                 lows.append((neighbour.x, neighbour.id, -neighbour.tick, 1))

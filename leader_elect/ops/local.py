@@ -69,6 +69,9 @@ class LocalMember:
     keys: Path | None = None  # the member's CURVE key directory, also holding the operators' "ops" key
     _client_keys: Any = field(default=None, repr=False)
     host: str = "127.0.0.1"  # another address only inside a test's own network namespace (netns_lab.py)
+    #: Answered since its last start (``saw``): a process takes 0.4-0.7 s to come up, and until then it
+    #: has no sockets, so no other member can know of it (the benchmarks' safety ledgers wait for it).
+    up: bool = False
 
     @property
     def endpoint(self) -> str:
@@ -93,6 +96,11 @@ class LocalMember:
                                  grace_s=self.settings.get("__grace_s__", 5.0))
         env = {**os.environ, **self.settings.get("__env__", {})}
         self.process = spawn(command, self.workdir / f"member-{self.port}.log", env)
+        self.up = False
+
+    def saw(self, view: dict | None) -> None:
+        """Note an answer (None: none came): the member is up once it has answered."""
+        self.up = self.up or view is not None
 
     @property
     def alive(self) -> bool:
