@@ -1,8 +1,12 @@
-"""How long a control command takes, from start to exit, against a running member (median of N).
+"""How long a control command takes, from start to exit, against a running member (median of N),
+and how long a member process takes from its spawn until it answers.
 
 `leader`, `is-leader`, `status` and `set-id` (to the same ID) as real processes, the way a script
-or a probe runs them; `etcdctl version` beside them when etcd-client is installed. Prints
-medians in ms; asserts nothing.
+or a probe runs them; `etcdctl version` beside them when etcd-client is installed. A restarted
+member is away for its start-up (a soak counts that time against agreement), so the last row
+starts a member beside the running two and asks it until it answers (each ask waits 30 ms: a
+joining member answers at its next tick), then stops it by its PID, N times. Prints medians in
+ms; asserts nothing.
 
     python benchmarks/control_commands.py [--runs 20]
 """
@@ -18,7 +22,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from leader_elect.ops.local import LocalCluster
+from leader_elect.node import client
+from leader_elect.ops.local import LocalCluster, LocalMember
 
 
 def timed(command: list[str], runs: int) -> float:
@@ -27,6 +32,26 @@ def timed(command: list[str], runs: int) -> float:
         began = time.perf_counter()
         subprocess.run(command, capture_output=True, timeout=60)
         times.append(time.perf_counter() - began)
+    return statistics.median(times) * 1000.0
+
+
+def start_until_answering(member: LocalMember, runs: int) -> float:
+    """Median ms from spawning ``member`` until it answers a leader query; stopped by its PID each time."""
+    times = []
+    for _ in range(runs):
+        began = time.perf_counter()
+        member.start()
+        try:
+            while True:
+                try:
+                    client.leader(member.endpoint, 0.03)
+                    break
+                except client.Unreachable:
+                    if time.perf_counter() - began > 60:
+                        raise RuntimeError("the member did not answer within 60 s") from None
+            times.append(time.perf_counter() - began)
+        finally:
+            member.signal(9)
     return statistics.median(times) * 1000.0
 
 
@@ -45,6 +70,8 @@ def main() -> None:
                 "python -c pass (the interpreter alone)": [sys.executable, "-c", "pass"]}
         for label, command in rows.items():
             print(f"{label:<40} {timed(command, args.runs):7.0f} ms", flush=True)
+        joiner = cluster.add(9, [first], start=False)
+        print(f"{'member start until it answers':<40} {start_until_answering(joiner, args.runs):7.0f} ms", flush=True)
     etcdctl = shutil.which("etcdctl")
     if etcdctl is None:
         print(f"{'etcdctl version':<40} skipped: etcdctl is not on the PATH (Debian package etcd-client)")

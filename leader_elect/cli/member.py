@@ -81,7 +81,6 @@ def member(
         def factory(header: dict) -> Recorder:
             return Recorder(log_dir / run, member_name, run, header, retention=settings.retention)
     from ..node.keys import KeyFileError
-    from ..node.metrics import MetricsServer
 
     job = None
     if leader_command is not None:
@@ -96,7 +95,9 @@ def member(
 
     metrics = None
     try:
-        if settings.metrics_port is not None:
+        if settings.metrics_port is not None:  # prometheus-client only for a member that serves metrics
+            from ..node.metrics import MetricsServer
+
             metrics = MetricsServer(settings.metrics_port, settings.metrics_host)
         daemon = MemberDaemon(settings.config, settings.bind, settings.peers, settings.tick_ms, quiet=quiet,
                               recorder_factory=factory, faults=settings.faults, keys=settings.keys,

@@ -21,13 +21,16 @@ import json
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import MISSING, asdict, dataclass, fields
-from typing import Any, ClassVar
-
-import numpy as np
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from .errors import ParameterError
 
-BatchEvaluator = Callable[[int], np.ndarray]
+if TYPE_CHECKING:
+    import numpy as np
+
+#: numpy is imported by the batch evaluators only, which the simulator uses: a member daemon never
+#: needs it, and importing it was a sixth of a member's start-up (benchmarks/control_commands.py).
+BatchEvaluator = Callable[[int], "np.ndarray"]
 
 
 def _finite(name: str, value: Any) -> float:
@@ -121,6 +124,7 @@ class Constant(Excitation):
 
     @classmethod
     def batch(cls, signals: Sequence[Excitation]) -> BatchEvaluator:
+        import numpy as np
         values = np.array([s.amplitude for s in signals], dtype=float)  # type: ignore[attr-defined]
         return lambda t: values
 
@@ -148,6 +152,7 @@ class RectifiedSine(Excitation):
 
     @classmethod
     def batch(cls, signals: Sequence[Excitation]) -> BatchEvaluator:
+        import numpy as np
         a = np.array([s.amplitude for s in signals], dtype=float)  # type: ignore[attr-defined]
         p = np.array([s.period for s in signals], dtype=float)  # type: ignore[attr-defined]
         return lambda t: a * np.abs(np.sin(np.pi * t / p))
@@ -173,6 +178,7 @@ class HalfWaveSine(Excitation):
 
     @classmethod
     def batch(cls, signals: Sequence[Excitation]) -> BatchEvaluator:
+        import numpy as np
         a = np.array([s.amplitude for s in signals], dtype=float)  # type: ignore[attr-defined]
         p = np.array([s.period for s in signals], dtype=float)  # type: ignore[attr-defined]
         return lambda t: a * np.maximum(0.0, np.sin(2 * np.pi * t / p))
@@ -203,6 +209,7 @@ class SquareWave(Excitation):
 
     @classmethod
     def batch(cls, signals: Sequence[Excitation]) -> BatchEvaluator:
+        import numpy as np
         a = np.array([s.amplitude for s in signals], dtype=float)  # type: ignore[attr-defined]
         p = np.array([s.period for s in signals], dtype=float)  # type: ignore[attr-defined]
         threshold = np.array([(1 - s.duty) * s.period for s in signals], dtype=float)  # type: ignore[attr-defined]
@@ -232,6 +239,7 @@ class Harmonic(Excitation):
 
     @classmethod
     def batch(cls, signals: Sequence[Excitation]) -> BatchEvaluator:
+        import numpy as np
         a = np.array([s.amplitude for s in signals], dtype=float)  # type: ignore[attr-defined]
         return lambda t: a / (1 + t)
 
@@ -284,6 +292,7 @@ class Momentum(Excitation):
 
     @classmethod
     def batch_adaptive(cls, signals: Sequence[Excitation]) -> Callable[..., np.ndarray]:
+        import numpy as np
         base = np.array([s.base for s in signals], dtype=float)  # type: ignore[attr-defined]
         gain = np.array([s.gain for s in signals], dtype=float)  # type: ignore[attr-defined]
         ceiling = np.array([s.ceiling for s in signals], dtype=float)  # type: ignore[attr-defined]

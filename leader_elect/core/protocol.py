@@ -183,8 +183,13 @@ def message_type(kind: bytes, legacy: bool = False) -> type[Message] | None:
     return MESSAGE_TYPES.get(kind)
 
 
+#: Built once: ``json.dumps`` and ``json.loads`` with options build a new encoder or decoder on every
+#: call, which was a tenth of a member's decoding on its hottest path.
+_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
+
+
 def encode(message: Message) -> list[bytes]:
-    return [TAG, message.type, json.dumps(message.body(), separators=(",", ":"), allow_nan=False).encode()]
+    return [TAG, message.type, _ENCODER.encode(message.body()).encode()]
 
 
 def encode_sends(sends: list[tuple[str, Message]]) -> list[tuple[str, Message, list[bytes]]]:
@@ -204,6 +209,9 @@ def _reject_constant(token: str) -> float:
     raise ProtocolError("non-finite", token)
 
 
+_DECODER = json.JSONDecoder(parse_constant=_reject_constant)
+
+
 def decode(frames: list[bytes], legacy: bool = False) -> Message:
     """Frames -> Message, or ProtocolError. Never trusts anything from the network. ``legacy``
     (replay of a recording made under protocol v1 only): also take LE/1 frames, as v1 messages."""
@@ -218,7 +226,7 @@ def decode(frames: list[bytes], legacy: bool = False) -> Message:
     if len(raw) > MAX_BODY_BYTES:
         raise ProtocolError("size", f"{len(raw)} bytes > {MAX_BODY_BYTES}")
     try:
-        body = json.loads(bytes(raw).decode("utf-8"), parse_constant=_reject_constant)
+        body = _DECODER.decode(bytes(raw).decode("utf-8"))
     except ProtocolError:
         raise
     except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as error:

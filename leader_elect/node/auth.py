@@ -27,9 +27,9 @@ from pathlib import Path
 
 import zmq
 import zmq.utils.z85
-from zmq.utils.monitor import parse_monitor_message
 
 from .keys import CLIENT, MEMBER, KeyFileError, KeyRing, directory_signature, own_member_key
+from .monitor import recv_event
 
 ZAP_ENDPOINT = "inproc://zeromq.zap.01"
 ZAP_DOMAIN = b"leader-elect"
@@ -131,12 +131,12 @@ class CurveGuard:
     def _count_handshake_failure(self) -> None:
         assert self.monitor is not None
         while self.monitor.get(zmq.EVENTS) & zmq.POLLIN:
-            event = parse_monitor_message(self.monitor.recv_multipart(zmq.NOBLOCK))
-            if event["event"] & HANDSHAKE_FAILURES:
-                if event["event"] == zmq.EVENT_HANDSHAKE_FAILED_AUTH:
+            event = recv_event(self.monitor)
+            if event.event & HANDSHAKE_FAILURES:
+                if event.event == zmq.EVENT_HANDSHAKE_FAILED_AUTH:
                     continue  # ZAP refused it and counted it already
-                self.on_refusal(Refusal("handshake-failed", f"handshake from {event['endpoint'].decode()} failed "
-                                                            f"(error {event['value']}): no CURVE, or a wrong key"))
+                self.on_refusal(Refusal("handshake-failed", f"handshake from {event.endpoint.decode()} failed "
+                                                            f"(error {event.value}): no CURVE, or a wrong key"))
 
     def maybe_reload(self, now: float, force: bool = False) -> bool:
         """Re-read the allowlist when the key directory changed (checked once a second) or on SIGHUP.

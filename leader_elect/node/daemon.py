@@ -31,7 +31,7 @@ import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import zmq
 
@@ -45,14 +45,26 @@ from .control import Control
 from .eventlog import EventLog
 from .faults import FaultInjector
 from .job import LeaderJob, NoJob
-from .metrics import MetricsServer, NoMetrics
 from .transport import Transport
+
+if TYPE_CHECKING:  # prometheus-client is imported only by a member that serves metrics
+    from .metrics import MetricsServer
 
 METRICS_EVERY_TICKS = 10
 MAX_LAG_TICKS = 5  # a member further behind than this (suspended, overloaded) skips ticks
 #: Requests whose message type is one of these never get a reply: peers do not read
 #: what members send back, and answering a REPLY could start a loop.
 UNANSWERED_TYPES = (b"HELLO", b"ESTIMATE", b"BYE", b"REPLY")
+
+
+class NoMetrics:
+    """The metrics of a member run without ``--metrics-port``: nothing served."""
+
+    def publish(self, snapshot: dict[str, Any]) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
 
 
 class MemberDaemon:

@@ -77,16 +77,6 @@ class SnapshotCollector(Collector):
         yield rejects
 
 
-class NoMetrics:
-    """The metrics of a member run without ``--metrics-port``: nothing served."""
-
-    def publish(self, snapshot: dict[str, Any]) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
-
-
 class MetricsServer:
     """HTTP on ``--metrics-port``: ``/metrics`` (Prometheus), ``/healthz`` and ``/leader`` (JSON).
 

@@ -13,14 +13,15 @@ here knows the member's state machine.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Iterator
 
 import zmq
-from zmq.utils.monitor import recv_monitor_message
 
 from .auth import Guard
 from .faults import FaultInjector
+from .monitor import recv_event
 
 PEER_SEND_HWM = 64
 MAX_MESSAGE_BYTES = 64 * 1024
@@ -41,7 +42,22 @@ RECONNECT_IVL_MS = 100
 #: lost when that connection closes; a dial that fails (nobody listening yet) is neither.
 LINK_EVENTS = zmq.EVENT_HANDSHAKE_SUCCEEDED | zmq.EVENT_DISCONNECTED
 
+#: zmq's flags as plain ints: combined as enums (``zmq.SNDMORE | flags``, ``get(EVENTS) & POLLIN``) each
+#: costs an enum construction, several per message on a member's hottest path (profiled).
+_EVENTS, _POLLIN, _NOBLOCK = int(zmq.EVENTS), int(zmq.POLLIN), int(zmq.NOBLOCK)
+_MORE_NOBLOCK = int(zmq.SNDMORE) | _NOBLOCK
+
 Incoming = tuple[list[bytes], bytes | None]  # frames (envelope first), the CURVE key it came with
+
+
+def send_frames(socket: zmq.Socket, frames: list[bytes]) -> None:
+    """``send_multipart(frames, NOBLOCK)`` without its per-frame checks and enum arithmetic (our frames
+    are bytes). zmq queues a multipart message whole or not at all: ``zmq.Again`` comes, if at all, on
+    its first frame."""
+    last = len(frames) - 1
+    for index in range(last):
+        socket.send(frames[index], _MORE_NOBLOCK)
+    socket.send(frames[last], _NOBLOCK)
 
 
 def set_heartbeats(socket: zmq.Socket) -> None:
@@ -98,10 +114,10 @@ class Transport:
         wake = until if due is None else min(until, due)
         pause = wake - time.monotonic()
         if pause > 0 and self.monitored:
-            if self.link_poller.poll(int(pause * 1000)):
-                pause = 0.0  # a link event: take it now
-            else:
-                pause = wake - time.monotonic()  # the poll's timeout is in whole milliseconds
+            # Whole milliseconds, rounded up: a tick up to 1 ms late (the next is still due on time,
+            # the loop counts from when it was due), rather than a second wake-up to sleep the rest.
+            self.link_poller.poll(math.ceil(pause * 1000))
+            pause = 0.0
         if pause > 0:
             time.sleep(pause)
         ready = dict(self.poller.poll(0))
@@ -114,8 +130,8 @@ class Transport:
 
     def _link_events(self, monitor: zmq.Socket) -> None:
         endpoint = self.monitored[monitor]
-        while monitor.get(zmq.EVENTS) & zmq.POLLIN:
-            event = recv_monitor_message(monitor, zmq.NOBLOCK)["event"]
+        while monitor.get(_EVENTS) & _POLLIN:
+            event = recv_event(monitor).event
             if event == zmq.EVENT_HANDSHAKE_SUCCEEDED:
                 self.links_up.add(endpoint)
             elif event == zmq.EVENT_DISCONNECTED and endpoint in self.links_up:
@@ -130,12 +146,12 @@ class Transport:
     def drain(self) -> Iterator[Incoming]:
         """What the ROUTER holds now, at most MAX_DRAIN messages."""
         for _ in range(MAX_DRAIN):
-            if not self.router.get(zmq.EVENTS) & zmq.POLLIN:
+            if not self.router.get(_EVENTS) & _POLLIN:
                 return
             if not self.guard.keyed:
-                yield self.router.recv_multipart(zmq.NOBLOCK), None
+                yield self.router.recv_multipart(_NOBLOCK), None
                 continue
-            parts = self.router.recv_multipart(zmq.NOBLOCK, copy=False)
+            parts = self.router.recv_multipart(_NOBLOCK, copy=False)
             user = parts[-1].get("User-Id")  # the client key ZAP admitted this connection with
             yield [part.bytes for part in parts], user.encode() if user else None
 
@@ -166,7 +182,7 @@ class Transport:
                 self.send_drops += 1
                 return
         try:
-            socket.send_multipart(frames, zmq.NOBLOCK)
+            send_frames(socket, frames)
             self.messages_out += 1
         except zmq.Again:
             self.send_drops += 1

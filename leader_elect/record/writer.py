@@ -115,9 +115,13 @@ def b64(data: bytes, limit: int | None = None) -> str:
     return base64.b64encode(bytes(data[:limit] if limit else data)).decode("ascii")
 
 
+#: Built once (``json.dumps`` with options builds an encoder per call, on every record).
+_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
+
+
 def encode_record(record: dict[str, Any]) -> bytes:
     """A record as the channels hold it: compact JSON, no NaN (floats round-trip exactly)."""
-    return json.dumps(record, separators=(",", ":"), allow_nan=False).encode()
+    return _ENCODER.encode(record).encode()
 
 
 def chain_files(directory: Path, member: str) -> list[Path]:
