@@ -30,7 +30,6 @@ import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-from typing import Any
 
 import etcd_cluster
 import numpy as np
@@ -40,7 +39,7 @@ from leader_elect.core.excitation import excitation_from_json
 from leader_elect.core.safety import SafetyLedger, components_of, one_stable_leader
 from leader_elect.node import client
 from leader_elect.node.settings import DEFAULT_EXCITATION
-from leader_elect.ops.local import LocalCluster, cpu_seconds, wait_until
+from leader_elect.ops.local import LocalCluster, cpu_seconds, views_at_once, wait_until
 from leader_elect.sim import graphs
 from leader_elect.sim.tuning import largest_amplitude_for, settled_error_for
 
@@ -109,21 +108,13 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
         ledger = SafetyLedger((settings["staleness_ticks"] + settings["window"]) * tick_ms / 1000.0)
         links = [(members[int(a) - 1].port, members[int(b) - 1].port) for a, b in edges]
 
-        def view(member: Any) -> dict | None:
-            try:
-                return client.leader(member.endpoint, 1.0)
-            except client.Unreachable:
-                return None
-
         def agreed_on(leader_id: int) -> bool:
-            """One sweep of every live member, all asked at once (asked one after the other, 16 members
-            took a tick each, so the sweep itself added about 100 ms): fed to the ledger, and True if
-            all agree on ``leader_id``. A restarted member joins the ledger's components once it is up
-            (``LocalMember.up``): counted from its spawn, the grace ran out before it had sockets."""
+            """One sweep of every live member, all asked at once (``views_at_once``): fed to the ledger,
+            and True if all agree on ``leader_id``. A restarted member joins the ledger's components
+            once it is up (``LocalMember.up``): counted from its spawn, the grace ran out before it had
+            sockets."""
             live = cluster.alive()
-            views = dict(zip((m.port for m in live), asking.map(view, live), strict=True))
-            for member in live:
-                member.saw(views[member.port])
+            views = views_at_once(live, asking)
             up = [m for m in live if m.up]
             ledger.observe(time.monotonic(), components_of([m.port for m in up], links),
                            {m.port: m.member_id for m in up}, {m.port: views[m.port] for m in up})

@@ -5,12 +5,14 @@ outgoing peer message dropped with probability ``--loss``, recording to MCAP, on
 2-connected graph (a ring with chords, so one member down never splits it). Every
 ``--churn-s`` seconds the harness either kills a live member with SIGKILL (every third
 kill the leader, the others a random member) or restarts the one it killed. Four times a
-second it asks every live member for its leader.
+second it asks every live member for its leader, all at once.
 
 Printed (figures, no assertions):
 - agreement: the fraction of samples in which every live member names the minimum ID of
   the live members as stable (a member just restarted and still electing counts against);
-- the longest stretch without agreement, in seconds;
+- the longest stretch without agreement, in seconds, and the time without agreement after each
+  kind of churn (a kill of the leader or of another member, a restart of the minimum or of
+  another member), charged to the churn before it;
 - the safety ledger (leader_elect/core/safety.py): seconds with two connected members both
   claiming ``is_leader``; seconds with a member stable on a departed or non-minimum leader
   after its component was unchanged for staleness + window; the longest stretch a
@@ -34,13 +36,13 @@ import random
 import statistics
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from leader_elect.core.member import MemberConfig
 from leader_elect.core.safety import SafetyLedger, components_of
-from leader_elect.node import client
-from leader_elect.ops.local import LocalCluster, LocalMember, wait_until
+from leader_elect.ops.local import LocalCluster, LocalMember, views_at_once, wait_until
 from leader_elect.record.reader import member_files, read_file
 
 #: Memory is measured from just after a member's first file rotation (recordings rotate every 1500
@@ -90,6 +92,7 @@ class Soak:
     cluster: LocalCluster
     members: list[LocalMember]
     rng: random.Random
+    asking: ThreadPoolExecutor
     lives: dict[int, Life] = field(default_factory=dict)
     down: LocalMember | None = None
     kills: list[tuple[LocalMember, int, Path]] = field(default_factory=list)  # member, wall ns, active file
@@ -97,6 +100,7 @@ class Soak:
     kill_count: int = 0
     edges: list[tuple[int, int]] = field(default_factory=list)  # by port
     ledger: SafetyLedger | None = None
+    last_event: str = "start"  # what the churn did last (``EVENTS``)
 
     def start_life(self, member: LocalMember) -> None:
         self.lives.setdefault(member.port, Life(member, time.monotonic()))
@@ -106,17 +110,7 @@ class Soak:
 
     def agreed(self) -> bool:
         expected = self.expected()
-        views: dict[int, dict | None] = {}
-        for member in self.members:
-            if member is self.down:
-                continue
-            try:
-                views[member.port] = client.leader(member.endpoint, 1.0)
-            except client.Unreachable:
-                views[member.port] = None
-        for member in self.members:
-            if member.port in views:
-                member.saw(views[member.port])
+        views = views_at_once([m for m in self.members if m is not self.down], self.asking)
         if self.ledger is not None:  # a restarted member is in a component once it is up (LocalMember.up)
             up = [m for m in self.members if m is not self.down and m.up]
             self.ledger.observe(time.monotonic(), components_of([m.port for m in up], self.edges),
@@ -133,12 +127,14 @@ class Soak:
             chain = member_files(self.cluster.workdir / "run").get(f"m{victim.port}", [])
             ended.append(self.lives.pop(victim.port))
             self.kills.append((victim, time.time_ns(), chain[-1]))
+            self.last_event = EVENTS[0] if victim.member_id == self.expected() else EVENTS[1]
             victim.signal(9)
             self.down = victim
             return f"kill -9 member {victim.member_id}"
         member, self.down = self.down, None
         member.start()
         self.start_life(member)
+        self.last_event = EVENTS[2] if member.member_id == self.expected() else EVENTS[3]
         return f"restart member {member.member_id}"
 
     def check_crashes(self, ended: list[Life]) -> None:
@@ -149,6 +145,10 @@ class Soak:
                 member.process = None
                 member.start()
                 self.start_life(member)
+
+
+#: What the churn did last, which the time without agreement until the next churn is charged to.
+EVENTS = ("kill of the leader", "kill of another member", "restart of the minimum", "restart of another member")
 
 
 def ring_with_chords(n: int) -> list[tuple[int, int]]:
@@ -162,6 +162,7 @@ class Observed:
     soak: Soak
     ended: list[Life]
     samples: list[bool]
+    disagreement_s: dict[str, float]  # by the churn event before it (``EVENTS``)
     longest_s: float
     rss_now: list[float]
 
@@ -170,11 +171,11 @@ def observe(args: argparse.Namespace, workdir: Path, rng: random.Random) -> Obse
     """Start the cluster, churn it for ``args.seconds`` while sampling; every member is stopped on return."""
     ids = rng.sample(range(1, 10 * args.members + 1), args.members)
     settings = {"tick_ms": args.tick_ms, "drop_probability": args.loss, **dict(args.setting)}
-    with LocalCluster(workdir, settings) as cluster:
+    with LocalCluster(workdir, settings) as cluster, ThreadPoolExecutor(max_workers=args.members) as asking:
         members = [cluster.add(member_id, start=False) for member_id in ids]
         for a, b in ring_with_chords(args.members):
             members[b].peers.append(members[a].endpoint)
-        soak = Soak(cluster, members, rng)
+        soak = Soak(cluster, members, rng, asking)
         soak.edges = [(members[a].port, members[b].port) for a, b in ring_with_chords(args.members)]
         for member in members:
             member.start()
@@ -186,6 +187,7 @@ def observe(args: argparse.Namespace, workdir: Path, rng: random.Random) -> Obse
         print(f"{args.members} members agree on {soak.expected()}; soaking {args.seconds:g} s", flush=True)
         ended: list[Life] = []
         samples: list[bool] = []
+        disagreement = dict.fromkeys(EVENTS, 0.0)
         longest = current = 0.0
         start = time.monotonic()
         next_churn = start + args.churn_s
@@ -196,6 +198,8 @@ def observe(args: argparse.Namespace, workdir: Path, rng: random.Random) -> Obse
             soak.check_crashes(ended)
             ok = soak.agreed()
             samples.append(ok)
+            if not ok and soak.last_event in disagreement:
+                disagreement[soak.last_event] += SAMPLE_S
             current = 0.0 if ok else current + SAMPLE_S
             longest = max(longest, current)
             for life in soak.lives.values():
@@ -203,7 +207,7 @@ def observe(args: argparse.Namespace, workdir: Path, rng: random.Random) -> Obse
             time.sleep(max(0.0, SAMPLE_S - (time.monotonic() - now)))
         ended.extend(soak.lives.values())
         rss_now = [v for v in (rss_mb(m.process.pid) for m in members if m.process) if v is not None]
-    return Observed(soak, ended, samples, longest, rss_now)
+    return Observed(soak, ended, samples, disagreement, longest, rss_now)
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -226,7 +230,8 @@ def run(args: argparse.Namespace) -> dict:
         "members": args.members, "seconds": args.seconds, "settings": dict(args.setting), "loss": args.loss,
         "churn_s": args.churn_s,
         "samples": len(samples), "agreed_fraction": sum(samples) / len(samples) if samples else None,
-        "longest_disagreement_s": seen.longest_s, "kills": len(seen.soak.kills),
+        "longest_disagreement_s": seen.longest_s, "disagreement_s_by_event": seen.disagreement_s,
+        "kills": len(seen.soak.kills),
         "leader_kills": seen.soak.kill_count // 3, "crashes": seen.soak.crashes,
         "rss_mb_median": statistics.median(seen.rss_now) if seen.rss_now else None,
         "rss_growth_mb_per_hour_median": statistics.median(growth) if growth else None,
@@ -268,6 +273,8 @@ def main() -> None:
     print(json.dumps(result, indent=2))
     print(f"agreement {result['agreed_fraction']:.1%} of {result['samples']} samples, longest disagreement "
           f"{result['longest_disagreement_s']:.1f} s, {result['kills']} kills, crashes {len(result['crashes'])}")
+    print("time without agreement after each kind of churn: " +
+          ", ".join(f"{kind} {seconds:.2f} s" for kind, seconds in result["disagreement_s_by_event"].items()))
     safety = result["safety"]
     print(f"safety ledger: two claims {safety['two_claims_s']:.2f} s, stable on a departed or non-minimum "
           f"leader {safety['wrong_stable_s']:.2f} s (after {safety['grace_s']:g} s unchanged), longest without "

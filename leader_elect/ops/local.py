@@ -14,6 +14,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -101,6 +102,15 @@ class LocalMember:
     def saw(self, view: dict | None) -> None:
         """Note an answer (None: none came): the member is up once it has answered."""
         self.up = self.up or view is not None
+
+    def view_or_none(self) -> dict | None:
+        """Its leader view, or None if it does not answer within a second (noted with ``saw``)."""
+        try:
+            view: dict | None = self.view()
+        except client.Unreachable:
+            view = None
+        self.saw(view)
+        return view
 
     @property
     def alive(self) -> bool:
@@ -215,6 +225,13 @@ def watching(endpoint: str, *options: str, timeout: float = 60.0) -> Iterator[Wa
         if watcher.process.poll() is None:
             watcher.process.kill()
         watcher.process.communicate(timeout=30)
+
+
+def views_at_once(members: list[LocalMember], pool: ThreadPoolExecutor) -> dict[int, dict | None]:
+    """Every member's view by port (None: no answer), all asked at once. A member answers at its next
+    tick, so 16 members asked one after the other took a tick each and the sweep itself added about
+    0.1 s to what a benchmark measured; ``pool`` needs a worker per member."""
+    return dict(zip((m.port for m in members), pool.map(LocalMember.view_or_none, members), strict=True))
 
 
 @dataclass
