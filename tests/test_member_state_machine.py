@@ -516,3 +516,44 @@ def test_news_is_believed_for_staleness_while_links_lose_messages() -> None:
         member.receive(Estimate(5, B, member.ticks + 3, 5.0))
         member.tick()
     assert member.readout.leader == 5 and member.ticks - stopped > member.config.staleness_ticks
+
+
+@pytest.mark.parametrize("rules", [5, 6])
+def test_a_restarted_member_and_an_id_change_wait_staleness_not_the_window_from_rules_6(rules: int) -> None:
+    """A member that restarts (its quiet join ends) or changes its ID reads the news, which nobody believes
+    for longer than staleness: from rules 6 it may say stable once it has run staleness_ticks rounds, and
+    then names the right leader; rules 3-5 waited the whole window."""
+    from leader_elect.core.member import CONFIRM_TICKS
+    from leader_elect.sim.virtual import Network, VirtualNet
+
+    net = VirtualNet(7, Network(delay_min_ms=0.1, delay_max_ms=0.5))
+    ends = [f"tcp://127.0.0.1:{2001 + i}" for i in range(6)]
+    for i, end in enumerate(ends):  # a ring, IDs 3, 6, ..., 18
+        net.add(MemberConfig(3 * (i + 1), end, rules=rules), (ends[i - 1],))
+    net.run_until(20_000_000_000)
+    joiner = ends[3]
+
+    def rounds_until_stable(leader: int) -> int:
+        """The joiner's rounds since its quiet join or its ID change (its readout's history) when it first
+        reads ``leader`` as stable."""
+        node = net.nodes[joiner]
+        for _ in range(200):
+            net.run_until(net.now_ns + node.tick_ns)
+            if node.readout.state == STABLE:
+                assert node.readout.leader == leader
+                return len(node.member._history)
+        raise AssertionError("the joiner never read a stable leader")
+
+    net.crash(joiner, closes_links=True)
+    net.run_until(net.now_ns + 1_000_000_000)
+    net.add(MemberConfig(12, joiner, rules=rules), (ends[2],))
+    restarted = rounds_until_stable(3)
+    net.set_id(joiner, 20)  # not the leader: the leader stays 3
+    changed = rounds_until_stable(3)
+    staleness, window = MemberConfig(1, A).staleness_ticks, MemberConfig(1, A).window
+    for rounds in (restarted, changed):
+        if rules >= 6:
+            assert staleness <= rounds <= staleness + CONFIRM_TICKS < window
+        else:
+            assert rounds == window  # the history holds a window: the readout waited for it whole
+    assert all(node.readout.leader == 3 and node.readout.state == STABLE for node in net.live().values())

@@ -123,8 +123,11 @@ def test_an_input_that_ends_a_rest_brings_the_next_round_one_tick_after_the_last
 def test_a_lost_link_ends_a_rest_at_once_and_the_ticks_still_step_by_one() -> None:
     """A resting member whose neighbour's process dies runs its next round within a tick of hearing
     of the lost link, not up to a rest later; the ticks it skipped run at once, so what its
-    neighbours hear steps by 1 (a step of 2 to 4 would read as lost messages and keep them awake)."""
-    net = VirtualNet(5, Network(delay_min_ms=0.1, delay_max_ms=0.5))
+    neighbours hear steps by 1 (a step of 2 to 4 would read as lost messages and keep them awake).
+    The links keep order, as a member's TCP connection does: the ticks due leave at one instant, and
+    links with random delays reorder them (which the schedules' explorer wants, and TCP never does),
+    so a neighbour would read ..., 3000, 2999, ... as lost messages."""
+    net = VirtualNet(5, Network(delay_min_ms=0.3, delay_max_ms=0.3))
     ends = [f"tcp://127.0.0.1:{1001 + i}" for i in range(6)]
     for i, end in enumerate(ends):  # a ring
         net.add(MemberConfig(i + 1, end), (ends[i - 1],))

@@ -18,13 +18,16 @@ The rules, each written once below (why: docs/OPERATIONS.md, docs/PROTOCOL.md, d
 4. Readout, from the news every ESTIMATE carries (a neighbour's own estimate is news about it,
    news is relayed the round after it arrived, and believed for a few of its own periods after it
    last advanced): ``stable`` on the lowest ID known to sit at its ID once no estimate known is at
-   or below the ID under it; alone, only after ``isolation_ticks`` of silence unless it already led.
-                   (``_within_reach``, ``_belief``, ``_to_relay``, ``_confirmed``, ``_compute_readout``)
+   or below the ID under it; not before ``staleness_ticks`` rounds after the quiet join or an ID
+   change; alone, only after ``isolation_ticks`` of silence unless it already led.
+   (``_within_reach``, ``_belief``, ``_to_relay``, ``_confirmed``, ``_rounds_before_stable``, ``_compute_readout``)
 5. ``rules`` names the revision; recordings replay by theirs. Rules 1-2 (protocol v1): stable
    after a steady ``window``. Rules 3: on floor(x + 1e-9) (``defaults.candidate``) once it sat at
    its ID and no estimate known was below it; hearsay older than a neighbour's own estimate was
    taken, and the lowest of all news believed was relayed. Rules 4: news was believed for
-   ``staleness_ticks`` after it last advanced, whatever its period.
+   ``staleness_ticks`` after it last advanced, whatever its period. Rules 3-5: a member that joined or
+   changed its ID waited a full ``window`` of rounds before it could say ``stable``, not
+   ``staleness_ticks`` (``_rounds_before_stable``).
 """
 
 
@@ -49,8 +52,8 @@ FALL_TOLERANCE = 0.01
 ADVERT_TTL = 3
 #: Behaviour revisions (module docstring). A recording names the revision it was made with, so
 #: replay runs it by the same rules; recordings made before revisions were named are rules 1.
-RULES = (1, 2, 3, 4, 5)
-CURRENT_RULES = 5
+RULES = (1, 2, 3, 4, 5, 6)
+CURRENT_RULES = 6
 #: Rules 3: a confirmed readout must hold this many ticks in a row before it says ``stable``.
 CONFIRM_TICKS = 3
 #: Rules 3: news no longer believed is remembered this many ticks per hop it may travel, beyond
@@ -635,7 +638,7 @@ class Member:
 
     def _compute_readout(self) -> Readout:
         window = self._history
-        if len(window) < self.config.window or (self.config.rules < 2 and self.seeds and not self.neighbours):
+        if len(window) < self._rounds_before_stable() or (self.config.rules < 2 and self.seeds and not self.neighbours):
             return Readout(None, ELECTING, False)
         if self.config.rules >= 2 and not self.neighbours and not self.readout.is_leader and \
                 self.ticks - self._last_heard_anyone < self.config.isolation_ticks:
@@ -651,6 +654,17 @@ class Member:
         if candidate is None:
             return Readout(None, ELECTING, False)
         return Readout(candidate, STABLE, self.x == self.member_id == candidate)
+
+    def _rounds_before_stable(self) -> int:
+        """Rounds a member runs (after its quiet join, or after its ID changed) before its readout may say
+        ``stable``. Rules 1-2 read steadiness off a full ``window``. From rules 6 the news is what is read,
+        and no news is believed for longer than ``staleness_ticks`` (``_belief``): a member that has
+        listened that long has heard what its neighbours relay of everything still believed, as any
+        member has; waiting the rest of the window only kept a restarted member `electing` (rules 3-5:
+        the window, 40 rounds against 25)."""
+        if self.config.rules < 6:
+            return self.config.window
+        return min(self.config.window, self.config.staleness_ticks)
 
     def _update_readout(self) -> list[MemberEvent]:
         new = self._compute_readout()
