@@ -7,7 +7,7 @@ stable on the minimum; then, for each of a few members that are neither the lead
 cut member, from that same converged state: the member vanishes (kill -9) and we count
 the rounds, over the next ``--rounds``, in which some survivor does not read the leader
 as stable; then it restarts with its old configuration and we count the rounds in which
-some *other* member does not (the restarted one always needs its own readout window),
+some *other* member does not (the restarted one always needs its own wait: staleness_ticks rounds from rules 6),
 and the rounds until the restarted one is stable too.
 
 Variants: the daemons' default (momentum with its deadband, quiet joins); the same
