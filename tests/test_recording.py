@@ -35,6 +35,10 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list]:
         cluster.wait_for_leader(3)
         # Enough ticks on record before and after the crash for the checks below.
         wait_until(lambda: all(m.view()["tick"] >= 150 for m in members), timeout=60, what="150 ticks")
+        # A resting member records a round every few ticks, and only flushed chunks survive the kill:
+        # wait until the file to be cut holds enough rounds, not for a count of ticks alone.
+        doomed = tmp_path / "run" / f"m{members[0].port}.0000.mcap"
+        wait_until(lambda: len(read_file(doomed).topic("/tick")) > 50, timeout=60, what="50 rounds on disk")
         members[0].signal(signal.SIGKILL)
         cluster.wait_for_leader(4)
         wait_until(lambda: all(m.view()["tick"] >= 300 for m in members[1:]), timeout=60, what="300 ticks")
