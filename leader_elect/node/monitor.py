@@ -1,7 +1,7 @@
 """Reading a socket monitor's events (libzmq's zmq_socket_monitor format).
 
-pyzmq's ``zmq.utils.monitor`` does the same, but importing it imports asyncio, a tenth of a
-member daemon's start-up (benchmarks/control_commands.py), for two frames and a struct.
+pyzmq's ``zmq.utils.monitor`` does the same, but importing it imports asyncio: 27 ms of a member
+daemon's start-up (445 ms then, benchmarks/control_commands.py), for two frames and a struct.
 """
 
 from __future__ import annotations
