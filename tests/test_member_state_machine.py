@@ -487,6 +487,54 @@ def test_news_that_stopped_advancing_is_believed_a_few_of_its_periods_from_rules
             assert slow.readout.state == ELECTING, tick
 
 
+
+@pytest.mark.parametrize("rules", [6, 7])
+def test_a_relay_sends_the_rise_of_a_member_it_told_was_low_from_rules_7(rules: int) -> None:
+    """Member 30, climbing after a leader left, was the lowest news we had, and we relayed it. Then 30
+    rose past 4, the ID under the ceiling 5 that we know: our low slot now holds only what the message
+    says anyway (our own estimate, or 5's news, which is also the ceiling's), so rules 7 sends 30's
+    rise in it, once, and the members we told 30 was low replace that news instead of believing it
+    a few periods more. Rules 6 never sent it: relays forward only the lowest news that arrived."""
+    member = Member(config(20, A, initial_estimate=6.0, rules=rules, staleness_ticks=25), ())
+    for tick in range(1, 20):
+        member.receive(Estimate(5, B, tick, 5.0))
+        member.receive(Estimate(30, C, tick, 3.0 + tick / 100))
+        low, origin = _relayed_low(member.tick())
+    assert origin == 30 and low == pytest.approx(3.19)
+    relayed = []
+    for tick in range(20, 30):
+        member.receive(Estimate(5, B, tick, 5.0))
+        member.receive(Estimate(30, C, tick, 6.0 + tick / 100))
+        relayed.append(_relayed_low(member.tick()))
+    origins = [origin for _, origin in relayed]
+    if rules == 7:
+        assert origins[0] == 30 and relayed[0][0] == pytest.approx(6.2) and 30 not in origins[1:]
+    else:
+        assert 30 not in origins
+    assert member.readout.leader == 5 and member.readout.state == STABLE
+
+
+@pytest.mark.parametrize("rules", [6, 7])
+def test_news_of_a_member_at_its_id_replaces_its_lower_news_from_rules_7(rules: int) -> None:
+    """We heard member 5 at 3.9, relayed, then only that it sits at its ID (a ceiling, at later ticks of
+    its own). That is news of its estimate too: rules 7 replaces 3.9 with 5.0 and names 5 at once;
+    rules 6 kept 3.9, at or below 4, the ID under 5, and held the readout back until it ran out."""
+    from leader_elect.core.member import CONFIRM_TICKS, NEWS_BELIEF_MIN_TICKS
+
+    member = Member(config(20, A, initial_estimate=6.0, rules=rules, staleness_ticks=25), ())
+    for tick in range(1, 15):
+        member.receive(Estimate(8, B, tick, 6.0, low=3.9, low_from=5, low_tick=100 + tick, low_hops=1))
+        member.tick()
+    assert member.readout.state == ELECTING
+    at_id = member.ticks
+    while member.readout.state == ELECTING and member.ticks < at_id + 100:
+        tick = member.ticks + 1
+        member.receive(Estimate(8, B, tick, 6.0, ceiling=5, ceiling_tick=100 + tick, ceiling_hops=1))
+        member.tick()
+    assert member.readout.leader == 5 and member.readout.state == STABLE
+    waited = member.ticks - at_id
+    assert waited == CONFIRM_TICKS if rules == 7 else waited > NEWS_BELIEF_MIN_TICKS
+
 def test_ticks_on_the_wire_count_from_the_epoch_and_the_epoch_is_checked() -> None:
     member = Member(config(4, A, tick_epoch=1_000, listen_ticks=0), (B,))
     member.receive(Hello(9, B, reply=False))
@@ -557,3 +605,55 @@ def test_a_restarted_member_and_an_id_change_wait_staleness_not_the_window_from_
         else:
             assert rounds == window  # the history holds a window: the readout waited for it whole
     assert all(node.readout.leader == 3 and node.readout.state == STABLE for node in net.live().values())
+
+
+def _failovers_ms(rules: int, trials: int) -> list[float]:
+    """Kill -9 of the leader from rest on the virtual network (FIFO links, as TCP's), 16 members on a random
+    connected graph with IDs scattered over 1..1000; virtual ms until every survivor is stable on the next."""
+    import numpy as np
+
+    from leader_elect.core import topology
+    from leader_elect.sim import graphs
+    from leader_elect.sim.virtual import Network, VirtualNet
+
+    rng = np.random.default_rng(1)
+    edges = graphs.random_connected(16, 8, rng)
+    assert topology.is_connected_from(topology.from_edges(graphs.names(16)[1:], [e for e in edges if "1" not in e]),
+                                      ["2"])
+    ids = sorted(int(v) for v in rng.choice(np.arange(1, 1001), size=16, replace=False))
+    net = VirtualNet(1, Network(delay_min_ms=0.3, delay_max_ms=0.3))
+    ends = {name: f"tcp://m{name}:7000" for name in graphs.names(16)}
+    seeds = {name: tuple(ends[a] for a, b in edges if b == name) for name in ends}
+    ms = 1_000_000
+
+    def start(name: str) -> None:
+        net.add(MemberConfig(ids[int(name) - 1], ends[name], rules=rules), seeds[name])
+
+    def run_until_all(leader: int, resting: bool) -> None:
+        for _ in range(60_000):
+            nodes = net.live().values()
+            if all(n.readout.state == STABLE and n.readout.leader == leader and (n.member.pace > 1 or not resting)
+                   for n in nodes):
+                return
+            net.run_until(net.now_ns + ms)
+        raise AssertionError(f"no agreement on {leader}")
+
+    for name in ends:
+        start(name)
+    times = []
+    for _ in range(trials):
+        run_until_all(ids[0], resting=True)
+        killed = net.now_ns
+        net.crash(ends["1"], closes_links=True)
+        run_until_all(ids[1], resting=False)
+        times.append((net.now_ns - killed) / ms)
+        start("1")
+    return times
+
+
+def test_after_a_failover_the_rises_clear_the_climbers_old_news_sooner_from_rules_7() -> None:
+    """The next leader's climb to its ID takes the same time under both rules; what rules 7 cuts is
+    the time after it, when members still believed news of climbers from below its ID (rules 6: up
+    to 150 ms more on this graph, benchmarks/virtual_failover.py). Deterministic: virtual time."""
+    before, after = _failovers_ms(6, 3), _failovers_ms(7, 3)
+    assert max(after) < min(before), (before, after)

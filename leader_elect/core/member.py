@@ -21,13 +21,17 @@ The rules, each written once below (why: docs/OPERATIONS.md, docs/PROTOCOL.md, d
    or below the ID under it; not before ``staleness_ticks`` rounds after the quiet join or an ID
    change; alone, only after ``isolation_ticks`` of silence unless it already led.
    (``_within_reach``, ``_belief``, ``_to_relay``, ``_confirmed``, ``_rounds_before_stable``, ``_compute_readout``)
+   A ceiling is low news too (its member's x was its ID); and a ``low`` slot that would carry only
+   what the message says anyway carries a rise: the later news of a member we told was low, now
+   above the bar the readout sets.                                    (``_hear_news``, ``_low_slot``)
 5. ``rules`` names the revision; recordings replay by theirs. Rules 1-2 (protocol v1): stable
    after a steady ``window``. Rules 3: on floor(x + 1e-9) (``defaults.candidate``) once it sat at
    its ID and no estimate known was below it; hearsay older than a neighbour's own estimate was
    taken, and the lowest of all news believed was relayed. Rules 4: news was believed for
    ``staleness_ticks`` after it last advanced, whatever its period. Rules 3-5: a member that joined or
    changed its ID waited a full ``window`` of rounds before it could say ``stable``, not
-   ``staleness_ticks`` (``_rounds_before_stable``).
+   ``staleness_ticks`` (``_rounds_before_stable``). Rules 3-6: a ceiling was not also low news, and
+   the ``low`` slot carried only the lowest news that had arrived (or nothing).
 """
 
 
@@ -52,8 +56,8 @@ FALL_TOLERANCE = 0.01
 ADVERT_TTL = 3
 #: Behaviour revisions (module docstring). A recording names the revision it was made with, so
 #: replay runs it by the same rules; recordings made before revisions were named are rules 1.
-RULES = (1, 2, 3, 4, 5, 6)
-CURRENT_RULES = 6
+RULES = (1, 2, 3, 4, 5, 6, 7)
+CURRENT_RULES = 7
 #: Rules 3: a confirmed readout must hold this many ticks in a row before it says ``stable``.
 CONFIRM_TICKS = 3
 #: Rules 3: news no longer believed is remembered this many ticks per hop it may travel, beyond
@@ -289,6 +293,8 @@ class Member:
         self._calm = 0  # consecutive calm rounds (``pace``)
         self._stirred = False  # something arrived since the last tick that ends a rest
         self._awake_until = 0  # no rest before this tick: messages were lost lately (``pace``)
+        #: Rules 7: the news we last put in our ``low`` slot, by the member it is about: (value, our tick).
+        self._told: dict[int, tuple[float, int]] = {}
         self._clock_before = 0  # our tick count before the current tick advanced it (``_due``)
 
     # --- inputs ---------------------------------------------------------------
@@ -526,6 +532,9 @@ class Member:
             self._note(self._lows, message.low_from, message.low_tick, message.low_hops + 1, message.low)
         if message.ceiling and message.ceiling != message.id:
             self._note(self._ceilings, message.ceiling, message.ceiling_tick, message.ceiling_hops + 1, 1.0)
+            if self.config.rules >= 7:  # its member's x was its ID at that tick: low news as well
+                self._note(self._lows, message.ceiling, message.ceiling_tick, message.ceiling_hops + 1,
+                           float(message.ceiling))
 
     def _hear_directly(self, message: Estimate) -> None:
         """Rules 4: a neighbour's own estimate is the latest news about it, so it goes into the news
@@ -567,18 +576,23 @@ class Member:
         for table in (self._lows, self._ceilings):
             for origin in [o for o, entry in table.items() if entry[3] < forgotten]:
                 del table[origin]
-        # Rules 5: news believed by its period (``_belief``), but for staleness, as before, while our
-        # links lose messages (``_awake_until``, the sign that keeps us from resting): relayed news
-        # misses rounds at every lossy hop, and on links losing 20% news believed for 10 ticks ran
-        # out now and then and the readout flickered (docs/SAFETY.md).
-        by_period = self.config.rules >= 5 and self.ticks >= self._awake_until
-        lows, ceilings = self._candidates(None if by_period else self.ticks - self.config.staleness_ticks)
+        oldest_told = self.ticks - self.config.staleness_ticks  # nobody believes it any longer
+        for origin in [o for o, (_, at) in self._told.items() if at < oldest_told]:
+            del self._told[origin]
+        lows, ceilings = self._candidates(None if self._by_period() else self.ticks - self.config.staleness_ticks)
         for neighbour in self.neighbours.values():
             if neighbour.x is not None:
                 lows.append((neighbour.x, neighbour.id, -neighbour.tick, 1))
                 if neighbour.x == neighbour.id:
                     ceilings.append((neighbour.id, -neighbour.tick, 1))
         return self._lowest(lows, ceilings)
+
+    def _by_period(self) -> bool:
+        """Rules 5: news is believed by its period (``_belief``), but for staleness, as before, while our
+        links lose messages (``_awake_until``, the sign that keeps us from resting): relayed news misses
+        rounds at every lossy hop, and on links losing 20% news believed for 10 ticks ran out now and
+        then and the readout flickered (docs/SAFETY.md)."""
+        return self.config.rules >= 5 and self.ticks >= self._awake_until
 
     def _to_relay(self) -> tuple[float | None, int, int, int, int, int, int]:
         """Rules 4: what we relay is the lowest of the news that advanced since our last round (and our
@@ -620,7 +634,42 @@ class Member:
             low, low_from, low_tick, low_hops = None, 0, 0, 0
         if ceiling == self.member_id:
             ceiling, ceiling_tick, ceiling_hops = 0, 0, 0
+        if self.config.rules >= 7:
+            low, low_from, low_tick, low_hops = self._low_slot(low, low_from, low_tick, low_hops, ceiling, ceiling_tick)
         return low, low_from, low_tick, low_hops, ceiling, ceiling_tick, ceiling_hops
+
+    def _low_slot(self, low: float | None, low_from: int, low_tick: int, low_hops: int, ceiling: int,
+                  ceiling_tick: int) -> tuple[float | None, int, int, int]:
+        """Rules 7: what the ``low`` slot carries. When it would say only what the message says anyway (our
+        own estimate, or the ceiling's news, which a receiver of rules 7 takes as low news too), it
+        carries a rise (``_rise``). Whatever it carries is remembered as told."""
+        if low is None or (low_from == ceiling and low == ceiling and low_tick == ceiling_tick):
+            if ceiling:
+                self._told[ceiling] = (float(ceiling), self.ticks)
+            rise = self._rise()
+            if rise is not None:
+                low, low_from, low_tick, low_hops = rise
+        if low is not None:
+            self._told[low_from] = (low, self.ticks)
+        return low, low_from, low_tick, low_hops
+
+    def _rise(self) -> tuple[float, int, int, int] | None:
+        """Rules 7: the later news of a member whose news we told at or below the bar (the lowest ID we know
+        at its ID, less 1), which we now believe above it; the most lately told first. Relays forward
+        only the lowest news that arrived, so when a climbing member rose past the bar, the members we
+        had told its lower news kept it, believed for a few periods, and it held their readouts back
+        after the climb was done (docs/SAFETY.md, "A rise follows the low it replaced"). None if there
+        is nothing to correct."""
+        bar = self._known[4] - 1
+        by_period, best = self._by_period(), None
+        for origin, (told, at) in self._told.items():
+            news = self._lows.get(origin)
+            if told > bar or news is None or news[0] <= bar or (best is not None and (at, -origin) <= best[0]):
+                continue
+            believed_for = self._belief(news[4]) if by_period else self.config.staleness_ticks
+            if self.ticks - news[3] <= believed_for:
+                best = ((at, -origin), (news[0], origin, news[1], news[2]))
+        return None if best is None else best[1]
 
     def _confirmed(self) -> int | None:
         """Rules 3: the candidate, if every estimate within reach is at least it and a member with it as
