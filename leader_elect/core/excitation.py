@@ -305,11 +305,12 @@ class Momentum(Excitation):
         return evaluate
 
 
-#: The daemons' default (docs/EXCITATION.md: base and gain chosen on the suite's leader-leaves cases,
-#: settled error at most 0.17 ID there, 0.32 on the tuner's diameter-16 spine; the ceiling sets the
-#: pace of the climb a failover waits for, since the readout of rules 4 waits for no overshoot; the
-#: deadband keeps benign membership changes from disturbing a converged cluster).
-DEFAULT_MOMENTUM = Momentum(base=3e-4, gain=1.15, ceiling=0.05, deadband=0.5)
+#: The daemons' default (docs/EXCITATION.md: base chosen on the suite's leader-leaves cases, settled
+#: error at most 0.17 ID there, 0.32 on the tuner's diameter-16 spine; gain and ceiling set the pace of
+#: the climb a failover waits for, chosen on failovers of the real members in virtual time, since the
+#: readout of rules 4 and later waits for no overshoot; the deadband keeps benign membership changes
+#: from disturbing a converged cluster).
+DEFAULT_MOMENTUM = Momentum(base=3e-4, gain=1.3, ceiling=0.08, deadband=0.5)
 
 
 def _never_on(signal: Excitation, period: float) -> bool:
