@@ -579,7 +579,7 @@ class Member:
         oldest_told = self.ticks - self.config.staleness_ticks  # nobody believes it any longer
         for origin in [o for o, (_, at) in self._told.items() if at < oldest_told]:
             del self._told[origin]
-        lows, ceilings = self._candidates(None if self._by_period() else self.ticks - self.config.staleness_ticks)
+        lows, ceilings = self._candidates(self._believed_since())
         for neighbour in self.neighbours.values():
             if neighbour.x is not None:
                 lows.append((neighbour.x, neighbour.id, -neighbour.tick, 1))
@@ -587,12 +587,19 @@ class Member:
                     ceilings.append((neighbour.id, -neighbour.tick, 1))
         return self._lowest(lows, ceilings)
 
-    def _by_period(self) -> bool:
-        """Rules 5: news is believed by its period (``_belief``), but for staleness, as before, while our
-        links lose messages (``_awake_until``, the sign that keeps us from resting): relayed news misses
-        rounds at every lossy hop, and on links losing 20% news believed for 10 ticks ran out now and
-        then and the readout flickered (docs/SAFETY.md)."""
-        return self.config.rules >= 5 and self.ticks >= self._awake_until
+    def _believed_since(self) -> int | None:
+        """What is believed, as ``_counts`` takes it. Rules 5: news by its period (``_belief``, None here),
+        but news noted within staleness, as before, while our links lose messages (``_awake_until``, the
+        sign that keeps us from resting): relayed news misses rounds at every lossy hop, and on links
+        losing 20% news believed for 10 ticks ran out now and then and the readout flickered
+        (docs/SAFETY.md)."""
+        by_period = self.config.rules >= 5 and self.ticks >= self._awake_until
+        return None if by_period else self.ticks - self.config.staleness_ticks
+
+    def _counts(self, news: News, since: int | None) -> bool:
+        """News noted (advanced) at our tick ``since`` or later; for ``since`` None, news still believed by
+        ``_belief``."""
+        return news[3] >= since if since is not None else self.ticks - news[3] <= self._belief(news[4])
 
     def _to_relay(self) -> tuple[float | None, int, int, int, int, int, int]:
         """Rules 4: what we relay is the lowest of the news that advanced since our last round (and our
@@ -608,13 +615,12 @@ class Member:
         """Our own state and the news noted (advanced) at our tick ``since`` or later (None: the news still
         believed by ``_belief``), as candidates (value, origin, -tick, hops) and (ID, -tick, hops): the
         lowest wins, and of the same news the latest."""
-        now, belief = self.ticks, self._belief
+        counts = self._counts
         lows = [(self.x, self.member_id, -self.ticks, 0)]
-        lows += [(value, origin, -tick, hops) for origin, (value, tick, hops, heard, period) in self._lows.items()
-                 if (heard >= since if since is not None else now - heard <= belief(period))]
+        lows += [(news[0], origin, -news[1], news[2]) for origin, news in self._lows.items() if counts(news, since)]
         ceilings = [(self.member_id, -self.ticks, 0)] if self.x == self.member_id else []
-        ceilings += [(origin, -tick, hops) for origin, (at_id, tick, hops, heard, period) in self._ceilings.items()
-                     if at_id and (heard >= since if since is not None else now - heard <= belief(period))]
+        ceilings += [(origin, -news[1], news[2]) for origin, news in self._ceilings.items()
+                     if news[0] and counts(news, since)]
         return lows, ceilings
 
     @staticmethod
@@ -661,13 +667,12 @@ class Member:
         after the climb was done (docs/SAFETY.md, "A rise follows the low it replaced"). None if there
         is nothing to correct."""
         bar = self._known[4] - 1
-        by_period, best = self._by_period(), None
+        since, best = self._believed_since(), None
         for origin, (told, at) in self._told.items():
             news = self._lows.get(origin)
             if told > bar or news is None or news[0] <= bar or (best is not None and (at, -origin) <= best[0]):
                 continue
-            believed_for = self._belief(news[4]) if by_period else self.config.staleness_ticks
-            if self.ticks - news[3] <= believed_for:
+            if self._counts(news, since):
                 best = ((at, -origin), (news[0], origin, news[1], news[2]))
         return None if best is None else best[1]
 
