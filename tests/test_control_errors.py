@@ -11,8 +11,8 @@ import json
 import pytest
 import zmq
 
-from leader_elect.core.protocol import TAG
-from leader_elect.ops.local import LocalCluster, LocalMember
+from leader_elect.core.protocol import ESTIMATE_HEAD, TAG, TAG_V2, Estimate, Hello, json_body
+from leader_elect.ops.local import LocalCluster, LocalMember, send_and_count
 
 pytestmark = pytest.mark.processes  # real member, launcher or CLI processes
 
@@ -98,7 +98,8 @@ def test_valid_requests_still_get_their_one_reply(member: LocalMember) -> None:
 
 def test_peer_messages_and_replies_get_no_answer(member: LocalMember) -> None:
     """Peers never read what a member sends back, and answering a REPLY could start a loop."""
-    for frames in ([TAG, b"ESTIMATE", b'{"id": 0}'], [TAG, b"REPLY", b'{"kind": "x"}'], [TAG, b"HELLO", b"{"]):
+    for frames in ([TAG, b"ESTIMATE", b'{"id": 0}'], [TAG, b"REPLY", b'{"kind": "x"}'], [TAG, b"HELLO", b"{"],
+                   [ESTIMATE_HEAD + b"short"], [b"LE/2E" + bytes(80)]):
         socket = zmq.Context.instance().socket(zmq.DEALER)
         socket.setsockopt(zmq.LINGER, 0)
         socket.connect(member.endpoint)
@@ -107,3 +108,14 @@ def test_peer_messages_and_replies_get_no_answer(member: LocalMember) -> None:
             assert not socket.poll(500), frames
         finally:
             socket.close()
+
+
+def test_members_of_protocol_v2_are_refused_as_version_and_never_become_neighbours(member: LocalMember) -> None:
+    """A v2 member's HELLO and ESTIMATE (three frames of JSON, tag LE/2) are counted, not misread."""
+    other = "tcp://127.0.0.1:9"
+    v2 = [[TAG_V2, b"HELLO", json_body(Hello(1, other, True))],
+          [TAG_V2, b"ESTIMATE", json_body(Estimate(1, other, 5, 1.0))]]
+    before, after = send_and_count(member, v2)
+    assert after["counters"]["rejects"].get("version", 0) == before["counters"]["rejects"].get("version", 0) + 2
+    assert other not in [n["endpoint"] for n in after["neighbours"]]
+    assert after["leader"] == 3

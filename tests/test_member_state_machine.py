@@ -13,6 +13,7 @@ from leader_elect.core.excitation import Constant
 from leader_elect.core.member import ELECTING, STABLE, Member, MemberConfig
 from leader_elect.core.protocol import (
     TAG,
+    TAG_V2,
     Bye,
     Estimate,
     EstimateV1,
@@ -23,6 +24,7 @@ from leader_elect.core.protocol import (
     SetIdRequest,
     decode,
     encode,
+    json_body,
 )
 from leader_elect.sim.members import MemoryNet as Net
 
@@ -211,7 +213,7 @@ def test_codec_round_trip() -> None:
     for message in (Hello(3, A, True), Estimate(3, A, 17, 3.25), Bye(3, A), LeaderRequest(), SetIdRequest(8),
                     Reply("leader", {"leader": 3, "nested": {"a": [1, 2]}})):
         frames = encode(message)
-        assert frames[0] == TAG and decode(frames) == message
+        assert frames[0].startswith(TAG) and decode(frames) == message
 
 
 NEWS = b'"low": null, "low_from": 0, "low_tick": 0, "low_hops": 0, "ceiling": 0, "ceiling_tick": 0, "ceiling_hops": 0'
@@ -224,22 +226,24 @@ def estimate_body(head: bytes, news: bytes = NEWS) -> bytes:
 @pytest.mark.parametrize(("frames", "reason"), [
     ([TAG, b"ESTIMATE"], "frame-count"),
     ([b"LE/1", b"ESTIMATE", b'{"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1.0}'], "version"),
-    ([b"LE/3", b"ESTIMATE", b"{}"], "version"),
+    ([b"LE/4", b"HELLO", b"{}"], "version"),
+    ([TAG_V2, b"HELLO", b'{"id": 1, "endpoint": "tcp://a:1", "reply": false}'], "version"),
+    ([TAG, b"ESTIMATE", b"{}"], "frame-count"),
     ([TAG, b"WHAT", b"{}"], "type"),
-    ([TAG, b"ESTIMATE", b"x" * 20000], "size"),
-    ([TAG, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": Infinity')], "non-finite"),
-    ([TAG, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1e999')], "x"),
-    ([TAG, b"ESTIMATE", estimate_body(b'"id": true, "endpoint": "tcp://a:1", "tick": 1, "x": 1')], "id"),
+    ([TAG_V2, b"ESTIMATE", b"x" * 20000], "size"),
+    ([TAG_V2, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": Infinity')], "non-finite"),
+    ([TAG_V2, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1e999')], "x"),
+    ([TAG_V2, b"ESTIMATE", estimate_body(b'"id": true, "endpoint": "tcp://a:1", "tick": 1, "x": 1')], "id"),
     # an integer too large for a float: once an OverflowError that took the member down
-    ([TAG, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1' + b"0" * 400)], "x"),
-    ([TAG, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1',
+    ([TAG_V2, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1' + b"0" * 400)], "x"),
+    ([TAG_V2, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1',
                                       NEWS.replace(b'"low": null', b'"low": 1' + b"0" * 400))], "x"),
-    ([TAG, b"ESTIMATE", b'{"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1.0}'], "fields"),  # a v1 body
-    ([TAG, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1',
+    ([TAG_V2, b"ESTIMATE", b'{"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1.0}'], "fields"),  # a v1 body
+    ([TAG_V2, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1',
                                       NEWS.replace(b'"low_hops": 0', b'"low_hops": -1'))], "low_hops"),
-    ([TAG, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1',
+    ([TAG_V2, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1',
                                       NEWS.replace(b'"ceiling": 0', b'"ceiling": 2.5'))], "ceiling"),
-    ([TAG, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1',
+    ([TAG_V2, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1',
                                       NEWS.replace(b'"low": null', b'"low": "1"'))], "x"),
     ([TAG, b"HELLO", b'{"id": 1, "endpoint": "udp://a:1", "reply": false}'], "endpoint"),
     ([TAG, b"BYE", b'{"id": 1}'], "fields"),
@@ -247,8 +251,9 @@ def estimate_body(head: bytes, news: bytes = NEWS) -> bytes:
     ([TAG, b"BYE", b"\xff"], "json"),
 ])
 def test_strict_decoding(frames: list[bytes], reason: str) -> None:
+    """Protocol v2's JSON ESTIMATE (TAG_V2) is decoded only from recordings of raw frames, as strictly."""
     with pytest.raises(ProtocolError) as error:
-        decode(frames)
+        decode(frames, legacy=frames[0] == TAG_V2 and frames[1:2] == [b"ESTIMATE"])
     assert error.value.reason == reason
 
 
@@ -258,6 +263,15 @@ def test_replay_of_old_recordings_still_decodes_protocol_v1() -> None:
     assert decode(encode(Hello(4, A, True)), legacy=True) == Hello(4, A, True)
 
 
+def test_replay_of_old_recordings_still_decodes_protocol_v2_and_members_refuse_it() -> None:
+    estimate = Estimate(4, A, 9, 4.5, 4.25, 2, 8, 1, 3, 7, 2)
+    v2 = [TAG_V2, b"ESTIMATE", json_body(estimate)]
+    assert decode(v2, legacy=True) == estimate
+    with pytest.raises(ProtocolError) as error:
+        decode(v2)
+    assert error.value.reason == "version"
+
+
 @settings(max_examples=300, deadline=None)
 @given(st.lists(st.binary(max_size=64), min_size=0, max_size=5))
 def test_decoder_never_raises_anything_but_protocol_error(frames: list[bytes]) -> None:
@@ -265,7 +279,7 @@ def test_decoder_never_raises_anything_but_protocol_error(frames: list[bytes]) -
         message = decode(frames)
     except ProtocolError:
         return
-    body = json.loads(encode(message)[2])
+    body = json.loads(json_body(message))
     assert all(not isinstance(v, float) or math.isfinite(v) for v in body.values())
 
 

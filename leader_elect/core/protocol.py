@@ -1,11 +1,17 @@
-"""Wire protocol v2: versioned multipart frames with a strict decoder (docs/PROTOCOL.md).
+"""Wire protocol v3: versioned frames with a strict decoder (docs/PROTOCOL.md).
 
-Every message is three ZeroMQ frames:
+ESTIMATE, sent by every member to every neighbour every round, is one binary frame:
 
-    [ b"LE/2", TYPE (ASCII), BODY (UTF-8 JSON object) ]
+    [ b"LE/3" b"E" FIELDS (struct ESTIMATE_FIELDS) ENDPOINT (UTF-8) ]
 
-Members of protocol v1 (``LE/1``, whose ESTIMATE had no confirmation fields) are refused with
-the reason ``version``; replay of their recordings still decodes v1 (``legacy``).
+Every other message is three ZeroMQ frames:
+
+    [ b"LE/3", TYPE (ASCII), BODY (UTF-8 JSON object) ]
+
+Why the estimate is binary: a member decodes one per neighbour per round, and after a rest
+the JSON path ran cold, ten times slower than warm (profiled); one frame also halves the socket
+calls per message. Members of protocol v1 or v2 (``LE/1``, ``LE/2``) are refused with the
+reason ``version``; replay of recordings made with raw frames still decodes them (``legacy``).
 
 Decoding is strict: exact frame count, tag and type; size limits; a JSON object
 with exactly the expected fields, of the expected types, finite and in range.
@@ -18,12 +24,19 @@ from __future__ import annotations
 import functools
 import json
 import math
+import struct
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 from typing import Any, ClassVar
 
-TAG = b"LE/2"
+TAG = b"LE/3"
+TAG_V2 = b"LE/2"  # recordings of raw frames made while ESTIMATE was JSON too
 TAG_V1 = b"LE/1"  # recordings made before the ESTIMATE carried its confirmation fields
+#: The start of an ESTIMATE's one frame: the tag and the type code.
+ESTIMATE_HEAD = TAG + b"E"
+#: id, tick, x, low present (0 or 1), low (0.0 when absent), low_from, low_tick, low_hops, ceiling,
+#: ceiling_tick, ceiling_hops; little-endian, no padding. The endpoint's UTF-8 fills the rest.
+ESTIMATE_FIELDS = struct.Struct("<QQdBdQQHQQH")
 MAX_HOPS = 4096
 MAX_BODY_BYTES = 16 * 1024
 MAX_ENDPOINT_CHARS = 256
@@ -33,7 +46,7 @@ MAX_ADVERT_CHARS = 256
 
 
 class ProtocolError(ValueError):
-    """A frame that is not a valid v1 message; ``reason`` is a short stable key."""
+    """Frames that are not a valid message; ``reason`` is a short stable key (docs/PROTOCOL.md)."""
 
     def __init__(self, reason: str, detail: str = "") -> None:
         self.reason = reason
@@ -189,7 +202,36 @@ _ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
 
 
 def encode(message: Message) -> list[bytes]:
-    return [TAG, message.type, _ENCODER.encode(message.body()).encode()]
+    if type(message) is Estimate:
+        return [encode_estimate(message)]
+    return [TAG, message.type, json_body(message)]
+
+
+def encode_estimate(message: Estimate) -> bytes:
+    """An ESTIMATE's one frame (docs/PROTOCOL.md, "ESTIMATE")."""
+    low = message.low
+    return ESTIMATE_HEAD + ESTIMATE_FIELDS.pack(
+        message.id, message.tick, message.x, low is not None, 0.0 if low is None else low, message.low_from,
+        message.low_tick, message.low_hops, message.ceiling, message.ceiling_tick, message.ceiling_hops) + \
+        message.endpoint.encode()
+
+
+#: An ESTIMATE's fields as ``_ENCODER`` writes them (the same bytes: tested), without building a dict:
+#: a member records every estimate it receives this way (docs/RECORDING.md).
+_ESTIMATE_JSON = ('{"id":%d,"endpoint":%s,"tick":%d,"x":%s,"low":%s,"low_from":%d,"low_tick":%d,"low_hops":%d,'
+                  '"ceiling":%d,"ceiling_tick":%d,"ceiling_hops":%d}')
+_json_string = json.encoder.encode_basestring_ascii  # what _ENCODER writes a string with (ensure_ascii)
+
+
+def json_body(message: Message) -> bytes:
+    """A message's fields as one compact JSON object: the body frame of every message but ESTIMATE, and
+    how the recording keeps every received message."""
+    if type(message) is Estimate:
+        m: Estimate = message  # type: ignore[assignment]
+        low = "null" if m.low is None else float.__repr__(m.low)
+        return (_ESTIMATE_JSON % (m.id, _json_string(m.endpoint), m.tick, float.__repr__(m.x), low, m.low_from,
+                                  m.low_tick, m.low_hops, m.ceiling, m.ceiling_tick, m.ceiling_hops)).encode()
+    return _ENCODER.encode(message.body()).encode()
 
 
 def encode_sends(sends: list[tuple[str, Message]]) -> list[tuple[str, Message, list[bytes]]]:
@@ -214,15 +256,20 @@ _DECODER = json.JSONDecoder(parse_constant=_reject_constant)
 
 def decode(frames: list[bytes], legacy: bool = False) -> Message:
     """Frames -> Message, or ProtocolError. Never trusts anything from the network. ``legacy``
-    (replay of a recording made under protocol v1 only): also take LE/1 frames, as v1 messages."""
+    (replay of a recording of raw frames made under protocol v1 or v2): also take LE/1 frames, as
+    v1 messages, and LE/2 frames, whose ESTIMATE was three frames of JSON."""
+    if len(frames) == 1:
+        return decode_estimate(frames[0])
     if len(frames) != 3:
-        raise ProtocolError("frame-count", f"{len(frames)} frames, expected 3")
+        raise ProtocolError("frame-count", f"{len(frames)} frames, expected 1 (ESTIMATE) or 3")
     tag, kind, raw = frames
-    if tag != TAG and not (legacy and tag == TAG_V1):
+    if tag != TAG and not (legacy and tag in (TAG_V1, TAG_V2)):
         raise ProtocolError("version", repr(bytes(tag[:16])))
     cls = message_type(bytes(kind), legacy=tag == TAG_V1)
     if cls is None:
         raise ProtocolError("type", repr(bytes(kind[:16])))
+    if cls is Estimate and tag == TAG:
+        raise ProtocolError("frame-count", "an ESTIMATE of protocol v3 is one binary frame")
     if len(raw) > MAX_BODY_BYTES:
         raise ProtocolError("size", f"{len(raw)} bytes > {MAX_BODY_BYTES}")
     try:
@@ -232,6 +279,46 @@ def decode(frames: list[bytes], legacy: bool = False) -> Message:
     except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as error:
         raise ProtocolError("json", str(error)[:80]) from None
     return from_body(cls, body)
+
+
+_ENDPOINT_AT = len(ESTIMATE_HEAD) + ESTIMATE_FIELDS.size
+_MAX_ESTIMATE_BYTES = _ENDPOINT_AT + 4 * MAX_ENDPOINT_CHARS  # UTF-8: at most 4 bytes a character
+_NO_LOW = bytes(8)
+_LOW_AT = len(ESTIMATE_HEAD) + struct.calcsize("<QQdB")
+
+
+def decode_estimate(frame: bytes) -> Estimate:
+    """An ESTIMATE's one frame -> Estimate, or ProtocolError: the same checks as every other message
+    (``_from_fields`` gives the reason of a refusal), and ``low`` absent only as 0 and eight zero bytes."""
+    frame = bytes(frame)
+    if not frame.startswith(ESTIMATE_HEAD):
+        if frame[:3] == b"LE/" and frame[:4] != TAG:
+            raise ProtocolError("version", repr(frame[:16]))
+        raise ProtocolError("frame-count", f"1 frame that is not an ESTIMATE: {frame[:16]!r}")
+    if not _ENDPOINT_AT <= len(frame) <= _MAX_ESTIMATE_BYTES:
+        raise ProtocolError("size", f"an ESTIMATE of {len(frame)} bytes, expected {_ENDPOINT_AT} to "
+                                    f"{_MAX_ESTIMATE_BYTES}")
+    id_, tick, x, has_low, low, low_from, low_tick, low_hops, ceiling, ceiling_tick, ceiling_hops = \
+        ESTIMATE_FIELDS.unpack_from(frame, len(ESTIMATE_HEAD))
+    try:
+        endpoint = frame[_ENDPOINT_AT:].decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ProtocolError("endpoint", str(error)[:80]) from None
+    if has_low == 0 and frame[_LOW_AT:_LOW_AT + 8] == _NO_LOW:
+        low = None
+    elif has_low != 1:
+        raise ProtocolError("low", f"low present is {has_low}, expected 0 (with low 0.0) or 1")
+    # Unsigned fields: only the upper bounds are left to check.
+    if 1 <= id_ <= MAX_ID and tick <= MAX_ID and low_tick <= MAX_ID and ceiling_tick <= MAX_ID and \
+            low_from <= MAX_ID and ceiling <= MAX_ID and low_hops <= MAX_HOPS and ceiling_hops <= MAX_HOPS and \
+            math.isfinite(x) and (low is None or math.isfinite(low)) and endpoint.startswith("tcp://") and \
+            len(endpoint) <= MAX_ENDPOINT_CHARS:
+        return Estimate(id_, endpoint, tick, x, low, low_from, low_tick, low_hops, ceiling, ceiling_tick,
+                        ceiling_hops)
+    body = {"id": id_, "endpoint": endpoint, "tick": tick, "x": x, "low": low, "low_from": low_from,
+            "low_tick": low_tick, "low_hops": low_hops, "ceiling": ceiling, "ceiling_tick": ceiling_tick,
+            "ceiling_hops": ceiling_hops}
+    return _from_fields(Estimate, body)  # type: ignore[return-value]  # raises: the precise reason
 
 
 def from_body(cls: type[Message], body: Any) -> Message:

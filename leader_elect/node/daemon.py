@@ -53,8 +53,16 @@ if TYPE_CHECKING:  # prometheus-client is imported only by a member that serves 
 METRICS_EVERY_TICKS = 10
 MAX_LAG_TICKS = 5  # a member further behind than this (suspended, overloaded) skips ticks
 #: Requests whose message type is one of these never get a reply: peers do not read
-#: what members send back, and answering a REPLY could start a loop.
+#: what members send back, and answering a REPLY could start a loop (``_unanswered``).
 UNANSWERED_TYPES = (b"HELLO", b"ESTIMATE", b"BYE", b"REPLY")
+
+
+def _unanswered(payload: list[bytes]) -> bool:
+    """What a peer sent, or claims to be a peer message: never answered, also when it is refused. An
+    ESTIMATE is one frame that starts with its version tag; the others name their type in frame 1."""
+    if len(payload) == 1:
+        return bytes(payload[0][:3]) == b"LE/"
+    return len(payload) >= 2 and bytes(payload[1]) in UNANSWERED_TYPES
 
 
 class NoMetrics:
@@ -196,7 +204,7 @@ class MemberDaemon:
             message = decode(payload)
         except ProtocolError as error:
             self._reject(error.reason, str(error), payload)
-            if len(payload) < 2 or bytes(payload[1]) not in UNANSWERED_TYPES:
+            if not _unanswered(payload):
                 self.control.refuse(envelope, error.reason, error.detail)
             return
         if isinstance(message, Reply):
@@ -212,7 +220,7 @@ class MemberDaemon:
         self.messages_in += 1
         if message.peer:
             self._feed("receive", lambda: self.member.receive(message),
-                       record=lambda seq: self.sink.received(seq, message.type, payload, envelope[0]))
+                       record=lambda seq: self.sink.received(seq, message, payload, envelope[0]))
         else:
             self.control.answer(envelope, message)
 

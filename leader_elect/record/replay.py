@@ -157,9 +157,9 @@ def received_message(record: dict[str, Any], legacy: bool = False) -> Message:
     """A received message as the member decoded it: from the raw frames where a recording has them
     (before batching), else from its recorded fields, with the same checks (the other two frames of
     an accepted message are the protocol tag and the type). ``legacy``: a member of rules 1 or 2,
-    which spoke protocol v1."""
+    which spoke protocol v1. Raw frames are of protocol v1 or v2: recordings keep fields since before v3."""
     if "frames_b64" in record:
-        return decode([base64.b64decode(f) for f in record["frames_b64"]], legacy=legacy)
+        return decode([base64.b64decode(f) for f in record["frames_b64"]], legacy=True)  # LE/1 or LE/2 frames
     cls = message_type(record["type"].encode(), legacy=legacy)
     if cls is None:
         raise ValueError(f"unknown message type {record['type']!r}")

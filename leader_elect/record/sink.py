@@ -23,10 +23,12 @@ from collections.abc import Callable
 from typing import Any
 
 from ..core.member import Step, tick_fields
+from ..core.protocol import Message, json_body
 from .writer import MAX_RAW_BYTES, Recorder, b64, encode_record, group_sends
 
 RETRY_S = 5.0
 LOG_EVERY_S = 60.0
+MAX_SENDERS_KEPT = 1024
 
 
 class RecordingSink:
@@ -44,6 +46,7 @@ class RecordingSink:
         self._logged_at: float | None = None
         self._batch: list[bytes] = []  # encoded inputs not yet written, in order
         self._batch_seq = 0  # the seq of the first of them
+        self._senders: dict[bytes, bytes] = {}  # routing id -> its base64, for the few connections there are
         self._try_open()
 
     @property
@@ -101,13 +104,19 @@ class RecordingSink:
         self._add_input(seq, encode_record({"kind": kind, **(details or {})}))
         self._write_batch()
 
-    def received(self, seq: int, type_: bytes, payload: list[bytes], sender: bytes) -> None:
-        """A peer message's input, held for the batch that the next tick writes. The body frame is
-        the message's JSON, validated just now: it is embedded as it is (the hottest recording
-        path), and it is all replay needs, since the other two frames of an accepted message are
-        the protocol tag and ``type`` (docs/PROTOCOL.md)."""
-        self._add_input(seq, b'{"kind":"receive","type":"' + type_ + b'","message":' + bytes(payload[2]) +
-                        b',"sender_b64":"' + b64(sender).encode() + b'"}')
+    def received(self, seq: int, message: Message, payload: list[bytes], sender: bytes) -> None:
+        """A peer message's input, held for the batch that the next tick writes, as the message's
+        fields in JSON: all replay needs (docs/RECORDING.md). A message of three frames has them as its
+        body frame, validated just now, which is embedded as it is; an ESTIMATE (one binary frame)
+        is written from the decoded message."""
+        body = bytes(payload[2]) if len(payload) == 3 else json_body(message)
+        encoded = self._senders.get(sender)
+        if encoded is None:
+            if len(self._senders) >= MAX_SENDERS_KEPT:  # connections come and go: keep only the recent
+                self._senders.clear()
+            encoded = self._senders[sender] = b64(sender).encode()
+        self._add_input(seq, b'{"kind":"receive","type":"' + message.type + b'","message":' + body +
+                        b',"sender_b64":"' + encoded + b'"}')
 
     def _add_input(self, seq: int, item: bytes) -> None:
         if not self._batch:
@@ -185,7 +194,7 @@ class NullSink(RecordingSink):
     def input(self, seq: int, kind: str, details: dict[str, Any] | None = None) -> None:
         pass
 
-    def received(self, seq: int, type_: bytes, payload: list[bytes], sender: bytes) -> None:
+    def received(self, seq: int, message: Message, payload: list[bytes], sender: bytes) -> None:
         pass
 
     def step(self, seq: int, step: Step) -> None:

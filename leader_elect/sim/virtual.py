@@ -192,7 +192,7 @@ class VirtualNet:
         self.delivered += 1
         sink = node.sink
         self._feed(node, "receive", lambda: node.member.receive(message),
-                   record=None if sink is None else lambda seq: sink.received(seq, message.type, frames, sender))
+                   record=None if sink is None else lambda seq: sink.received(seq, message, frames, sender))
 
     def _schedule(self, when: int, kind: str, endpoint: str, payload: Any) -> None:
         self._order += 1
