@@ -119,3 +119,5 @@ def test_members_of_protocol_v2_are_refused_as_version_and_never_become_neighbou
     assert after["counters"]["rejects"].get("version", 0) == before["counters"]["rejects"].get("version", 0) + 2
     assert other not in [n["endpoint"] for n in after["neighbours"]]
     assert after["leader"] == 3
+    log = (member.workdir / f"member-{member.port}.log").read_text()  # the warning says what to do
+    assert "another protocol version is sending to us" in log and "upgrade every member at once" in log

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 import os
 import signal
 import time
@@ -51,6 +52,7 @@ if TYPE_CHECKING:  # prometheus-client is imported only by a member that serves 
     from .metrics import MetricsServer
 
 METRICS_EVERY_TICKS = 10
+VERSION_WARNING_EVERY_S = 60.0  # a version mismatch is logged at once, then at most once a minute
 MAX_LAG_TICKS = 5  # a member further behind than this (suspended, overloaded) skips ticks
 #: Requests whose message type is one of these never get a reply: peers do not read
 #: what members send back, and answering a REPLY could start a loop (``_unanswered``).
@@ -97,6 +99,7 @@ class MemberDaemon:
         self.ticks = 0  # ticks fed to the member (each one adds one to its own count, listening or not)
         self.messages_in = 0
         self.rejects: Counter[str] = Counter()
+        self.version_warned_at = -math.inf  # when the last version-mismatch warning was logged
         self.input_seq = 0
         self.stopping = False
         self.reload_requested = False
@@ -231,6 +234,14 @@ class MemberDaemon:
         if total <= 10 or total % 1000 == 0:
             self._log(f"rejected input ({reason}): {detail[:120]} [{total} rejects so far]", "reject", "warning",
                       reason=reason, rejects_total=total)
+        now = time.monotonic()
+        if reason == "version" and now - self.version_warned_at >= VERSION_WARNING_EVERY_S:
+            # Members of two versions do not hear each other: each side may elect its own leader.
+            self.version_warned_at = now
+            self._log(f"a member or client of another protocol version is sending to us ({detail[:40]}); members "
+                      "of different versions do not hear each other, so each side may elect its own leader: "
+                      f"upgrade every member at once (docs/OPERATIONS.md, Deploy) [{self.rejects[reason]} so far]",
+                      "version-mismatch", "warning", rejects_version=self.rejects[reason])
 
     def _refused(self, refusal: Refusal) -> None:
         self._reject(refusal.reason, refusal.detail)
