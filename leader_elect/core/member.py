@@ -40,7 +40,7 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, NamedTuple
 
 from . import defaults, law
 from .excitation import DEFAULT_MOMENTUM, Excitation, excitation_from_dict
@@ -71,7 +71,9 @@ NEWS_BELIEF_PERIODS = 3
 NEWS_BELIEF_MIN_TICKS = 10
 #: Half the largest tick the protocol takes: room for 2**52 ticks after the latest epoch.
 MAX_TICK_EPOCH = MAX_TICK // 2
-#: A news table's entry (``Member._lows``, ``Member._ceilings``).
+NEWS_HOPS = defaults.NEWS_HOPS  # read on every piece of news: a module global, not an attribute
+#: A news table's entry (``Member._lows``, ``Member._ceilings``): (value, its tick, hops, our tick when it
+#: last advanced, our last tick that still believes it by its period, ``Member._belief``).
 News = tuple[float, int, int, int, int]
 
 
@@ -188,6 +190,10 @@ class Readout:
     is_leader: bool
 
 
+#: The readout of a member that names no leader (immutable, so one object serves every such Step).
+NO_LEADER = Readout(None, ELECTING, False)
+
+
 @dataclass(frozen=True)
 class MemberEvent:
     """Something that happened: ``kind`` is one of the names below, ``data`` its fields."""
@@ -197,9 +203,9 @@ class MemberEvent:
     data: dict[str, Any]
 
 
-@dataclass(frozen=True)
-class TickRecord:
-    """The inputs and result of one tick: what replay recomputes and compares."""
+class TickRecord(NamedTuple):
+    """The inputs and result of one tick: what replay recomputes and compares. A named tuple, not a
+    dataclass: one is made every round, and a frozen dataclass cost a tenth of the round's law."""
 
     tick: int
     x_before: float
@@ -231,7 +237,7 @@ class Step:
     sends: list[tuple[str, Message]] = field(default_factory=list)
     events: list[MemberEvent] = field(default_factory=list)
     tick: TickRecord | None = None
-    readout: Readout = Readout(None, ELECTING, False)
+    readout: Readout = NO_LEADER
 
 
 def tick_details(elapsed: int) -> dict[str, int] | None:
@@ -273,7 +279,7 @@ class Member:
         self.ticks = 0
         self.neighbours: dict[str, Neighbour] = {}
         self._history: deque[tuple[float, int, float]] = deque(maxlen=config.window)
-        self.readout = Readout(None, ELECTING, False)
+        self.readout = NO_LEADER
         self._last_k = config.kappa  # the gain of the last tick that ran the law (status shows it)
         self.duplicates: set[str] = set()
         self._previous_x = self.x  # the estimate one tick ago: what adaptive excitations read
@@ -282,10 +288,13 @@ class Member:
         self._last_heard_anyone = 0  # rules 2: the tick of the last message heard (or of the start)
         self._adverts: dict[int, tuple[str, int]] = {}  # advertiser's ID -> (value, tick heard)
         self._shown_value: str | None = None  # the leader's value as last reported (leader-value events)
-        #: Rules 3: news by the member it is about: (value, its tick, hops, our tick when it last advanced,
-        #: our ticks between its last two advances; for news new to us, a rest: the slowest it flows).
-        self._lows: dict[int, News] = {}  # origin -> (value, tick, hops, heard at, period)
+        #: Rules 3: news by the member it is about (``News``); the period of news new to us is a rest, the
+        #: slowest it flows.
+        self._lows: dict[int, News] = {}  # origin -> (value, tick, hops, heard at, believed until)
         self._ceilings: dict[int, News] = {}  # the value: 1.0 at its ID, else 0.0
+        #: At most the oldest "heard at" in the news tables: noting news only ever sets it to now, so the
+        #: tables need a pass to forget old news only once the forgetting horizon passes this.
+        self._news_noted_since = 0
         #: Rules 3: what we know (``_within_reach``), sent with every ESTIMATE.
         self._known: tuple[float | None, int, int, int, int, int, int] = (None, 0, 0, 0, 0, 0, 0)
         self._confirmations = 0  # consecutive ticks that confirmed _last_confirmed
@@ -296,6 +305,14 @@ class Member:
         #: Rules 7: the news we last put in our ``low`` slot, by the member it is about: (value, our tick).
         self._told: dict[int, tuple[float, int]] = {}
         self._clock_before = 0  # our tick count before the current tick advanced it (``_due``)
+        self._configure(config)
+
+    def _configure(self, config: MemberConfig) -> None:
+        """Take ``config`` (at the start, and again after an ID change) and what the rules derive from it,
+        once: the hot paths read these on every message and round."""
+        self.config = config
+        self._rest = config.rest
+        self._stable_after = self._rounds_before_stable()
 
     # --- inputs ---------------------------------------------------------------
 
@@ -311,7 +328,7 @@ class Member:
         endpoint = message.endpoint  # type: ignore[attr-defined]
         if endpoint == self.config.endpoint:
             return self._done(step)
-        if isinstance(message, Bye):
+        if type(message) is Bye:
             self.duplicates.discard(endpoint)
             if self.neighbours.pop(endpoint, None) is not None:
                 self._stirred = True
@@ -327,25 +344,28 @@ class Member:
                 step.sends.append((endpoint, self._hello(reply=False)))
         known.last_heard = self.ticks
         known.id = message.id  # type: ignore[attr-defined]
-        step.events.extend(self._check_duplicate(endpoint, known.id))
-        if isinstance(message, (Estimate, EstimateV1)) and \
-                (known.x is None or abs(message.x - known.x) > defaults.REST_WAKE_MOVE):
+        if known.id == self.member_id or self.duplicates:
+            step.events.extend(self._check_duplicate(endpoint, known.id))
+        kind = type(message)  # message classes are final: one lookup instead of an isinstance per branch
+        if (kind is Estimate or kind is EstimateV1) and \
+                (known.x is None or abs(message.x - known.x) > defaults.REST_WAKE_MOVE):  # type: ignore[attr-defined]
             self._stirred = True
-        if isinstance(message, Estimate):
+        if kind is Estimate:
             # Steps by neither 1 nor the rest: lost messages. Not while the neighbour is new: a restarted
             # member first gets what its neighbours queued for its old process.
-            if known.tick and message.tick - known.tick not in (1, self.config.rest) and \
+            if known.tick and message.tick - known.tick not in (1, self._rest) and \
                     self.ticks - known.since > self.config.staleness_ticks:
                 self._awake_until = self.ticks + defaults.REST_AFTER_LOSS_TICKS
             known.x = message.x
             known.tick = message.tick
-            if self.config.rules >= 4:
+            rules = self.config.rules
+            if rules >= 4:
                 self._hear_directly(message)
-            if self.config.rules >= 3:
+            if rules >= 3:
                 self._hear_news(message)
-        elif isinstance(message, EstimateV1):
-            known.x = message.x
-        if isinstance(message, Advert) and message.origin != self.member_id:
+        elif kind is EstimateV1:
+            known.x = message.x  # type: ignore[attr-defined]
+        if kind is Advert and message.origin != self.member_id:  # type: ignore[attr-defined]
             self._adverts[message.origin] = (message.value, self.ticks)
             step.events.extend(self._update_value())
         return self._done(step)
@@ -363,49 +383,57 @@ class Member:
     def tick(self, elapsed: int = 1) -> Step:
         """One round, ``elapsed`` ticks after the last one (1, or ``pace`` when resting): expire silent
         neighbours, update x by the law, read out, broadcast. Every timer counts ticks, not rounds."""
-        if isinstance(elapsed, bool) or not isinstance(elapsed, int) or elapsed < 1:
-            raise ValueError(f"elapsed must be an integer >= 1, got {elapsed!r}")
+        if type(elapsed) is not int or elapsed < 1:  # the common case in one test; then the full rule
+            if isinstance(elapsed, bool) or not isinstance(elapsed, int) or elapsed < 1:
+                raise ValueError(f"elapsed must be an integer >= 1, got {elapsed!r}")
+        config, neighbours = self.config, self.neighbours
         self._clock_before = self.ticks
         self.ticks += elapsed - 1
         step = Step()
-        for endpoint in sorted(self.neighbours):
-            neighbour = self.neighbours[endpoint]
-            if self.ticks - neighbour.last_heard > self.config.staleness_ticks:
-                del self.neighbours[endpoint]
-                step.events.append(MemberEvent("neighbour-expired", {"endpoint": endpoint, "id": neighbour.id}))
-        heard = tuple((e, n.x) for e, n in sorted(self.neighbours.items()) if n.x is not None)
+        order = sorted(neighbours)  # every send and every record lists the neighbours in this order
+        oldest = self.ticks - config.staleness_ticks
+        if oldest > min([n.last_heard for n in neighbours.values()], default=oldest):
+            for endpoint in order:
+                neighbour = neighbours[endpoint]
+                if neighbour.last_heard < oldest:
+                    del neighbours[endpoint]
+                    step.events.append(MemberEvent("neighbour-expired", {"endpoint": endpoint, "id": neighbour.id}))
+            order = [endpoint for endpoint in order if endpoint in neighbours]
+        heard = tuple([(endpoint, x) for endpoint in order if (x := neighbours[endpoint].x) is not None])
         if self.listening:
             if heard:
                 self._start_from(min(x for _, x in heard))
-            elif self.ticks >= self.config.listen_ticks:
+            elif self.ticks >= config.listen_ticks:
                 self.listening = False  # nobody to learn from: start at M_i, as the paper's members do
             else:
-                return self._listen(step.events)
+                return self._listen(step.events, order)
         expired = bool(step.events)
-        k = self.config.kappa / len(heard) if heard else self.config.kappa
+        k = config.kappa / len(heard) if heard else config.kappa
         before = self.x
-        h = self.config.excitation.h(self.ticks, before, self._previous_x)
+        h = config.excitation.h(self.ticks, before, self._previous_x)
         self._previous_x = before
-        self.x = law.excited_update(before, [x for _, x in heard], float(self.member_id), self.config.mu, k, h)
-        step.tick = TickRecord(self.ticks, before, self.x, float(self.member_id), self.config.mu, k, h, heard)
+        M = float(self.member_id)
+        self.x = x = law.excited_update(before, [x for _, x in heard], M, config.mu, k, h)
+        step.tick = TickRecord(self.ticks, before, x, M, config.mu, k, h, heard)
         self._last_k = k
-        self._history.append((self.x, self._candidate(self.x), h))
+        self._history.append((x, defaults.candidate(x), h))
         self.ticks += 1
-        if self.config.rules >= 3:
+        if config.rules >= 3:
             self._known = self._within_reach()
         step.events.extend(self._update_readout())
-        calm = not expired and not self._stirred and abs(self.x - before) <= defaults.REST_MOVE and \
+        calm = not expired and not self._stirred and abs(x - before) <= defaults.REST_MOVE and \
             self.readout.state == STABLE
         self._calm = self._calm + 1 if calm else 0
         self._stirred = False
-        if self.config.rules >= 3:
-            estimate: Message = Estimate(self.member_id, self.config.endpoint, self.config.tick_epoch + self.ticks,
-                                         self.x, *self._news())
+        if config.rules >= 3:
+            estimate: Message = Estimate.of(self.member_id, config.endpoint, config.tick_epoch + self.ticks, x,
+                                            *self._news())
         else:
-            estimate = EstimateV1(self.member_id, self.config.endpoint, self.ticks, self.x)
-        step.sends.extend((endpoint, estimate) for endpoint in sorted(self.neighbours))
-        step.sends.extend(self._hellos_due())
-        step.sends.extend(self._adverts_due())
+            estimate = EstimateV1(self.member_id, config.endpoint, self.ticks, x)
+        step.sends = [(endpoint, estimate) for endpoint in order]
+        if self._due(config.hello_every):
+            step.sends += self._hellos_due()
+            step.sends += self._adverts_due()
         step.events.extend(self._update_value())
         return self._done(step)
 
@@ -471,7 +499,7 @@ class Member:
         self.x = self._previous_x = law.clip(lowest_heard, self.config.mu, float(self.member_id))
         self._history.clear()
 
-    def _listen(self, expired: list[MemberEvent]) -> Step:
+    def _listen(self, expired: list[MemberEvent], order: list[str]) -> Step:
         """A tick spent joining quietly: count it, keep saying HELLO, send no estimate (and report the
         neighbours that expired, as any tick does)."""
         self.ticks += 1
@@ -479,7 +507,7 @@ class Member:
         sends = self._hellos_due()
         if self.config.rules >= 2:  # keep our neighbours from expiring us while we listen
             hello = self._hello(reply=False)
-            sends.extend((endpoint, hello) for endpoint in sorted(self.neighbours))
+            sends.extend((endpoint, hello) for endpoint in order)
         return self._done(Step(sends=sends, events=expired))
 
     def link_lost(self, endpoint: str) -> Step:
@@ -499,7 +527,8 @@ class Member:
         """Change M_i at run time; the estimate is clipped into the new [mu, M]."""
         config = replace(self.config, member_id=new_id)  # validates the new id
         old = self.member_id
-        self.config, self.member_id = config, new_id
+        self._configure(config)
+        self.member_id = new_id
         self.x = law.clip(self.x, config.mu, float(new_id))
         self._history.clear()
         self._stirred = True
@@ -545,12 +574,12 @@ class Member:
         self._note(self._ceilings, message.id, message.tick, 1, 1.0 if message.x == message.id else 0.0)
 
     def _note(self, table: dict[int, News], origin: int, tick: int, hops: int, value: float) -> None:
-        if origin == self.member_id or hops > defaults.NEWS_HOPS:
+        if origin == self.member_id or hops > NEWS_HOPS:
             return  # our own news is our own state, never hearsay; news from too far is not taken
         held = table.get(origin)
         if held is None or tick > held[1]:
-            period = self.config.rest if held is None else self.ticks - held[3]
-            table[origin] = (value, tick, hops, self.ticks, period)
+            period = self._rest if held is None else self.ticks - held[3]
+            table[origin] = (value, tick, hops, self.ticks, self.ticks + self._belief(period))
 
     def _belief(self, period: int) -> int:
         """Rules 5: for how many ticks after it last advanced news is believed, given the ticks between
@@ -573,18 +602,20 @@ class Member:
         is not taken again; without this, forgotten news taken again kept a grid electing for seconds.
         This makes a departed leader's news die out on any topology."""
         forgotten = self.ticks - self.config.staleness_ticks - NEWS_MEMORY_TICKS_PER_HOP * defaults.NEWS_HOPS
-        for table in (self._lows, self._ceilings):
-            for origin in [o for o, entry in table.items() if entry[3] < forgotten]:
-                del table[origin]
+        if forgotten > self._news_noted_since:  # else nothing noted is old enough to forget: no pass over it
+            for table in (self._lows, self._ceilings):
+                for origin in [o for o, entry in table.items() if entry[3] < forgotten]:
+                    del table[origin]
+            self._news_noted_since = min([entry[3] for table in (self._lows, self._ceilings)
+                                          for entry in table.values()], default=self.ticks)
         oldest_told = self.ticks - self.config.staleness_ticks  # nobody believes it any longer
-        for origin in [o for o, (_, at) in self._told.items() if at < oldest_told]:
-            del self._told[origin]
+        if self._told:
+            for origin in [o for o, (_, at) in self._told.items() if at < oldest_told]:
+                del self._told[origin]
         lows, ceilings = self._candidates(self._believed_since())
-        for neighbour in self.neighbours.values():
-            if neighbour.x is not None:
-                lows.append((neighbour.x, neighbour.id, -neighbour.tick, 1))
-                if neighbour.x == neighbour.id:
-                    ceilings.append((neighbour.id, -neighbour.tick, 1))
+        heard = [n for n in self.neighbours.values() if n.x is not None]
+        lows += [(n.x, n.id, -n.tick, 1) for n in heard]
+        ceilings += [(n.id, -n.tick, 1) for n in heard if n.x == n.id]
         return self._lowest(lows, ceilings)
 
     def _believed_since(self) -> int | None:
@@ -599,7 +630,7 @@ class Member:
     def _counts(self, news: News, since: int | None) -> bool:
         """News noted (advanced) at our tick ``since`` or later; for ``since`` None, news still believed by
         ``_belief``."""
-        return news[3] >= since if since is not None else self.ticks - news[3] <= self._belief(news[4])
+        return news[3] >= since if since is not None else self.ticks <= news[4]
 
     def _to_relay(self) -> tuple[float | None, int, int, int, int, int, int]:
         """Rules 4: what we relay is the lowest of the news that advanced since our last round (and our
@@ -615,12 +646,19 @@ class Member:
         """Our own state and the news noted (advanced) at our tick ``since`` or later (None: the news still
         believed by ``_belief``), as candidates (value, origin, -tick, hops) and (ID, -tick, hops): the
         lowest wins, and of the same news the latest."""
-        counts = self._counts
         lows = [(self.x, self.member_id, -self.ticks, 0)]
-        lows += [(news[0], origin, -news[1], news[2]) for origin, news in self._lows.items() if counts(news, since)]
         ceilings = [(self.member_id, -self.ticks, 0)] if self.x == self.member_id else []
-        ceilings += [(origin, -news[1], news[2]) for origin, news in self._ceilings.items()
-                     if news[0] and counts(news, since)]
+        # ``_counts`` written out twice, once for each kind of ``since``: this runs twice a round over every
+        # member we hear of, and the call per entry was most of a round's cost.
+        if since is None:
+            ticks = self.ticks
+            lows += [(news[0], origin, -news[1], news[2]) for origin, news in self._lows.items() if ticks <= news[4]]
+            ceilings += [(origin, -news[1], news[2]) for origin, news in self._ceilings.items()
+                         if news[0] and ticks <= news[4]]
+        else:
+            lows += [(news[0], origin, -news[1], news[2]) for origin, news in self._lows.items() if news[3] >= since]
+            ceilings += [(origin, -news[1], news[2]) for origin, news in self._ceilings.items()
+                         if news[0] and news[3] >= since]
         return lows, ceilings
 
     @staticmethod
@@ -692,11 +730,11 @@ class Member:
 
     def _compute_readout(self) -> Readout:
         window = self._history
-        if len(window) < self._rounds_before_stable() or (self.config.rules < 2 and self.seeds and not self.neighbours):
-            return Readout(None, ELECTING, False)
+        if len(window) < self._stable_after or (self.config.rules < 2 and self.seeds and not self.neighbours):
+            return NO_LEADER
         if self.config.rules >= 2 and not self.neighbours and not self.readout.is_leader and \
                 self.ticks - self._last_heard_anyone < self.config.isolation_ticks:
-            return Readout(None, ELECTING, False)  # alone, but maybe only for a moment
+            return NO_LEADER  # alone, but maybe only for a moment
         if self.config.rules >= 3:
             confirmed = self._confirmed()
             self._confirmations = self._confirmations + 1 if confirmed is not None and \
@@ -706,8 +744,12 @@ class Member:
         else:
             candidate = steady_candidate(window)
         if candidate is None:
-            return Readout(None, ELECTING, False)
-        return Readout(candidate, STABLE, self.x == self.member_id == candidate)
+            return NO_LEADER
+        is_leader = self.x == self.member_id == candidate
+        held = self.readout
+        if held.leader == candidate and held.is_leader == is_leader and held.state == STABLE:
+            return held  # the same readout: no new object each round
+        return Readout(candidate, STABLE, is_leader)
 
     def _rounds_before_stable(self) -> int:
         """Rounds a member runs (after its quiet join, or after its ID changed) before its readout may say
@@ -722,7 +764,7 @@ class Member:
 
     def _update_readout(self) -> list[MemberEvent]:
         new = self._compute_readout()
-        if new == self.readout:
+        if new is self.readout or new == self.readout:
             return []
         old, self.readout = self.readout, new
         return [MemberEvent("leader-changed", {

@@ -98,6 +98,15 @@ class Estimate(Message):
     type: ClassVar[bytes] = b"ESTIMATE"
     peer: ClassVar[bool] = True
 
+    @classmethod
+    def of(cls, *values: Any) -> Estimate:
+        """An ESTIMATE of values already checked (decoded, or a member's own), all eleven, in field order.
+        The same object as ``Estimate(*values)``, made without the frozen dataclass's one setattr call
+        per field, which was a third of decoding one: members make one per neighbour per round."""
+        made = object.__new__(cls)
+        made.__dict__.update(zip(_ESTIMATE_FIELD_NAMES, values, strict=True))
+        return made
+
 
 @dataclass(frozen=True)
 class EstimateV1(Message):
@@ -182,6 +191,8 @@ def field_names(cls: type[Message]) -> tuple[str, ...]:
     """The body fields of a message class (cached: this is on every message's path)."""
     return tuple(f.name for f in fields(cls))
 
+
+_ESTIMATE_FIELD_NAMES = field_names(Estimate)
 
 MESSAGE_TYPES: dict[bytes, type[Message]] = {
     cls.type: cls for cls in (Hello, Estimate, Advert, Bye, LeaderRequest, StatusRequest, SetIdRequest, StepDownRequest,
@@ -313,8 +324,8 @@ def decode_estimate(frame: bytes) -> Estimate:
             low_from <= MAX_ID and ceiling <= MAX_ID and low_hops <= MAX_HOPS and ceiling_hops <= MAX_HOPS and \
             math.isfinite(x) and (low is None or math.isfinite(low)) and endpoint.startswith("tcp://") and \
             len(endpoint) <= MAX_ENDPOINT_CHARS:
-        return Estimate(id_, endpoint, tick, x, low, low_from, low_tick, low_hops, ceiling, ceiling_tick,
-                        ceiling_hops)
+        return Estimate.of(id_, endpoint, tick, x, low, low_from, low_tick, low_hops, ceiling, ceiling_tick,
+                           ceiling_hops)
     body = {"id": id_, "endpoint": endpoint, "tick": tick, "x": x, "low": low, "low_from": low_from,
             "low_tick": low_tick, "low_hops": low_hops, "ceiling": ceiling, "ceiling_tick": ceiling_tick,
             "ceiling_hops": ceiling_hops}
@@ -364,8 +375,8 @@ def _plain_estimate(body: Any) -> Estimate | None:
             type(low_from) is int and type(ceiling) is int and 0 <= low_from <= MAX_ID and 0 <= ceiling <= MAX_ID and \
             type(low_hops) is int and type(ceiling_hops) is int and 0 <= low_hops <= MAX_HOPS and \
             0 <= ceiling_hops <= MAX_HOPS:
-        return Estimate(id_, endpoint, tick, x, low, low_from, low_tick, low_hops, ceiling, ceiling_tick,
-                        ceiling_hops)
+        return Estimate.of(id_, endpoint, tick, x, low, low_from, low_tick, low_hops, ceiling, ceiling_tick,
+                           ceiling_hops)
     return None
 
 

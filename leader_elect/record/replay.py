@@ -11,17 +11,18 @@ kill -9 (the tail after the last flush) is not counted as a difference.
 from __future__ import annotations
 
 import base64
+import gc
 import os
 from collections import defaultdict
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..core.member import Member, MemberConfig, Step, elapsed_of, tick_fields
+from ..core.member import Member, MemberConfig, Step, TickRecord, elapsed_of, tick_fields
 from ..core.protocol import Message, decode, from_body, message_type
 from .reader import Entry, member_files, read_file
-from .reader import inputs as record_inputs
 from .writer import group_sends
 
 TICK_KEYS = ("tick", "x_before", "x_after", "M", "mu", "k", "h", "neighbours")
@@ -68,6 +69,19 @@ def _resumes_after_a_hole(segments: list[tuple[dict[str, Any], list[Entry]]], in
 
 
 def replay_member(member: str, files: list[Path]) -> MemberReplay:
+    """Replay one member's chain, with the cyclic garbage collector paused: reading and replaying make
+    millions of short-lived objects, none in a cycle, and its passes over the chain's records cost a
+    tenth of the replay (measured)."""
+    collecting = gc.isenabled()
+    gc.disable()
+    try:
+        return _replay_member(member, files)
+    finally:
+        if collecting:
+            gc.enable()
+
+
+def _replay_member(member: str, files: list[Path]) -> MemberReplay:
     report = MemberReplay(member)
     entries: list[Entry] = []
     cut = False
@@ -94,44 +108,84 @@ def _replay_process(report: MemberReplay, header: dict[str, Any], body: list[Ent
     member = Member(MemberConfig.from_dict(header["config"]), tuple(header["seeds"]))
     ticks: dict[int, dict[str, Any]] = {}
     sends: dict[int, list[dict[str, Any]]] = defaultdict(list)
-    inputs: list[dict[str, Any]] = []
+    batches: list[dict[str, Any]] = []
     for entry in body:
-        if entry.topic == "/input":
-            inputs.extend(record_inputs(entry.data))
-        elif entry.topic == "/tick":
+        topic = entry.topic
+        if topic == "/input":
+            batches.append(entry.data)
+        elif topic == "/tick":
             ticks[entry.data["input_seq"]] = entry.data
-        elif entry.topic == "/sent":
-            sends[entry.data["input_seq"]].append({k: entry.data[k] for k in ("to", "type", "body")})
+        elif topic == "/sent":
+            sends[entry.data["input_seq"]].append(entry.data)
     last_seq = max([*ticks, *sends, 0])
-    for record in inputs:
-        seq, kind = record["seq"], record["kind"]
+    legacy = member.config.rules < 3
+    for seq, record in _numbered(batches):
+        kind = record["kind"]
         if allow_cut_tail and seq > last_seq:
             report.notes.append(f"stopped at input {seq}: its outputs were after the last flush")
             break
+        # The two inputs nearly every record is, called straight (``apply_input`` has every kind).
         try:
-            step = apply_input(member, record)
+            if kind == "receive":
+                step: Step | None = member.receive(received_message(record, legacy))
+            elif kind == "tick":
+                step = member.tick(elapsed_of(record))
+            else:
+                step = apply_input(member, record)
         except ValueError:
             step = None  # e.g. a refused set-id: it was refused when recorded too
         report.inputs += 1
         if kind == "tick":
             report.ticks += 1
             recorded = ticks.get(seq)
-            replayed = tick_fields(step.tick) if step is not None and step.tick is not None else None
-            quiet_join = recorded is None and replayed is None  # a listening tick (member.py): no law applied
-            if not quiet_join and (recorded is None or replayed is None or
-                                   any(recorded[k] != replayed[k] for k in TICK_KEYS)):
-                key = next((k for k in TICK_KEYS if recorded and replayed and recorded[k] != replayed[k]), "tick")
-                report.difference = {"input_seq": seq, "tick": replayed["tick"] if replayed else None,
-                                     "field": key, "recorded": recorded.get(key) if recorded else None,
-                                     "replayed": replayed.get(key) if replayed else None}
+            replayed = None if step is None else step.tick
+            if (recorded is None) != (replayed is None) or \
+                    (replayed is not None and not _same_tick(recorded, replayed)):  # type: ignore[arg-type]
+                report.difference = _tick_difference(seq, recorded, replayed)
                 return False
-        out = [] if step is None else group_sends(step.sends)
-        report.messages_compared += sum(len(group["to"]) for group in out)
-        if out != sends.get(seq, []):
-            report.difference = {"input_seq": seq, "tick": member.leader_view()["tick"], "field": "sent",
-                                 "recorded": sends.get(seq, [])[:3], "replayed": out[:3]}
+            # neither: a listening tick (member.py), which applies no law and records none
+        recorded_sends = sends.get(seq, [])
+        if step is None or not step.sends:
+            if recorded_sends:
+                report.difference = _sent_difference(member, seq, recorded_sends, [])
+                return False
+            continue
+        out = group_sends(step.sends)
+        report.messages_compared += len(step.sends)
+        if len(out) != len(recorded_sends) or \
+                any(g["to"] != r["to"] or g["type"] != r["type"] or g["body"] != r["body"]
+                    for g, r in zip(out, recorded_sends, strict=True)):
+            report.difference = _sent_difference(member, seq, recorded_sends, out)
             return False
     return True
+
+
+def _numbered(batches: list[dict[str, Any]]) -> Iterator[tuple[int, dict[str, Any]]]:
+    """Every input of the /input records with its ``seq`` (``reader.inputs``, without copying each)."""
+    for batch in batches:
+        if "inputs" not in batch:
+            yield batch["seq"], batch
+        else:
+            yield from enumerate(batch["inputs"], batch["seq"])
+
+
+def _same_tick(recorded: dict[str, Any], replayed: TickRecord) -> bool:
+    """Every field of the tick record equal to the recorded one (floats bit for bit: JSON keeps them)."""
+    return replayed == (recorded["tick"], recorded["x_before"], recorded["x_after"], recorded["M"],
+                        recorded["mu"], recorded["k"], recorded["h"], tuple(map(tuple, recorded["neighbours"])))
+
+
+def _tick_difference(seq: int, recorded: dict[str, Any] | None, replayed: TickRecord | None) -> dict[str, Any]:
+    fields = None if replayed is None else tick_fields(replayed)
+    key = next((k for k in TICK_KEYS if recorded and fields and recorded[k] != fields[k]), "tick")
+    return {"input_seq": seq, "tick": fields["tick"] if fields else None, "field": key,
+            "recorded": recorded.get(key) if recorded else None, "replayed": fields.get(key) if fields else None}
+
+
+def _sent_difference(member: Member, seq: int, recorded: list[dict[str, Any]], replayed: list[dict[str, Any]]) \
+        -> dict[str, Any]:
+    shown = [{k: group[k] for k in ("to", "type", "body")} for group in recorded[:3]]
+    return {"input_seq": seq, "tick": member.ticks, "field": "sent", "recorded": shown, "replayed": replayed[:3]}
 
 
 def apply_input(member: Member, record: dict[str, Any]) -> Step:

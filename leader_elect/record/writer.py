@@ -103,7 +103,7 @@ def group_sends(sends: list[tuple[str, Any]]) -> list[dict[str, Any]]:
     groups: list[dict[str, Any]] = []
     previous = None
     for endpoint, message in sends:
-        if groups and message == previous:
+        if groups and (message is previous or message == previous):  # a tick sends one object to all
             groups[-1]["to"].append(endpoint)
         else:
             groups.append({"to": [endpoint], "type": message.type.decode(), "body": message.body()})
