@@ -67,3 +67,35 @@ def test_a_rules_3_recording_replays_by_rules_3_and_rules_4_ends_its_flicker() -
     assert [m["match"] for m in result["members"]] == [True]
     assert _leader_changes(3) == [(3, STABLE), (None, ELECTING), (4, STABLE), (None, ELECTING), (4, STABLE)]
     assert _leader_changes(4) == [(3, STABLE), (None, ELECTING), (4, STABLE)]
+
+
+RULES7_RUN = Path(__file__).parent / "data" / "rules7-run"
+
+
+def test_a_rules_7_recording_of_churn_on_lossy_links_replays_bit_for_bit() -> None:
+    """tests/data/rules7-run (made by tests/data/make_rules7_run.py with the members of fd28d37, before
+    the state machine was made faster): the members of today take the same decisions, input for
+    input. The recording holds every kind of input churn makes, so this is not a quiet run."""
+    from leader_elect.record.reader import inputs, read_file
+
+    kinds: set[str] = set()
+    received: set[str] = set()
+    for file in RULES7_RUN.glob("*.mcap"):
+        for entry in read_file(file).topic("/input"):
+            for record in inputs(entry.data):
+                kinds.add(record["kind"])
+                received.add(record.get("type", ""))
+    assert {"start", "tick", "receive", "link-lost", "set-id", "leave"} <= kinds
+    assert {"HELLO", "ESTIMATE", "ADVERT", "BYE"} <= received
+    result = replay_module.replay(RULES7_RUN)
+    assert len(result["members"]) == 6 and result["match"], result
+
+
+def test_replay_notices_a_readout_one_tick_late(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The test above can fail, also where only the readout differs: confirming a leader one tick later
+    changes no estimate, but the recorded readout of that tick is no longer what replay computes."""
+    from leader_elect.core import member
+
+    monkeypatch.setattr(member, "CONFIRM_TICKS", member.CONFIRM_TICKS + 1)
+    difference = replay_module.replay_member("a", sorted(RULES7_RUN.glob("a.*.mcap"))).difference
+    assert difference is not None and difference["field"] in ("leader", "state")

@@ -108,6 +108,9 @@ def _replay_process(report: MemberReplay, header: dict[str, Any], body: list[Ent
     member = Member(MemberConfig.from_dict(header["config"]), tuple(header["seeds"]))
     ticks: dict[int, dict[str, Any]] = {}
     sends: dict[int, list[dict[str, Any]]] = defaultdict(list)
+    # Events are compared from rules 3 on: members of rules 1 and 2 were recorded before a neighbour's
+    # expiry was reported as an event (tests/data/rules1-run).
+    events: dict[int, list[tuple[str, Any]]] | None = defaultdict(list) if member.config.rules >= 3 else None
     batches: list[dict[str, Any]] = []
     for entry in body:
         topic = entry.topic
@@ -117,7 +120,12 @@ def _replay_process(report: MemberReplay, header: dict[str, Any], body: list[Ent
             ticks[entry.data["input_seq"]] = entry.data
         elif topic == "/sent":
             sends[entry.data["input_seq"]].append(entry.data)
-    last_seq = max([*ticks, *sends, 0])
+        elif topic == "/events" and events is not None:
+            if "input_seq" in entry.data:
+                events[entry.data["input_seq"]].append((entry.data["kind"], entry.data["data"]))
+            else:
+                events = None  # recorded before events named their input: not compared
+    last_seq = max([*ticks, *sends, *(events or ()), 0])
     legacy = member.config.rules < 3
     for seq, record in _numbered(batches):
         kind = record["kind"]
@@ -144,6 +152,18 @@ def _replay_process(report: MemberReplay, header: dict[str, Any], body: list[Ent
                 report.difference = _tick_difference(seq, recorded, replayed)
                 return False
             # neither: a listening tick (member.py), which applies no law and records none
+            if recorded is not None and "state" in recorded and step is not None and \
+                    (recorded["leader"] != step.readout.leader or recorded["state"] != step.readout.state):
+                key = "leader" if recorded["leader"] != step.readout.leader else "state"
+                report.difference = {"input_seq": seq, "tick": recorded["tick"], "field": key,
+                                     "recorded": recorded[key], "replayed": getattr(step.readout, key)}
+                return False
+        if events is not None and ((step is not None and step.events) or seq in events):
+            replayed_events = [] if step is None else [(e.kind, e.data) for e in step.events]
+            if replayed_events != events.get(seq, []):
+                report.difference = {"input_seq": seq, "tick": member.ticks, "field": "events",
+                                     "recorded": events.get(seq, [])[:3], "replayed": replayed_events[:3]}
+                return False
         recorded_sends = sends.get(seq, [])
         if step is None or not step.sends:
             if recorded_sends:
