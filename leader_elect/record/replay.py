@@ -104,40 +104,52 @@ def _replay_member(member: str, files: list[Path]) -> MemberReplay:
     return report
 
 
+@dataclass
+class _Recorded:
+    """What a process recorded as the outputs of its inputs, by input ``seq``."""
+
+    ticks: dict[int, dict[str, Any]] = field(default_factory=dict)
+    sends: dict[int, list[dict[str, Any]]] = field(default_factory=lambda: defaultdict(list))
+    #: None: not compared. Members of rules 1 and 2 were recorded before a neighbour's expiry was
+    #: reported as an event (tests/data/rules1-run), and the oldest events named no input.
+    events: dict[int, list[tuple[str, Any]]] | None = field(default_factory=lambda: defaultdict(list))
+
+    def last_seq(self) -> int:
+        return max([*self.ticks, *self.sends, *(self.events or ()), 0])
+
+
 def _replay_process(report: MemberReplay, header: dict[str, Any], body: list[Entry], allow_cut_tail: bool) -> bool:
     member = Member(MemberConfig.from_dict(header["config"]), tuple(header["seeds"]))
-    ticks: dict[int, dict[str, Any]] = {}
-    sends: dict[int, list[dict[str, Any]]] = defaultdict(list)
-    # Events are compared from rules 3 on: members of rules 1 and 2 were recorded before a neighbour's
-    # expiry was reported as an event (tests/data/rules1-run).
-    events: dict[int, list[tuple[str, Any]]] | None = defaultdict(list) if member.config.rules >= 3 else None
+    recorded = _Recorded(events=defaultdict(list) if member.config.rules >= 3 else None)
     batches: list[dict[str, Any]] = []
     for entry in body:
-        topic = entry.topic
+        topic, data = entry.topic, entry.data
         if topic == "/input":
-            batches.append(entry.data)
+            batches.append(data)
         elif topic == "/tick":
-            ticks[entry.data["input_seq"]] = entry.data
+            recorded.ticks[data["input_seq"]] = data
         elif topic == "/sent":
-            sends[entry.data["input_seq"]].append(entry.data)
-        elif topic == "/events" and events is not None:
-            if "input_seq" in entry.data:
-                events[entry.data["input_seq"]].append((entry.data["kind"], entry.data["data"]))
+            recorded.sends[data["input_seq"]].append(data)
+        elif topic == "/events" and recorded.events is not None:
+            if "input_seq" in data:
+                recorded.events[data["input_seq"]].append((data["kind"], data["data"]))
             else:
-                events = None  # recorded before events named their input: not compared
-    last_seq = max([*ticks, *sends, *(events or ()), 0])
+                recorded.events = None
+    last_seq = recorded.last_seq()
     legacy = member.config.rules < 3
+    sends, events = recorded.sends, recorded.events or {}
+    receive, tick = member.receive, member.tick
     for seq, record in _numbered(batches):
-        kind = record["kind"]
         if allow_cut_tail and seq > last_seq:
             report.notes.append(f"stopped at input {seq}: its outputs were after the last flush")
             break
+        kind = record["kind"]
         # The two inputs nearly every record is, called straight (``apply_input`` has every kind).
         try:
             if kind == "receive":
-                step: Step | None = member.receive(received_message(record, legacy))
+                step: Step | None = receive(received_message(record, legacy))
             elif kind == "tick":
-                step = member.tick(elapsed_of(record))
+                step = tick(elapsed_of(record))
             else:
                 step = apply_input(member, record)
         except ValueError:
@@ -145,39 +157,41 @@ def _replay_process(report: MemberReplay, header: dict[str, Any], body: list[Ent
         report.inputs += 1
         if kind == "tick":
             report.ticks += 1
-            recorded = ticks.get(seq)
-            replayed = None if step is None else step.tick
-            if (recorded is None) != (replayed is None) or \
-                    (replayed is not None and not _same_tick(recorded, replayed)):  # type: ignore[arg-type]
-                report.difference = _tick_difference(seq, recorded, replayed)
-                return False
-            # neither: a listening tick (member.py), which applies no law and records none
-            if recorded is not None and "state" in recorded and step is not None and \
-                    (recorded["leader"] != step.readout.leader or recorded["state"] != step.readout.state):
-                key = "leader" if recorded["leader"] != step.readout.leader else "state"
-                report.difference = {"input_seq": seq, "tick": recorded["tick"], "field": key,
-                                     "recorded": recorded[key], "replayed": getattr(step.readout, key)}
-                return False
-        if events is not None and ((step is not None and step.events) or seq in events):
-            replayed_events = [] if step is None else [(e.kind, e.data) for e in step.events]
-            if replayed_events != events.get(seq, []):
-                report.difference = {"input_seq": seq, "tick": member.ticks, "field": "events",
-                                     "recorded": events.get(seq, [])[:3], "replayed": replayed_events[:3]}
-                return False
-        recorded_sends = sends.get(seq, [])
-        if step is None or not step.sends:
-            if recorded_sends:
-                report.difference = _sent_difference(member, seq, recorded_sends, [])
-                return False
-            continue
-        out = group_sends(step.sends)
-        report.messages_compared += len(step.sends)
-        if len(out) != len(recorded_sends) or \
-                any(g["to"] != r["to"] or g["type"] != r["type"] or g["body"] != r["body"]
-                    for g, r in zip(out, recorded_sends, strict=True)):
-            report.difference = _sent_difference(member, seq, recorded_sends, out)
+        elif (step is None or not (step.sends or step.events)) and seq not in sends and seq not in events:
+            continue  # most messages: they change the state only, and nothing was recorded of them either
+        difference = _difference(member, seq, kind, step, recorded)
+        if difference is not None:
+            report.difference = difference
             return False
+        report.messages_compared += 0 if step is None else len(step.sends)
     return True
+
+
+def _difference(member: Member, seq: int, kind: str, step: Step | None, recorded: _Recorded) -> dict[str, Any] | None:
+    """The first output of input ``seq`` that is not what was recorded, or None."""
+    if kind == "tick":
+        tick = recorded.ticks.get(seq)
+        replayed = None if step is None else step.tick
+        if (tick is None) != (replayed is None) or (replayed is not None and not _same_tick(tick, replayed)):  # type: ignore[arg-type]
+            return _tick_difference(seq, tick, replayed)
+        # neither: a listening tick (member.py), which applies no law and records none
+        if tick is not None and "state" in tick and step is not None:  # recordings name the readout since v2
+            for key in ("leader", "state"):
+                if tick[key] != getattr(step.readout, key):
+                    return {"input_seq": seq, "tick": tick["tick"], "field": key, "recorded": tick[key],
+                            "replayed": getattr(step.readout, key)}
+    if recorded.events is not None:
+        events = recorded.events.get(seq, [])
+        replayed_events = [] if step is None else [(e.kind, e.data) for e in step.events]
+        if replayed_events != events:
+            return {"input_seq": seq, "tick": member.ticks, "field": "events", "recorded": events[:3],
+                    "replayed": replayed_events[:3]}
+    sends = recorded.sends.get(seq, [])
+    out = [] if step is None or not step.sends else group_sends(step.sends)
+    if len(out) != len(sends) or any(g["to"] != r["to"] or g["type"] != r["type"] or g["body"] != r["body"]
+                                     for g, r in zip(out, sends, strict=True)):
+        return _sent_difference(member, seq, sends, out)
+    return None
 
 
 def _numbered(batches: list[dict[str, Any]]) -> Iterator[tuple[int, dict[str, Any]]]:
