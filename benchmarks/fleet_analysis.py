@@ -98,13 +98,16 @@ def main() -> None:
         print(f"analyze --from {middle:g} --to {middle + 300:g} (5 minutes): {time.perf_counter() - started:.1f} s",
               flush=True)
         if not args.no_replay:
-            records = sum(sum(read_file(f).counts.values()) for f in files)
+            reads = [read_file(f) for f in files]
+            records = sum(sum(read.counts.values()) for read in reads)
             started = time.perf_counter()
             result = replay(run)
             replay_s = time.perf_counter() - started
             inputs = sum(m["inputs"] for m in result["members"])
+            messages = sum(read.receives for read in reads) + sum(m["messages_compared"] for m in result["members"])
             print(f"replay: {replay_s:.0f} s, match {result['match']}; {records / replay_s:.0f} records/s, "
-                  f"{inputs / replay_s:.0f} inputs/s", flush=True)
+                  f"{inputs / replay_s:.0f} inputs/s, {messages / replay_s:.0f} messages/s (received and sent)",
+                  flush=True)
 
 
 if __name__ == "__main__":

@@ -6,7 +6,8 @@ each, for ``--seconds`` each; its CPU (user + system from /proc) is compared. Th
 recorded hub file is replayed and the run analysed, in messages per second, and the
 time to analyse a one-hour 16-member run is extrapolated from the member-seconds analysed
 (benchmarks/fleet_analysis.py measures it on a full hour). Replay speed is given in MCAP
-records and in inputs (received messages and ticks) per second. Asserts nothing.
+records, in inputs (received messages and ticks) and in messages (received and sent, each
+sent message counted once per recipient) per second. Asserts nothing.
 
     python benchmarks/recording.py [--neighbours 4 16] [--seconds 20] [--rounds 2]
 """
@@ -48,7 +49,8 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=2)
     args = parser.parse_args()
     print(f"{'nbrs':>4} {'CPU off':>8} {'CPU on':>8} {'overhead':>9} {'MB/member-hour':>15} "
-          f"{'replay rec/s':>13} {'replay in/s':>12} {'analyze rec/s':>14} {'1 h x 16 members':>17}", flush=True)
+          f"{'replay rec/s':>13} {'replay in/s':>12} {'replay msg/s':>13} {'analyze rec/s':>14} "
+          f"{'1 h x 16 members':>17}", flush=True)
     for count in args.neighbours:
         with tempfile.TemporaryDirectory() as folder:
             workdir = Path(folder)
@@ -74,10 +76,12 @@ def main() -> None:
             analyze_s = time.perf_counter() - started
             assert result["match"], result
             inputs = sum(m["inputs"] for m in result["members"])
+            messages = sum(r.receives for r in reads.values()) + sum(m["messages_compared"] for m in result["members"])
             hour_16 = 16 * 3600 * analyze_s / member_s  # analysis time scales with member-seconds recorded
             print(f"{count:>4} {statistics.median(off):>8.1%} {statistics.median(on):>8.1%} "
                   f"{statistics.median(on) / statistics.median(off) - 1:>9.1%} "
                   f"{size / recorded_s * 3600 / 1e6:>15.1f} {records / replay_s:>13.0f} {inputs / replay_s:>12.0f} "
+                  f"{messages / replay_s:>13.0f} "
                   f"{records / analyze_s:>14.0f} {hour_16:>15.0f} s", flush=True)
 
 

@@ -383,7 +383,7 @@ class Member:
     def tick(self, elapsed: int = 1) -> Step:
         """One round, ``elapsed`` ticks after the last one (1, or ``pace`` when resting): expire silent
         neighbours, update x by the law, read out, broadcast. Every timer counts ticks, not rounds."""
-        if type(elapsed) is not int or elapsed < 1:  # the common case in one test; then the full rule
+        if type(elapsed) is not int or elapsed < 1:  # a plain int >= 1 passes in one test; the rest, the full check
             if isinstance(elapsed, bool) or not isinstance(elapsed, int) or elapsed < 1:
                 raise ValueError(f"elapsed must be an integer >= 1, got {elapsed!r}")
         config, neighbours = self.config, self.neighbours
@@ -601,7 +601,7 @@ class Member:
         at NEWS_MEMORY_TICKS_PER_HOP ticks each), so that the same old news relayed again round a cycle
         is not taken again; without this, forgotten news taken again kept a grid electing for seconds.
         This makes a departed leader's news die out on any topology."""
-        forgotten = self.ticks - self.config.staleness_ticks - NEWS_MEMORY_TICKS_PER_HOP * defaults.NEWS_HOPS
+        forgotten = self.ticks - self.config.staleness_ticks - NEWS_MEMORY_TICKS_PER_HOP * NEWS_HOPS
         if forgotten > self._news_noted_since:  # else nothing noted is old enough to forget: no pass over it
             for table in (self._lows, self._ceilings):
                 for origin in [o for o, entry in table.items() if entry[3] < forgotten]:

@@ -175,12 +175,12 @@ def _difference(member: Member, seq: int, kind: str, step: Step | None, recorded
         if (tick is None) != (replayed is None) or (replayed is not None and not _same_tick(tick, replayed)):  # type: ignore[arg-type]
             return _tick_difference(seq, tick, replayed)
         # neither: a listening tick (member.py), which applies no law and records none
-        if tick is not None and "state" in tick and step is not None:  # recordings name the readout since v2
-            for key in ("leader", "state"):
-                if tick[key] != getattr(step.readout, key):
-                    return {"input_seq": seq, "tick": tick["tick"], "field": key, "recorded": tick[key],
-                            "replayed": getattr(step.readout, key)}
-    if recorded.events is not None:
+        if tick is not None and "state" in tick and step is not None and \
+                (tick["leader"] != step.readout.leader or tick["state"] != step.readout.state):  # named since v2
+            key = "leader" if tick["leader"] != step.readout.leader else "state"
+            return {"input_seq": seq, "tick": tick["tick"], "field": key, "recorded": tick[key],
+                    "replayed": getattr(step.readout, key)}
+    if recorded.events is not None and ((step is not None and step.events) or seq in recorded.events):
         events = recorded.events.get(seq, [])
         replayed_events = [] if step is None else [(e.kind, e.data) for e in step.events]
         if replayed_events != events:
