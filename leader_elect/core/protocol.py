@@ -375,8 +375,9 @@ def _plain_estimate(body: Any) -> Estimate | None:
             type(low_from) is int and type(ceiling) is int and 0 <= low_from <= MAX_ID and 0 <= ceiling <= MAX_ID and \
             type(low_hops) is int and type(ceiling_hops) is int and 0 <= low_hops <= MAX_HOPS and \
             0 <= ceiling_hops <= MAX_HOPS:
-        return Estimate.of(id_, endpoint, tick, x, low, low_from, low_tick, low_hops, ceiling, ceiling_tick,
-                           ceiling_hops)
+        made = object.__new__(Estimate)  # ``Estimate.of``, from the body: its eleven keys are the fields
+        made.__dict__.update(body)
+        return made
     return None
 
 

@@ -187,11 +187,31 @@ def _difference(member: Member, seq: int, kind: str, step: Step | None, recorded
             return {"input_seq": seq, "tick": member.ticks, "field": "events", "recorded": events[:3],
                     "replayed": replayed_events[:3]}
     sends = recorded.sends.get(seq, [])
-    out = [] if step is None or not step.sends else group_sends(step.sends)
-    if len(out) != len(sends) or any(g["to"] != r["to"] or g["type"] != r["type"] or g["body"] != r["body"]
-                                     for g, r in zip(out, sends, strict=True)):
-        return _sent_difference(member, seq, sends, out)
+    replayed_sends = [] if step is None else step.sends
+    if not _same_sends(replayed_sends, sends):
+        return _sent_difference(member, seq, sends, group_sends(replayed_sends))
     return None
+
+
+def _same_sends(sends: list[tuple[str, Message]], groups: list[dict[str, Any]]) -> bool:
+    """The sends are the recorded /sent groups (``writer.group_sends``: one per message, with every
+    recipient), compared without regrouping them: each group is a run of sends of one message. A
+    message's fields are its instance dict (a frozen dataclass has no other attributes), which is
+    what its recorded ``body`` decodes to."""
+    at = 0
+    for group in groups:
+        recipients = group["to"]
+        run = sends[at:at + len(recipients)]
+        if len(run) != len(recipients) or not run:
+            return False
+        message = run[0][1]
+        if message.type.decode() != group["type"] or vars(message) != group["body"]:
+            return False
+        for (endpoint, sent), recipient in zip(run, recipients, strict=True):
+            if endpoint != recipient or (sent is not message and sent != message):
+                return False
+        at += len(recipients)
+    return at == len(sends)
 
 
 def _numbered(batches: list[dict[str, Any]]) -> Iterator[tuple[int, dict[str, Any]]]:
