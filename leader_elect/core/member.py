@@ -313,6 +313,9 @@ class Member:
         self.config = config
         self._rest = config.rest
         self._stable_after = self._rounds_before_stable()
+        #: ``_belief`` of every period from 0 to the first for which it is the staleness: looked up, not
+        #: computed, for each piece of news noted.
+        self._beliefs = [self._belief(period) for period in range(config.staleness_ticks // NEWS_BELIEF_PERIODS + 1)]
 
     # --- inputs ---------------------------------------------------------------
 
@@ -579,7 +582,9 @@ class Member:
         held = table.get(origin)
         if held is None or tick > held[1]:
             period = self._rest if held is None else self.ticks - held[3]
-            table[origin] = (value, tick, hops, self.ticks, self.ticks + self._belief(period))
+            beliefs = self._beliefs
+            belief = beliefs[period] if period < len(beliefs) else self.config.staleness_ticks
+            table[origin] = (value, tick, hops, self.ticks, self.ticks + belief)
 
     def _belief(self, period: int) -> int:
         """Rules 5: for how many ticks after it last advanced news is believed, given the ticks between

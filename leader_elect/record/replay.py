@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from ..core.member import Member, MemberConfig, Step, TickRecord, elapsed_of, tick_fields
-from ..core.protocol import Message, decode, from_body, message_type
+from ..core.protocol import MESSAGE_TYPES, Message, decode, from_body, message_type
 from .reader import Entry, member_files, read_file
 from .writer import group_sends
 
@@ -261,6 +261,11 @@ def apply_input(member: Member, record: dict[str, Any]) -> Step:
     raise ValueError(f"unknown input kind {kind!r}")
 
 
+#: ``protocol.message_type`` by the recorded type name (looked up for every received message).
+_TYPES = {name.decode(): message_type(name) for name in MESSAGE_TYPES}
+_LEGACY_TYPES = {name.decode(): message_type(name, legacy=True) for name in MESSAGE_TYPES}
+
+
 def received_message(record: dict[str, Any], legacy: bool = False) -> Message:
     """A received message as the member decoded it: from the raw frames where a recording has them
     (before batching), else from its recorded fields, with the same checks (the other two frames of
@@ -268,7 +273,7 @@ def received_message(record: dict[str, Any], legacy: bool = False) -> Message:
     which spoke protocol v1. Raw frames are of protocol v1 or v2: recordings keep fields since before v3."""
     if "frames_b64" in record:
         return decode([base64.b64decode(f) for f in record["frames_b64"]], legacy=True)  # LE/1 or LE/2 frames
-    cls = message_type(record["type"].encode(), legacy=legacy)
+    cls = _LEGACY_TYPES.get(record["type"]) if legacy else _TYPES.get(record["type"])
     if cls is None:
         raise ValueError(f"unknown message type {record['type']!r}")
     return from_body(cls, record["message"])
@@ -278,13 +283,15 @@ def replay(path: str | Path) -> dict[str, Any]:
     chains = member_files(path)
     if not chains:
         raise FileNotFoundError(f"no .mcap files at {path}")
-    jobs = sorted(chains.items())
+    # The longest chains first, so that no core is left with a long one at the end (and idle meanwhile).
+    jobs = sorted(chains.items(), key=lambda job: -sum(f.stat().st_size for f in job[1]))
     workers = min(len(jobs), os.cpu_count() or 1)
     if workers > 1:  # members replay independently: one process per core
         with ProcessPoolExecutor(max_workers=workers) as pool:
             reports = list(pool.map(replay_member, *zip(*jobs, strict=True)))
     else:
         reports = [replay_member(member, files) for member, files in jobs]
+    reports.sort(key=lambda report: report.member)
     return {"path": str(path), "members": [r.to_dict() for r in reports],
             "match": all(r.difference is None for r in reports),
             "ticks_replayed": sum(r.ticks for r in reports)}
