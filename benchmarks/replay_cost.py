@@ -23,7 +23,7 @@ from fleet_analysis import synthesise
 
 from leader_elect.core.member import Member, MemberConfig
 from leader_elect.record import replay as replay_module
-from leader_elect.record.reader import member_files, read_file
+from leader_elect.record.reader import member_files, numbered_inputs, read_file
 
 
 def main() -> None:
@@ -44,7 +44,7 @@ def main() -> None:
                 entries = [entry for file in files for entry in read_file(file).entries]
                 phases["read"].append(time.perf_counter() - started)
                 header, body = replay_module._processes(entries)[0]
-                records = list(replay_module._numbered([e.data for e in body if e.topic == "/input"]))
+                records = list(numbered_inputs([e.data for e in body if e.topic == "/input"]))
                 started = time.perf_counter()
                 messages = [replay_module.received_message(r) if r["kind"] == "receive" else None for _, r in records]
                 phases["decode"].append(time.perf_counter() - started)

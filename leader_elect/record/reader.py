@@ -11,6 +11,7 @@ import json
 import struct
 import zlib
 from collections import Counter
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -199,13 +200,22 @@ def _add_message(result: FileRead, topics: set[str] | None, channel_id: int, seq
         result.entries.append(Entry(channel.topic, log_time, publish_time, sequence, json.loads(data)))
 
 
+def numbered_inputs(records: Iterable[dict[str, Any]]) -> Iterator[tuple[int, dict[str, Any]]]:
+    """Every input of these /input records with its ``seq``: a batch holds several, numbered on from
+    the batch's ``seq``; a recording made before batching holds one per record, with its own. The
+    inputs themselves, not copies (replay reads every one of them)."""
+    for record in records:
+        if "inputs" not in record:
+            yield record["seq"], record
+        else:
+            yield from enumerate(record["inputs"], record["seq"])
+
+
 def inputs(record: dict[str, Any]) -> list[dict[str, Any]]:
-    """The inputs of one /input record, each with its ``seq``: a batch holds several, numbered on
-    from the batch's ``seq``; a recording made before batching holds one per record."""
+    """The inputs of one /input record, each a copy with its ``seq`` (``numbered_inputs``)."""
     if "inputs" not in record:
         return [record]
-    first = record["seq"]
-    return [{"seq": first + i, **item} for i, item in enumerate(record["inputs"])]
+    return [{"seq": seq, **item} for seq, item in numbered_inputs([record])]
 
 
 def member_files(path: str | Path) -> dict[str, list[Path]]:

@@ -14,7 +14,6 @@ import base64
 import gc
 import os
 from collections import defaultdict
-from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,7 +21,7 @@ from typing import Any
 
 from ..core.member import Member, MemberConfig, Step, TickRecord, elapsed_of, tick_fields
 from ..core.protocol import MESSAGE_TYPES, Message, decode, from_body, message_type
-from .reader import Entry, member_files, read_file
+from .reader import Entry, member_files, numbered_inputs, read_file
 from .writer import group_sends
 
 TICK_KEYS = ("tick", "x_before", "x_after", "M", "mu", "k", "h", "neighbours")
@@ -139,7 +138,7 @@ def _replay_process(report: MemberReplay, header: dict[str, Any], body: list[Ent
     legacy = member.config.rules < 3
     sends, events = recorded.sends, recorded.events or {}
     receive, tick = member.receive, member.tick
-    for seq, record in _numbered(batches):
+    for seq, record in numbered_inputs(batches):
         if allow_cut_tail and seq > last_seq:
             report.notes.append(f"stopped at input {seq}: its outputs were after the last flush")
             break
@@ -212,15 +211,6 @@ def _same_sends(sends: list[tuple[str, Message]], groups: list[dict[str, Any]]) 
                 return False
         at += len(recipients)
     return at == len(sends)
-
-
-def _numbered(batches: list[dict[str, Any]]) -> Iterator[tuple[int, dict[str, Any]]]:
-    """Every input of the /input records with its ``seq`` (``reader.inputs``, without copying each)."""
-    for batch in batches:
-        if "inputs" not in batch:
-            yield batch["seq"], batch
-        else:
-            yield from enumerate(batch["inputs"], batch["seq"])
 
 
 def _same_tick(recorded: dict[str, Any], replayed: TickRecord) -> bool:
