@@ -97,7 +97,11 @@ def test_every_valid_estimate_round_trips_and_is_recorded_as_the_json_encoder_wr
     assert decoded == message
     assert json_body(message) == protocol._ENCODER.encode(message.body()).encode()
     # what replay builds from the recorded fields is the message the member decoded
-    assert protocol.from_body(Estimate, json.loads(json_body(message))) == decoded
+    rebuilt = protocol.from_body(Estimate, json.loads(json_body(message)))
+    assert rebuilt == decoded
+    # and however an Estimate is made, its instance dict is its fields (replay compares sends by it)
+    made = Estimate.of(*message.body().values())
+    assert vars(decoded) == vars(rebuilt) == vars(message) == vars(made) == message.body()
 
 
 @settings(max_examples=800, deadline=None)
