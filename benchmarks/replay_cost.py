@@ -43,7 +43,8 @@ def main() -> None:
                 started = time.perf_counter()
                 entries = [entry for file in files for entry in read_file(file).entries]
                 phases["read"].append(time.perf_counter() - started)
-                header, body = replay_module._processes(entries)[0]
+                header = next(e.data for e in entries if e.topic == "/config")
+                body = [e for e in entries if e.topic != "/config"]
                 records = list(numbered_inputs([e.data for e in body if e.topic == "/input"]))
                 started = time.perf_counter()
                 messages = [replay_module.received_message(r) if r["kind"] == "receive" else None for _, r in records]

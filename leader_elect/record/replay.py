@@ -43,28 +43,19 @@ class MemberReplay:
                 "match": self.difference is None, "first_difference": self.difference, "notes": self.notes}
 
 
-def _processes(entries: list[Entry]) -> list[tuple[dict[str, Any], list[Entry]]]:
-    """Split a member's entries into (config, entries) per process, in order. A file that resumed
-    recording after a write error (its /config has ``records_lost``) starts a segment of its own."""
-    result: list[tuple[dict[str, Any], list[Entry]]] = []
-    for entry in entries:
-        if entry.topic == "/config":
-            same = bool(result) and result[-1][0].get("process") == entry.data.get("process")
-            if not same or entry.data.get("records_lost"):
-                result.append((entry.data, []))
-            continue
-        if result:
-            result[-1][1].append(entry)
-    return result
+def _starts_a_segment(current: dict[str, Any] | None, config: dict[str, Any]) -> bool:
+    """A /config begins a new segment of a member's recording unless it continues the current
+    process (a rotation); a file that resumed recording after a write error (its /config has
+    ``records_lost``) starts one of its own."""
+    return current is None or current.get("process") != config.get("process") or bool(config.get("records_lost"))
 
 
-def _resumes_after_a_hole(segments: list[tuple[dict[str, Any], list[Entry]]], index: int) -> bool:
+def _resumes_after_a_hole(previous: dict[str, Any] | None, header: dict[str, Any]) -> bool:
     """A segment that a process began after records were lost: its state there is not in the recording
     (also when nothing of that process before the hole reached the disk at all)."""
-    header = segments[index][0]
     if not header.get("records_lost"):
         return False
-    return index == 0 or segments[index - 1][0].get("process") == header.get("process")
+    return previous is None or previous.get("process") == header.get("process")
 
 
 def replay_member(member: str, files: list[Path]) -> MemberReplay:
@@ -81,25 +72,48 @@ def replay_member(member: str, files: list[Path]) -> MemberReplay:
 
 
 def _replay_member(member: str, files: list[Path]) -> MemberReplay:
+    """One file at a time, so that memory holds one file's records, not the chain's (an hour of a
+    member took 90 times its size on disk): a file holds the outputs of the inputs it holds, since
+    the batch of inputs is written before a file is rotated."""
     report = MemberReplay(member)
-    entries: list[Entry] = []
-    cut = False
+    # Whether any file was cut decides how a process's last inputs are judged: found first, cheaply
+    # (chunks are skipped, not decompressed).
+    cut = not all(read_file(file, topics={"/config"}, between=(0, 0)).complete for file in files)
+    file_notes: list[str] = []
+    header: dict[str, Any] | None = None  # of the current segment
+    process: _ProcessReplay | None = None  # None: a segment not replayed (after a hole)
+    going = True
     for file in files:
         read = read_file(file)
-        entries.extend(read.entries)
         if not read.complete:
-            cut = True
-            report.notes.append(f"{file.name}: {read.note}")
-    segments = _processes(entries)
-    for index, (header, body) in enumerate(segments):
-        if _resumes_after_a_hole(segments, index):
-            report.notes.append(f"recording resumed after {header['records_lost']} records could not be written "
-                                "(a full disk?): the rest of that process is not replayed")
-            continue
-        report.processes += 1
-        hole_next = index + 1 < len(segments) and _resumes_after_a_hole(segments, index + 1)
-        if not _replay_process(report, header, body, allow_cut_tail=cut or hole_next):
-            break
+            file_notes.append(f"{file.name}: {read.note}")
+        if not going:
+            continue  # a difference was found: the rest is read only for its notes
+        piece: list[Entry] = []
+        for entry in read.entries:
+            if entry.topic != "/config":
+                if header is not None:
+                    piece.append(entry)
+                continue
+            if not _starts_a_segment(header, entry.data):
+                continue
+            if process is not None:
+                going = process.feed(piece) and process.finish(cut or _resumes_after_a_hole(header, entry.data))
+            piece, previous, header = [], header, entry.data
+            process = None
+            if not going:
+                break
+            if _resumes_after_a_hole(previous, header):
+                report.notes.append(f"recording resumed after {header['records_lost']} records could not be "
+                                    "written (a full disk?): the rest of that process is not replayed")
+            else:
+                report.processes += 1
+                process = _ProcessReplay(report, header)
+        if going and process is not None:
+            going = process.feed(piece)
+    if going and process is not None:
+        process.finish(cut)
+    report.notes[:0] = file_notes
     return report
 
 
@@ -117,38 +131,73 @@ class _Recorded:
         return max([*self.ticks, *self.sends, *(self.events or ()), 0])
 
 
-def _replay_process(report: MemberReplay, header: dict[str, Any], body: list[Entry], allow_cut_tail: bool) -> bool:
-    member = Member(MemberConfig.from_dict(header["config"]), tuple(header["seeds"]))
-    recorded = _Recorded(events=defaultdict(list) if member.config.rules >= 3 else None)
-    batches: list[dict[str, Any]] = []
-    for entry in body:
-        topic, data = entry.topic, entry.data
-        if topic == "/input":
-            batches.append(data)
-        elif topic == "/tick":
-            recorded.ticks[data["input_seq"]] = data
-        elif topic == "/sent":
-            recorded.sends[data["input_seq"]].append(data)
-        elif topic == "/events" and recorded.events is not None:
-            if "input_seq" in data:
-                recorded.events[data["input_seq"]].append((data["kind"], data["data"]))
-            else:
-                recorded.events = None
-    last_seq = recorded.last_seq()
-    legacy = member.config.rules < 3
-    sends, events = recorded.sends, recorded.events or {}
-    receive, tick = member.receive, member.tick
-    for seq, record in numbered_inputs(batches):
-        if allow_cut_tail and seq > last_seq:
-            report.notes.append(f"stopped at input {seq}: its outputs were after the last flush")
-            break
+class _ProcessReplay:
+    """One process of a member, replayed file by file: its state machine, the outputs recorded so far,
+    and the inputs held back because no output recorded yet comes after them (``finish`` judges
+    those: outputs cut off by a kill -9, or inputs to replay)."""
+
+    def __init__(self, report: MemberReplay, header: dict[str, Any]) -> None:
+        self.report = report
+        self.member = Member(MemberConfig.from_dict(header["config"]), tuple(header["seeds"]))
+        self.legacy = self.member.config.rules < 3
+        #: Events are compared from rules 3 on: members of rules 1 and 2 were recorded before a
+        #: neighbour's expiry was reported as an event (tests/data/rules1-run).
+        self.compare_events = self.member.config.rules >= 3
+        self.last_output = 0  # the latest input seq that any output recorded so far names
+        self.held: list[tuple[int, dict[str, Any], _Recorded]] = []
+
+    def feed(self, body: list[Entry]) -> bool:
+        """The records of one file; False at the first difference (``report.difference``)."""
+        recorded = _Recorded(events=defaultdict(list) if self.compare_events else None)
+        batches: list[dict[str, Any]] = []
+        for entry in body:
+            topic, data = entry.topic, entry.data
+            if topic == "/input":
+                batches.append(data)
+            elif topic == "/tick":
+                recorded.ticks[data["input_seq"]] = data
+            elif topic == "/sent":
+                recorded.sends[data["input_seq"]].append(data)
+            elif topic == "/events" and recorded.events is not None:
+                if "input_seq" in data:
+                    recorded.events[data["input_seq"]].append((data["kind"], data["data"]))
+                else:  # recorded before events named their input: not compared
+                    recorded.events = None
+                    self.compare_events = False
+        self.last_output = max(self.last_output, recorded.last_seq())
+        held, self.held = self.held, []
+        for seq, record, its_recorded in held:
+            if seq > self.last_output:
+                self.held.append((seq, record, its_recorded))
+            elif not self._replay(seq, record, its_recorded):
+                return False
+        for seq, record in numbered_inputs(batches):
+            if self.held or seq > self.last_output:
+                self.held.append((seq, record, recorded))
+            elif not self._replay(seq, record, recorded):
+                return False
+        return True
+
+    def finish(self, allow_cut_tail: bool) -> bool:
+        """The end of the process: the inputs after its last recorded output were cut off with their
+        outputs (``allow_cut_tail``: a file of the chain was cut, or recording stopped at a hole), or
+        else are replayed, and must have had none."""
+        if self.held and allow_cut_tail:
+            self.report.notes.append(f"stopped at input {self.held[0][0]}: its outputs were after the last flush")
+            return True
+        held, self.held = self.held, []
+        return all(self._replay(seq, record, recorded) for seq, record, recorded in held)
+
+    def _replay(self, seq: int, record: dict[str, Any], recorded: _Recorded) -> bool:
+        """One input, fed and compared; False at a difference."""
+        member, report = self.member, self.report
         kind = record["kind"]
         # The two inputs nearly every record is, called straight (``apply_input`` has every kind).
         try:
             if kind == "receive":
-                step: Step | None = receive(received_message(record, legacy))
+                step: Step | None = member.receive(received_message(record, self.legacy))
             elif kind == "tick":
-                step = tick(elapsed_of(record))
+                step = member.tick(elapsed_of(record))
             else:
                 step = apply_input(member, record)
         except ValueError:
@@ -156,14 +205,15 @@ def _replay_process(report: MemberReplay, header: dict[str, Any], body: list[Ent
         report.inputs += 1
         if kind == "tick":
             report.ticks += 1
-        elif (step is None or not (step.sends or step.events)) and seq not in sends and seq not in events:
-            continue  # most messages: they change the state only, and nothing was recorded of them either
+        elif (step is None or not (step.sends or step.events)) and seq not in recorded.sends and \
+                (recorded.events is None or seq not in recorded.events):
+            return True  # most messages: they change the state only, and nothing was recorded of them either
         difference = _difference(member, seq, kind, step, recorded)
         if difference is not None:
             report.difference = difference
             return False
         report.messages_compared += 0 if step is None else len(step.sends)
-    return True
+        return True
 
 
 def _difference(member: Member, seq: int, kind: str, step: Step | None, recorded: _Recorded) -> dict[str, Any] | None:
