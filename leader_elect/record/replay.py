@@ -123,9 +123,8 @@ class _Recorded:
 
     ticks: dict[int, dict[str, Any]] = field(default_factory=dict)
     sends: dict[int, list[dict[str, Any]]] = field(default_factory=lambda: defaultdict(list))
-    #: None: not compared. Members of rules 1 and 2 were recorded before a neighbour's expiry was
-    #: reported as an event (tests/data/rules1-run), and the oldest events named no input.
-    events: dict[int, list[tuple[str, Any]]] | None = field(default_factory=lambda: defaultdict(list))
+    #: None: events not compared (``_ProcessReplay.compare_events``).
+    events: dict[int, list[tuple[str, Any]]] | None = None
 
     def last_seq(self) -> int:
         return max([*self.ticks, *self.sends, *(self.events or ()), 0])
@@ -161,7 +160,7 @@ class _ProcessReplay:
             elif topic == "/events" and recorded.events is not None:
                 if "input_seq" in data:
                     recorded.events[data["input_seq"]].append((data["kind"], data["data"]))
-                else:  # recorded before events named their input: not compared
+                else:  # the oldest recordings' events name no input: not compared
                     recorded.events = None
                     self.compare_events = False
         self.last_output = max(self.last_output, recorded.last_seq())
