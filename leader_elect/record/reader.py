@@ -14,8 +14,9 @@ from collections import Counter
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
+import msgspec
 import zstandard
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
@@ -30,8 +31,10 @@ from .writer import PROFILE
 RECEIVE_MARK = b'"kind":"receive"'
 
 
-@dataclass(frozen=True)
-class Entry:
+class Entry(NamedTuple):
+    """One recorded message, decoded (a named tuple: reading makes one per record, and a frozen
+    dataclass took 2.5 times as long to make)."""
+
     topic: str
     log_time: int
     publish_time: int
@@ -175,11 +178,25 @@ def _scan_chunk(data: bytes, result: FileRead, topics: set[str] | None) -> None:
             result.schemas[schema_id] = Schema(id=schema_id, name=name, encoding=encoding,
                                                data=data[at + 4:at + 4 + data_size])
     if bodies:  # one JSON document per chunk: a parse per message cost more than the parsing itself
-        records = json.loads(b"[" + b",".join(bodies) + b"]")
+        records = decode_json(b"[" + b",".join(bodies) + b"]")
         topics_by_id = {i: c.topic for i, c in result.channels.items()}
         result.entries.extend(Entry(topics_by_id[channel_id], log_time, publish_time, sequence, record)
                               for (channel_id, sequence, log_time, publish_time), record
                               in zip(heads, records, strict=True))
+
+
+def decode_json(document: bytes) -> Any:
+    """A recorded JSON document -> its value, read by msgspec: twice as fast as the stdlib on our
+    records (parsing was a third of a replay), with the same values (both parse a number to the
+    nearest double, and an integer of any size exactly: tests/test_reader_json.py). What msgspec
+    refuses and the stdlib reads (NaN, infinities, lone surrogates) is read by the stdlib, as before."""
+    try:
+        return _JSON_DECODER.decode(document)
+    except msgspec.DecodeError:
+        return json.loads(document)
+
+
+_JSON_DECODER = msgspec.json.Decoder()
 
 
 def _wanted(result: FileRead, topics: set[str] | None) -> set[int]:
@@ -197,7 +214,7 @@ def _add_message(result: FileRead, topics: set[str] | None, channel_id: int, seq
     if channel.topic == "/input":
         result.receives += data.count(RECEIVE_MARK)
     if topics is None or channel.topic in topics:
-        result.entries.append(Entry(channel.topic, log_time, publish_time, sequence, json.loads(data)))
+        result.entries.append(Entry(channel.topic, log_time, publish_time, sequence, decode_json(data)))
 
 
 def numbered_inputs(records: Iterable[dict[str, Any]]) -> Iterator[tuple[int, dict[str, Any]]]:
