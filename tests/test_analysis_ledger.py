@@ -108,3 +108,28 @@ def test_the_cli_takes_a_window_in_seconds_or_as_a_wall_time(departed_run: Path,
     for bad in (["--from", "yesterday"], ["--from", "8", "--to", "6"], ["--from", "50"]):
         refused = run(*bad)
         assert refused.returncode == 2 and refused.stderr.strip(), (bad, refused.stdout)
+
+
+@pytest.mark.parametrize("window", [(None, None), (3.0, 9.0)])
+def test_the_grid_in_blocks_gives_the_report_of_the_whole_grid(window: tuple[float | None, float | None]) -> None:
+    """Analysis computes its grid a block at a time (memory): any block size gives the same report,
+    to the last digit, as one block over the whole run. tests/data/rules7-run has churn, a partition
+    and a silent crash, so state changes fall on block edges."""
+    import numpy as np
+
+    run = Path(__file__).parent / "data" / "rules7-run"
+    start_s, end_s = window
+    whole = analyze(run, start_s=start_s, end_s=end_s, series=True, block_points=10**9)
+    assert whole["changes"] and whole["disagreements"]
+    for block_points in (1, 7, 1000):
+        blocks = analyze(run, start_s=start_s, end_s=end_s, series=True, block_points=block_points)
+        series, whole_series = blocks.pop("_series"), whole["_series"]
+        assert json.dumps(blocks, sort_keys=True) == json.dumps({k: v for k, v in whole.items() if k != "_series"},
+                                                                sort_keys=True), block_points
+        for key in ("grid", "x", "mstar", "M", "leader", "stable"):
+            assert np.array_equal(series[key], whole_series[key], equal_nan=True), key
+
+
+def test_the_series_is_made_only_when_asked_for(departed_run: Path) -> None:
+    assert "_series" not in analyze(departed_run)
+    assert analyze(departed_run, series=True)["_series"]["x"].shape[0] == 2

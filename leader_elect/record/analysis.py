@@ -6,8 +6,9 @@ alive then: a member is alive from its first to its last recorded tick), for eac
 change of M* the time until every alive member named the new leader as stable, the
 residual error after settling, the safety ledger (core/safety.py) over the whole run and
 per change, the windows of disagreement, and message and reject counts. It reads the
-files itself (``record.reader``), one process per core, and computes over arrays; a time
-window (``start_s``/``end_s``) skips the chunks outside it without decompressing them.
+files itself (``record.reader``), one process per core, and computes over arrays, a block of
+the grid at a time (``_GridScan``); a time window (``start_s``/``end_s``) skips the chunks
+outside it without decompressing them.
 
 Who can reach whom comes from the recording too: each tick names the neighbours whose
 estimates it used, so a partitioned run is judged per connected component (one leader
@@ -177,11 +178,12 @@ def stretches(values: np.ndarray) -> list[tuple[int, int, float]]:
 
 
 class _Views:
-    """What the ledger needs at a grid index: the live members, their components, IDs and readouts."""
+    """What the ledger needs at a grid index: the live members, their components, IDs and readouts,
+    from the state column in force there (``_GridScan``: the state changes only at its change points)."""
 
-    def __init__(self, names: list[str], tracks: dict[str, MemberTrack], sampled: dict[str, dict[str, np.ndarray]]):
+    def __init__(self, names: list[str], tracks: dict[str, MemberTrack], scan: _GridScan):
         self.names = names
-        self.sampled = sampled
+        self.scan = scan
         self.one_component = not any(t.endpoint for t in tracks.values())  # a simulator file: no links recorded
         by_endpoint = {t.endpoint: n for n, t in tracks.items() if t.endpoint}
         self.heard_names = {n: [tuple(by_endpoint[e] for e in s if e in by_endpoint) for s in tracks[n].heard_sets]
@@ -189,17 +191,17 @@ class _Views:
         self._components: dict[tuple[int, ...], list[set[str]]] = {}
 
     def at(self, j: int) -> tuple[list[set[str]], dict[str, int], dict[str, dict[str, Any]]]:
+        column = self.scan.state_at(j)  # M, leader, stable, heard of every member (-1: none, not alive)
+        rows = len(self.names)
         ids, views, heard = {}, {}, []
-        for n in self.names:
-            column = self.sampled[n]
-            code = int(column["heard"][j])
+        for i, n in enumerate(self.names):
+            code = int(column[3 * rows + i])
             heard.append(code)
             if code < 0:
                 continue
-            ids[n] = int(column["M"][j])
-            leader = column["leader"][j]
-            stable = column["stable"][j] == 1
-            named = None if np.isnan(leader) else int(leader)
+            ids[n] = int(column[i])
+            leader, stable = column[rows + i], column[2 * rows + i] == 1
+            named = None if leader < 0 else int(leader)
             views[n] = {"leader": named, "state": "stable" if stable else "electing",
                         "is_leader": bool(stable and named == ids[n])}
         key = tuple(heard)
@@ -213,14 +215,56 @@ class _Views:
         return self._components[key], ids, views
 
 
-def _ledger_points(signature: np.ndarray, grace_steps: int, starts: list[int]) -> np.ndarray:
+class _GridScan:
+    """The grid computed a block of points at a time, so that memory holds the tracks and one block
+    (the whole grid at once took 900 MB for an hour of 16 members; a day would not fit): per point
+    M*, whether all agreed on it, and the largest error of a live member from it; and the state
+    every member reports (M, leader, stable, neighbours heard) only where it changes. Every value is
+    of one point (``_sample``), so the blocks give what the whole grid gives."""
+
+    def __init__(self, tracks: dict[str, MemberTrack], names: list[str], grid: np.ndarray, block_points: int):
+        size = grid.size
+        self.mstar = np.full(size, np.nan)
+        self.agreed = np.zeros(size, dtype=bool)
+        self.error = np.full(size, np.nan)  # max |x - M*| over the live members (NaN: none, or no x)
+        self.changed = np.zeros(size, dtype=bool)
+        change_points: list[np.ndarray] = []
+        columns: list[np.ndarray] = []
+        last: np.ndarray | None = None
+        for a in range(0, size, block_points):
+            b = min(size, a + block_points)
+            sampled = [_sample(tracks[n], grid[a:b]) for n in names]
+            M, x, leader, stable = (np.vstack([s[key] for s in sampled]) for key in ("M", "x", "leader", "stable"))
+            alive = ~np.isnan(M)
+            anyone = alive.any(axis=0)
+            with np.errstate(all="ignore"):
+                mstar = np.where(anyone, np.nanmin(np.where(alive, M, np.inf), axis=0), np.nan)
+                error = np.max(np.where(alive & ~np.isnan(x), np.abs(x - mstar), -np.inf), axis=0)
+            self.error[a:b] = np.where(error == -np.inf, np.nan, error)
+            self.mstar[a:b] = mstar
+            self.agreed[a:b] = np.all(~alive | ((stable == 1) & (leader == mstar)), axis=0) & anyone
+            state = np.vstack([np.nan_to_num(M, nan=-1), np.nan_to_num(leader, nan=-1), np.nan_to_num(stable, nan=-1),
+                               np.vstack([s["heard"] for s in sampled])])
+            before = state[:, :1] if last is None else last
+            moved = np.any(state != np.hstack([before, state[:, :-1]]), axis=0)
+            if last is None:
+                moved[0] = True
+            self.changed[a:b] = moved
+            change_points.append(np.flatnonzero(moved) + a)
+            columns.append(state[:, moved])
+            last = state[:, -1:]
+        self.change_points = np.concatenate(change_points) if change_points else np.zeros(0, dtype=np.int64)
+        self.columns = np.hstack(columns) if columns else np.zeros((4 * len(names), 0))
+
+    def state_at(self, j: int) -> np.ndarray:
+        """Every member's state at grid index ``j``: the column of the last change at or before it."""
+        return self.columns[:, int(np.searchsorted(self.change_points, j, side="right")) - 1]
+
+
+def _ledger_points(changed: np.ndarray, grace_steps: int, starts: list[int]) -> np.ndarray:
     """The grid indices the ledger must see to give what it gives on every index: where the state
     changes (and the index before), where a change's grace ends (and before), and the ``starts``."""
-    size = signature.shape[1]
-    changed = np.zeros(size, dtype=bool)
-    changed[0] = True
-    if size > 1:
-        changed[1:] = np.any(signature[:, 1:] != signature[:, :-1], axis=0)
+    size = changed.size
     points = np.flatnonzero(changed)
     keep = {0, size - 1, *starts, *points.tolist(), *(points - 1).tolist()}
     for shift in (grace_steps - 1, grace_steps, grace_steps + 1):
@@ -228,10 +272,16 @@ def _ledger_points(signature: np.ndarray, grace_steps: int, starts: list[int]) -
     return np.array(sorted(k for k in keep if 0 <= k < size), dtype=np.int64)
 
 
+#: Grid points computed at a time: 2 minutes of the 10 ms grid. A block of 16 members takes about
+#: 45 MB while it is computed (60,000 points took 220 MB), and smaller blocks gain nothing in speed.
+BLOCK_POINTS = 12_000
+
+
 def analyze(path: str | Path, grid_s: float = GRID_S, start_s: float | None = None,
-            end_s: float | None = None) -> dict[str, Any]:
+            end_s: float | None = None, series: bool = False, block_points: int = BLOCK_POINTS) -> dict[str, Any]:
     """The report (see the module docstring); ``start_s``/``end_s``: a window, in seconds from the
-    run's first record."""
+    run's first record. ``series``: also every member's values on the whole grid (``_series``, for
+    the plot and the CSV), which the report itself does not need and which grows with the window."""
     if start_s is not None and end_s is not None and end_s <= start_s:
         raise ValueError(f"the window ends ({end_s:g} s) before it starts ({start_s:g} s)")
     tracks, _ = load_tracks(path, start_s, end_s)
@@ -244,28 +294,18 @@ def analyze(path: str | Path, grid_s: float = GRID_S, start_s: float | None = No
         raise ValueError(f"{path}: the run ends at {end:.3f} s, before the window starts")
     grid = np.arange(first, end + grid_s / 2, grid_s)
     names = sorted(tracks)
-    sampled = {n: _sample(tracks[n], grid) for n in names}
-    M = np.vstack([sampled[n]["M"] for n in names])
-    x = np.vstack([sampled[n]["x"] for n in names])
-    leader = np.vstack([sampled[n]["leader"] for n in names])
-    stable = np.vstack([sampled[n]["stable"] for n in names])
-    alive = ~np.isnan(M)
-    with np.errstate(all="ignore"):
-        mstar = np.where(alive.any(axis=0), np.nanmin(np.where(alive, M, np.inf), axis=0), np.nan)
-    agreed = np.all(~alive | ((stable == 1) & (leader == mstar)), axis=0) & alive.any(axis=0)
+    scan = _GridScan(tracks, names, grid, block_points)
+    mstar, agreed = scan.mstar, scan.agreed
     lasting = [(a, b, level) for a, b, level in stretches(mstar) if (b - a) * grid_s >= MIN_STRETCH_S]
     changes = [a for a, _, level in lasting if not np.isnan(level)]
     grace_s = max((t.grace_s for t in tracks.values() if t.grace_s is not None),
                   default=(defaults.STALENESS_TICKS + defaults.WINDOW) * defaults.TICK_MS / 1000.0)
-    heard = np.vstack([sampled[n]["heard"] for n in names])
-    signature = np.vstack([np.nan_to_num(M, nan=-1), np.nan_to_num(leader, nan=-1), np.nan_to_num(stable, nan=-1),
-                           heard])
-    views = _Views(names, tracks, sampled)
+    views = _Views(names, tracks, scan)
     overall = SafetyLedger(grace_s)
     per_change = [SafetyLedger(grace_s) for _ in changes]
     bounds = [*changes, grid.size]
     which = 0
-    for j in _ledger_points(signature, int(np.ceil(grace_s / grid_s)), changes).tolist():
+    for j in _ledger_points(scan.changed, int(np.ceil(grace_s / grid_s)), changes).tolist():
         state = views.at(j)
         overall.observe(float(grid[j]), *state)
         while which + 1 < len(bounds) and j >= bounds[which + 1]:
@@ -277,10 +317,7 @@ def analyze(path: str | Path, grid_s: float = GRID_S, start_s: float | None = No
         stop = bounds[i + 1]
         window = np.flatnonzero(agreed[start:stop])
         settled_at = start + int(window[0]) if window.size else None
-        residual = None
-        if settled_at is not None:
-            span = window + start
-            residual = float(np.nanmax(np.abs(np.where(alive[:, span], x[:, span] - mstar[span], np.nan))))
+        residual = None if settled_at is None else float(np.nanmax(scan.error[window + start]))
         ledger = per_change[i].to_dict()
         result_changes.append({
             "t_s": round(float(grid[start]), 3), "mstar": float(mstar[start]), "leader": int(mstar[start]),
@@ -294,7 +331,7 @@ def analyze(path: str | Path, grid_s: float = GRID_S, start_s: float | None = No
         disagreements.append({"from_s": round(float(grid[a]), 3), "to_s": round(float(grid[min(b, grid.size - 1)]), 3),
                               "duration_s": round(float((b - a) * grid_s), 3)})
     safety = overall.to_dict()
-    return {
+    result = {
         "path": str(path), "duration_s": round(float(end), 3), "members": names,
         "window_s": [round(float(grid[0]), 3), round(float(grid[-1]), 3)],
         "changes": result_changes, "disagreements": disagreements,
@@ -305,9 +342,13 @@ def analyze(path: str | Path, grid_s: float = GRID_S, start_s: float | None = No
                        "rejects": tracks[n].rejects} for n in names},
         "beliefs": [{"member": n, "beliefs": _beliefs(tracks[n], first, end)} for n in names],
         "notes": [note for n in names for note in tracks[n].notes],
-        "_series": {"grid": grid, "x": x, "mstar": mstar, "names": names, "M": M, "leader": leader,
-                    "stable": stable, "lasting": lasting},
     }
+    if series:
+        sampled = {n: _sample(tracks[n], grid) for n in names}
+        result["_series"] = {"grid": grid, "mstar": mstar, "names": names, "lasting": lasting,
+                             **{key: np.vstack([sampled[n][key] for n in names]) for key in ("x", "M", "leader",
+                                                                                             "stable")}}
+    return result
 
 
 def _beliefs(track: MemberTrack, first: float, end: float) -> list[dict[str, Any]]:
