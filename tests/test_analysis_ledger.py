@@ -14,7 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from leader_elect.record.analysis import analyze
+from leader_elect.record.analysis import analyze, write_csv
+from leader_elect.record.plot import thinned, write_plot
 from leader_elect.record.writer import Recorder
 
 TICK_NS = 10_000_000
@@ -110,26 +111,55 @@ def test_the_cli_takes_a_window_in_seconds_or_as_a_wall_time(departed_run: Path,
         assert refused.returncode == 2 and refused.stderr.strip(), (bad, refused.stdout)
 
 
+RULES7_RUN = Path(__file__).parent / "data" / "rules7-run"  # churn, a partition, a silent crash
+
+
 @pytest.mark.parametrize("window", [(None, None), (3.0, 9.0)])
 def test_the_grid_in_blocks_gives_the_report_of_the_whole_grid(window: tuple[float | None, float | None]) -> None:
     """Analysis computes its grid a block at a time (memory): any block size gives the same report,
-    to the last digit, as one block over the whole run. tests/data/rules7-run has churn, a partition
-    and a silent crash, so state changes fall on block edges."""
+    to the last digit, as one block over the whole run, also where state changes fall on a block's edge."""
     import numpy as np
 
-    run = Path(__file__).parent / "data" / "rules7-run"
     start_s, end_s = window
-    whole = analyze(run, start_s=start_s, end_s=end_s, series=True, block_points=10**9)
+    whole = analyze(RULES7_RUN, start_s=start_s, end_s=end_s, block_points=10**9)
     assert whole["changes"] and whole["disagreements"]
     for block_points in (1, 7, 1000):
-        blocks = analyze(run, start_s=start_s, end_s=end_s, series=True, block_points=block_points)
-        series, whole_series = blocks.pop("_series"), whole["_series"]
+        blocks = analyze(RULES7_RUN, start_s=start_s, end_s=end_s, block_points=block_points)
+        assert np.array_equal(blocks.pop("_series").mstar, whole["_series"].mstar, equal_nan=True)
         assert json.dumps(blocks, sort_keys=True) == json.dumps({k: v for k, v in whole.items() if k != "_series"},
                                                                 sort_keys=True), block_points
-        for key in ("grid", "x", "mstar", "M", "leader", "stable"):
-            assert np.array_equal(series[key], whole_series[key], equal_nan=True), key
 
 
-def test_the_series_is_made_only_when_asked_for(departed_run: Path) -> None:
-    assert "_series" not in analyze(departed_run)
-    assert analyze(departed_run, series=True)["_series"]["x"].shape[0] == 2
+def test_the_csv_written_in_blocks_is_the_csv_of_the_whole_grid(departed_run: Path, tmp_path: Path) -> None:
+    report = analyze(departed_run)
+    rows = write_csv(report, tmp_path / "whole.csv", block_points=10**9)
+    assert write_csv(report, tmp_path / "blocks.csv", block_points=7) == rows
+    assert (tmp_path / "blocks.csv").read_bytes() == (tmp_path / "whole.csv").read_bytes()
+    lines = (tmp_path / "whole.csv").read_text().splitlines()
+    assert len(lines) == rows + 1 and lines[0] == "t_s,member,x,M,mstar,leader,stable"
+    assert rows == 505 + 1000  # a ticks 5 s and counts as alive 50 ms after its last tick; b ticks 10 s
+
+
+def test_a_long_window_is_drawn_in_buckets_that_keep_every_extreme(tmp_path: Path) -> None:
+    """The plot draws at most PLOT_POINTS a line: in buckets, each estimate as its lowest and
+    highest there, so a spike shorter than a bucket is still drawn."""
+    import numpy as np
+
+    report = analyze(RULES7_RUN, block_points=10**9)
+    write_plot(report, tmp_path / "thin.png", points=100)
+    assert (tmp_path / "thin.png").read_bytes()[:4] == b"\x89PNG"
+    series = report["_series"]
+    (_, whole), = series.blocks(10**9)
+    for step in (1, 7, 64):
+        thin = thinned(series, step)
+        assert np.array_equal(thin["t"], series.grid[::step])
+        for key in ("M", "leader", "stable"):
+            assert np.array_equal(thin[key], whole[key][:, ::step], equal_nan=True), key
+        for i in range(len(series.names)):
+            for a in range(0, series.grid.size, step):
+                bucket = whole["x"][i, a:a + step]
+                if np.isnan(bucket).all():
+                    assert np.isnan(thin["low"][i, a // step]) and np.isnan(thin["high"][i, a // step])
+                else:
+                    assert thin["low"][i, a // step] == np.nanmin(bucket)
+                    assert thin["high"][i, a // step] == np.nanmax(bucket)

@@ -99,15 +99,14 @@ def analyze(
     if not path.exists():
         fail(f"{path}: no such file or folder")
     try:
-        result = run(path, start_s=_window_time(start, "--from", path), end_s=_window_time(end, "--to", path),
-                     series=plot is not None or csv_out is not None)
+        result = run(path, start_s=_window_time(start, "--from", path), end_s=_window_time(end, "--to", path))
     except ValueError as error:
         fail(str(error))
     if plot is not None:
         write_plot(result, plot)
     if csv_out is not None:
         write_csv(result, csv_out)
-    result.pop("_series", None)
+    result.pop("_series")
     if emit(result, as_json, indent=2):
         return
     low, high = result["window_s"]

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import csv
 import os
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -278,10 +279,9 @@ BLOCK_POINTS = 12_000
 
 
 def analyze(path: str | Path, grid_s: float = GRID_S, start_s: float | None = None,
-            end_s: float | None = None, series: bool = False, block_points: int = BLOCK_POINTS) -> dict[str, Any]:
+            end_s: float | None = None, block_points: int = BLOCK_POINTS) -> dict[str, Any]:
     """The report (see the module docstring); ``start_s``/``end_s``: a window, in seconds from the
-    run's first record. ``series``: also every member's values on the whole grid (``_series``, for
-    the plot and the CSV), which the report itself does not need and which grows with the window."""
+    run's first record. ``_series`` (a RunSeries) is what the plot and the CSV sample from."""
     if start_s is not None and end_s is not None and end_s <= start_s:
         raise ValueError(f"the window ends ({end_s:g} s) before it starts ({start_s:g} s)")
     tracks, _ = load_tracks(path, start_s, end_s)
@@ -343,11 +343,7 @@ def analyze(path: str | Path, grid_s: float = GRID_S, start_s: float | None = No
         "beliefs": [{"member": n, "beliefs": _beliefs(tracks[n], first, end)} for n in names],
         "notes": [note for n in names for note in tracks[n].notes],
     }
-    if series:
-        sampled = {n: _sample(tracks[n], grid) for n in names}
-        result["_series"] = {"grid": grid, "mstar": mstar, "names": names, "lasting": lasting,
-                             **{key: np.vstack([sampled[n][key] for n in names]) for key in ("x", "M", "leader",
-                                                                                             "stable")}}
+    result["_series"] = RunSeries(tracks, names, grid, mstar, lasting)
     return result
 
 
@@ -360,19 +356,41 @@ def _beliefs(track: MemberTrack, first: float, end: float) -> list[dict[str, Any
             for a, _, v in stretches(view)]
 
 
-def write_csv(result: dict[str, Any], path: str | Path) -> int:
-    series = result["_series"]
+@dataclass
+class RunSeries:
+    """What the plot and the CSV draw from: every member's ticks, the window's grid, M* on it and the
+    stretches of M* that lasted. Members are sampled on the grid only a block at a time, as they
+    are written or drawn (the whole grid of a long run does not fit in memory)."""
+
+    tracks: dict[str, MemberTrack]
+    names: list[str]
+    grid: np.ndarray
+    mstar: np.ndarray
+    lasting: list[tuple[int, int, float]]
+
+    def blocks(self, block_points: int = BLOCK_POINTS) -> Iterator[tuple[int, dict[str, np.ndarray]]]:
+        """(first grid index, every member's x, M, leader and stable there on: one row per member in
+        ``names`` order) for each block of the grid, in order."""
+        for a in range(0, self.grid.size, block_points):
+            sampled = [_sample(self.tracks[n], self.grid[a:a + block_points]) for n in self.names]
+            yield a, {key: np.vstack([s[key] for s in sampled]) for key in ("x", "M", "leader", "stable")}
+
+
+def write_csv(result: dict[str, Any], path: str | Path, block_points: int = BLOCK_POINTS) -> int:
+    """The long CSV of every live member at every grid time, written a block at a time."""
+    series: RunSeries = result["_series"]
     rows = 0
     with open(path, "w", newline="") as handle:
         out = csv.writer(handle)
         out.writerow(["t_s", "member", "x", "M", "mstar", "leader", "stable"])
-        for j, t in enumerate(series["grid"]):
-            for i, name in enumerate(series["names"]):
-                if np.isnan(series["M"][i, j]):
-                    continue
-                lead = series["leader"][i, j]
-                out.writerow([f"{t:.3f}", name, repr(float(series["x"][i, j])), repr(float(series["M"][i, j])),
-                              repr(float(series["mstar"][j])), "" if np.isnan(lead) else int(lead),
-                              int(series["stable"][i, j] == 1)])
-                rows += 1
+        for a, block in series.blocks(block_points):
+            for j in range(block["M"].shape[1]):
+                t, mstar = series.grid[a + j], repr(float(series.mstar[a + j]))
+                for i, name in enumerate(series.names):
+                    if np.isnan(block["M"][i, j]):
+                        continue
+                    lead = block["leader"][i, j]
+                    out.writerow([f"{t:.3f}", name, repr(float(block["x"][i, j])), repr(float(block["M"][i, j])),
+                                  mstar, "" if np.isnan(lead) else int(lead), int(block["stable"][i, j] == 1)])
+                    rows += 1
     return rows
