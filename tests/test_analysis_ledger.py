@@ -163,3 +163,19 @@ def test_a_long_window_is_drawn_in_buckets_that_keep_every_extreme(tmp_path: Pat
                 else:
                     assert thin["low"][i, a // step] == np.nanmin(bucket)
                     assert thin["high"][i, a // step] == np.nanmax(bucket)
+
+
+def test_replay_and_analysis_report_their_progress_in_bytes() -> None:
+    """What the CLI's progress bar shows: bytes done, rising to the run's size, once per member replayed
+    and once per file read."""
+    from leader_elect.record.reader import member_files
+    from leader_elect.record.replay import replay
+
+    chains = member_files(RULES7_RUN)
+    total = sum(file.stat().st_size for files in chains.values() for file in files)
+    for run, expected in ((lambda cb: replay(RULES7_RUN, progress=cb), len(chains)),
+                          (lambda cb: analyze(RULES7_RUN, progress=cb), sum(map(len, chains.values())))):
+        seen: list[tuple[int, int]] = []
+        run(lambda done, of, seen=seen: seen.append((done, of)))
+        assert len(seen) == expected and all(of == total for _, of in seen)
+        assert [done for done, _ in seen] == sorted(done for done, _ in seen) and seen[-1][0] == total

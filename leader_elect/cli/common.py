@@ -97,12 +97,14 @@ def load_spec(spec: str) -> Scenario:
         fail(str(error))
 
 
-def with_progress(job, total: int, quiet: bool):  # noqa: ANN001, ANN202
-    """Run a long job with a progress bar on stderr (kept off stdout so --json stays clean)."""
-    if total < 20000 or not sys.stderr.isatty():
+def with_progress(job, total: int, label: str, at_least: int = 20000):  # noqa: ANN001, ANN202
+    """Run ``job(progress)`` with a progress bar on stderr (kept off stdout so --json stays clean) when
+    stderr is a terminal and the job is ``at_least`` long in its units; ``progress(done, total)``,
+    or None without a bar."""
+    if total < at_least or not sys.stderr.isatty():
         return job(None)
     from rich.progress import Progress
 
     with Progress(transient=True) as bar:
-        task = bar.add_task("simulating", total=total)
+        task = bar.add_task(label, total=total)
         return job(lambda done, _total: bar.update(task, completed=done))

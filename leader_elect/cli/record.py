@@ -7,7 +7,10 @@ from pathlib import Path
 import typer
 
 from .app import JSON, app
-from .common import emit, fail
+from .common import emit, fail, with_progress
+
+#: Recordings smaller than this are read in a few seconds: no progress bar for them.
+PROGRESS_BYTES = 20 * 2**20
 
 logs_app = typer.Typer(no_args_is_help=True, help="Inspect and mend MCAP recordings.")
 
@@ -34,6 +37,13 @@ def logs_recover(
     emit(result, as_json, f"wrote {result['out']}: {result['messages']} messages ({result['note']})")
 
 
+def _run_bytes(path: Path) -> int:
+    """The size of a run's recordings: what the progress of reading them counts."""
+    from ..record.reader import member_files
+
+    return sum(file.stat().st_size for files in member_files(path).values() for file in files)
+
+
 @app.command()
 def replay(path: Path = typer.Argument(..., help="A run folder or one member's .mcap file."),
            as_json: bool = JSON) -> None:
@@ -43,7 +53,8 @@ def replay(path: Path = typer.Argument(..., help="A run folder or one member's .
     if not path.exists():
         fail(f"{path}: no such file or folder")
     try:
-        result = run(path)
+        result = with_progress(lambda progress: run(path, progress=progress), _run_bytes(path), "replaying",
+                               at_least=PROGRESS_BYTES)
     except FileNotFoundError as error:
         fail(str(error))
     if not emit(result, as_json, indent=2):
@@ -99,7 +110,9 @@ def analyze(
     if not path.exists():
         fail(f"{path}: no such file or folder")
     try:
-        result = run(path, start_s=_window_time(start, "--from", path), end_s=_window_time(end, "--to", path))
+        window = _window_time(start, "--from", path), _window_time(end, "--to", path)
+        result = with_progress(lambda progress: run(path, start_s=window[0], end_s=window[1], progress=progress),
+                               _run_bytes(path), "reading", at_least=PROGRESS_BYTES)
     except ValueError as error:
         fail(str(error))
     if plot is not None:

@@ -32,7 +32,7 @@ def simulate(
     if law not in LAWS:
         fail(f"--law {law!r} is not one of {', '.join(LAWS)}")
     parsed = load_spec(scenario)
-    trajectory = with_progress(lambda progress: run(parsed, law, progress=progress), parsed.horizon, as_json)  # type: ignore[arg-type]
+    trajectory = with_progress(lambda progress: run(parsed, law, progress=progress), parsed.horizon, "simulating")  # type: ignore[arg-type]
     result = summary(trajectory)
     if out is not None:
         rows = write_csv(trajectory, out)

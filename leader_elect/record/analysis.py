@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import csv
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -95,15 +95,29 @@ def run_start_ns(path: str | Path) -> int | None:
     return min(starts) if starts else None
 
 
-def _read_all(files: list[Path], between: tuple[int, int] | None) -> list[dict[str, Any]]:
+def _read_all(files: list[Path], between: tuple[int, int] | None,
+              progress: Callable[[int, int], None] | None = None) -> list[dict[str, Any]]:
+    """Every file's ticks, in order; ``progress(bytes read, bytes in all)`` after each file."""
+    sizes = [file.stat().st_size for file in files]
+    results: list[dict[str, Any]] = []
+
+    def read(ticks: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
+        done = 0
+        for size, result in zip(sizes, ticks, strict=True):
+            results.append(result)
+            done += size
+            if progress is not None:
+                progress(done, sum(sizes))
+        return results
+
     if len(files) > 1 and (os.cpu_count() or 1) > 1:
         with ProcessPoolExecutor(max_workers=min(len(files), os.cpu_count() or 1)) as pool:
-            return list(pool.map(_file_ticks, files, [between] * len(files)))
-    return [_file_ticks(file, between) for file in files]
+            return read(pool.map(_file_ticks, files, [between] * len(files)))
+    return read(_file_ticks(file, between) for file in files)
 
 
-def load_tracks(path: str | Path, start_s: float | None = None,
-                end_s: float | None = None) -> tuple[dict[str, MemberTrack], int]:
+def load_tracks(path: str | Path, start_s: float | None = None, end_s: float | None = None,
+                progress: Callable[[int, int], None] | None = None) -> tuple[dict[str, MemberTrack], int]:
     """Tracks per member; files are read in parallel (one worker per core) when there are several.
     With a window, only the chunks that overlap it (and LOOKBACK_S before it) are read."""
     jobs = [(member, file) for member, files in sorted(member_files(path).items()) for file in files]
@@ -113,7 +127,7 @@ def load_tracks(path: str | Path, start_s: float | None = None,
         low = t0 + int(((start_s or 0.0) - LOOKBACK_S) * 1e9)
         high = t0 + int(end_s * 1e9) if end_s is not None else 2**63 - 1
         between = (low, high)
-    results = _read_all([file for _, file in jobs], between)
+    results = _read_all([file for _, file in jobs], between, progress)
     parts: dict[str, list[dict[str, Any]]] = {}
     tracks: dict[str, MemberTrack] = {}
     for (member, file), result in zip(jobs, results, strict=True):
@@ -279,12 +293,14 @@ BLOCK_POINTS = 12_000
 
 
 def analyze(path: str | Path, grid_s: float = GRID_S, start_s: float | None = None,
-            end_s: float | None = None, block_points: int = BLOCK_POINTS) -> dict[str, Any]:
+            end_s: float | None = None, block_points: int = BLOCK_POINTS,
+            progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
     """The report (see the module docstring); ``start_s``/``end_s``: a window, in seconds from the
-    run's first record. ``_series`` (a RunSeries) is what the plot and the CSV sample from."""
+    run's first record; ``progress``: as files are read (``_read_all``). ``_series`` (a RunSeries)
+    is what the plot and the CSV sample from."""
     if start_s is not None and end_s is not None and end_s <= start_s:
         raise ValueError(f"the window ends ({end_s:g} s) before it starts ({start_s:g} s)")
-    tracks, _ = load_tracks(path, start_s, end_s)
+    tracks, _ = load_tracks(path, start_s, end_s, progress)
     if not tracks:
         raise ValueError(f"{path}: no tick records to analyse" + (" in that window" if start_s or end_s else ""))
     first = max(0.0, start_s or 0.0)

@@ -14,7 +14,8 @@ import base64
 import gc
 import os
 from collections import defaultdict
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -318,18 +319,30 @@ def received_message(record: dict[str, Any], legacy: bool = False) -> Message:
     return from_body(cls, record["message"])
 
 
-def replay(path: str | Path) -> dict[str, Any]:
+def replay(path: str | Path, progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+    """Every member of a run folder (or one file), replayed; ``progress(bytes done, bytes in all)`` is
+    called as each member's chain is done."""
     chains = member_files(path)
     if not chains:
         raise FileNotFoundError(f"no .mcap files at {path}")
+    sizes = {member: sum(f.stat().st_size for f in files) for member, files in chains.items()}
     # The longest chains first, so that no core is left with a long one at the end (and idle meanwhile).
-    jobs = sorted(chains.items(), key=lambda job: -sum(f.stat().st_size for f in job[1]))
+    jobs = sorted(chains.items(), key=lambda job: -sizes[job[0]])
     workers = min(len(jobs), os.cpu_count() or 1)
+    reports: list[MemberReplay] = []
+
+    def done(report: MemberReplay) -> None:
+        reports.append(report)
+        if progress is not None:
+            progress(sum(sizes[r.member] for r in reports), sum(sizes.values()))
+
     if workers > 1:  # members replay independently: one process per core
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            reports = list(pool.map(replay_member, *zip(*jobs, strict=True)))
+            for future in as_completed([pool.submit(replay_member, member, files) for member, files in jobs]):
+                done(future.result())
     else:
-        reports = [replay_member(member, files) for member, files in jobs]
+        for member, files in jobs:
+            done(replay_member(member, files))
     reports.sort(key=lambda report: report.member)
     return {"path": str(path), "members": [r.to_dict() for r in reports],
             "match": all(r.difference is None for r in reports),
