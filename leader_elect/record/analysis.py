@@ -246,10 +246,9 @@ class _GridScan:
         change_points: list[np.ndarray] = []
         columns: list[np.ndarray] = []
         last: np.ndarray | None = None
-        for a in range(0, size, block_points):
-            b = min(size, a + block_points)
-            sampled = [_sample(tracks[n], grid[a:b]) for n in names]
-            M, x, leader, stable = (np.vstack([s[key] for s in sampled]) for key in ("M", "x", "leader", "stable"))
+        for a, block in sampled_blocks(tracks, names, grid, block_points):
+            b = a + block["M"].shape[1]
+            M, x, leader, stable = block["M"], block["x"], block["leader"], block["stable"]
             alive = ~np.isnan(M)
             anyone = alive.any(axis=0)
             with np.errstate(all="ignore"):
@@ -259,7 +258,7 @@ class _GridScan:
             self.mstar[a:b] = mstar
             self.agreed[a:b] = np.all(~alive | ((stable == 1) & (leader == mstar)), axis=0) & anyone
             state = np.vstack([np.nan_to_num(M, nan=-1), np.nan_to_num(leader, nan=-1), np.nan_to_num(stable, nan=-1),
-                               np.vstack([s["heard"] for s in sampled])])
+                               block["heard"]])
             before = state[:, :1] if last is None else last
             moved = np.any(state != np.hstack([before, state[:, :-1]]), axis=0)
             if last is None:
@@ -385,11 +384,17 @@ class RunSeries:
     lasting: list[tuple[int, int, float]]
 
     def blocks(self, block_points: int = BLOCK_POINTS) -> Iterator[tuple[int, dict[str, np.ndarray]]]:
-        """(first grid index, every member's x, M, leader and stable there on: one row per member in
-        ``names`` order) for each block of the grid, in order."""
-        for a in range(0, self.grid.size, block_points):
-            sampled = [_sample(self.tracks[n], self.grid[a:a + block_points]) for n in self.names]
-            yield a, {key: np.vstack([s[key] for s in sampled]) for key in ("x", "M", "leader", "stable")}
+        """``sampled_blocks`` of this series."""
+        return sampled_blocks(self.tracks, self.names, self.grid, block_points)
+
+
+def sampled_blocks(tracks: dict[str, MemberTrack], names: list[str], grid: np.ndarray,
+                   block_points: int) -> Iterator[tuple[int, dict[str, np.ndarray]]]:
+    """(first grid index, every member sampled from there on: x, M, leader, stable, heard, one row per
+    member in ``names`` order) for each block of ``block_points`` of the grid, in order."""
+    for a in range(0, grid.size, block_points):
+        sampled = [_sample(tracks[n], grid[a:a + block_points]) for n in names]
+        yield a, {key: np.vstack([s[key] for s in sampled]) for key in ("x", "M", "leader", "stable", "heard")}
 
 
 def write_csv(result: dict[str, Any], path: str | Path, block_points: int = BLOCK_POINTS) -> int:
