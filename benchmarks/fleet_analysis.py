@@ -5,14 +5,21 @@ virtual-time network (leader_elect/sim/virtual.py: 10 ms ticks with random phase
 delays of 0.1-1 ms), each recorded by the daemon's own RecordingSink and Recorder on the
 virtual clock (so chunks span the second a live member's do). Every ``--churn-min``
 minutes the leader is killed (-9) and comes back 20 s later. Then the real ``analyze``
-(all of it, and a 5-minute window) and ``replay`` run over it, timed. Asserts nothing.
+(all of it, and a 5-minute window) and ``replay`` run over it, timed, ``--replays`` times;
+and ``leader-elect analyze`` once more in its own process, for its peak memory. ``--keep DIR``
+keeps the recording; ``--run DIR`` measures one kept before (to compare two checkouts on one
+recording) instead of synthesising. Asserts nothing.
 
     python benchmarks/fleet_analysis.py [--members 16] [--minutes 60] [--degree 4] [--churn-min 10] [--seed 1]
+                                        [--replays 1] [--keep DIR | --run DIR]
 """
 
 from __future__ import annotations
 
 import argparse
+import resource
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -75,39 +82,67 @@ def main() -> None:
     parser.add_argument("--degree", type=int, default=4)
     parser.add_argument("--churn-min", type=float, default=10.0)
     parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--no-replay", action="store_true", help="skip the (longer) replay")
+    parser.add_argument("--replays", type=int, default=1, help="times to replay (0: none)")
+    parser.add_argument("--keep", type=Path, help="synthesise into this folder and keep it")
+    parser.add_argument("--run", type=Path, help="measure this recording (an earlier --keep) instead")
     args = parser.parse_args()
+    if args.run is not None and args.keep is not None:
+        parser.error("--run measures a kept recording; --keep makes one: not both")
+    if args.run is not None and not member_files(args.run):
+        parser.error(f"--run {args.run}: no recording there")
+    if args.keep is not None and args.keep.exists() and any(args.keep.iterdir()):
+        parser.error(f"--keep {args.keep}: not empty (the new members' files would join what is there)")
     with tempfile.TemporaryDirectory() as folder:
-        run = Path(folder) / "fleet"
-        started = time.perf_counter()
-        made = synthesise(run, args.members, args.minutes, args.degree, args.churn_min, args.seed)
-        synth_s = time.perf_counter() - started
-        files = [f for chain in member_files(run).values() for f in chain]
-        size = sum(f.stat().st_size for f in files)
-        print(f"synthesised {args.members} members x {args.minutes:g} min (degree {args.degree}, "
-              f"{made['kills']} leader kills) in {synth_s:.0f} s: {len(files)} files, {size / 1e6:.0f} MB, "
-              f"{size / 1e6 / (args.members * args.minutes / 60):.1f} MB per member-hour", flush=True)
-        started = time.perf_counter()
-        report = analyze(run)
-        analyse_s = time.perf_counter() - started
-        print(f"analyze, all of it: {analyse_s:.1f} s; {len(report['changes'])} changes of leader, safety "
-              f"{report['safety']}", flush=True)
-        middle = args.minutes * 30.0
-        started = time.perf_counter()
-        analyze(run, start_s=middle, end_s=middle + 300.0)
-        print(f"analyze --from {middle:g} --to {middle + 300:g} (5 minutes): {time.perf_counter() - started:.1f} s",
-              flush=True)
-        if not args.no_replay:
-            reads = [read_file(f) for f in files]
-            records = sum(sum(read.counts.values()) for read in reads)
+        run = args.run or args.keep or Path(folder) / "fleet"
+        if args.run is None:
             started = time.perf_counter()
-            result = replay(run)
-            replay_s = time.perf_counter() - started
-            inputs = sum(m["inputs"] for m in result["members"])
-            messages = sum(read.receives for read in reads) + sum(m["messages_compared"] for m in result["members"])
-            print(f"replay: {replay_s:.0f} s, match {result['match']}; {records / replay_s:.0f} records/s, "
-                  f"{inputs / replay_s:.0f} inputs/s, {messages / replay_s:.0f} messages/s (received and sent)",
-                  flush=True)
+            made = synthesise(run, args.members, args.minutes, args.degree, args.churn_min, args.seed)
+            print(f"synthesised {args.members} members x {args.minutes:g} min (degree {args.degree}, "
+                  f"{made['kills']} leader kills) in {time.perf_counter() - started:.0f} s", flush=True)
+        measure(run)
+        for _ in range(args.replays):
+            measure_replay(run)
+
+
+def measure(run: Path) -> None:
+    """Size, ``analyze`` of all of it and of 5 minutes in the middle, and analyze's peak memory."""
+    chains = member_files(run)
+    files = [f for chain in chains.values() for f in chain]
+    size = sum(f.stat().st_size for f in files)
+    started = time.perf_counter()
+    report = analyze(run)
+    analyse_s = time.perf_counter() - started
+    hours = len(chains) * report["duration_s"] / 3600
+    print(f"{run}: {len(chains)} members x {report['duration_s'] / 60:.0f} min, {len(files)} files, "
+          f"{size / 1e6:.0f} MB, {size / 1e6 / hours:.1f} MB per member-hour", flush=True)
+    print(f"analyze, all of it: {analyse_s:.1f} s; {len(report['changes'])} changes of leader, safety "
+          f"{report['safety']}", flush=True)
+    middle = report["duration_s"] / 2
+    started = time.perf_counter()
+    analyze(run, start_s=middle, end_s=middle + 300.0)
+    print(f"analyze --from {middle:g} --to {middle + 300:g} (5 minutes): {time.perf_counter() - started:.1f} s",
+          flush=True)
+    # Its own process (with its workers) is this one's first child: the children's peak is its peak.
+    subprocess.run([sys.executable, "-m", "leader_elect", "analyze", str(run), "--json"], check=True,
+                   stdout=subprocess.DEVNULL)
+    print(f"leader-elect analyze, peak memory: {resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024:.0f} MB",
+          flush=True)
+
+
+def measure_replay(run: Path) -> None:
+    files = [f for chain in member_files(run).values() for f in chain]
+    reads = [read_file(f) for f in files]
+    records = sum(sum(read.counts.values()) for read in reads)
+    received = sum(read.receives for read in reads)
+    del reads
+    started = time.perf_counter()
+    result = replay(run)
+    replay_s = time.perf_counter() - started
+    inputs = sum(m["inputs"] for m in result["members"])
+    messages = received + sum(m["messages_compared"] for m in result["members"])
+    print(f"replay: {replay_s:.1f} s, match {result['match']}; {records / replay_s:.0f} records/s, "
+          f"{inputs / replay_s:.0f} inputs/s, {messages / replay_s:.0f} messages/s (received and sent)",
+          flush=True)
 
 
 if __name__ == "__main__":
