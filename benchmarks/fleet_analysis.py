@@ -131,10 +131,11 @@ def measure(run: Path) -> None:
 
 def measure_replay(run: Path) -> None:
     files = [f for chain in member_files(run).values() for f in chain]
-    reads = [read_file(f) for f in files]
-    records = sum(sum(read.counts.values()) for read in reads)
-    received = sum(read.receives for read in reads)
-    del reads
+    records = received = 0
+    for file in files:  # counted without decoding (a day's records would not fit in memory)
+        read = read_file(file, topics=set())
+        records += sum(read.counts.values())
+        received += read.receives
     started = time.perf_counter()
     result = replay(run)
     replay_s = time.perf_counter() - started
