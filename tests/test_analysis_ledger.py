@@ -23,8 +23,10 @@ START_NS = 1_800_000_000 * 10**9  # a wall-clock time, as real log times are
 CONFIG = {"staleness_ticks": 25, "window": 40}  # grace: (25 + 40) ticks of 10 ms = 0.65 s
 
 
-def record_member(run: Path, name: str, member_id: int, ticks: list[tuple[float, list[str], int | None, bool]]) -> None:
-    """One member's file: a tick every 10 ms with (t_s, endpoints heard, leader named, stable)."""
+def record_member(run: Path, name: str, member_id: int, ticks: list[tuple[float, list[str], int | None, bool]],
+                  cut: bool = False) -> None:
+    """One member's file: a tick every 10 ms with (t_s, endpoints heard, leader named, stable); ``cut``:
+    left as a kill -9 leaves it, without its end (its last records, since the last flush, lost)."""
     header = {"config": {"member_id": member_id, "endpoint": f"ep-{name}", **CONFIG}, "seeds": [], "tick_ms": 10,
               "bind": f"ep-{name}"}
     now = [START_NS]
@@ -36,7 +38,10 @@ def record_member(run: Path, name: str, member_id: int, ticks: list[tuple[float,
                   "leader": leader, "state": "stable" if stable else "electing"}
         recorder.write("/tick", record)
         recorder.maybe_flush()
-    recorder.close()
+    if cut:
+        recorder.abandon()
+    else:
+        recorder.close()
 
 
 def times(start_s: float, stop_s: float) -> list[float]:
@@ -179,3 +184,37 @@ def test_replay_and_analysis_report_their_progress_in_bytes() -> None:
         run(lambda done, of, seen=seen: seen.append((done, of)))
         assert len(seen) == expected and all(of == total for _, of in seen)
         assert [done for done, _ in seen] == sorted(done for done, _ in seen) and seen[-1][0] == total
+
+
+def killed_leader_run(run: Path, cut: bool, heard_until_s: float) -> Path:
+    """a (ID 1) leads; its recording ends at 4 s. b (ID 2) hears a until ``heard_until_s``, names it
+    stable until 5.3 s, elects, and leads from 6 s."""
+    record_member(run, "a", 1, [(t, ["ep-b"], 1, True) for t in times(0, 4)], cut=cut)
+    record_member(run, "b", 2, [(t, ["ep-a"] if t < heard_until_s else [], 1 if t < 5.3 else (None if t < 6 else 2),
+                                 not 5.3 <= t < 6) for t in times(0, 8)])
+    return run
+
+
+def test_a_killed_member_lived_until_the_others_stopped_hearing_it(tmp_path: Path) -> None:
+    """A kill -9 cuts the member's file at its last flush: it lived on while b still heard it (to 5 s),
+    and b named it only while it lived and for less than the grace after, so no departed leader."""
+    report = analyze(killed_leader_run(tmp_path / "run", cut=True, heard_until_s=5.0))
+    assert report["notes"] and "cut" in report["notes"][0]
+    assert report["safety"]["departed_stable_s"] == 0.0
+    assert report["changes"][1]["t_s"] == pytest.approx(5.0, abs=0.02)  # M* became 2 when a died
+
+
+def test_a_complete_recording_ends_where_its_member_left(tmp_path: Path) -> None:
+    """The same run with a's file complete (it stopped, and recorded its stop): it left at 4 s, and b
+    named it stable from the grace's end (4.7 s) to 5.3 s."""
+    report = analyze(killed_leader_run(tmp_path / "run", cut=False, heard_until_s=5.0))
+    assert report["safety"]["departed_stable_s"] == pytest.approx(0.6, abs=0.03)
+
+
+def test_a_cut_member_lives_on_for_at_most_a_flush_and_a_gap(tmp_path: Path) -> None:
+    """Were b to go on naming a among the neighbours it heard (to 7 s), a still died by CUT_TAIL_S
+    after its last record: its departure is not hidden for longer than its records can be lost."""
+    from leader_elect.record.analysis import CUT_TAIL_S
+
+    report = analyze(killed_leader_run(tmp_path / "run", cut=True, heard_until_s=7.0))
+    assert report["changes"][1]["t_s"] == pytest.approx(3.99 + CUT_TAIL_S, abs=0.03)

@@ -31,12 +31,16 @@ import numpy as np
 from ..core import defaults
 from ..core.safety import SafetyLedger, components_of
 from .reader import first_log_time, member_files, read_file
+from .writer import DEFAULT_FLUSH_MS
 
 GRID_S = 0.01
 ALIVE_GAP_S = 0.5
 TICK_SLACK_S = 0.05
 MIN_STRETCH_S = 0.5  # changes of M* closer than this (members starting one by one) are merged
 LOOKBACK_S = 1.0  # read this much before a window's start: the state at its start comes from there
+#: A member killed with -9 loses what it recorded since its last flush: its file is cut, and it
+#: lived on after its last recorded tick for at most a flush interval (and a gap's worth).
+CUT_TAIL_S = DEFAULT_FLUSH_MS / 1000.0 + ALIVE_GAP_S
 
 
 @dataclass
@@ -58,6 +62,9 @@ class MemberTrack:
     rejects: int = 0
     files: int = 0
     notes: list[str] = field(default_factory=list)
+    cut_log_times: list[int] = field(default_factory=list)  # the last tick of each file that was cut
+    #: tick index -> seconds: alive until then after that tick, the last before a cut (``_lived_on``)
+    lived_until: dict[int, float] = field(default_factory=dict)
 
 
 def _file_ticks(file: Path, between: tuple[int, int] | None = None) -> dict[str, Any]:
@@ -141,6 +148,8 @@ def load_tracks(path: str | Path, start_s: float | None = None, end_s: float | N
             track.grace_s = max(track.grace_s or 0.0, result["grace_s"])
         if not result["complete"]:
             track.notes.append(f"{file.name}: {result['note']}")
+            if result["log_time"].size:
+                track.cut_log_times.append(int(result["log_time"].max()))
         if result["member"] is None:
             parts.setdefault(member, []).append(result)
             continue
@@ -163,7 +172,30 @@ def load_tracks(path: str | Path, start_s: float | None = None, end_s: float | N
         track.heard = np.concatenate(heard)[order]
         for key in ("x", "M", "leader", "stable"):
             setattr(track, key, np.concatenate([p[key] for p in pieces])[order])
-    return {n: t for n, t in tracks.items() if t.t.size}, t0
+    tracks = {n: t for n, t in tracks.items() if t.t.size}
+    _lived_on(tracks, t0)
+    return tracks, t0
+
+
+def _lived_on(tracks: dict[str, MemberTrack], t0: int) -> None:
+    """Where a member's file was cut (a kill -9), its last records are lost, not its life: it counts
+    as alive, in its last recorded state, for as long after as any other member's ticks still name
+    it among the neighbours they heard (at most CUT_TAIL_S, and not past its own next tick). Without
+    this, the leader killed just before a flush seemed to leave up to a second early, and members
+    naming it while it lived were counted as naming a departed leader."""
+    for track in tracks.values():
+        if not track.cut_log_times or not track.endpoint:
+            continue
+        heard = [other.t[np.isin(other.heard, [i for i, s in enumerate(other.heard_sets) if track.endpoint in s])]
+                 for other in tracks.values() if other is not track]
+        times = np.concatenate(heard) if heard else np.zeros(0)
+        for log_time in track.cut_log_times:
+            index = int(np.searchsorted(track.t, (log_time - t0) / 1e9, side="right")) - 1
+            last = float(track.t[index])
+            upper = min(last + CUT_TAIL_S, float(track.t[index + 1]) if index + 1 < track.t.size else np.inf)
+            later = times[(times > last) & (times <= upper)]
+            if later.size:
+                track.lived_until[index] = float(later.max())
 
 
 def _sample(track: MemberTrack, grid: np.ndarray) -> dict[str, np.ndarray]:
@@ -172,9 +204,12 @@ def _sample(track: MemberTrack, grid: np.ndarray) -> dict[str, np.ndarray]:
     index = np.searchsorted(times, grid, side="right") - 1
     safe = np.clip(index, 0, len(times) - 1)
     # Alive while ticks keep coming: after the last tick before a gap longer than ALIVE_GAP_S (a crash,
-    # a stop, a restart) the member is dead from one TICK_SLACK_S on.
+    # a stop, a restart) the member is dead from one TICK_SLACK_S on, or where its file was cut, from
+    # when the others stopped hearing it.
     following = np.append(times[1:], np.inf)[safe]
     alive = (index >= 0) & ((following - times[safe] <= ALIVE_GAP_S) | (grid - times[safe] <= TICK_SLACK_S))
+    for last, until in track.lived_until.items():  # its file was cut there (``_lived_on``)
+        alive |= (index == last) & (grid <= until)
 
     def pick(values: np.ndarray) -> np.ndarray:
         return np.where(alive, values.astype(float)[safe], np.nan)
