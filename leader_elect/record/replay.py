@@ -330,11 +330,14 @@ def replay(path: str | Path, progress: Callable[[int, int], None] | None = None)
     jobs = sorted(chains.items(), key=lambda job: -sizes[job[0]])
     workers = min(len(jobs), os.cpu_count() or 1)
     reports: list[MemberReplay] = []
+    total, replayed = sum(sizes.values()), 0
 
     def done(report: MemberReplay) -> None:
+        nonlocal replayed
         reports.append(report)
+        replayed += sizes[report.member]
         if progress is not None:
-            progress(sum(sizes[r.member] for r in reports), sum(sizes.values()))
+            progress(replayed, total)
 
     if workers > 1:  # members replay independently: one process per core
         with ProcessPoolExecutor(max_workers=workers) as pool:
