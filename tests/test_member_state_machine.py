@@ -226,7 +226,8 @@ def estimate_body(head: bytes, news: bytes = NEWS) -> bytes:
 @pytest.mark.parametrize(("frames", "reason"), [
     ([TAG, b"ESTIMATE"], "frame-count"),
     ([b"LE/1", b"ESTIMATE", b'{"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1.0}'], "version"),
-    ([b"LE/4", b"HELLO", b"{}"], "version"),
+    ([b"LE/5", b"HELLO", b"{}"], "version"),
+    ([b"LE/3", b"HELLO", b"{}"], "version"),  # protocol v3: before claims were fenced
     ([TAG_V2, b"HELLO", b'{"id": 1, "endpoint": "tcp://a:1", "reply": false}'], "version"),
     ([TAG, b"ESTIMATE", b"{}"], "frame-count"),
     ([TAG, b"WHAT", b"{}"], "type"),

@@ -105,5 +105,5 @@ def test_exactly_one_command_runs_through_kill_join_id_change_and_leave(tmp_path
         children.wait_for(5)
         assert children.most == 1
         log = (tmp_path / f"member-{four.port}.log").read_text()
-        assert "started" in log and "SIGTERM to command" in log and "ended (exit 0)" in log
+        assert "started" in log and "SIGTERM to command" in log and "ended (exit 0, stopped)" in log
     print("live commands over time (s, owners):", children.timeline)

@@ -3,15 +3,21 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
 from ..core import defaults
 from .app import app
 from .common import check_name, fail
+
+if TYPE_CHECKING:
+    from ..node.settings import DaemonSettings
 
 
 @app.command()
@@ -51,6 +57,7 @@ def member(
     leader_command: str | None = typer.Option(None, "--leader-command", hidden=True,
                                               help="JSON list: the command of `leader-elect run`."),
     grace_s: float = typer.Option(5.0, "--grace-s", hidden=True, help="See `leader-elect run`."),
+    lease_ms: float | None = typer.Option(None, "--lease-ms", hidden=True, help="See `leader-elect run`."),
 ) -> None:
     """Run one member daemon until SIGTERM/SIGINT (then BYE to every neighbour, exit 0)."""
     from ..node.daemon import MemberDaemon
@@ -91,7 +98,9 @@ def member(
             fail("leader-elect run needs a command after --, for example: -- /usr/bin/my-scheduler --flag")
         if not grace_s > 0:
             fail(f"--grace-s must be > 0, got {grace_s!r}")
-        job = LeaderJob(command, grace_s, lambda text, event="job", level="info", **fields: None)
+        settings = _with_lease(settings, lease_ms)
+        lease_s = settings.config.work_lease_ticks * settings.tick_ms / 1000.0
+        job = LeaderJob(command, grace_s, lambda text, event="job", level="info", **fields: None, lease_s=lease_s)
 
     metrics = None
     try:
@@ -114,16 +123,43 @@ def member(
     raise typer.Exit(daemon.run())
 
 
+def _with_lease(settings: DaemonSettings, lease_ms: float | None) -> DaemonSettings:
+    """The settings of a `run` member: its command's lease in ticks (``--lease-ms``, or the default derived
+    from failure detection), refused when it cannot keep the command alive between two renewals."""
+    config, tick_ms = settings.config, settings.tick_ms
+    if lease_ms is None:
+        ticks = defaults.lease_ticks_for(config.staleness_ticks)
+    elif not math.isfinite(lease_ms) or lease_ms <= 0:
+        fail(f"--lease-ms must be a positive number of milliseconds, got {lease_ms!r}")
+    else:
+        ticks = max(1, math.ceil(lease_ms / tick_ms - 1e-9))
+    least = defaults.LEASE_MIN_RESTS * config.rest
+    if ticks < least:
+        fail(f"--lease-ms {ticks * tick_ms:g} is too short: the member renews its command's lease at every round, "
+             f"{config.rest * tick_ms:g} ms apart at rest, and the lease must span {defaults.LEASE_MIN_RESTS} of them "
+             f"(at least {least * tick_ms:g} ms), or a resting leader would lose its command")
+    try:
+        return replace(settings, config=replace(config, work_lease_ticks=ticks))
+    except ValueError as error:
+        fail(f"--lease-ms: {error}")
+        raise
+
+
 @app.command(context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
 def run(ctx: typer.Context,
         grace_s: float = typer.Option(5.0, "--grace-s", help="Seconds between SIGTERM and SIGKILL when the "
-                                      "command must stop.")) -> None:
+                                      "command must stop."),
+        lease_ms: float | None = typer.Option(None, "--lease-ms", help="The command's lease: its supervisor "
+                                              "kills it unless this member renews it within this many ms (default "
+                                              f"{defaults.LEASE_OF_STALENESS:g} x --detect-ms, 100).")) -> None:
     """A member (options as for `member`) that runs `-- CMD ARGS...` only while it is the stable leader.
 
-    Started when it becomes the stable leader, SIGTERM (then SIGKILL after --grace-s) when it
-    stops being the leader, leaves or is stopped; started again when leadership returns. The
-    command gets LEADER_ELECT_MEMBER and LEADER_ELECT_LEADER; it dies with the member, even on
-    kill -9. The member exits 0, or 1 if the command had to be killed after the grace period.
+    Started when it becomes the stable leader and no earlier leader's command can still be alive,
+    SIGTERM (then SIGKILL after --grace-s) when it stops being the leader, leaves or is stopped;
+    started again when leadership returns. Its supervisor kills it if this member stalls for longer
+    than --lease-ms. The command gets LEADER_ELECT_MEMBER, LEADER_ELECT_LEADER and
+    LEADER_ELECT_GENERATION (a fencing token); it dies with the member, even on kill -9. The member
+    exits 0, or 1 if the command had to be killed.
     """
     # Click drops the "--" that ends the member's options, so the split is read off argv itself.
     argv = sys.argv[sys.argv.index("run") + 1:] if "run" in sys.argv else list(ctx.args)
@@ -132,9 +168,9 @@ def run(ctx: typer.Context,
     split = argv.index("--")
     member_args: list[str] = []
     skip = False
-    for arg in argv[:split]:  # everything but our own --grace-s goes to the member
-        if skip or arg == "--grace-s" or arg.startswith("--grace-s="):
-            skip = arg == "--grace-s"
+    for arg in argv[:split]:  # everything but our own --grace-s and --lease-ms goes to the member
+        if skip or arg in ("--grace-s", "--lease-ms") or arg.startswith(("--grace-s=", "--lease-ms=")):
+            skip = arg in ("--grace-s", "--lease-ms")
             continue
         member_args.append(arg)
     command = argv[split + 1:]
@@ -142,5 +178,6 @@ def run(ctx: typer.Context,
         fail("usage: leader-elect run [member options] -- CMD [ARGS...]: the command is missing")
     group = typer.main.get_command(app)
     member_command = group.commands["member"]  # type: ignore[attr-defined]
-    member_command.main([*member_args, "--leader-command", json.dumps(command), "--grace-s", str(grace_s)],
+    lease = [] if lease_ms is None else ["--lease-ms", str(lease_ms)]
+    member_command.main([*member_args, "--leader-command", json.dumps(command), "--grace-s", str(grace_s), *lease],
                         prog_name="leader-elect member", standalone_mode=True)

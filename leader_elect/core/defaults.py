@@ -46,6 +46,21 @@ def rest_ticks_for(staleness_ticks: int) -> int:
     return max(1, min(REST_TICKS, staleness_ticks // REST_HEARD_PER_STALENESS))
 
 
+#: A `run` member's lease on its command (the supervisor kills it unless renewed within the lease), as a
+#: fraction of failure detection: a stalled leader's command is dead well before its neighbours even drop
+#: it, and the next leader, which waits for the old claim's hold (the lease, a rest and a margin) after
+#: the old leader's news stopped, is not slowed beyond a kill -9's failover (docs/SAFETY.md).
+LEASE_OF_STALENESS = 0.4
+#: The fewest rounds at rest that a lease must span: the member renews at each round, and one late
+#: round under load must not cost the leader its command.
+LEASE_MIN_RESTS = 2
+
+
+def lease_ticks_for(staleness_ticks: int) -> int:
+    """The default lease of a `run` member's command, in ticks."""
+    return max(1, round(staleness_ticks * LEASE_OF_STALENESS))
+
+
 #: The farthest, in hops, that the readout's confirmation news travels (docs/SAFETY.md): a member
 #: farther than this from the leader cannot confirm it, so this bounds the diameter served.
 NEWS_HOPS = 64

@@ -32,6 +32,13 @@ The rules, each written once below (why: docs/OPERATIONS.md, docs/PROTOCOL.md, d
    changed its ID waited a full ``window`` of rounds before it could say ``stable``, not
    ``staleness_ticks`` (``_rounds_before_stable``). Rules 3-6: a ceiling was not also low news, and
    the ``low`` slot carried only the lowest news that had arrived (or nothing).
+6. Rules 8, fencing (docs/SAFETY.md, "Never two at once"): a member's claim to the leader's work is
+   news too (``Claim``), relayed with every ESTIMATE and believed for its ``hold`` ticks after it last
+   advanced. A member that becomes the stable leader claims (``is_leader``) only once no other claim
+   is believed, under a generation one above the highest heard of (at least its wire tick, which only
+   grows); a ``run`` member's claim lasts until its work has stopped (``work_stopped``), anyone else's
+   until it stops leading. ``resume(missed)``, a stall longer than the staleness: claim nothing until
+   the readout is confirmed again from fresh news.              (``_claim_gate``, ``_claims_to_relay``)
 """
 
 
@@ -44,8 +51,8 @@ from typing import Any, NamedTuple
 
 from . import defaults, law
 from .excitation import DEFAULT_MOMENTUM, Excitation, excitation_from_dict
+from .protocol import MAX_CLAIMS, MAX_HOLD_TICKS, Advert, Bye, Claim, Estimate, EstimateV1, Hello, Message, check_advert
 from .protocol import MAX_ID as MAX_TICK
-from .protocol import Advert, Bye, Estimate, EstimateV1, Hello, Message, check_advert
 
 STABLE = "stable"
 ELECTING = "electing"
@@ -56,8 +63,11 @@ FALL_TOLERANCE = 0.01
 ADVERT_TTL = 3
 #: Behaviour revisions (module docstring). A recording names the revision it was made with, so
 #: replay runs it by the same rules; recordings made before revisions were named are rules 1.
-RULES = (1, 2, 3, 4, 5, 6, 7)
-CURRENT_RULES = 7
+RULES = (1, 2, 3, 4, 5, 6, 7, 8)
+CURRENT_RULES = 8
+#: Rules 8: ticks added to a claim's hold beyond the holder's lease and rest: a supervisor woken late
+#: and the kill of the command's group (docs/SAFETY.md, "Never two at once").
+CLAIM_MARGIN_TICKS = 3
 #: Rules 3: a confirmed readout must hold this many ticks in a row before it says ``stable``.
 CONFIRM_TICKS = 3
 #: Rules 3: news no longer believed is remembered this many ticks per hop it may travel, beyond
@@ -114,6 +124,10 @@ class MemberConfig:
     #: in ticks), or news of it is taken for older than what its earlier process said and refused,
     #: beyond its neighbours, until that is forgotten (``_note``).
     tick_epoch: int = 0
+    #: Rules 8: the lease (ticks) of work this member runs outside its own process while it leads (``run``:
+    #: the supervisor kills the command unless renewed within it); None: no such work, the claim ends as
+    #: the member stops leading.
+    work_lease_ticks: int | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.member_id, bool) or not isinstance(self.member_id, int) or self.member_id < 1:
@@ -143,6 +157,11 @@ class MemberConfig:
         if isinstance(self.tick_epoch, bool) or not isinstance(self.tick_epoch, int) or \
                 not 0 <= self.tick_epoch <= MAX_TICK_EPOCH:
             raise ValueError(f"tick_epoch must be an integer in [0, {MAX_TICK_EPOCH}], got {self.tick_epoch!r}")
+        if self.work_lease_ticks is not None and (
+                isinstance(self.work_lease_ticks, bool) or not isinstance(self.work_lease_ticks, int) or
+                not 1 <= self.work_lease_ticks <= MAX_HOLD_TICKS - self.rest - CLAIM_MARGIN_TICKS):
+            most = MAX_HOLD_TICKS - self.rest - CLAIM_MARGIN_TICKS
+            raise ValueError(f"work_lease_ticks must be an integer in [1, {most}], got {self.work_lease_ticks!r}")
         if self.rest_ticks is not None:
             if isinstance(self.rest_ticks, bool) or not isinstance(self.rest_ticks, int) or self.rest_ticks < 1:
                 raise ValueError(f"rest_ticks must be an integer >= 1, got {self.rest_ticks!r}")
@@ -156,6 +175,12 @@ class MemberConfig:
     def rest(self) -> int:
         """Ticks between rounds at rest."""
         return defaults.rest_ticks_for(self.staleness_ticks) if self.rest_ticks is None else self.rest_ticks
+
+    @property
+    def hold_ticks(self) -> int:
+        """Rules 8: for how many ticks after our news last advanced others believe our claim: our work's
+        lease (it dies within it once we stop renewing), our rest (we renew at every round) and a margin."""
+        return (self.work_lease_ticks or 0) + self.rest + CLAIM_MARGIN_TICKS
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> MemberConfig:
@@ -171,6 +196,7 @@ class MemberConfig:
             "window": self.window, "hello_every": self.hello_every, "initial_estimate": self.initial_estimate,
             "listen_ticks": self.listen_ticks, "isolation_ticks": self.isolation_ticks, "advertise": self.advertise,
             "rules": self.rules, "rest_ticks": self.rest_ticks, "tick_epoch": self.tick_epoch,
+            **({} if self.work_lease_ticks is None else {"work_lease_ticks": self.work_lease_ticks}),
         }
 
 
@@ -305,6 +331,14 @@ class Member:
         #: Rules 7: the news we last put in our ``low`` slot, by the member it is about: (value, our tick).
         self._told: dict[int, tuple[float, int]] = {}
         self._clock_before = 0  # our tick count before the current tick advanced it (``_due``)
+        #: Rules 8: claims by the member they are about: (tick, hops, our tick when it last advanced,
+        #: generation, hold); the highest generation heard of; our own claim.
+        self._claims: dict[int, tuple[int, int, int, int, int]] = {}
+        self.generation_seen = 0
+        self.holding = False  # our claim is held: we lead, or our work has not stopped yet
+        self.generation = 0  # the generation of our latest claim (0: never claimed)
+        self._released_at: int | None = None  # our tick when we released: announced for a while after
+        self.waiting_for: tuple[int, ...] = ()  # the stable leader, but other claims are still believed
         self._configure(config)
 
     def _configure(self, config: MemberConfig) -> None:
@@ -366,6 +400,8 @@ class Member:
                 self._hear_directly(message)
             if rules >= 3:
                 self._hear_news(message)
+            if rules >= 8 and (message.claims or message.generation):
+                self._hear_claims(message)
         elif kind is EstimateV1:
             known.x = message.x  # type: ignore[attr-defined]
         if kind is Advert and message.origin != self.member_id:  # type: ignore[attr-defined]
@@ -431,6 +467,8 @@ class Member:
         if config.rules >= 3:
             estimate: Message = Estimate.of(self.member_id, config.endpoint, config.tick_epoch + self.ticks, x,
                                             *self._news())
+            if config.rules >= 8:
+                estimate = estimate.fenced(self.generation_seen, self._claims_to_relay())
         else:
             estimate = EstimateV1(self.member_id, config.endpoint, self.ticks, x)
         step.sends = [(endpoint, estimate) for endpoint in order]
@@ -541,9 +579,51 @@ class Member:
         return self._done(step)
 
     def leave(self) -> Step:
-        """Graceful leave: BYE to every neighbour."""
+        """Graceful leave: BYE to every neighbour. Rules 8: the caller has stopped our work; a claim we hold
+        is released first, and said in one last ESTIMATE (a tick later than the last one), so that the
+        next leader need not wait for it to age out."""
         bye = Bye(self.member_id, self.config.endpoint)
-        return self._done(Step(sends=[(endpoint, bye) for endpoint in sorted(self.neighbours)]))
+        order = sorted(self.neighbours)
+        step = Step()
+        if self.config.rules >= 8 and self.holding and not self.listening:
+            self._release(step.events)
+            self.ticks += 1
+            self._clock_before = self.ticks
+            last = Estimate.of(self.member_id, self.config.endpoint, self.config.tick_epoch + self.ticks, self.x,
+                               *self._news()).fenced(self.generation_seen, self._claims_to_relay())
+            step.sends += [(endpoint, last) for endpoint in order]
+        step.sends += [(endpoint, bye) for endpoint in order]
+        return self._done(step)
+
+    def resume(self, missed: int) -> Step:
+        """Rules 8: the caller found that ``missed`` ticks passed without it running (a stall longer than the
+        staleness: SIGSTOP, swapping, a suspended VM). What we believe may be that old: claim nothing and
+        name no leader until the readout is confirmed again, from news heard after the stall (as after a
+        join: ``_rounds_before_stable`` rounds). A claim of work outside the process stays held until
+        ``work_stopped`` (its lease ran out meanwhile, or its supervisor is told to stop now)."""
+        if isinstance(missed, bool) or not isinstance(missed, int) or missed < 1:
+            raise ValueError(f"missed must be an integer >= 1, got {missed!r}")
+        step = Step()
+        if self.config.rules < 8:
+            return self._done(step)
+        self._history.clear()
+        self._confirmations, self._last_confirmed = 0, None
+        step.events.append(MemberEvent("resumed", {"missed_ticks": missed, "tick": self.ticks}))
+        step.events.extend(self._update_readout())
+        return self._done(step)
+
+    def work_stopped(self) -> Step:
+        """Rules 8: the caller's work outside the process (``run``'s command) is known to be gone: release
+        our claim, unless we lead again (the caller starts the work again)."""
+        step = Step()
+        if self.holding and not self.readout.is_leader:
+            self._release(step.events)
+        return self._done(step)
+
+    def _release(self, events: list[MemberEvent]) -> None:
+        self.holding = False
+        self._released_at = self.ticks
+        events.append(MemberEvent("claim-released", {"generation": self.generation, "tick": self.ticks}))
 
     def _done(self, step: Step) -> Step:
         step.readout = self.readout
@@ -751,6 +831,8 @@ class Member:
         if candidate is None:
             return NO_LEADER
         is_leader = self.x == self.member_id == candidate
+        if is_leader and self.config.rules >= 8 and not self.holding:
+            is_leader = self._claim_gate()
         held = self.readout
         if held.leader == candidate and held.is_leader == is_leader and held.state == STABLE:
             return held  # the same readout: no new object each round
@@ -768,14 +850,92 @@ class Member:
         return min(self.config.window, self.config.staleness_ticks)
 
     def _update_readout(self) -> list[MemberEvent]:
+        waiting = self.waiting_for
         new = self._compute_readout()
+        events = []
+        if self.waiting_for != waiting and self.waiting_for:
+            events.append(MemberEvent("claim-waiting", {"holders": list(self.waiting_for), "tick": self.ticks}))
         if new is self.readout or new == self.readout:
-            return []
+            return events
         old, self.readout = self.readout, new
-        return [MemberEvent("leader-changed", {
+        if self.config.rules >= 8:
+            if new.is_leader and not self.holding:
+                self._claim(events)
+            elif not new.is_leader and self.holding and self.config.work_lease_ticks is None:
+                self._release(events)
+        if not new.is_leader:
+            self.waiting_for = self.waiting_for if new.leader == self.member_id else ()
+        events.append(MemberEvent("leader-changed", {
             "old_leader": old.leader, "leader": new.leader, "state": new.state, "is_leader": new.is_leader,
-            "tick": self.ticks,
-        })]
+            "tick": self.ticks, **({"generation": self.generation} if new.is_leader and self.config.rules >= 8 else {}),
+        }))
+        return events
+
+    # --- fencing (rules 8) ------------------------------------------------------
+
+    def _claim_gate(self) -> bool:
+        """Rules 8: may the stable leader that we are claim now? Only while no other member's claim is
+        believed (its holder may still run the work: it has not said it released, and its news has not
+        been silent for its hold). Sets ``waiting_for``."""
+        ticks = self.ticks
+        self.waiting_for = tuple(sorted(origin for origin, (_, _, heard_at, _, hold) in self._claims.items()
+                                        if hold and ticks - heard_at <= hold))
+        return not self.waiting_for
+
+    def _claim(self, events: list[MemberEvent]) -> None:
+        """Take the claim: a generation above every one heard of, and at least our wire tick, which only grows
+        (across restarts too: ``tick_epoch``), so that a later leader's token is greater."""
+        self.generation = max(self.generation_seen + 1, self.config.tick_epoch + self.ticks)
+        self.generation_seen = self.generation
+        self.holding = True
+        self._released_at = None
+        self.waiting_for = ()
+        events.append(MemberEvent("claim-taken", {"generation": self.generation, "tick": self.ticks}))
+
+    def _hear_claims(self, message: Estimate) -> None:
+        """Rules 8: note the claims the sender relays (its own among them), as ``_note`` notes news: only a
+        later tick of the claim's member replaces what we have; and the highest generation heard of."""
+        if message.generation > self.generation_seen:
+            self.generation_seen = message.generation
+        ticks, own = self.ticks, self.member_id
+        for origin, tick, hops, generation, hold in message.claims:
+            if generation > self.generation_seen:
+                self.generation_seen = generation
+            if origin == own or hops >= NEWS_HOPS:
+                continue
+            held = self._claims.get(origin)
+            if held is None or tick > held[0]:
+                self._claims[origin] = (tick, hops + 1, ticks, generation, hold)
+
+    def _claims_to_relay(self) -> tuple[Claim, ...]:
+        """Rules 8: our own claim (held, or released lately: said for a staleness so that whoever believes
+        it hears it end) and the claims that advanced since our last round (relayed once per hop, as news
+        is), holding ones first, at most MAX_CLAIMS. Claims long silent are forgotten here."""
+        config, ticks = self.config, self.ticks
+        claims = []
+        if self.holding or (self._released_at is not None and ticks - self._released_at <= config.staleness_ticks):
+            claims.append(Claim(self.member_id, config.tick_epoch + ticks, 0, self.generation,
+                                config.hold_ticks if self.holding else 0))
+        if self._claims:
+            since = self._clock_before
+            horizon = ticks - config.staleness_ticks - NEWS_MEMORY_TICKS_PER_HOP * NEWS_HOPS
+            for origin in [o for o, entry in self._claims.items() if entry[2] + entry[4] < horizon]:
+                del self._claims[origin]
+            fresh = sorted(((not entry[4], origin), Claim(origin, entry[0], entry[1], entry[3], entry[4]))
+                           for origin, entry in self._claims.items() if entry[2] >= since)
+            claims += [claim for _, claim in fresh[:MAX_CLAIMS - len(claims)]]
+        return tuple(claims)
+
+    def leader_generation(self) -> int | None:
+        """The generation of the stable leader's claim as we know it: ours while we lead, else the latest
+        claim heard from our readout's leader (None: none heard, or no stable leader)."""
+        if self.readout.is_leader:
+            return self.generation
+        leader = self.readout.leader
+        if leader is None or self.readout.state != STABLE:
+            return None
+        entry = self._claims.get(leader)
+        return None if entry is None or not entry[4] else entry[3]
 
     # --- views ----------------------------------------------------------------
 
@@ -785,12 +945,15 @@ class Member:
     def leader_view(self) -> dict[str, Any]:
         return {"member": self.member_id, "leader": self.readout.leader, "state": self.readout.state,
                 "estimate": self.x, "is_leader": self.readout.is_leader, "tick": self.ticks,
-                "leader_value": self.leader_value()}
+                "leader_value": self.leader_value(), "generation": self.leader_generation()}
 
     def status_view(self) -> dict[str, Any]:
         """What ``status`` shows of the member besides the leader fields (changes nothing)."""
         return {"joining": self.listening, "neighbours": self.neighbour_view(),
-                "duplicate_ids": sorted(self.duplicates), "k": self._last_k, "pace_ticks": self.pace}
+                "duplicate_ids": sorted(self.duplicates), "k": self._last_k, "pace_ticks": self.pace,
+                "claim": {"holding": self.holding, "generation": self.generation,
+                          "generation_seen": self.generation_seen, "waiting_for": list(self.waiting_for),
+                          "hold_ticks": self.config.hold_ticks}}
 
     def neighbour_view(self) -> list[dict[str, Any]]:
         return [{"endpoint": e, "id": n.id, "estimate": n.x, "age_ticks": self.ticks - n.last_heard}

@@ -1,17 +1,21 @@
-"""Wire protocol v3: versioned frames with a strict decoder (docs/PROTOCOL.md).
+"""Wire protocol v4: versioned frames with a strict decoder (docs/PROTOCOL.md).
 
 ESTIMATE, sent by every member to every neighbour every round, is one binary frame:
 
-    [ b"LE/3" b"E" FIELDS (struct ESTIMATE_FIELDS) ENDPOINT (UTF-8) ]
+    [ b"LE/4" b"E" FIELDS (struct ESTIMATE_FIELDS) ENDPOINT_LENGTH (u16) ENDPOINT (UTF-8) SECTIONS ]
+
+SECTIONS is zero or more (kind u8, length u16, payload): what later features add travels as a
+section of its own kind, and a member skips the kinds it does not know, so the frame need not
+change version for each (v4's one kind: CLAIMS, the fencing news of docs/SAFETY.md).
 
 Every other message is three ZeroMQ frames:
 
-    [ b"LE/3", TYPE (ASCII), BODY (UTF-8 JSON object) ]
+    [ b"LE/4", TYPE (ASCII), BODY (UTF-8 JSON object) ]
 
 Why the estimate is binary: a member decodes one per neighbour per round, and after a rest
 the JSON path ran cold, ten times slower than warm (profiled); one frame also halves the socket
-calls per message. Members of protocol v1 or v2 (``LE/1``, ``LE/2``) are refused with the
-reason ``version``; replay of recordings made with raw frames still decodes them (``legacy``).
+calls per message. Members of protocol v1, v2 or v3 (``LE/1``, ``LE/2``, ``LE/3``) are refused
+with the reason ``version``; replay of recordings made with raw frames still decodes them (``legacy``).
 
 Decoding is strict: exact frame count, tag and type; size limits; a JSON object
 with exactly the expected fields, of the expected types, finite and in range.
@@ -27,9 +31,10 @@ import math
 import struct
 from collections.abc import Callable
 from dataclasses import dataclass, fields
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
-TAG = b"LE/3"
+TAG = b"LE/4"
+TAG_V3 = b"LE/3"  # members before claims were fenced (refused on the wire)
 TAG_V2 = b"LE/2"  # recordings of raw frames made while ESTIMATE was JSON too
 TAG_V1 = b"LE/1"  # recordings made before the ESTIMATE carried its confirmation fields
 #: The start of an ESTIMATE's one frame: the tag and the type code.
@@ -37,6 +42,18 @@ ESTIMATE_HEAD = TAG + b"E"
 #: id, tick, x, low present (0 or 1), low (0.0 when absent), low_from, low_tick, low_hops, ceiling,
 #: ceiling_tick, ceiling_hops; little-endian, no padding. The endpoint's UTF-8 fills the rest.
 ESTIMATE_FIELDS = struct.Struct("<QQdBdQQHQQH")
+ENDPOINT_LENGTH = struct.Struct("<H")
+#: A section's head: its kind and the length of its payload.
+SECTION_HEAD = struct.Struct("<BH")
+#: Section kind 1, CLAIMS: the highest generation heard of (u64), the number of claims (u8), and each
+#: claim (``Claim``): origin, its tick, hops, its generation, hold ticks (0: released).
+SECTION_CLAIMS = 1
+CLAIMS_HEAD = struct.Struct("<QB")
+CLAIM_FIELDS = struct.Struct("<QQHQH")
+#: At most this many claims in one ESTIMATE: a connected component has one holder, two in a handover.
+MAX_CLAIMS = 8
+MAX_HOLD_TICKS = 65535
+MAX_SECTIONS_BYTES = 1024
 MAX_HOPS = 4096
 MAX_BODY_BYTES = 16 * 1024
 MAX_ENDPOINT_CHARS = 256
@@ -97,6 +114,11 @@ class Estimate(Message):
     ceiling_hops: int = 0
     type: ClassVar[bytes] = b"ESTIMATE"
     peer: ClassVar[bool] = True
+    #: Rules 8 (docs/SAFETY.md, "Fencing"): the highest generation the sender has heard of, and the claims
+    #: it relays (``Claim``). Not dataclass fields: an ESTIMATE that carries none has only the eleven
+    #: fields in its instance dict, as before, so recordings of earlier rules replay bit for bit.
+    generation: ClassVar[int] = 0
+    claims: ClassVar[tuple[Claim, ...]] = ()
 
     @classmethod
     def of(cls, *values: Any) -> Estimate:
@@ -106,6 +128,32 @@ class Estimate(Message):
         made = object.__new__(cls)
         made.__dict__.update(zip(_ESTIMATE_FIELD_NAMES, values, strict=True))
         return made
+
+    def fenced(self, generation: int, claims: tuple[Claim, ...]) -> Estimate:
+        """This ESTIMATE carrying the claims section (itself when there is nothing to carry)."""
+        if generation or claims:
+            self.__dict__["generation"] = generation
+            self.__dict__["claims"] = claims
+        return self
+
+    def __eq__(self, other: object) -> bool:  # the instance dict: the fields and the claims section
+        return type(other) is Estimate and vars(self) == vars(other)
+
+    def __hash__(self) -> int:
+        return hash(tuple(vars(self).values()))
+
+
+class Claim(NamedTuple):
+    """A member's claim to the leader's work, as relayed (docs/SAFETY.md, "Fencing"): ``origin`` at its
+    tick ``tick``, ``hops`` from the sender, under generation ``generation``; ``hold`` > 0 while it may
+    hold the work, which is believed for ``hold`` ticks after its news last advanced (its lease, its rest
+    and a margin); 0 once it has released."""
+
+    origin: int
+    tick: int
+    hops: int
+    generation: int
+    hold: int
 
 
 @dataclass(frozen=True)
@@ -221,10 +269,17 @@ def encode(message: Message) -> list[bytes]:
 def encode_estimate(message: Estimate) -> bytes:
     """An ESTIMATE's one frame (docs/PROTOCOL.md, "ESTIMATE")."""
     low = message.low
-    return ESTIMATE_HEAD + ESTIMATE_FIELDS.pack(
+    endpoint = message.endpoint.encode()
+    frame = ESTIMATE_HEAD + ESTIMATE_FIELDS.pack(
         message.id, message.tick, message.x, low is not None, 0.0 if low is None else low, message.low_from,
         message.low_tick, message.low_hops, message.ceiling, message.ceiling_tick, message.ceiling_hops) + \
-        message.endpoint.encode()
+        ENDPOINT_LENGTH.pack(len(endpoint)) + endpoint
+    if message.generation or message.claims:
+        claims = message.claims
+        payload = CLAIMS_HEAD.pack(message.generation, len(claims)) + \
+            b"".join([CLAIM_FIELDS.pack(*claim) for claim in claims])
+        frame += SECTION_HEAD.pack(SECTION_CLAIMS, len(payload)) + payload
+    return frame
 
 
 #: An ESTIMATE's fields as ``_ENCODER`` writes them (the same bytes: tested), without building a dict:
@@ -240,8 +295,12 @@ def json_body(message: Message) -> bytes:
     if type(message) is Estimate:
         m: Estimate = message  # type: ignore[assignment]
         low = "null" if m.low is None else float.__repr__(m.low)
-        return (_ESTIMATE_JSON % (m.id, _json_string(m.endpoint), m.tick, float.__repr__(m.x), low, m.low_from,
-                                  m.low_tick, m.low_hops, m.ceiling, m.ceiling_tick, m.ceiling_hops)).encode()
+        text = _ESTIMATE_JSON % (m.id, _json_string(m.endpoint), m.tick, float.__repr__(m.x), low, m.low_from,
+                                 m.low_tick, m.low_hops, m.ceiling, m.ceiling_tick, m.ceiling_hops)
+        if m.generation or m.claims:  # the claims section, only when there is one (``Estimate.fenced``)
+            claims = ",".join([f"[{o},{t},{h},{g},{k}]" for o, t, h, g, k in m.claims])
+            text = f'{text[:-1]},"generation":{m.generation},"claims":[{claims}]}}'
+        return text.encode()
     return _ENCODER.encode(message.body()).encode()
 
 
@@ -292,8 +351,10 @@ def decode(frames: list[bytes], legacy: bool = False) -> Message:
     return from_body(cls, body)
 
 
-_ENDPOINT_AT = len(ESTIMATE_HEAD) + ESTIMATE_FIELDS.size
-_MAX_ESTIMATE_BYTES = _ENDPOINT_AT + 4 * MAX_ENDPOINT_CHARS  # UTF-8: at most 4 bytes a character
+_LENGTH_AT = len(ESTIMATE_HEAD) + ESTIMATE_FIELDS.size
+_ENDPOINT_AT = _LENGTH_AT + ENDPOINT_LENGTH.size
+#: UTF-8: at most 4 bytes a character; then the sections.
+_MAX_ESTIMATE_BYTES = _ENDPOINT_AT + 4 * MAX_ENDPOINT_CHARS + MAX_SECTIONS_BYTES
 _NO_LOW = bytes(8)
 _LOW_AT = len(ESTIMATE_HEAD) + struct.calcsize("<QQdB")
 
@@ -311,10 +372,15 @@ def decode_estimate(frame: bytes) -> Estimate:
                                     f"{_MAX_ESTIMATE_BYTES}")
     id_, tick, x, has_low, low, low_from, low_tick, low_hops, ceiling, ceiling_tick, ceiling_hops = \
         ESTIMATE_FIELDS.unpack_from(frame, len(ESTIMATE_HEAD))
+    (length,) = ENDPOINT_LENGTH.unpack_from(frame, _LENGTH_AT)
+    sections_at = _ENDPOINT_AT + length
+    if sections_at > len(frame) or length > 4 * MAX_ENDPOINT_CHARS:
+        raise ProtocolError("size", f"an endpoint of {length} bytes in an ESTIMATE of {len(frame)}")
     try:
-        endpoint = frame[_ENDPOINT_AT:].decode("utf-8")
+        endpoint = frame[_ENDPOINT_AT:sections_at].decode("utf-8")
     except UnicodeDecodeError as error:
         raise ProtocolError("endpoint", str(error)[:80]) from None
+    generation, claims = _sections(frame, sections_at) if sections_at < len(frame) else (0, ())
     if has_low == 0 and frame[_LOW_AT:_LOW_AT + 8] == _NO_LOW:
         low = None
     elif has_low != 1:
@@ -325,17 +391,65 @@ def decode_estimate(frame: bytes) -> Estimate:
             math.isfinite(x) and (low is None or math.isfinite(low)) and endpoint.startswith("tcp://") and \
             len(endpoint) <= MAX_ENDPOINT_CHARS:
         return Estimate.of(id_, endpoint, tick, x, low, low_from, low_tick, low_hops, ceiling, ceiling_tick,
-                           ceiling_hops)
+                           ceiling_hops).fenced(generation, claims)
     body = {"id": id_, "endpoint": endpoint, "tick": tick, "x": x, "low": low, "low_from": low_from,
             "low_tick": low_tick, "low_hops": low_hops, "ceiling": ceiling, "ceiling_tick": ceiling_tick,
             "ceiling_hops": ceiling_hops}
     return _from_fields(Estimate, body)  # type: ignore[return-value]  # raises: the precise reason
 
 
+def _sections(frame: bytes, at: int) -> tuple[int, tuple[Claim, ...]]:
+    """The sections after an ESTIMATE's endpoint: (generation, claims) from CLAIMS, other kinds skipped
+    (a later protocol's, which this member does not read); ProtocolError if they do not fill the frame."""
+    generation, claims = 0, ()
+    while at < len(frame):
+        if at + SECTION_HEAD.size > len(frame):
+            raise ProtocolError("section", f"{len(frame) - at} bytes left, less than a section's head")
+        kind, length = SECTION_HEAD.unpack_from(frame, at)
+        at += SECTION_HEAD.size
+        if at + length > len(frame):
+            raise ProtocolError("section", f"section {kind} of {length} bytes, {len(frame) - at} left")
+        if kind == SECTION_CLAIMS:
+            generation, claims = _claims_section(frame[at:at + length])
+        at += length
+    return generation, claims
+
+
+def _claims_section(payload: bytes) -> tuple[int, tuple[Claim, ...]]:
+    if len(payload) < CLAIMS_HEAD.size:
+        raise ProtocolError("claims", f"a CLAIMS section of {len(payload)} bytes")
+    generation, count = CLAIMS_HEAD.unpack_from(payload)
+    if count > MAX_CLAIMS or len(payload) != CLAIMS_HEAD.size + count * CLAIM_FIELDS.size:
+        raise ProtocolError("claims", f"{count} claims in {len(payload)} bytes (at most {MAX_CLAIMS})")
+    claims = tuple([Claim(*CLAIM_FIELDS.unpack_from(payload, CLAIMS_HEAD.size + i * CLAIM_FIELDS.size))
+                    for i in range(count)])
+    return _checked_claims(generation, claims)
+
+
+def _checked_claims(generation: Any, claims: Any) -> tuple[int, tuple[Claim, ...]]:
+    """The claims section's values in range (the same checks from the wire and from a recording)."""
+    _integer("generation", generation, 0, MAX_ID)
+    if not isinstance(claims, (list, tuple)) or len(claims) > MAX_CLAIMS:
+        raise ProtocolError("claims", f"not a list of at most {MAX_CLAIMS} claims")
+    checked = []
+    for claim in claims:
+        if not isinstance(claim, (list, tuple)) or len(claim) != 5:
+            raise ProtocolError("claims", repr(claim)[:40])
+        origin, tick, hops, claim_generation, hold = claim
+        checked.append(Claim(_id(origin), _integer("tick", tick, 0, MAX_ID), _integer("hops", hops, 0, MAX_HOPS),
+                             _integer("generation", claim_generation, 0, MAX_ID),
+                             _integer("hold", hold, 0, MAX_HOLD_TICKS)))
+    return generation, tuple(checked)
+
+
 def from_body(cls: type[Message], body: Any) -> Message:
     """A decoded JSON body -> a message of ``cls``, with every check ``decode`` makes on the fields
     (replay rebuilds recorded messages here without encoding them to JSON again)."""
     if cls is Estimate:  # most of what members receive and replay decodes
+        if isinstance(body, dict) and "claims" in body:  # rules 8: the claims section, then the fields
+            body = dict(body)
+            generation, claims = _checked_claims(body.pop("generation", None), body.pop("claims"))
+            return from_body(Estimate, body).fenced(generation, claims)  # type: ignore[attr-defined]
         fast = _plain_estimate(body)
         if fast is not None:
             return fast

@@ -143,12 +143,19 @@ class MemberDaemon:
         self._feed("start", self.member.start)
         last_tick = time.monotonic()  # when the last tick was due
         elapsed = 1  # ticks from last_tick to the next one: the member's pace when it was due
+        self._loop_at = time.monotonic()
+        stall_s = self.member.config.staleness_ticks * self.tick_s
         try:
-            while not self.stopping:
+            while not self.stopping or self.job.busy:  # leaving: the command stops first, renewed meanwhile
                 # Resting, it sleeps the whole rest: waking for each message cost a third more CPU
                 # at rest, and bought little (docs/OPERATIONS.md, "Rest"). A lost link ends it.
                 next_tick = last_tick + elapsed * self.tick_s
-                if self.transport.wait(next_tick):
+                ready = self.transport.wait(next_tick)
+                now = time.monotonic()
+                if now - self._loop_at > stall_s:  # we did not run: what we believe may be that old
+                    self._resume(now - self._loop_at, now)
+                self._loop_at = now
+                if ready:
                     for frames, user in self.transport.drain():
                         self._handle(frames, user)
                 lost = self.transport.take_lost()
@@ -166,7 +173,7 @@ class MemberDaemon:
                     step = self._feed("tick", functools.partial(self.member.tick, elapsed),
                                       tick_details(elapsed))
                     self.ticks += 1
-                    self.job.follow(step.readout.is_leader, self.member.member_id, now)
+                    self._follow_job(step.readout.is_leader, now)
                     self.control.due(now)
                     if self.ticks % METRICS_EVERY_TICKS == 0:
                         self.metrics.publish(self.metrics_snapshot())
@@ -183,6 +190,23 @@ class MemberDaemon:
             code = self.job.stop()
             self.close()
         return code
+
+    def _follow_job(self, leading: bool, now: float) -> None:
+        """The job follows the claim (not while we are leaving); once its command is gone and we do not lead,
+        the member releases the claim, which lets the next leader start its own (``leave`` releases it
+        when we leave)."""
+        member = self.member
+        self.job.follow(leading and not self.stopping, member.member_id, member.generation, now)
+        if member.holding and not self.job.busy and member.config.work_lease_ticks is not None and \
+                not member.readout.is_leader:
+            self._feed("work-stopped", member.work_stopped)
+
+    def _resume(self, gap_s: float, now: float) -> None:
+        missed = max(1, int(gap_s / self.tick_s))
+        self._log(f"the loop did not run for {gap_s * 1000:.0f} ms (stopped, swapped or starved): claiming nothing "
+                  "until the readout is confirmed again", "resumed", "warning", missed_ticks=missed)
+        self._feed("resume", functools.partial(self.member.resume, missed), {"missed_ticks": missed})
+        self._follow_job(False, now)
 
     def close(self) -> None:
         self.transport.close()

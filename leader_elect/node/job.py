@@ -1,117 +1,195 @@
-"""``leader-elect run``: a command that runs only while this member is the stable leader.
+"""``leader-elect run``: a command that runs only while this member holds the leader's claim.
 
-The job follows the member's readout after every step: it starts the command when the
-member becomes the stable leader (``is_leader``), sends it SIGTERM when the member stops
-being the stable leader, leaves or is told to stop, and SIGKILL if it is still running
-``grace_s`` later; it starts it again when leadership returns. A command that exits on its
-own while the member leads is started again after RESTART_S. The command gets
-``LEADER_ELECT_MEMBER`` (this member's ID) and ``LEADER_ELECT_LEADER`` (the leader's ID, the
-same) in its environment, its own process group (so a stop reaches the whole group), and a
-parent-death signal: if the member dies, even by kill -9, the kernel sends it SIGKILL, so a
-command never outlives its member and no two members' commands run for longer than a grace
-period. Keep ``grace_s`` below a readout window plus a failover's climb (a new leader needs at
-least that long to claim), and let the command exit promptly on SIGTERM.
+The job follows the member's readout after every round: it starts the command when the member
+claims (``is_leader``), asks it to stop (SIGTERM, then SIGKILL ``grace_s`` later) when the member
+stops claiming, leaves or is told to stop, and starts it again when the claim returns. A command
+that exits on its own while the member leads is started again after RESTART_S.
+
+The command runs under the lease supervisor (``supervisor.py``), a process of its own, which kills
+the command's whole process group unless the member renews the lease within ``lease_s``: so a
+member that stalls loses its command without having to run, before any other member can have
+taken over (docs/SAFETY.md, "Never two at once"). The member renews at every round. The command
+gets ``LEADER_ELECT_MEMBER``, ``LEADER_ELECT_LEADER`` (this member's ID) and
+``LEADER_ELECT_GENERATION`` (the claim's fencing token: docs/OPERATIONS.md, "Fencing") in its
+environment. ``busy`` is True until the supervisor has reported the group gone: only then does the
+member release its claim (``Member.work_stopped``), and only then may another member start its own.
 """
 
 from __future__ import annotations
 
+import fcntl
 import os
 import signal
 import subprocess
+import sys
+import time
 from collections.abc import Callable
+from pathlib import Path
 
+from . import supervisor
 from .children import parent_death_hook
 
 DEFAULT_GRACE_S = 5.0
 RESTART_S = 1.0
+SUPERVISOR = Path(supervisor.__file__)
 
 
 class LeaderJob:
-    def __init__(self, command: list[str], grace_s: float, log: Callable[..., None]) -> None:
+    def __init__(self, command: list[str], grace_s: float, log: Callable[..., None], lease_s: float = 0.1) -> None:
         self.command = command
         self.grace_s = grace_s
+        self.lease_s = lease_s
         self.log = log
-        self.child: subprocess.Popen | None = None
-        self.terminated_at: float | None = None  # when we sent SIGTERM to the running child
+        self.supervisor: subprocess.Popen | None = None
+        self.pid: int | None = None  # the command's pid (its process group), as the supervisor reported it
+        self.stopping = False  # a graceful stop was asked for
         self.restart_at = 0.0
-        self.killed = 0  # children that needed SIGKILL after the grace period
+        self.killed = 0  # commands that needed SIGKILL (after the grace period, or a lease that ran out)
         self.starts = 0
+        self.lease_expiries = 0
+        self._report: int | None = None  # our end of the supervisor's report pipe
+        self._reported = b""
+        self._ended: tuple[int, str] | None = None
         self._death_hook = parent_death_hook(signal.SIGKILL)
 
-    def follow(self, leading: bool, member_id: int, now: float) -> None:
-        """After every step and tick: start, stop, reap or escalate as the readout says."""
-        if self.child is not None and self.child.poll() is not None:
-            self._reaped(now)
-        if self.child is not None and self.terminated_at is not None and now - self.terminated_at >= self.grace_s:
-            self._signal(signal.SIGKILL)
-            self.killed += 1
-            self.log(f"command pid {self.child.pid} still running {self.grace_s:g} s after SIGTERM: SIGKILL",
-                     "job-killed", "warning", pid=self.child.pid)
-            self.terminated_at = None  # reaped on a later call
-        if leading and self.child is None and now >= self.restart_at:
-            self._start(member_id, now)
-        elif not leading and self.child is not None and self.terminated_at is None and self.child.poll() is None:
-            self.terminated_at = now
-            self._signal(signal.SIGTERM)
-            self.log(f"no longer the stable leader: SIGTERM to command pid {self.child.pid}", "job-stopping",
-                     pid=self.child.pid)
+    @property
+    def busy(self) -> bool:
+        """A command may be alive: started and not yet reported gone (with its whole group)."""
+        return self.supervisor is not None
 
-    def _start(self, member_id: int, now: float) -> None:
-        env = {**os.environ, "LEADER_ELECT_MEMBER": str(member_id), "LEADER_ELECT_LEADER": str(member_id)}
+    def follow(self, leading: bool, member_id: int, generation: int, now: float) -> None:
+        """After every round: renew the lease, start, stop or reap as the claim says."""
+        if self.supervisor is not None:
+            self._read_reports()
+            if self._ended is not None or self.supervisor.poll() is not None:
+                self._reaped(now)
+        if self.supervisor is not None:
+            self._send(supervisor.RENEW)
+            if not leading and not self.stopping:
+                self.stopping = True
+                self._send(supervisor.TERMINATE)
+                self.log(f"no longer the leader: SIGTERM to command pid {self.pid}", "job-stopping", pid=self.pid)
+        elif leading and now >= self.restart_at:
+            self._start(member_id, generation, now)
+
+    def _start(self, member_id: int, generation: int, now: float) -> None:
+        env = {**os.environ, "LEADER_ELECT_MEMBER": str(member_id), "LEADER_ELECT_LEADER": str(member_id),
+               "LEADER_ELECT_GENERATION": str(generation)}
+        read_end, write_end = os.pipe()
         try:
-            self.child = subprocess.Popen(self.command, env=env, stdin=subprocess.DEVNULL, start_new_session=True,
-                                          preexec_fn=self._death_hook)
+            self.supervisor = subprocess.Popen(
+                [sys.executable, "-S", str(SUPERVISOR), str(write_end), repr(self.lease_s), repr(self.grace_s), "--",
+                 *self.command], env=env, stdin=subprocess.PIPE, pass_fds=(write_end,),
+                preexec_fn=self._death_hook)
         except OSError as error:
-            self.log(f"cannot start {self.command[0]!r}: {error}; trying again in {RESTART_S:g} s", "job-failed",
-                     "warning")
-            self.child = None
+            os.close(read_end)
+            self.log(f"cannot start the supervisor of {self.command[0]!r}: {error}; trying again in {RESTART_S:g} s",
+                     "job-failed", "warning")
             self.restart_at = now + RESTART_S
             return
+        finally:
+            os.close(write_end)
+        fcntl.fcntl(read_end, fcntl.F_SETFL, fcntl.fcntl(read_end, fcntl.F_GETFL) | os.O_NONBLOCK)
+        self._report, self._reported, self._ended, self.pid, self.stopping = read_end, b"", None, None, False
         self.starts += 1
-        self.terminated_at = None
-        self.log(f"the stable leader: started {' '.join(self.command)!r} as pid {self.child.pid}", "job-started",
-                 pid=self.child.pid)
+        self._send(supervisor.RENEW)
+        self.log(f"the leader (generation {generation}): starting {' '.join(self.command)!r} under supervisor "
+                 f"pid {self.supervisor.pid} (lease {self.lease_s * 1000:g} ms)", "job-started",
+                 supervisor=self.supervisor.pid, generation=generation)
+
+    def _send(self, kind: bytes) -> None:
+        assert self.supervisor is not None and self.supervisor.stdin is not None
+        try:
+            self.supervisor.stdin.write(supervisor.RECORD.pack(kind, time.monotonic_ns()))
+            self.supervisor.stdin.flush()
+        except (BrokenPipeError, ValueError):
+            pass  # it is gone: the next follow reaps it
+
+    def _read_reports(self) -> None:
+        while self._report is not None:
+            try:
+                data = os.read(self._report, 4096)
+            except BlockingIOError:
+                return
+            if not data:
+                return
+            self._reported += data
+            *lines, self._reported = self._reported.split(b"\n")
+            for line in lines:
+                self._report_line(line.decode(errors="replace"))
+
+    def _report_line(self, line: str) -> None:
+        words = line.split(maxsplit=2)
+        if words[:1] == ["started"] and len(words) == 2:
+            self.pid = int(words[1])
+            self.log(f"command pid {self.pid} started", "job-running", pid=self.pid)
+        elif words[:1] == ["ended"] and len(words) == 3:
+            self._ended = (int(words[1]), words[2])
+        elif words[:1] == ["failed"]:
+            self.log(f"cannot start {self.command[0]!r}: {line[7:]}; trying again in {RESTART_S:g} s",
+                     "job-failed", "warning")
 
     def _reaped(self, now: float) -> None:
-        assert self.child is not None
-        code = self.child.returncode
-        ours = self.terminated_at is not None or code in (-signal.SIGTERM, -signal.SIGKILL)
-        how = f"signal {-code}" if code < 0 else f"exit {code}"
-        self.log(f"command pid {self.child.pid} ended ({how})" + ("" if ours else
-                 f" on its own while leading: starting it again in {RESTART_S:g} s"), "job-ended",
-                 pid=self.child.pid, returncode=code)
-        if not ours:
-            self.restart_at = now + RESTART_S
-        self.child = None
-        self.terminated_at = None
-
-    def _signal(self, signum: int) -> None:
-        assert self.child is not None
+        """The supervisor reported the group gone, or died itself (then the command's parent-death signal
+        killed the command, and we kill what is left of its group)."""
+        assert self.supervisor is not None
         try:
-            os.killpg(self.child.pid, signum)  # its own group: what it started goes too
-        except ProcessLookupError:
-            pass
+            self.supervisor.wait(1.0)
+        except subprocess.TimeoutExpired:  # reported, but not exited yet: it exits right after its report
+            self.supervisor.kill()
+            self.supervisor.wait()
+        self._read_reports()
+        if self._ended is None:
+            if self.pid is not None:
+                try:
+                    os.killpg(self.pid, signal.SIGKILL)
+                except (ProcessLookupError, PermissionError):
+                    pass
+            code, reason = -signal.SIGKILL, f"supervisor-lost (exit {self.supervisor.returncode})"
+        else:
+            code, reason = self._ended
+        if reason in ("lease", "grace"):
+            self.killed += 1
+        if reason == "lease":
+            self.lease_expiries += 1
+        ours = self.stopping or reason != "exit"
+        how = f"signal {-code}" if code < 0 else f"exit {code}"
+        level = "warning" if reason in ("lease", "grace") or reason.startswith("supervisor") else "info"
+        self.log(f"command pid {self.pid} ended ({how}, {reason})" + ("" if ours else
+                 f" on its own while leading: starting it again in {RESTART_S:g} s"), "job-ended", level,
+                 pid=self.pid, returncode=code, reason=reason)
+        if not ours or reason != "stopped":
+            self.restart_at = now + RESTART_S
+        if self.supervisor.stdin is not None:
+            try:
+                self.supervisor.stdin.close()
+            except BrokenPipeError:
+                pass
+        if self._report is not None:
+            os.close(self._report)
+        self.supervisor, self._report, self.pid, self.stopping = None, None, None, False
 
     def stop(self) -> int:
-        """The member is leaving: SIGTERM, wait up to the grace period, SIGKILL. 1 if SIGKILL was needed."""
-        if self.child is not None and self.child.poll() is None:
-            self._signal(signal.SIGTERM)
-            self.log(f"leaving: SIGTERM to command pid {self.child.pid}", "job-stopping", pid=self.child.pid)
-            try:
-                self.child.wait(self.grace_s)
-            except subprocess.TimeoutExpired:
-                self._signal(signal.SIGKILL)
-                self.child.wait(self.grace_s)
-                self.killed += 1
-        if self.child is not None:
-            self._reaped(0.0)
+        """The member is leaving and its loop has ended: whatever is left is stopped now (SIGTERM, the grace
+        period, SIGKILL), renewing the lease meanwhile. 1 if SIGKILL was ever needed."""
+        if self.supervisor is not None:
+            if not self.stopping:
+                self.stopping = True
+                self._send(supervisor.TERMINATE)
+            deadline = time.monotonic() + self.grace_s + self.lease_s + 1.0
+            while self.supervisor.poll() is None and time.monotonic() < deadline:
+                self._send(supervisor.RENEW)
+                time.sleep(min(0.01, self.lease_s / 4))
+            self._reaped(time.monotonic())
         return 1 if self.killed else 0
 
 
 class NoJob:
     """A member run with ``member``, not ``run``: no command to follow its leadership."""
 
-    def follow(self, leading: bool, member_id: int, now: float) -> None:
+    busy = False
+
+    def follow(self, leading: bool, member_id: int, generation: int, now: float) -> None:
         pass
 
     def stop(self) -> int:

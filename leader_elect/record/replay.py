@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from ..core.member import Member, MemberConfig, Step, TickRecord, elapsed_of, tick_fields
-from ..core.protocol import MESSAGE_TYPES, Message, decode, from_body, message_type
+from ..core.protocol import MESSAGE_TYPES, Claim, Message, decode, from_body, message_type
 from .reader import Entry, member_files, numbered_inputs, read_file
 from .writer import group_sends
 
@@ -253,8 +253,10 @@ def _same_sends(sends: list[tuple[str, Message]], groups: list[dict[str, Any]]) 
         run = sends[at:at + len(recipients)]
         if len(run) != len(recipients) or not run:
             return False
-        message = run[0][1]
-        if message.type.decode() != group["type"] or vars(message) != group["body"]:
+        message, body = run[0][1], group["body"]
+        if "claims" in body:  # rules 8: JSON holds the claims as lists
+            body = {**body, "claims": tuple([Claim(*claim) for claim in body["claims"]])}
+        if message.type.decode() != group["type"] or vars(message) != body:
             return False
         for (endpoint, sent), recipient in zip(run, recipients, strict=True):
             if endpoint != recipient or (sent is not message and sent != message):
@@ -298,6 +300,10 @@ def apply_input(member: Member, record: dict[str, Any]) -> Step:
         return member.set_id(record["new_id"])
     if kind == "leave":
         return member.leave()
+    if kind == "resume":
+        return member.resume(record["missed_ticks"])
+    if kind == "work-stopped":
+        return member.work_stopped()
     raise ValueError(f"unknown input kind {kind!r}")
 
 

@@ -62,9 +62,10 @@ _OBJ = {"type": "object"}
 #: One input to the state machine. Recordings before batching (RECORDING.md) held one of these per
 #: /input record, with its own ``seq`` and, for a receive, the raw frames in ``frames_b64`` too.
 _INPUT = {"type": "object",
-          "properties": {"kind": {"enum": ["start", "tick", "receive", "link-lost", "set-id", "leave"]},
+          "properties": {"kind": {"enum": ["start", "tick", "receive", "link-lost", "set-id", "leave", "resume",
+                                           "work-stopped"]},
                          "type": _STR, "message": _OBJ, "sender_b64": _STR, "endpoint": _STR, "new_id": _INT,
-                         "elapsed": _INT},
+                         "elapsed": _INT, "missed_ticks": _INT},
           "required": ["kind"]}
 
 SCHEMAS: dict[str, dict[str, Any]] = {

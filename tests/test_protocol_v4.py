@@ -1,4 +1,5 @@
-"""Protocol v3's ESTIMATE: one binary frame, decoded as strictly as the JSON messages (docs/PROTOCOL.md)."""
+"""Protocol v4's ESTIMATE: one binary frame with its sections, decoded as strictly as the JSON messages
+(docs/PROTOCOL.md)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from hypothesis import strategies as st
 
 from leader_elect.core import protocol
 from leader_elect.core.protocol import (
+    ENDPOINT_LENGTH,
     ESTIMATE_FIELDS,
     ESTIMATE_HEAD,
     MAX_HOPS,
@@ -26,8 +28,9 @@ A = "tcp://127.0.0.1:7701"
 GOOD = (3, 9, 3.5, 1, 2.5, 2, 8, 1, 2, 8, 1)  # id, tick, x, low present, low, low_from, ... ceiling_hops
 
 
-def frame(fields: tuple = GOOD, endpoint: bytes = A.encode(), head: bytes = ESTIMATE_HEAD) -> bytes:
-    return head + ESTIMATE_FIELDS.pack(*fields) + endpoint
+def frame(fields: tuple = GOOD, endpoint: bytes = A.encode(), head: bytes = ESTIMATE_HEAD, sections: bytes = b"") \
+        -> bytes:
+    return head + ESTIMATE_FIELDS.pack(*fields) + ENDPOINT_LENGTH.pack(len(endpoint) % 65536) + endpoint + sections
 
 
 def with_field(index: int, value: object) -> tuple:
@@ -47,7 +50,8 @@ def test_an_estimate_is_one_frame_that_decodes_to_the_same_message() -> None:
 @pytest.mark.parametrize(("raw", "reason"), [
     (b"hello", "frame-count"),  # one frame that is not an estimate
     (b"LE/2E" + bytes(80), "version"),
-    (b"LE/3H" + bytes(80), "frame-count"),
+    (b"LE/3E" + bytes(80), "version"),
+    (b"LE/4H" + bytes(80), "frame-count"),
     (frame()[:40], "size"),
     (frame(endpoint=b"tcp://" + b"x" * 1100), "size"),
     (frame(with_field(0, 0)), "id"),
@@ -105,7 +109,7 @@ def test_every_valid_estimate_round_trips_and_is_recorded_as_the_json_encoder_wr
 
 
 @settings(max_examples=800, deadline=None)
-@given(st.binary(min_size=ESTIMATE_FIELDS.size, max_size=ESTIMATE_FIELDS.size + 40))
+@given(st.binary(min_size=ESTIMATE_FIELDS.size, max_size=ESTIMATE_FIELDS.size + 80))
 def test_a_random_estimate_frame_is_refused_or_is_what_the_field_checks_accept(rest: bytes) -> None:
     """The binary decoder's shortcut accepts nothing that the JSON field checks would refuse."""
     try:
@@ -119,9 +123,9 @@ def test_a_random_estimate_frame_is_refused_or_is_what_the_field_checks_accept(r
 def test_the_documented_layout_is_the_codec_s() -> None:
     from pathlib import Path
 
-    documented = "<4scQQdBdQQHQQH"
-    assert "<" + "4sc" + ESTIMATE_FIELDS.format.lstrip("<") == documented
-    assert ESTIMATE_HEAD == b"LE/3E" and len(ESTIMATE_HEAD) + ESTIMATE_FIELDS.size == 74
+    documented = "<4scQQdBdQQHQQHH"
+    assert "<" + "4sc" + ESTIMATE_FIELDS.format.lstrip("<") + ENDPOINT_LENGTH.format.lstrip("<") == documented
+    assert ESTIMATE_HEAD == b"LE/4E" and len(ESTIMATE_HEAD) + ESTIMATE_FIELDS.size + ENDPOINT_LENGTH.size == 76
     assert f"`{documented}`" in (Path(__file__).parents[1] / "docs" / "PROTOCOL.md").read_text()
 
 
