@@ -7,76 +7,19 @@ kill -9 of the leader, a lower joiner, an ID change and a graceful leave.
 
 from __future__ import annotations
 
-import os
 import signal
 import sys
-import time
 from pathlib import Path
 
 import pytest
+from live_commands import CHILD, Children
+from live_commands import alive as _alive
 
 from leader_elect.core.protocol import SetIdRequest
 from leader_elect.node import client
 from leader_elect.ops.local import LocalCluster, LocalMember
 
 pytestmark = pytest.mark.processes  # real member, launcher or CLI processes
-
-CHILD = r"""
-import os, signal, sys, time
-path = os.path.join(sys.argv[1], f"{os.getpid()}-{os.environ['LEADER_ELECT_MEMBER']}.pid")
-open(path, "w").close()
-def stop(*_):
-    os.unlink(path)
-    sys.exit(0)
-signal.signal(signal.SIGTERM, stop)
-while True:
-    time.sleep(1)
-"""
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
-    except FileNotFoundError:
-        return False
-
-
-class Children:
-    """Live commands, from their pid files (a file whose process is gone does not count)."""
-
-    def __init__(self, directory: Path) -> None:
-        self.directory = directory
-        self.most = 0
-        self.timeline: list[tuple[float, list[int]]] = []
-        self.started = time.monotonic()
-
-    def live(self) -> list[tuple[int, int]]:
-        result = []
-        for path in self.directory.glob("*.pid"):
-            pid, member = (int(part) for part in path.stem.split("-"))
-            if _alive(pid):
-                result.append((pid, member))
-        owners = sorted(member for _, member in result)
-        if not self.timeline or self.timeline[-1][1] != owners:
-            self.timeline.append((round(time.monotonic() - self.started, 2), owners))
-        self.most = max(self.most, len(result))
-        return result
-
-    def wait_for(self, member_id: int, timeout: float = 90.0) -> None:
-        """Until exactly one command runs, and it is ``member_id``'s; never two meanwhile."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            live = self.live()
-            assert len(live) <= 1, f"two commands at once: {live} ({self.timeline})"
-            if [member for _, member in live] == [member_id]:
-                return
-            time.sleep(0.005)
-        raise AssertionError(f"no single command of member {member_id} within {timeout} s: {self.timeline}")
-
 
 def test_exactly_one_command_runs_through_kill_join_id_change_and_leave(tmp_path: Path) -> None:
     pids = tmp_path / "pids"

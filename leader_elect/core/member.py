@@ -339,6 +339,12 @@ class Member:
         self.generation = 0  # the generation of our latest claim (0: never claimed)
         self._released_at: int | None = None  # our tick when we released: announced for a while after
         self.waiting_for: tuple[int, ...] = ()  # the stable leader, but other claims are still believed
+        #: A claim was taken or released since our last round: a caller that rests should not wait out the
+        #: rest (a handover waits for the news at every hop). The rules never read it.
+        self.claims_moved = False
+        #: Rules 8: a claim is believed whose member is not the leader we read (a handover under way), or we
+        #: wait for one: no rest, so that its release crosses each hop in a round, not a rest (``pace``).
+        self._handing_over = False
         self._configure(config)
 
     def _configure(self, config: MemberConfig) -> None:
@@ -428,6 +434,7 @@ class Member:
         config, neighbours = self.config, self.neighbours
         self._clock_before = self.ticks
         self.ticks += elapsed - 1
+        self.claims_moved = False
         step = Step()
         order = sorted(neighbours)  # every send and every record lists the neighbours in this order
         oldest = self.ticks - config.staleness_ticks
@@ -460,6 +467,8 @@ class Member:
         if config.rules >= 3:
             self._known = self._within_reach()
         step.events.extend(self._update_readout())
+        if config.rules >= 8:
+            self._handing_over = self._handover_under_way()
         calm = not expired and not self._stirred and abs(x - before) <= defaults.REST_MOVE and \
             self.readout.state == STABLE
         self._calm = self._calm + 1 if calm else 0
@@ -530,7 +539,7 @@ class Member:
         ``tick(elapsed)``: the rules never read it, so replay does not need it. Failure detection is
         late by at most a rest less one tick (a resting member checks expiry at its rounds)."""
         if self._calm < defaults.REST_CALM_ROUNDS or self._stirred or self.listening or \
-                self.ticks < self._awake_until:
+                self.ticks < self._awake_until or self._handing_over:
             return 1
         return self.config.rest
 
@@ -623,6 +632,7 @@ class Member:
     def _release(self, events: list[MemberEvent]) -> None:
         self.holding = False
         self._released_at = self.ticks
+        self._stirred = True  # say it at the next round, not after a rest
         events.append(MemberEvent("claim-released", {"generation": self.generation, "tick": self.ticks}))
 
     def _done(self, step: Step) -> Step:
@@ -906,6 +916,8 @@ class Member:
             held = self._claims.get(origin)
             if held is None or tick > held[0]:
                 self._claims[origin] = (tick, hops + 1, ticks, generation, hold)
+                if held is None or bool(held[4]) != bool(hold):  # a claim taken or released: pass it on now
+                    self._stirred = self.claims_moved = True
 
     def _claims_to_relay(self) -> tuple[Claim, ...]:
         """Rules 8: our own claim (held, or released lately: said for a staleness so that whoever believes
@@ -925,6 +937,13 @@ class Member:
                            for origin, entry in self._claims.items() if entry[2] >= since)
             claims += [claim for _, claim in fresh[:MAX_CLAIMS - len(claims)]]
         return tuple(claims)
+
+    def _handover_under_way(self) -> bool:
+        if self.waiting_for or (self.holding and not self.readout.is_leader):
+            return True
+        leader, ticks = self.readout.leader, self.ticks
+        return any(hold and origin != leader and ticks - heard_at <= hold
+                   for origin, (_, _, heard_at, _, hold) in self._claims.items())
 
     def leader_generation(self) -> int | None:
         """The generation of the stable leader's claim as we know it: ours while we lead, else the latest

@@ -163,7 +163,7 @@ class MemberDaemon:
                     self._feed("link-lost", functools.partial(self.member.link_lost, endpoint),
                                link_lost_details(endpoint))
                 now = time.monotonic()
-                if lost:
+                if lost or self.member.claims_moved:  # a handover waits for claim news at every hop
                     elapsed = woken_elapsed(self.member.pace, elapsed)
                     next_tick = last_tick + elapsed * self.tick_s
                 self._reload_keys(now)

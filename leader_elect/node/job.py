@@ -48,6 +48,9 @@ class LeaderJob:
         self.starts = 0
         self.lease_expiries = 0
         self._report: int | None = None  # our end of the supervisor's report pipe
+        #: A supervisor started ahead, waiting for START (its process and our end of its report pipe): a new
+        #: leader's command then waits for no interpreter to start (70-100 ms measured here).
+        self._standby: tuple[subprocess.Popen, int] | None = None
         self._reported = b""
         self._ended: tuple[int, str] | None = None
         self._death_hook = parent_death_hook(signal.SIGKILL)
@@ -71,36 +74,64 @@ class LeaderJob:
                 self.log(f"no longer the leader: SIGTERM to command pid {self.pid}", "job-stopping", pid=self.pid)
         elif leading and now >= self.restart_at:
             self._start(member_id, generation, now)
+        elif self._standby is None or self._standby[0].poll() is not None:
+            self._standby = self._spawn(now)
 
-    def _start(self, member_id: int, generation: int, now: float) -> None:
-        env = {**os.environ, "LEADER_ELECT_MEMBER": str(member_id), "LEADER_ELECT_LEADER": str(member_id),
-               "LEADER_ELECT_GENERATION": str(generation)}
+    def _spawn(self, now: float) -> tuple[subprocess.Popen, int] | None:
+        """A supervisor on standby, or None (said in the log) if none can be started."""
+        if self._standby is not None:
+            self._close(*self._standby)
         read_end, write_end = os.pipe()
         try:
-            self.supervisor = subprocess.Popen(
+            process = subprocess.Popen(
                 [sys.executable, "-S", str(SUPERVISOR), str(write_end), repr(self.lease_s), repr(self.grace_s), "--",
-                 *self.command], env=env, stdin=subprocess.PIPE, pass_fds=(write_end,),
-                preexec_fn=self._death_hook)
+                 *self.command], stdin=subprocess.PIPE, pass_fds=(write_end,), preexec_fn=self._death_hook)
         except OSError as error:
             os.close(read_end)
             self.log(f"cannot start the supervisor of {self.command[0]!r}: {error}; trying again in {RESTART_S:g} s",
                      "job-failed", "warning")
             self.restart_at = now + RESTART_S
-            return
+            return None
         finally:
             os.close(write_end)
         fcntl.fcntl(read_end, fcntl.F_SETFL, fcntl.fcntl(read_end, fcntl.F_GETFL) | os.O_NONBLOCK)
+        return process, read_end
+
+    @staticmethod
+    def _close(process: subprocess.Popen, report: int) -> None:
+        """A supervisor that started nothing: end of file on its stdin ends it."""
+        if process.stdin is not None:
+            try:
+                process.stdin.close()
+            except BrokenPipeError:
+                pass
+        try:
+            process.wait(1.0)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+        os.close(report)
+
+    def _start(self, member_id: int, generation: int, now: float) -> None:
+        if self._standby is None or self._standby[0].poll() is not None:
+            self._standby = self._spawn(now)
+            if self._standby is None:
+                return
+        (self.supervisor, read_end), self._standby = self._standby, None
         self._report, self._reported, self._ended, self.pid, self.stopping = read_end, b"", None, None, False
         self.starts += 1
-        self._send(supervisor.RENEW)
+        self._send(supervisor.RENEW)  # the lease counts from here
+        self._send(supervisor.MEMBER, member_id)
+        self._send(supervisor.START, generation)
         self.log(f"the leader (generation {generation}): starting {' '.join(self.command)!r} under supervisor "
                  f"pid {self.supervisor.pid} (lease {self.lease_s * 1000:g} ms)", "job-started",
                  supervisor=self.supervisor.pid, generation=generation)
 
-    def _send(self, kind: bytes) -> None:
+    def _send(self, kind: bytes, value: int | None = None) -> None:
+        """One record to the running supervisor; ``value`` None: our clock now (a renewal's stamp)."""
         assert self.supervisor is not None and self.supervisor.stdin is not None
         try:
-            self.supervisor.stdin.write(supervisor.RECORD.pack(kind, time.monotonic_ns()))
+            self.supervisor.stdin.write(supervisor.RECORD.pack(kind, time.monotonic_ns() if value is None else value))
             self.supervisor.stdin.flush()
         except (BrokenPipeError, ValueError):
             pass  # it is gone: the next follow reaps it
@@ -158,7 +189,7 @@ class LeaderJob:
         self.log(f"command pid {self.pid} ended ({how}, {reason})" + ("" if ours else
                  f" on its own while leading: starting it again in {RESTART_S:g} s"), "job-ended", level,
                  pid=self.pid, returncode=code, reason=reason)
-        if not ours or reason != "stopped":
+        if not ours:  # it exited on its own: not at once again (a command that fails at start would spin)
             self.restart_at = now + RESTART_S
         if self.supervisor.stdin is not None:
             try:
@@ -181,6 +212,9 @@ class LeaderJob:
                 self._send(supervisor.RENEW)
                 time.sleep(min(0.01, self.lease_s / 4))
             self._reaped(time.monotonic())
+        if self._standby is not None:
+            self._close(*self._standby)
+            self._standby = None
         return 1 if self.killed else 0
 
 

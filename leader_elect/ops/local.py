@@ -88,13 +88,14 @@ class LocalMember:
         # "__launcher__" replaces "python -m leader_elect" (a wrapper such as clock_jump_member.py, or
         # `ip netns exec`); "__env__" adds environment variables; "__no_record__" turns recording off;
         # "__log_dir__" records somewhere else than the work directory; "__run__" (a command) and
-        # "__grace_s__" make it a `leader-elect run` member.
+        # "__grace_s__" and "__lease_ms__" make it a `leader-elect run` member.
         log_dir = Path(self.settings.get("__log_dir__", self.workdir))  # where it records
         command = member_command(config, f"m{self.port}", "run", log_dir,
                                  record=not self.settings.get("__no_record__"),
                                  launcher=self.settings.get("__launcher__"),
                                  leader_command=self.settings.get("__run__"),
-                                 grace_s=self.settings.get("__grace_s__", 5.0))
+                                 grace_s=self.settings.get("__grace_s__", 5.0),
+                                 lease_ms=self.settings.get("__lease_ms__"))
         env = {**os.environ, **self.settings.get("__env__", {})}
         self.process = spawn(command, self.workdir / f"member-{self.port}.log", env)
         self.up = False

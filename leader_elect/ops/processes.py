@@ -23,7 +23,7 @@ STOP_TIMEOUT_S = 5.0
 
 def member_command(config: Path, name: str, run_id: str, log_dir: Path, record: bool = True,
                    launcher: list[str] | None = None, leader_command: list[str] | None = None,
-                   grace_s: float = 5.0) -> list[str]:
+                   grace_s: float = 5.0, lease_ms: float | None = None) -> list[str]:
     """The command line of one member daemon (``launcher`` replaces ``python -m leader_elect``); with
     ``leader_command``, a ``leader-elect run`` member that runs it while it leads."""
     base = launcher or [sys.executable, "-m", "leader_elect"]
@@ -31,7 +31,8 @@ def member_command(config: Path, name: str, run_id: str, log_dir: Path, record: 
         ([] if record else ["--no-record"])
     if leader_command is None:
         return [*base, "member", *options]
-    return [*base, "run", "--grace-s", str(grace_s), *options, "--", *leader_command]
+    lease = [] if lease_ms is None else ["--lease-ms", str(lease_ms)]
+    return [*base, "run", "--grace-s", str(grace_s), *lease, *options, "--", *leader_command]
 
 
 def write_member_config(path: Path, values: Mapping[str, str]) -> None:

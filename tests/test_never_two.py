@@ -1,0 +1,149 @@
+"""Never two at once: `leader-elect run` commands through stalls, slow stops, handovers and resumes.
+
+Real `run` members on 127.0.0.1, each command a small process with a pid file (live_commands.py),
+counted every 5 ms: at no sample may two commands live. The cases of docs/SAFETY.md ("Never two at
+once"): the leader's member process stopped (SIGSTOP: its command keeps running unless its lease
+ends it) for 0.5, 3 and 10 s and then continued; a command that ignores SIGTERM for most of its grace
+while a lower ID joins, while the leader steps down, and while the leader's ID is raised; kill -9 of
+the supervisor. Each command's fencing token (LEADER_ELECT_GENERATION) must be greater than every
+earlier one.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+from pathlib import Path
+
+import pytest
+from live_commands import CHILD, Children, alive
+
+from leader_elect.core.protocol import SetIdRequest, StepDownRequest
+from leader_elect.node import client
+from leader_elect.ops.local import LocalCluster, LocalMember, wait_until
+
+pytestmark = pytest.mark.processes  # real member, launcher or CLI processes
+
+
+def _settings(pids: Path, slow_stop_s: float = 0.0, grace_s: float = 2.0) -> dict:
+    return {"tick_ms": 10, "log_format": '"json"', "__no_record__": True, "__grace_s__": grace_s,
+            "__run__": [sys.executable, "-c", CHILD, str(pids), str(slow_stop_s)]}
+
+
+def _line(cluster: LocalCluster, ids: list[int]) -> list[LocalMember]:
+    members: list[LocalMember] = []
+    for member_id in ids:
+        members.append(cluster.add(member_id, members[-1:]))
+    return members
+
+
+def _events(member: LocalMember, tmp_path: Path) -> list[dict]:
+    """The member's JSON log records (its stderr), in order."""
+    records = []
+    for line in (tmp_path / f"member-{member.port}.log").read_text().splitlines():
+        if line.startswith("{"):
+            records.append(json.loads(line))
+    return records
+
+
+def _tokens_grow(children: Children) -> None:
+    """Each command's generation is greater than every earlier command's (the fencing token's promise)."""
+    generations = [generation for _, generation in children.generations]
+    assert all(g > 0 for g in generations), children.generations
+    assert generations == sorted(generations) and len(set(generations)) == len(generations), children.generations
+
+
+def _supervisor_of(member: LocalMember) -> int:
+    assert member.process is not None
+    pid = member.process.pid
+    children = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        children += [int(c) for c in (task / "children").read_text().split()]
+    supervisors = [c for c in children if "supervisor.py" in Path(f"/proc/{c}/cmdline").read_text()]
+    assert len(supervisors) == 1, children
+    return supervisors[0]
+
+
+@pytest.mark.parametrize("stall_s", [0.5, 3.0, pytest.param(10.0, marks=pytest.mark.slow)])
+def test_a_stalled_leader_loses_its_command_before_another_starts_and_claims_nothing_on_resuming(
+        tmp_path: Path, stall_s: float) -> None:
+    pids = tmp_path / "pids"
+    pids.mkdir()
+    children = Children(pids)
+    with LocalCluster(tmp_path, _settings(pids)) as cluster:
+        three, five, seven = _line(cluster, [3, 5, 7])
+        cluster.wait_for_leader(3, timeout=90)
+        first = children.wait_for(3)
+        assert three.process is not None
+        three.process.send_signal(signal.SIGSTOP)  # the member only: its supervisor and command run on
+        try:
+            children.watch(stall_s)
+            assert not alive(first), "the stalled member's command outlived the stall"
+        finally:
+            three.process.send_signal(signal.SIGCONT)
+        children.wait_for(3)  # it leads again once the one who took over has stopped
+        children.watch(1.0)
+        assert children.most == 1
+        _tokens_grow(children)
+        records = _events(three, tmp_path)
+        resumed = [r for r in records if r["event"] == "resumed"]
+        assert resumed, "the member did not notice its stall"
+        lease_ended = [r for r in records if r["event"] == "job-ended" and r.get("reason") == "lease"]
+        assert lease_ended, "the stalled member's command was not ended by its lease"
+        # After the stall it claims again only after the member that took over (if any) released.
+        after = records[records.index(resumed[0]):]
+        taken = [r["ts"] for r in after if r["event"] == "claim-taken"]
+        released = [r["ts"] for r in _events(five, tmp_path) if r["event"] == "claim-released"]
+        if [m for m, _ in children.generations].count(5):
+            assert taken and released and min(taken) >= max(t for t in released if t <= min(taken))
+    print("stall", stall_s, "s: live commands over time (s, owners):", children.timeline, "gaps", children.gaps())
+
+
+@pytest.mark.parametrize("change", ["lower-joins", "step-down", "id-raised"])
+def test_a_slow_stopping_command_is_gone_before_the_next_leader_starts_its_own(tmp_path: Path, change: str) -> None:
+    pids = tmp_path / "pids"
+    pids.mkdir()
+    children = Children(pids)
+    slow_s = 1.5  # ignores SIGTERM for most of its grace
+    with LocalCluster(tmp_path, _settings(pids, slow_stop_s=slow_s, grace_s=2.0)) as cluster:
+        three, five, seven = _line(cluster, [3, 5, 7])
+        cluster.wait_for_leader(3, timeout=90)
+        children.wait_for(3)
+        if change == "lower-joins":
+            cluster.add(2, [seven])
+            successor = 2
+        elif change == "step-down":
+            client.request(three.endpoint, StepDownRequest(30.0), 5.0)
+            successor = 5
+        else:
+            client.request(three.endpoint, SetIdRequest(9), 5.0)
+            successor = 5
+        children.wait_for(successor, timeout=60)
+        children.watch(0.5)
+        assert children.most == 1
+        _tokens_grow(children)
+        gaps = children.gaps()
+        assert gaps and gaps[0] > 0
+        waited = [r for member in cluster.members for r in _events(member, tmp_path) if r["event"] == "claim-waiting"]
+        assert waited, "the successor never waited for the old command"
+    print(change, "live commands over time (s, owners):", children.timeline, "gaps", gaps)
+
+
+def test_a_killed_supervisor_takes_its_command_with_it_and_the_leader_starts_another(tmp_path: Path) -> None:
+    pids = tmp_path / "pids"
+    pids.mkdir()
+    children = Children(pids)
+    with LocalCluster(tmp_path, _settings(pids)) as cluster:
+        three, _, _ = _line(cluster, [3, 5, 7])
+        cluster.wait_for_leader(3, timeout=90)
+        first = children.wait_for(3)
+        supervisor = _supervisor_of(three)
+        import os
+
+        os.kill(supervisor, signal.SIGKILL)
+        wait_until(lambda: not alive(first), timeout=10, what="the command to die with its supervisor")
+        second = children.wait_for(3, timeout=30)
+        assert second != first and children.most == 1
+        assert any(r["event"] == "job-ended" and "supervisor-lost" in r.get("reason", "")
+                   for r in _events(three, tmp_path))
