@@ -34,6 +34,8 @@ def member(
                                          "when --detect-ms is short; 0: never rest)."),
     config: Path | None = typer.Option(None, "--config", help="Member config TOML (services/member.example.toml)."),
     log_dir: Path = typer.Option(Path("logs"), "--log-dir", help="Record to LOG_DIR/RUN_ID/NAME.NNNN.mcap."),
+    state_dir: Path | None = typer.Option(None, "--state-dir", help="Keep the highest fencing generation heard of "
+                                          "here, across restarts (default LOG_DIR/state)."),
     no_record: bool = typer.Option(False, "--no-record", help="Do not record (recording is on by default)."),
     run_id: str | None = typer.Option(None, "--run-id", help="Run id shared by a cluster's members (default: "
                                       "start time and member id)."),
@@ -69,7 +71,8 @@ def member(
                      "peers": peer or None,
                      "drop_probability": drop_probability, "delay_ms": delay_ms, "keys": keys,
                      "metrics_port": metrics_port, "metrics_host": metrics_host, "log_format": log_format,
-                     "log_max_bytes": log_max_bytes, "log_max_age": log_max_age, "advertise": advertise}
+                     "log_max_bytes": log_max_bytes, "log_max_age": log_max_age, "advertise": advertise,
+                     "state_dir": state_dir}
         values.update({k: v for k, v in overrides.items() if v is not None})
         settings = build_settings(values)
     except SettingsError as error:
@@ -110,10 +113,11 @@ def member(
             metrics = MetricsServer(settings.metrics_port, settings.metrics_host)
         daemon = MemberDaemon(settings.config, settings.bind, settings.peers, settings.tick_ms, quiet=quiet,
                               recorder_factory=factory, faults=settings.faults, keys=settings.keys,
-                              log_format=settings.log_format, metrics=metrics, job=job)
+                              log_format=settings.log_format, metrics=metrics, job=job,
+                              state_dir=settings.state_dir or log_dir / "state")
         if job is not None:
             job.log = daemon._log  # the member's own log says what happened to the command
-    except KeyFileError as error:
+    except (KeyFileError, ValueError) as error:  # ValueError: a generation file that is not one (node/state.py)
         fail(str(error))
     except zmq.ZMQError as error:
         fail(f"cannot bind {settings.bind}: {error}", 1)

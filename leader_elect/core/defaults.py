@@ -10,6 +10,9 @@ from __future__ import annotations
 import math
 
 TICK_MS = 10.0  # one round of the law
+#: A member further behind its ticks than this (suspended, overloaded) skips the ones it missed rather
+#: than run them in a burst (the daemon, and the virtual network as it does).
+MAX_LAG_TICKS = 5
 KAPPA = 0.9  # k_i = kappa / |N_i|, in (0, 1] (paper eq. inq.ki_1)
 MU = 0.5  # the lower clip of every estimate
 STALENESS_TICKS = 25  # a neighbour silent this long is dropped

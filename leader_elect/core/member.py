@@ -35,8 +35,8 @@ The rules, each written once below (why: docs/OPERATIONS.md, docs/PROTOCOL.md, d
 6. Rules 8, fencing (docs/SAFETY.md, "Never two at once"): a member's claim to the leader's work is
    news too (``Claim``), relayed with every ESTIMATE and believed for its ``hold`` ticks after it last
    advanced. A member that becomes the stable leader claims (``is_leader``) only once no other claim
-   is believed, under a generation one above the highest heard of (at least its wire tick, which only
-   grows); a ``run`` member's claim lasts until its work has stopped (``work_stopped``), anyone else's
+   is believed, under a generation one above the highest heard of (or kept: ``generation_floor``);
+   a ``run`` member's claim lasts until its work has stopped (``work_stopped``), anyone else's
    until it stops leading. ``resume(missed)``, a stall longer than the staleness: claim nothing until
    the readout is confirmed again from fresh news.              (``_claim_gate``, ``_claims_to_relay``)
 """
@@ -128,6 +128,10 @@ class MemberConfig:
     #: the supervisor kills the command unless renewed within it); None: no such work, the claim ends as
     #: the member stops leading.
     work_lease_ticks: int | None = None
+    #: Rules 8: the highest generation this member had heard of before this process (the daemon keeps it on
+    #: disk): a claim's generation is above it, so a restart of every member at once never issues a token
+    #: lower than one a store has already accepted.
+    generation_floor: int = 0
 
     def __post_init__(self) -> None:
         if isinstance(self.member_id, bool) or not isinstance(self.member_id, int) or self.member_id < 1:
@@ -162,6 +166,10 @@ class MemberConfig:
                 not 1 <= self.work_lease_ticks <= MAX_HOLD_TICKS - self.rest - CLAIM_MARGIN_TICKS):
             most = MAX_HOLD_TICKS - self.rest - CLAIM_MARGIN_TICKS
             raise ValueError(f"work_lease_ticks must be an integer in [1, {most}], got {self.work_lease_ticks!r}")
+        if isinstance(self.generation_floor, bool) or not isinstance(self.generation_floor, int) or \
+                not 0 <= self.generation_floor < MAX_TICK:
+            raise ValueError(f"generation_floor must be an integer in [0, {MAX_TICK}), "
+                             f"got {self.generation_floor!r}")
         if self.rest_ticks is not None:
             if isinstance(self.rest_ticks, bool) or not isinstance(self.rest_ticks, int) or self.rest_ticks < 1:
                 raise ValueError(f"rest_ticks must be an integer >= 1, got {self.rest_ticks!r}")
@@ -197,6 +205,7 @@ class MemberConfig:
             "listen_ticks": self.listen_ticks, "isolation_ticks": self.isolation_ticks, "advertise": self.advertise,
             "rules": self.rules, "rest_ticks": self.rest_ticks, "tick_epoch": self.tick_epoch,
             **({} if self.work_lease_ticks is None else {"work_lease_ticks": self.work_lease_ticks}),
+            **({"generation_floor": self.generation_floor} if self.generation_floor else {}),
         }
 
 
@@ -334,9 +343,12 @@ class Member:
         #: Rules 8: claims by the member they are about: (tick, hops, our tick when it last advanced,
         #: generation, hold); the highest generation heard of; our own claim.
         self._claims: dict[int, tuple[int, int, int, int, int]] = {}
-        self.generation_seen = 0
+        self.generation_seen = config.generation_floor
         self.holding = False  # our claim is held: we lead, or our work has not stopped yet
         self.generation = 0  # the generation of our latest claim (0: never claimed)
+        #: Another member's claim with our generation or a higher one was heard while we hold (two sides of a
+        #: partition each claimed): if we lead again, it is under a new generation, above both.
+        self._rivalled = False
         self._released_at: int | None = None  # our tick when we released: announced for a while after
         self.waiting_for: tuple[int, ...] = ()  # the stable leader, but other claims are still believed
         #: A claim was taken or released since our last round: a caller that rests should not wait out the
@@ -869,7 +881,7 @@ class Member:
             return events
         old, self.readout = self.readout, new
         if self.config.rules >= 8:
-            if new.is_leader and not self.holding:
+            if new.is_leader and (not self.holding or self._rivalled):
                 self._claim(events)
             elif not new.is_leader and self.holding and self.config.work_lease_ticks is None:
                 self._release(events)
@@ -893,11 +905,12 @@ class Member:
         return not self.waiting_for
 
     def _claim(self, events: list[MemberEvent]) -> None:
-        """Take the claim: a generation above every one heard of, and at least our wire tick, which only grows
-        (across restarts too: ``tick_epoch``), so that a later leader's token is greater."""
-        self.generation = max(self.generation_seen + 1, self.config.tick_epoch + self.ticks)
+        """Take the claim: a generation above every one heard of (and kept from before: ``generation_floor``),
+        so that a later leader's token is greater than every earlier one it could have heard of."""
+        self.generation = self.generation_seen + 1
         self.generation_seen = self.generation
         self.holding = True
+        self._rivalled = False
         self._released_at = None
         self.waiting_for = ()
         events.append(MemberEvent("claim-taken", {"generation": self.generation, "tick": self.ticks}))
@@ -913,6 +926,8 @@ class Member:
                 self.generation_seen = generation
             if origin == own or hops >= NEWS_HOPS:
                 continue
+            if self.holding and generation >= self.generation:
+                self._rivalled = True
             held = self._claims.get(origin)
             if held is None or tick > held[0]:
                 self._claims[origin] = (tick, hops + 1, ticks, generation, hold)

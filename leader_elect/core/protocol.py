@@ -136,6 +136,9 @@ class Estimate(Message):
             self.__dict__["claims"] = claims
         return self
 
+    def body(self) -> dict[str, Any]:  # the fields, and the claims section when there is one
+        return dict(self.__dict__)
+
     def __eq__(self, other: object) -> bool:  # the instance dict: the fields and the claims section
         return type(other) is Estimate and vars(self) == vars(other)
 

@@ -32,6 +32,7 @@ import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import replace
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import zmq
@@ -46,6 +47,7 @@ from .control import Control
 from .eventlog import EventLog
 from .faults import FaultInjector
 from .job import LeaderJob, NoJob
+from .state import GenerationFile
 from .transport import Transport
 
 if TYPE_CHECKING:  # prometheus-client is imported only by a member that serves metrics
@@ -53,7 +55,6 @@ if TYPE_CHECKING:  # prometheus-client is imported only by a member that serves 
 
 METRICS_EVERY_TICKS = 10
 VERSION_WARNING_EVERY_S = 60.0  # a version mismatch is logged at once, then at most once a minute
-MAX_LAG_TICKS = 5  # a member further behind than this (suspended, overloaded) skips ticks
 #: Requests whose message type is one of these never get a reply: peers do not read
 #: what members send back, and answering a REPLY could start a loop (``_unanswered``).
 UNANSWERED_TYPES = (b"HELLO", b"ESTIMATE", b"BYE", b"REPLY")
@@ -84,10 +85,15 @@ class MemberDaemon:
                  faults: FaultInjector | None = None, keys: str | os.PathLike | None = None,
                  log_format: str = "text", metrics: MetricsServer | None = None,
                  job: LeaderJob | None = None,
-                 on_leader_change: Callable[[dict[str, Any]], None] | None = None) -> None:
+                 on_leader_change: Callable[[dict[str, Any]], None] | None = None,
+                 state_dir: str | os.PathLike | None = None) -> None:
         # Ticks on the wire count from this process's start, in ticks of wall-clock time, so that they
         # continue above those of any earlier process of this member (MemberConfig.tick_epoch).
         config = replace(config, tick_epoch=int(time.time() * 1000.0 / tick_ms))
+        #: The highest fencing generation heard of, kept between processes (node/state.py).
+        self.generations = None if state_dir is None else GenerationFile(Path(state_dir), bind)
+        if self.generations is not None:
+            config = replace(config, generation_floor=max(config.generation_floor, self.generations.load()))
         self.member = Member(config, seeds)
         self.seeds = set(self.member.seeds)
         self.neighbours: set[str] = set()  # kept from the member's events, for the transport
@@ -180,7 +186,7 @@ class MemberDaemon:
                     self.sink.maybe_flush()
                     last_tick = next_tick
                     elapsed = self.member.pace
-                    if now - last_tick > MAX_LAG_TICKS * self.tick_s:  # far behind: skip, do not burst
+                    if now - last_tick > defaults.MAX_LAG_TICKS * self.tick_s:  # far behind: skip, do not burst
                         self.late_ticks += 1
                         last_tick = now
             step = self._feed("leave", self.member.leave)
@@ -190,6 +196,15 @@ class MemberDaemon:
             code = self.job.stop()
             self.close()
         return code
+
+    def _keep_generation(self) -> None:
+        """On disk before anything acts on it: the job starts a new leader's command after this step."""
+        try:
+            self.generations.save(self.member.generation_seen)  # type: ignore[union-attr]
+        except OSError as error:
+            self._log(f"cannot keep generation {self.member.generation_seen} in {self.generations.path}: {error}; "  # type: ignore[union-attr]
+                      "a restart of every member at once could then issue a lower token", "state", "warning")
+            self.generations.saved = self.member.generation_seen  # type: ignore[union-attr]  # said once
 
     def _follow_job(self, leading: bool, now: float) -> None:
         """The job follows the claim (not while we are leaving); once its command is gone and we do not lead,
@@ -283,6 +298,8 @@ class MemberDaemon:
             self.sink.input(seq, kind, details)
         step = call()
         self.sink.step(seq, step)
+        if self.generations is not None and self.member.generation_seen > self.generations.saved:
+            self._keep_generation()
         for endpoint, _, frames in encode_sends(step.sends):
             self.transport.send_peer(endpoint, frames)
         for event in step.events:

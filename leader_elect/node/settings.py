@@ -33,7 +33,8 @@ DEFAULT_LISTEN_TICKS = defaults.LISTEN_TICKS
 CONFIG_KEYS = {
     "id", "bind", "peers", "tick_ms", "mu", "kappa", "h", "staleness_ticks", "detect_ms", "window", "hello_every",
     "initial_estimate", "listen_ticks", "isolation_ticks", "drop_probability", "delay_ms", "fault_seed",
-    "keys", "metrics_port", "metrics_host", "log_format", "log_max_bytes", "log_max_age", "advertise", "rest_ms"
+    "keys", "metrics_port", "metrics_host", "log_format", "log_max_bytes", "log_max_age", "advertise", "rest_ms",
+    "state_dir",
 }
 
 
@@ -50,6 +51,8 @@ class DaemonSettings:
     metrics_host: str = "127.0.0.1"
     log_format: str = "text"
     retention: Retention = Retention()
+    #: Where the member keeps its highest fencing generation between processes (node/state.py); None: not kept.
+    state_dir: Path | None = None
 
 
 SIZE_UNITS = {"": 1, "K": 1024, "M": 1024**2, "G": 1024**3, "T": 1024**4}
@@ -159,5 +162,9 @@ def build_settings(values: dict[str, Any]) -> DaemonSettings:
                             "8G, 500M, bytes")
     max_age = parse_limit(values.get("log_max_age", DEFAULT_MAX_AGE_S), AGE_UNITS, "log_max_age", "48h, 2d, seconds")
     retention = Retention(int(max_bytes) if max_bytes is not None else None, max_age)
+    state_dir = values.get("state_dir")
+    if state_dir is not None and (not isinstance(state_dir, (str, Path)) or not str(state_dir)):
+        raise SettingsError(f"state_dir must be a directory path, got {state_dir!r}")
     return DaemonSettings(config, bind, peers, float(tick_ms), faults, Path(keys) if keys is not None else None,
-                          metrics_port, str(values.get("metrics_host", "127.0.0.1")), log_format, retention)
+                          metrics_port, str(values.get("metrics_host", "127.0.0.1")), log_format, retention,
+                          Path(state_dir) if state_dir is not None else None)

@@ -3,7 +3,9 @@
 One seed gives one schedule: a few members on a random connected topology, each ticking at
 its own period, links with their own delays (so messages reorder), loss and duplication, and
 a random sequence of crashes, restarts, graceful leaves, joins of new members, ID changes up
-and down, partitions and heals. ``explore`` runs a schedule and checks, after every 10 ms of
+and down, partitions and heals, and stalls (a member stopped for a while that then resumes with
+its old state). Half the members run work as `leader-elect run` does (``virtual.Work``), with a
+lease and a stop that takes its time. ``explore`` runs a schedule and checks, after every 10 ms of
 virtual time, the promises of a leader election (the safety ledger's, core/safety.py), in
 every connected component that has been unchanged (same members, same IDs) for the grace
 of staleness + window ticks of its slowest member (connected: by links not cut over which one
@@ -16,7 +18,15 @@ all lost connects no one until one gets through):
   an old ID, a value passed on the way);
 - ``not-minimum``: a member stable on a live member that is not the component's minimum;
 
-and, for liveness, that SETTLE_MS after the last event (links healed) every component has one
+and, at every work's start (docs/SAFETY.md, "Never two at once"):
+
+- ``two-works``: another member's work still alive, that member connected to the starter for at
+  least TOGETHER_MS (no grace: it is the time the claim news needs to cross; only members apart
+  for less, across a partition or a merge just made, may overlap, and their tokens order them);
+- ``token``: a generation not above that of an earlier work that lived while its member and the
+  starter had been connected that long.
+
+And, for liveness, that SETTLE_MS after the last event (links healed) every component has one
 stable leader, its minimum, claimed by exactly one member (``no-leader``).
 
 The same seed replays the same schedule exactly (one ``random.Random`` drives it all), so a
@@ -32,12 +42,15 @@ from typing import Any
 from ..core import defaults
 from ..core.member import STABLE, MemberConfig
 from ..core.safety import components_of
-from .virtual import Network, VirtualNet
+from .virtual import Network, VirtualNet, Work
 
 MS = 1_000_000
 CHECK_EVERY_MS = 10
 SETTLE_MS = 10_000  # after the last event, links healed: by then every component has its one leader
-KINDS = ("crash", "restart", "leave", "join", "set-id-down", "set-id-up", "partition", "heal")
+#: Members connected (by links over which they hear each other) this long have heard each other's claims:
+#: a staleness of the slowest member's ticks, longer than claim news takes across the largest schedule.
+TOGETHER_MS = defaults.STALENESS_TICKS * 13.0
+KINDS = ("crash", "restart", "leave", "join", "set-id-down", "set-id-up", "partition", "heal", "stall")
 
 
 @dataclass
@@ -78,7 +91,10 @@ class _World:
         self.rng = random.Random(seed)
         self.net = VirtualNet(self.rng.getrandbits(64), Network(
             delay_min_ms=self.rng.uniform(0.05, 1.0), delay_max_ms=self.rng.uniform(1.0, 12.0),
-            loss=self.rng.choice([0.0, 0.0, 0.05, 0.2]), duplicate=self.rng.choice([0.0, 0.0, 0.05])))
+            loss=self.rng.choice([0.0, 0.0, 0.05, 0.2]), duplicate=self.rng.choice([0.0, 0.0, 0.05])),
+            work_stop_ms=self.rng.choice([0.0, 30.0, 400.0, 1500.0]), on_work_start=self._work_started)
+        self.work_problems: list[tuple[int, str, str]] = []  # (virtual ns, kind, detail)
+        self.together: dict[frozenset[str], int] = {}  # two members -> since when connected (virtual ns)
         self.ids: dict[str, int] = {}
         self.ticks_ms: dict[str, float] = {}
         self.links: set[frozenset[str]] = set()
@@ -94,7 +110,8 @@ class _World:
                 return candidate
 
     def start(self, endpoint: str, member_id: int, seeds: tuple[str, ...]) -> None:
-        config = MemberConfig(member_id, endpoint)
+        lease = defaults.lease_ticks_for(defaults.STALENESS_TICKS) if self.rng.random() < 0.5 else None
+        config = MemberConfig(member_id, endpoint, work_lease_ticks=lease)
         self.ids[endpoint] = member_id
         self.ticks_ms.setdefault(endpoint, self.rng.uniform(8.0, 13.0))
         self.net.add(config, seeds, tick_ms=self.ticks_ms[endpoint])
@@ -114,14 +131,47 @@ class _World:
     def live(self) -> list[str]:
         return sorted(e for e, n in self.net.nodes.items() if n.alive)
 
-    def components(self, heard: bool = False) -> list[set[str]]:
+    def components(self, heard: bool = False, running: bool = False) -> list[set[str]]:
         """The live members joined by the links that are not cut; ``heard``: only by the links over which
         one end holds the other as a neighbour (it heard it within staleness), as the safety ledger
-        of a recording reads them: a link whose HELLOs were all lost joins no one yet."""
+        of a recording reads them: a link whose HELLOs were all lost joins no one yet. ``running``: not
+        the stalled members (nobody can read their frozen readouts, as if they had gone)."""
         live = self.live()
+        if running:
+            live = [e for e in live if self.net.nodes[e].stalled_until_ns <= self.net.now_ns]
         edges = [tuple(link) for link in self.links if link not in self.net.cut and
                  (not heard or self._heard(*link))]
         return components_of(live, edges)  # type: ignore[arg-type]
+
+    def _work_started(self, work: Work) -> None:
+        """The checks at a work's start: no other work alive in its component, and a greater token."""
+        now = self.net.now_ns
+        # Connected as the members know it (``heard``): a link just healed joins no one until a HELLO crosses
+        # it, and until then each side is a partition of its own, whose leader's work is allowed and fenced.
+        together_ns = int(TOGETHER_MS * MS)
+        for other in self.net.works:
+            if other is work or (other.endpoint == work.endpoint and other.generation == work.generation):
+                continue  # the same claim's work started again (its lease ran out in a short stall)
+            since = self.together.get(frozenset((work.endpoint, other.endpoint)))
+            if other.endpoint != work.endpoint and (since is None or since + together_ns > min(now, other.gone_ns)):
+                continue  # apart, or not long enough while it lived: a partition's
+            if other.alive(now):
+                self.work_problems.append((now, "two-works", f"{work.endpoint} (generation {work.generation}) "
+                                           f"started while {other.endpoint}'s work lives"))
+            elif other.generation >= work.generation:
+                self.work_problems.append((now, "token", f"{work.endpoint} started generation {work.generation}, "
+                                           f"not above {other.endpoint}'s {other.generation}"))
+
+    def note_together(self) -> None:
+        """Which members are connected now (as they hear each other), and since when."""
+        now, together = self.net.now_ns, {}
+        for component in self.components(heard=True):
+            members = sorted(component)
+            for i, a in enumerate(members):
+                for b in members[i + 1:]:
+                    pair = frozenset((a, b))
+                    together[pair] = self.together.get(pair, now)
+        self.together = together
 
     def _heard(self, a: str, b: str) -> bool:
         nodes = self.net.nodes
@@ -134,6 +184,9 @@ def _act(world: _World, kind: str) -> str | None:
     rng, net = world.rng, world.net
     live = world.live()
     dead = sorted(e for e, n in net.nodes.items() if not n.alive)
+    running = [e for e in live if net.nodes[e].stalled_until_ns <= net.now_ns]  # a stopped process does nothing
+    if kind == "leave" or kind.startswith("set-id"):
+        live = running
     if kind in ("crash", "leave") and len(live) >= 2:
         victim = min(live, key=world.ids.get) if rng.random() < 0.6 else rng.choice(live)  # often the leader
         if kind == "crash":
@@ -172,6 +225,11 @@ def _act(world: _World, kind: str) -> str | None:
     if kind == "heal" and net.cut:
         net.heal()
         return "heal"
+    if kind == "stall" and live:
+        who = min(live, key=world.ids.get) if rng.random() < 0.6 else rng.choice(live)  # often the leader
+        for_ms = rng.choice([rng.uniform(50, 240), rng.uniform(250, 800), rng.uniform(800, 4000)])
+        net.stall(who, for_ms)
+        return f"stall {who} (id {world.ids[who]}) for {for_ms:.0f} ms"
     return None
 
 
@@ -179,7 +237,7 @@ def _check(world: _World, now_ms: float, since: dict[frozenset, float], outcome:
     """The promises, in every component unchanged for its grace; returns the components' first-seen times."""
     fresh: dict[frozenset, float] = {}
     live_ids = {world.ids[e] for e in world.live()}
-    for component in world.components(heard=True):
+    for component in world.components(heard=True, running=True):
         key = frozenset((e, world.ids[e]) for e in component)
         fresh[key] = since.get(key, now_ms)
         slowest = max(world.ticks_ms[e] for e in component)
@@ -206,6 +264,12 @@ def _check(world: _World, now_ms: float, since: dict[frozenset, float], outcome:
     return fresh
 
 
+def _work_violations(world: _World, outcome: Outcome) -> None:
+    for now_ns, kind, detail in world.work_problems:
+        outcome.violations.append(Violation(now_ns / MS, kind, detail))
+    world.work_problems.clear()
+
+
 def explore(seed: int, max_virtual_s: float = 12.0) -> Outcome:
     """Generate schedule ``seed``, run it, and check it (module docstring)."""
     world = _World(seed)
@@ -225,6 +289,8 @@ def explore(seed: int, max_virtual_s: float = 12.0) -> Outcome:
                 outcome.events.append(f"{now_ms:.0f} ms: {happened}")
             next_event_ms = now_ms + world.rng.choice([world.rng.uniform(50, 700), world.rng.uniform(700, 4000)])
         since = _check(world, now_ms, since, outcome)
+        world.note_together()
+        _work_violations(world, outcome)
         if len(outcome.violations) >= 50:
             break
     # Liveness: heal, let it settle, and ask every component for its one stable leader.
@@ -234,6 +300,8 @@ def explore(seed: int, max_virtual_s: float = 12.0) -> Outcome:
         now_ms += CHECK_EVERY_MS
         world.net.run_until(int(now_ms * MS))
         since = _check(world, now_ms, since, outcome)
+        world.note_together()
+        _work_violations(world, outcome)
     for component in world.components():
         readouts = [world.net.nodes[e].readout for e in component]
         minimum = min(world.ids[e] for e in component)

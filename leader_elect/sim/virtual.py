@@ -3,8 +3,10 @@
 The daemons' logic without their I/O, driven by one seeded random generator: every member
 ticks at its own period (with its own phase), every message takes its own delay (so
 messages reorder), and may be lost or duplicated; links can be cut (partitions), members
-crash (closing their links, as a killed process does, or silently, as a dead host), restart and
-change IDs. The same seed gives the same run, event for event, which
+crash (closing their links, as a killed process does, or silently, as a dead host), stall (a
+stopped process: nothing runs, its input waits, then it resumes with its old state), restart and
+change IDs. A member with a ``work_lease_ticks`` runs virtual work (``Work``) as `leader-elect run`
+runs its command under its lease supervisor. The same seed gives the same run, event for event, which
 is what lets a failing schedule be replayed from one number. Nothing here reads a clock,
 a socket or a file: a ``sink`` given per member (the daemon's RecordingSink, for
 example) sees each input and its outputs exactly as the daemon's would.
@@ -19,6 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
+from ..core import defaults
 from ..core.member import Member, MemberConfig, Readout, Step, link_lost_details, tick_details, woken_elapsed
 from ..core.protocol import Message, encode_sends
 
@@ -43,6 +46,30 @@ class Network:
     duplicate: float = 0.0
 
 
+NEVER = 2**63
+
+
+@dataclass
+class Work:
+    """A `run` member's command on the virtual network (node/job.py and its supervisor, without processes):
+    started when its member claims, renewed at each of its member's ticks, gone ``work_stop_ms`` after it
+    is asked to stop, when its lease runs out unrenewed (a stalled member), or at once with its member."""
+
+    endpoint: str
+    generation: int
+    started_ns: int
+    renewed_ns: int
+    lease_ns: int
+    stop_at_ns: int = NEVER
+
+    @property
+    def gone_ns(self) -> int:
+        return min(self.stop_at_ns, self.renewed_ns + self.lease_ns)
+
+    def alive(self, now_ns: int) -> bool:
+        return now_ns < self.gone_ns
+
+
 @dataclass
 class Node:
     member: Member
@@ -56,15 +83,20 @@ class Node:
     last_tick_ns: int = 0  # when its last tick was due (or, before the first, one period before it)
     elapsed: int = 1  # ticks from last_tick_ns to the next one scheduled (the member's pace, as the daemon)
     token: int = 0  # the next tick scheduled; a wake-up schedules an earlier one and drops this one
+    work: Work | None = None  # its command, while one may be alive
+    stalled_until_ns: int = 0  # stopped until then: its input waits
+    missed_ticks: int = 0  # a stall longer than its staleness, not yet told to it (``Member.resume``)
 
 
 class VirtualNet:
     """Members by endpoint; ``run_until`` advances virtual time, event by event, in a fixed order."""
 
-    def __init__(self, seed: int, network: Network | None = None, wake_on_input: bool = False) -> None:
+    def __init__(self, seed: int, network: Network | None = None, wake_on_input: bool = False,
+                 work_stop_ms: float = 0.0, on_work_start: Callable[[Work], None] | None = None) -> None:
         """``wake_on_input``: a message or ID change that ends a member's rest brings its tick forward to
         the next whole tick; False (the daemon's way): a resting member sleeps its whole rest unless a
-        link it holds is lost."""
+        link it holds is lost. ``work_stop_ms``: how long a member's work takes to stop once asked;
+        ``on_work_start``: told of each work as it starts (``works`` keeps them all)."""
         self.rng = random.Random(seed)
         self.wake_on_input = wake_on_input
         self.network = network or Network()
@@ -74,6 +106,9 @@ class VirtualNet:
         self._queue: list[tuple[int, int, str, str, Any]] = []
         self._order = 0
         self.delivered = self.lost = self.duplicated = 0
+        self.work_stop_ns = int(work_stop_ms * 1e6)
+        self.on_work_start = on_work_start
+        self.works: list[Work] = []
 
     def clock_ns(self) -> int:
         return self.now_ns
@@ -107,6 +142,9 @@ class VirtualNet:
         it as a neighbour over a link that is not cut hears of the lost link (the daemon's socket
         monitor) a network delay later. Without (a host or its network gone), only staleness tells."""
         node = self.nodes[endpoint]
+        if node.work is not None:  # its supervisor sees the end of its pipe: the command goes at once
+            node.work.stop_at_ns = min(node.work.stop_at_ns, self.now_ns)
+            node.work = None
         if closes_links:
             later = self.now_ns + int(self.network.delay_max_ms * 1e6)
             for other, peer in self.nodes.items():
@@ -118,10 +156,23 @@ class VirtualNet:
             node.sink.close()
 
     def leave(self, endpoint: str) -> None:
-        """A graceful stop: BYE to its neighbours, then gone."""
+        """A graceful stop: its work stopped (at once, here), BYE to its neighbours, then gone."""
         node = self.nodes[endpoint]
+        if node.work is not None:
+            node.work.stop_at_ns = min(node.work.stop_at_ns, self.now_ns)
+            node.work = None
         self._feed(node, "leave", node.member.leave)
         self.crash(endpoint)
+
+    def stall(self, endpoint: str, for_ms: float) -> None:
+        """SIGSTOP for ``for_ms``: nothing of it runs (its work's lease is not renewed), what is sent to it
+        waits, and then it resumes with its old state, told of the stall first if it was longer than its
+        staleness (as the daemon finds it: ``Member.resume``)."""
+        node = self.nodes[endpoint]
+        node.stalled_until_ns = max(node.stalled_until_ns, self.now_ns + int(for_ms * 1e6))
+        missed = int(for_ms * 1e6) // node.tick_ns
+        if missed > node.member.config.staleness_ticks:
+            node.missed_ticks = max(node.missed_ticks, missed)
 
     def set_id(self, endpoint: str, new_id: int) -> None:
         node = self.nodes[endpoint]
@@ -150,6 +201,13 @@ class VirtualNet:
             node = self.nodes.get(endpoint)
             if node is None or not node.alive:
                 continue
+            if when < node.stalled_until_ns:  # stopped: it waits, in order, for the end of the stall
+                self._schedule(node.stalled_until_ns, kind, endpoint, payload)
+                continue
+            if node.missed_ticks:
+                missed, node.missed_ticks = node.missed_ticks, 0
+                self._feed(node, "resume", functools.partial(node.member.resume, missed), {"missed_ticks": missed})
+                self._follow_work(node)
             if kind == "tick":
                 generation, token, due = payload
                 if (generation, token) != (node.generation, node.token):
@@ -159,7 +217,10 @@ class VirtualNet:
                            tick_details(elapsed))
                 if node.sink is not None:
                     node.sink.maybe_flush()
-                node.last_tick_ns, node.elapsed = due, node.member.pace
+                self._follow_work(node)
+                # Far behind (after a stall): skip the ticks missed, as the daemon does, rather than burst.
+                node.last_tick_ns = due if when - due <= defaults.MAX_LAG_TICKS * node.tick_ns else when
+                node.elapsed = node.member.pace
                 self._schedule_tick(node)
                 if observe is not None:
                     observe(when)
@@ -172,6 +233,29 @@ class VirtualNet:
                 if self.wake_on_input:
                     self._wake(node)
         self.now_ns = max(self.now_ns, t_ns)
+
+    def _follow_work(self, node: Node) -> None:
+        """After each tick, as the daemon's job: renew, start or stop its work, and once the work is gone while
+        the member does not lead, tell the member (``work_stopped``)."""
+        member, now = node.member, self.now_ns
+        if member.config.work_lease_ticks is None:
+            return
+        work = node.work
+        if work is not None and not work.alive(now):
+            node.work = work = None
+        leading = node.readout.is_leader
+        if work is not None:
+            work.renewed_ns = now
+            if not leading and work.stop_at_ns == NEVER:
+                work.stop_at_ns = now + self.work_stop_ns
+        elif leading:
+            node.work = work = Work(member.config.endpoint, member.generation, now, now,
+                                    member.config.work_lease_ticks * node.tick_ns)
+            self.works.append(work)
+            if self.on_work_start is not None:
+                self.on_work_start(work)
+        if node.work is None and member.holding and not member.readout.is_leader:
+            self._feed(node, "work-stopped", member.work_stopped)
 
     def _schedule_tick(self, node: Node) -> None:
         """The next tick is due ``elapsed`` ticks after the last was due; one due already (after a wake)
