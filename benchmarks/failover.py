@@ -19,13 +19,18 @@ until every member rests before the kill (up to REST_WAIT_S; column ``rest``: tr
 rest); ``--rest-ms 0`` runs members that never rest. Asserts nothing.
 
     python benchmarks/failover.py [--sizes 4 16 32] [--topologies random ring] [--ids dense scattered]
-        [--designs default] [--trials 10] [--tick-ms 10] [--no-etcd] [--rest-ms 0 ...]
+        [--designs default] [--trials 10] [--tick-ms 10] [--no-etcd] [--rest-ms 0 ...] [--commands]
+
+LEADER_ELECT_BENCH_KEEP=DIR keeps the members' logs and recordings in DIR (else a temporary directory).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import statistics
+import sys
 import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -39,6 +44,7 @@ from leader_elect.core.excitation import excitation_from_json
 from leader_elect.core.safety import SafetyLedger, components_of, one_stable_leader
 from leader_elect.node import client
 from leader_elect.node.settings import DEFAULT_EXCITATION
+from leader_elect.ops.commands import CHILD, Children
 from leader_elect.ops.local import LocalCluster, cpu_seconds, views_at_once, wait_until
 from leader_elect.sim import graphs
 from leader_elect.sim.tuning import largest_amplitude_for, settled_error_for
@@ -77,7 +83,7 @@ def all_resting(members: list) -> bool:
 
 
 def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: str, spread: str = "dense",
-            rest_ms: float | None = None) -> dict:
+            rest_ms: float | None = None, commands: bool = False) -> dict:
     rng = np.random.default_rng(seed)
     edges = build(n, kind, rng)
     ids = member_ids(n, spread, rng)
@@ -95,8 +101,16 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
         settings["rest_ms"] = rest_ms
     from_rest = 0  # trials whose kill found every member at rest
     times_ms: list[float] = []
-    with tempfile.TemporaryDirectory() as workdir, LocalCluster(Path(workdir), settings) as cluster, \
+    keep = os.environ.get("LEADER_ELECT_BENCH_KEEP")  # a directory to keep the members' logs in, for a look after
+    with (tempfile.TemporaryDirectory() if keep is None else contextlib.nullcontext(keep)) as workdir, \
+            LocalCluster(Path(workdir), settings) as cluster, \
             ThreadPoolExecutor(max_workers=n) as asking:
+        children = None
+        if commands:  # `run` members, whose commands' pid files the ledger counts
+            pids = Path(workdir) / "pids"
+            pids.mkdir()
+            cluster.settings.update({"__run__": [sys.executable, "-c", CHILD, str(pids)], "__grace_s__": 2.0})
+            children = Children(pids, strict=False)
         members = [cluster.add(v, start=False) for v in ids]
         for a, b in edges:
             members[int(b) - 1].peers.append(members[int(a) - 1].endpoint)
@@ -116,8 +130,14 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
             live = cluster.alive()
             views = views_at_once(live, asking)
             up = [m for m in live if m.up]
+            counts: dict[int, int] | None = None
+            if children is not None:
+                port_of = {m.member_id: m.port for m in members}
+                counts = {}
+                for _, member_id in children.live():
+                    counts[port_of[member_id]] = counts.get(port_of[member_id], 0) + 1
             ledger.observe(time.monotonic(), components_of([m.port for m in up], links),
-                           {m.port: m.member_id for m in up}, {m.port: views[m.port] for m in up})
+                           {m.port: m.member_id for m in up}, {m.port: views[m.port] for m in up}, counts)
             return one_stable_leader(views.values()) and next(iter(views.values()))["leader"] == leader_id
 
         for _ in range(trials):
@@ -170,13 +190,16 @@ def main() -> None:
                         help="default (the daemons' default excitation, untuned), tuned-constant, or a "
                              "design as JSON, e.g. '{\"kind\": \"constant\", \"amplitude\": 1e-3}'")
     parser.add_argument("--no-etcd", action="store_true", help="leave out the etcd rows")
+    parser.add_argument("--commands", action="store_true", help="`run` members: count their live commands in the "
+                        "ledger (2cmd s; docs/SAFETY.md, \"Never two at once\")")
     parser.add_argument("--rest-ms", nargs="+", default=[None],  # argparse does not convert a list default
                         type=lambda text: None if text == "default" else float(text),
                         help="the members' rest_ms, one row each: 'default' (theirs) or milliseconds (0: never "
                              "rest); resting members are killed from rest")
     args = parser.parse_args()
     print(f"{'N':>3} {'topology':>8} {'ids':>5} {'D':>3} {'h':>22} {'err':>6} {'p50 ms':>8} {'p95 ms':>8} "
-          f"{'p50 tk':>7} {'p95 tk':>7} {'CPU/mem':>8} {'2claim s':>8} {'wrong s':>7} {'no-ldr s':>8} {'rest':>9}",
+          f"{'p50 tk':>7} {'p95 tk':>7} {'CPU/mem':>8} {'2claim s':>8} {'2cmd s':>7} {'wrong s':>7} {'no-ldr s':>8} "
+          f"{'rest':>9}",
           flush=True)
     if not args.no_etcd:
         etcd_rows(args.trials)
@@ -185,12 +208,13 @@ def main() -> None:
             for spread in args.ids:
                 for design, rest_ms in ((d, r) for d in args.designs for r in args.rest_ms):
                     row = measure(n, kind, args.trials, args.tick_ms, seed=n, design=design, spread=spread,
-                                  rest_ms=rest_ms)
+                                  rest_ms=rest_ms, commands=args.commands)
+                    commands = f"{row['safety']['two_commands_s']:>7.2f}" if args.commands else f"{'-':>7}"
                     rest = "never" if rest_ms == 0 else f"{row['from_rest']}/{row['trials']}"
                     print(f"{row['n']:>3} {row['topology']:>8} {spread[:5]:>5} {row['diameter']:>3} {row['h']:>22} "
                           f"{row['settled_error']:>6.3f} {row['p50_ms']:>8.0f} {row['p95_ms']:>8.0f} "
                           f"{row['p50_ticks']:>7.0f} {row['p95_ticks']:>7.0f} {row['cpu_per_member']:>7.1%} "
-                          f"{row['safety']['two_claims_s']:>8.2f} {row['safety']['wrong_stable_s']:>7.2f} "
+                          f"{row['safety']['two_claims_s']:>8.2f} {commands} {row['safety']['wrong_stable_s']:>7.2f} "
                           f"{row['safety']['longest_leaderless_s']:>8.2f} {rest:>9}", flush=True)
                     if design == "tuned-constant":
                         print(f"{'':>16} tuned constant h = {row['amplitude']}", flush=True)

@@ -14,7 +14,9 @@ Printed (figures, no assertions):
   kind of churn (a kill of the leader or of another member, a restart of the minimum or of
   another member), charged to the churn before it;
 - the safety ledger (leader_elect/core/safety.py): seconds with two connected members both
-  claiming ``is_leader``; seconds with a member stable on a departed or non-minimum leader
+  claiming ``is_leader``; seconds with two live `leader-elect run` commands of connected members
+  (every member is a `run` member whose command writes a pid file, counted at each sample;
+  ``--no-commands``: plain members); seconds with a member stable on a departed or non-minimum leader
   after its component was unchanged for staleness + window; the longest stretch a
   component had no single stable leader;
 - crashes: member processes that exited without being killed (restarted when seen);
@@ -25,7 +27,8 @@ Printed (figures, no assertions):
   member's file to the kill (bounded by the 1 s flush), median and largest, and
   whether every killed file was readable.
 
-    python benchmarks/soak.py [--members 16] [--seconds 600] [--churn-s 10] [--loss 0.05] [--setting K=V ...]
+    python benchmarks/soak.py [--members 16] [--seconds 600] [--churn-s 10] [--loss 0.05] [--no-commands]
+        [--setting K=V ...]
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ import argparse
 import json
 import random
 import statistics
+import sys
 import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -42,6 +46,7 @@ from pathlib import Path
 
 from leader_elect.core.member import MemberConfig
 from leader_elect.core.safety import SafetyLedger, components_of
+from leader_elect.ops.commands import CHILD, Children
 from leader_elect.ops.local import LocalCluster, LocalMember, views_at_once, wait_until
 from leader_elect.record.reader import member_files, read_file
 
@@ -100,6 +105,7 @@ class Soak:
     kill_count: int = 0
     edges: list[tuple[int, int]] = field(default_factory=list)  # by port
     ledger: SafetyLedger | None = None
+    commands: Children | None = None  # the members' `run` commands, from their pid files
     last_event: str = "start"  # what the churn did last (``EVENTS``)
 
     def start_life(self, member: LocalMember) -> None:
@@ -114,9 +120,19 @@ class Soak:
         if self.ledger is not None:  # a restarted member is in a component once it is up (LocalMember.up)
             up = [m for m in self.members if m is not self.down and m.up]
             self.ledger.observe(time.monotonic(), components_of([m.port for m in up], self.edges),
-                                {m.port: m.member_id for m in up}, {m.port: views[m.port] for m in up})
+                                {m.port: m.member_id for m in up}, {m.port: views[m.port] for m in up},
+                                None if self.commands is None else self.live_commands())
         return all(v is not None and v["state"] == "stable" and v["leader"] == expected for v in views.values()) \
             and sum(v["is_leader"] for v in views.values() if v is not None) == 1
+
+    def live_commands(self) -> dict[int, int]:
+        """Live commands by member port (a command's pid file names its member's ID)."""
+        assert self.commands is not None
+        port_of = {m.member_id: m.port for m in self.members}
+        counts: dict[int, int] = {}
+        for _, member_id in self.commands.live():
+            counts[port_of[member_id]] = counts.get(port_of[member_id], 0) + 1
+        return counts
 
     def churn(self, ended: list[Life]) -> str:
         if self.down is None:
@@ -171,11 +187,17 @@ def observe(args: argparse.Namespace, workdir: Path, rng: random.Random) -> Obse
     """Start the cluster, churn it for ``args.seconds`` while sampling; every member is stopped on return."""
     ids = rng.sample(range(1, 10 * args.members + 1), args.members)
     settings = {"tick_ms": args.tick_ms, "drop_probability": args.loss, **dict(args.setting)}
+    pids = workdir / "pids"
+    if not args.no_commands:
+        pids.mkdir(parents=True, exist_ok=True)
+        settings["__run__"] = [sys.executable, "-c", CHILD, str(pids)]
+        settings["__grace_s__"] = 2.0
     with LocalCluster(workdir, settings) as cluster, ThreadPoolExecutor(max_workers=args.members) as asking:
         members = [cluster.add(member_id, start=False) for member_id in ids]
         for a, b in ring_with_chords(args.members):
             members[b].peers.append(members[a].endpoint)
         soak = Soak(cluster, members, rng, asking)
+        soak.commands = None if args.no_commands else Children(pids, strict=False)
         soak.edges = [(members[a].port, members[b].port) for a, b in ring_with_chords(args.members)]
         for member in members:
             member.start()
@@ -265,6 +287,7 @@ def main() -> None:
     parser.add_argument("--loss", type=float, default=0.05)
     parser.add_argument("--tick-ms", type=float, default=10.0)
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--no-commands", action="store_true", help="plain members: no `run` commands counted")
     parser.add_argument("--setting", type=setting, action="append", default=[], metavar="KEY=TOML",
                         help="A member config key and its TOML value, to compare variants (repeatable), "
                              "e.g. listen_ticks=0 or 'h={ kind = \"constant\", amplitude = 1e-3 }'.")
@@ -276,7 +299,9 @@ def main() -> None:
     print("time without agreement after each kind of churn: " +
           ", ".join(f"{kind} {seconds:.2f} s" for kind, seconds in result["disagreement_s_by_event"].items()))
     safety = result["safety"]
-    print(f"safety ledger: two claims {safety['two_claims_s']:.2f} s, stable on a departed or non-minimum "
+    commands = "not counted" if args.no_commands else f"{safety['two_commands_s']:.2f} s"
+    print(f"safety ledger: two claims {safety['two_claims_s']:.2f} s, two run commands {commands}, "
+          "stable on a departed or non-minimum "
           f"leader {safety['wrong_stable_s']:.2f} s (after {safety['grace_s']:g} s unchanged), longest without "
           f"one stable leader {safety['longest_leaderless_s']:.2f} s, {safety['samples']} samples")
 

@@ -109,6 +109,12 @@ class LeaderElection:
         with self._changed:
             return bool(self._view["is_leader"])
 
+    def generation(self) -> int | None:
+        """The fencing generation of this member's claim while it leads (docs/OPERATIONS.md, "Fencing"): pass
+        it with every write to a store that refuses lower ones. None while it does not lead."""
+        with self._changed:
+            return self._view.get("generation") if self._view["is_leader"] else None
+
     def leader(self) -> int | None:
         """The stable leader this member reads out, or None while electing."""
         with self._changed:

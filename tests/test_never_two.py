@@ -13,14 +13,15 @@ from __future__ import annotations
 
 import json
 import signal
+import sqlite3
 import sys
 from pathlib import Path
 
 import pytest
-from live_commands import CHILD, Children, alive
 
 from leader_elect.core.protocol import SetIdRequest, StepDownRequest
 from leader_elect.node import client
+from leader_elect.ops.commands import CHILD, FENCED_WRITER, Children, alive, fenced_store
 from leader_elect.ops.local import LocalCluster, LocalMember, wait_until
 
 pytestmark = pytest.mark.processes  # real member, launcher or CLI processes
@@ -147,3 +148,43 @@ def test_a_killed_supervisor_takes_its_command_with_it_and_the_leader_starts_ano
         assert second != first and children.most == 1
         assert any(r["event"] == "job-ended" and "supervisor-lost" in r.get("reason", "")
                    for r in _events(three, tmp_path))
+
+
+def test_a_store_fenced_by_the_token_never_goes_back_through_stalls_and_handovers(tmp_path: Path) -> None:
+    """The way a user fences: every command writes to one SQLite database through a compare-and-set on
+    its generation. Through a stall of the leader's member, its resume, a slow handover to a lower
+    joiner and a kill -9, the store accepts only growing generations and never has to refuse one:
+    no command ever wrote after a newer leader's had."""
+    pids = tmp_path / "pids"
+    pids.mkdir()
+    database = tmp_path / "store.sqlite"
+    fenced_store(database)
+    children = Children(pids)
+    settings = {**_settings(pids, grace_s=2.0), "__run__": [sys.executable, "-c", FENCED_WRITER, str(database),
+                                                            str(pids)]}
+    with LocalCluster(tmp_path, settings) as cluster:
+        three, five, seven = _line(cluster, [3, 5, 7])
+        cluster.wait_for_leader(3, timeout=90)
+        children.wait_for(3)
+        assert three.process is not None
+        three.process.send_signal(signal.SIGSTOP)
+        try:
+            children.wait_for(5, timeout=30)
+        finally:
+            three.process.send_signal(signal.SIGCONT)
+        children.wait_for(3, timeout=30)
+        cluster.add(2, [seven])
+        children.wait_for(2, timeout=60)
+        children.watch(0.3)
+        cluster.members[-1].signal(signal.SIGKILL)
+        children.wait_for(3, timeout=60)
+        children.watch(0.3)
+    with sqlite3.connect(database) as store:
+        writes = store.execute("SELECT generation, member FROM writes ORDER BY row").fetchall()
+        refused = store.execute("SELECT generation, member FROM refused").fetchall()
+    generations = [g for g, _ in writes]
+    assert generations == sorted(generations), "the store went back"
+    assert not refused, f"a command wrote after a newer leader's: {refused[:5]}"
+    leaders = list(dict.fromkeys(member for _, member in writes))
+    assert leaders == [3, 5, 3, 2, 3] and len(set(generations)) == 5, (leaders, sorted(set(generations)))
+    _tokens_grow(children)

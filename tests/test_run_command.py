@@ -12,11 +12,10 @@ import sys
 from pathlib import Path
 
 import pytest
-from live_commands import CHILD, Children
-from live_commands import alive as _alive
 
 from leader_elect.core.protocol import SetIdRequest
 from leader_elect.node import client
+from leader_elect.ops.commands import CHILD, Children, alive
 from leader_elect.ops.local import LocalCluster, LocalMember
 
 pytestmark = pytest.mark.processes  # real member, launcher or CLI processes
@@ -38,7 +37,7 @@ def test_exactly_one_command_runs_through_kill_join_id_change_and_leave(tmp_path
         three_child = children.live()[0][0]
         three.signal(signal.SIGKILL)  # the member dies: its command must die with it
         children.wait_for(4)
-        assert not _alive(three_child)
+        assert not alive(three_child)
         joiner = cluster.add(2, [members[1], members[3]])
         children.wait_for(2)
         client.request(joiner.endpoint, SetIdRequest(9), 5.0)

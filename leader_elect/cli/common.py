@@ -79,7 +79,7 @@ def control_request(endpoint: str, message, timeout: float, keys: Path | None, k
 def leader_line(view: dict) -> str:
     leader = view.get("leader")
     who = f"leader {leader}" if leader is not None else "no leader yet"
-    me = " (this member leads)" if view.get("is_leader") else ""
+    me = f" (this member leads, generation {view.get('generation')})" if view.get("is_leader") else ""
     value = f", at {view['leader_value']}" if view.get("leader_value") else ""
     return f"member {view['member']}: {who}{value}, {view['state']}, estimate {view['estimate']:.6g}{me}"
 

@@ -50,6 +50,10 @@ SECTION_HEAD = struct.Struct("<BH")
 SECTION_CLAIMS = 1
 CLAIMS_HEAD = struct.Struct("<QB")
 CLAIM_FIELDS = struct.Struct("<QQHQH")
+#: The sections of nearly every ESTIMATE of a cluster with a leader: CLAIMS holding one claim, read in one
+#: unpack (``decode_estimate``): the leader's claim, relayed by everyone.
+ONE_CLAIM = struct.Struct("<BHQBQQHQH")
+ONE_CLAIM_HEAD = (1, 9 + 28, 1)  # kind, length, count (the layout of SECTION_HEAD, CLAIMS_HEAD, CLAIM_FIELDS)
 #: At most this many claims in one ESTIMATE: a connected component has one holder, two in a handover.
 MAX_CLAIMS = 8
 MAX_HOLD_TICKS = 65535
@@ -277,8 +281,10 @@ def encode_estimate(message: Estimate) -> bytes:
         message.id, message.tick, message.x, low is not None, 0.0 if low is None else low, message.low_from,
         message.low_tick, message.low_hops, message.ceiling, message.ceiling_tick, message.ceiling_hops) + \
         ENDPOINT_LENGTH.pack(len(endpoint)) + endpoint
-    if message.generation or message.claims:
-        claims = message.claims
+    claims = message.claims
+    if len(claims) == 1:
+        frame += ONE_CLAIM.pack(*ONE_CLAIM_HEAD[:2], message.generation, 1, *claims[0])
+    elif message.generation or claims:
         payload = CLAIMS_HEAD.pack(message.generation, len(claims)) + \
             b"".join([CLAIM_FIELDS.pack(*claim) for claim in claims])
         frame += SECTION_HEAD.pack(SECTION_CLAIMS, len(payload)) + payload
@@ -301,8 +307,8 @@ def json_body(message: Message) -> bytes:
         text = _ESTIMATE_JSON % (m.id, _json_string(m.endpoint), m.tick, float.__repr__(m.x), low, m.low_from,
                                  m.low_tick, m.low_hops, m.ceiling, m.ceiling_tick, m.ceiling_hops)
         if m.generation or m.claims:  # the claims section, only when there is one (``Estimate.fenced``)
-            claims = ",".join([f"[{o},{t},{h},{g},{k}]" for o, t, h, g, k in m.claims])
-            text = f'{text[:-1]},"generation":{m.generation},"claims":[{claims}]}}'
+            claims = ",".join(["[%d,%d,%d,%d,%d]" % claim for claim in m.claims])  # noqa: UP031 - the faster
+            text = '%s,"generation":%d,"claims":[%s]}' % (text[:-1], m.generation, claims)  # noqa: UP031
         return text.encode()
     return _ENCODER.encode(message.body()).encode()
 
@@ -383,7 +389,17 @@ def decode_estimate(frame: bytes) -> Estimate:
         endpoint = frame[_ENDPOINT_AT:sections_at].decode("utf-8")
     except UnicodeDecodeError as error:
         raise ProtocolError("endpoint", str(error)[:80]) from None
-    generation, claims = _sections(frame, sections_at) if sections_at < len(frame) else (0, ())
+    if sections_at == len(frame):
+        generation, claims = 0, ()
+    elif len(frame) - sections_at == ONE_CLAIM.size:  # the usual: one claim (checked below with the rest)
+        kind, length, generation, count, *claim = ONE_CLAIM.unpack_from(frame, sections_at)
+        if (kind, length, count) != ONE_CLAIM_HEAD or not 1 <= claim[0] <= MAX_ID or claim[1] > MAX_ID or \
+                claim[2] > MAX_HOPS or claim[3] > MAX_ID or generation > MAX_ID:
+            generation, claims = _sections(frame, sections_at)
+        else:
+            claims = (tuple(claim),)
+    else:
+        generation, claims = _sections(frame, sections_at)
     if has_low == 0 and frame[_LOW_AT:_LOW_AT + 8] == _NO_LOW:
         low = None
     elif has_low != 1:
@@ -424,8 +440,12 @@ def _claims_section(payload: bytes) -> tuple[int, tuple[Claim, ...]]:
     generation, count = CLAIMS_HEAD.unpack_from(payload)
     if count > MAX_CLAIMS or len(payload) != CLAIMS_HEAD.size + count * CLAIM_FIELDS.size:
         raise ProtocolError("claims", f"{count} claims in {len(payload)} bytes (at most {MAX_CLAIMS})")
-    claims = tuple([Claim(*CLAIM_FIELDS.unpack_from(payload, CLAIMS_HEAD.size + i * CLAIM_FIELDS.size))
-                    for i in range(count)])
+    claims = tuple(CLAIM_FIELDS.iter_unpack(payload[CLAIMS_HEAD.size:]))  # plain tuples: a Claim's fields
+    # Unsigned fields, hold in its 16 bits: only the upper bounds (and an origin of 0) are left to check,
+    # in one pass; anything out of range gets its precise reason from the field checks.
+    if generation <= MAX_ID and all(1 <= o <= MAX_ID and t <= MAX_ID and h <= MAX_HOPS and g <= MAX_ID
+                                    for o, t, h, g, _ in claims):
+        return generation, claims
     return _checked_claims(generation, claims)
 
 

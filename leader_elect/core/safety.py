@@ -10,7 +10,10 @@ connected), it sums three times:
     grace is staleness plus the readout window: docs/OPERATIONS.md); ``departed_stable_s`` is the
     part of it in which the leader named is no live member at all;
 (c) ``longest_leaderless_s``: the longest stretch in which a component did not have one stable
-    leader (every member stable on the same leader, exactly one claiming it).
+    leader (every member stable on the same leader, exactly one claiming it);
+(d) ``two_commands_s``: two live `run` commands of members of one connected component, when the
+    harness counts them (``commands``): the promise an application buys (docs/SAFETY.md, "Never two
+    at once"), with no grace.
 
 A sample's state is taken to hold from the previous sample to it. Pure: no clock, no sockets.
 """
@@ -31,23 +34,27 @@ class SafetyLedger:
     wrong_stable_s: float = 0.0
     departed_stable_s: float = 0.0
     longest_leaderless_s: float = 0.0
+    two_commands_s: float = 0.0
     samples: int = 0
     _last_t: float | None = None
     _since: dict[frozenset, float] = field(default_factory=dict)  # component (with IDs) -> unchanged since
     _leaderless: dict[frozenset, float] = field(default_factory=dict)  # component -> current stretch
 
     def observe(self, t: float, components: Iterable[Iterable[Hashable]], ids: Mapping[Hashable, int],
-                views: Mapping[Hashable, View | None]) -> None:
-        """``components``: the live members, grouped by who can reach whom; ``ids``: each one's current ID."""
+                views: Mapping[Hashable, View | None], commands: Mapping[Hashable, int] | None = None) -> None:
+        """``components``: the live members, grouped by who can reach whom; ``ids``: each one's current ID;
+        ``commands``: how many live `run` commands each member has (None: not counted)."""
         dt = 0.0 if self._last_t is None else max(0.0, t - self._last_t)
         self._last_t = t
         self.samples += 1
         live = set(ids.values())
         since: dict[frozenset, float] = {}
         leaderless: dict[frozenset, float] = {}
-        two_claims = wrong = departed = False
+        two_claims = wrong = departed = two_commands = False
         for component in components:
             members = sorted(component, key=repr)
+            if commands is not None and sum(commands.get(m, 0) for m in members) >= 2:
+                two_commands = True
             key = frozenset((m, ids[m]) for m in members)
             since[key] = self._since.get(key, t)
             answered = [views.get(m) for m in members]
@@ -63,12 +70,14 @@ class SafetyLedger:
             leaderless[key] = self._leaderless.get(key, 0.0) + dt
             self.longest_leaderless_s = max(self.longest_leaderless_s, leaderless[key])
         self.two_claims_s += dt if two_claims else 0.0
+        self.two_commands_s += dt if two_commands else 0.0
         self.wrong_stable_s += dt if wrong else 0.0
         self.departed_stable_s += dt if departed else 0.0
         self._since, self._leaderless = since, leaderless
 
     def to_dict(self) -> dict[str, Any]:
-        return {"two_claims_s": self.two_claims_s, "wrong_stable_s": self.wrong_stable_s,
+        return {"two_claims_s": self.two_claims_s, "two_commands_s": self.two_commands_s,
+                "wrong_stable_s": self.wrong_stable_s,
                 "departed_stable_s": self.departed_stable_s,
                 "longest_leaderless_s": self.longest_leaderless_s, "grace_s": self.grace_s,
                 "samples": self.samples}

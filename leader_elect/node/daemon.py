@@ -198,9 +198,12 @@ class MemberDaemon:
         return code
 
     def _keep_generation(self) -> None:
-        """On disk before anything acts on it: the job starts a new leader's command after this step."""
+        """Kept before anything acts on it (the job starts a new leader's command after this step): our own
+        claim durably, what we hear of without waiting for the disk (node/state.py)."""
+        member = self.member
         try:
-            self.generations.save(self.member.generation_seen)  # type: ignore[union-attr]
+            self.generations.save(member.generation_seen,  # type: ignore[union-attr]
+                                  durable=member.holding and member.generation == member.generation_seen)
         except OSError as error:
             self._log(f"cannot keep generation {self.member.generation_seen} in {self.generations.path}: {error}; "  # type: ignore[union-attr]
                       "a restart of every member at once could then issue a lower token", "state", "warning")
@@ -364,5 +367,6 @@ class MemberDaemon:
             "pace_ticks": self.member.pace,
             "allowed_keys": self.guard.allowed_keys, "ticks": view["tick"],
             "injected_drops": self.faults.dropped, "recording_paused": int(self.sink.state == "paused"),
-            "leader_value": view["leader_value"],
+            "leader_value": view["leader_value"], "generation": view["generation"] or 0,
+            "claim_waiting": len(self.member.waiting_for),
         }

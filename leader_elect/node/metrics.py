@@ -28,7 +28,9 @@ GAUGES = {
     "estimate": "This member's estimate x_i of the minimum ID.",
     "leader": "The leader this member reads out (0 while electing).",
     "stable": "1 when the readout is stable, 0 while electing.",
-    "is_leader": "1 when this member is the leader it reads out.",
+    "is_leader": "1 when this member is the leader it reads out (and holds the claim: docs/SAFETY.md).",
+    "generation": "The fencing generation of the stable leader's claim (0 while unknown).",
+    "claim_waiting": "Other members' claims that this member, the stable leader, waits to end before it claims.",
     "neighbours": "Neighbours heard from within the staleness timeout.",
     "duplicate_ids": "Neighbours that claim this member's own ID.",
     "watchers": "Control clients subscribed to leader changes.",
@@ -104,7 +106,8 @@ class MetricsServer:
                 snapshot = self.collector.snapshot
                 view = {"member": snapshot.get("member_id"), "leader": snapshot.get("leader") or None,
                         "state": "stable" if snapshot.get("stable") else "electing",
-                        "is_leader": bool(snapshot.get("is_leader")), "estimate": snapshot.get("estimate")}
+                        "is_leader": bool(snapshot.get("is_leader")), "estimate": snapshot.get("estimate"),
+                        "generation": snapshot.get("generation") or None}
                 return _json(start_response, 200 if view["is_leader"] else 503, view)
             return metrics_app(environ, start_response)
 

@@ -3,8 +3,10 @@
 Why on disk: a store that accepted generation 7 must never meet a new leader holding 3, also after
 every member restarted at once (docs/OPERATIONS.md, "Fencing"). Every member keeps the highest it
 heard of, so any one of them that survives with its disk carries it into the new cluster, and a new
-leader's generation is above it. The file is written whole and renamed into place (with fsync), once
-per leadership change, before the new leader's command can start.
+leader's generation is above it. The file is written whole and renamed into place, once per
+leadership change; a member's own claim also with fsync, before its command can start (a host that
+loses power keeps it), the generations it hears of without (16 members each waiting 1-11 ms for the
+disk as a new leader's news reached them slowed a failover's news by as much at every hop).
 """
 
 from __future__ import annotations
@@ -35,14 +37,16 @@ class GenerationFile:
         self.saved = int(text)
         return self.saved
 
-    def save(self, generation: int) -> None:
+    def save(self, generation: int, durable: bool) -> None:
+        """Keep ``generation`` if it is higher; ``durable``: on the disk itself, not only the page cache."""
         if generation <= self.saved:
             return
         self.path.parent.mkdir(parents=True, exist_ok=True)
         temporary = self.path.with_name(self.path.name + ".tmp")
         with open(temporary, "w") as file:
             file.write(f"{generation}\n")
-            file.flush()
-            os.fsync(file.fileno())
+            if durable:
+                file.flush()
+                os.fsync(file.fileno())
         os.replace(temporary, self.path)
         self.saved = generation

@@ -53,6 +53,9 @@ class MemberTrack:
     M: np.ndarray = field(default_factory=lambda: np.zeros(0))
     leader: np.ndarray = field(default_factory=lambda: np.zeros(0))
     stable: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    #: It claimed ``is_leader``: recorded from rules 8 (a stable leader may wait to claim: docs/SAFETY.md);
+    #: before, a stable member naming itself claimed.
+    claim: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     heard: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # index into heard_sets
     heard_sets: list[tuple[str, ...]] = field(default_factory=list)  # neighbours' endpoints per index
     endpoint: str | None = None
@@ -90,6 +93,9 @@ def _file_ticks(file: Path, between: tuple[int, int] | None = None) -> dict[str,
         "M": np.array([e.data["M"] for e in ticks], dtype=float),
         "leader": np.array([np.nan if e.data.get("leader") is None else e.data["leader"] for e in ticks], dtype=float),
         "stable": np.array([e.data.get("state") == "stable" for e in ticks], dtype=bool),
+        "claim": np.array([e.data.get("claim", False) if config.get("rules", 1) >= 8 else
+                           e.data.get("state") == "stable" and e.data.get("leader") == e.data["M"] for e in ticks],
+                          dtype=bool),
         "heard": heard, "heard_sets": list(sets),
         "member": [e.data.get("member") for e in ticks] if any("member" in e.data for e in ticks[:1]) else None,
         "endpoint": config.get("endpoint"), "grace_s": grace,
@@ -156,7 +162,7 @@ def load_tracks(path: str | Path, start_s: float | None = None, end_s: float | N
         names = np.array(result["member"])
         for name in dict.fromkeys(result["member"]):  # a simulate --mcap file holds every member
             mask = names == name
-            piece = {k: result[k][mask] for k in ("log_time", "x", "M", "leader", "stable", "heard")}
+            piece = {k: result[k][mask] for k in ("log_time", "x", "M", "leader", "stable", "claim", "heard")}
             parts.setdefault(str(name), []).append({**piece, "heard_sets": result["heard_sets"]})
     for name, pieces in parts.items():
         track = tracks.setdefault(name, MemberTrack(name))
@@ -170,7 +176,7 @@ def load_tracks(path: str | Path, start_s: float | None = None, end_s: float | N
         order = np.argsort(log_time, kind="stable")
         track.t = (log_time[order] - t0) / 1e9
         track.heard = np.concatenate(heard)[order]
-        for key in ("x", "M", "leader", "stable"):
+        for key in ("x", "M", "leader", "stable", "claim"):
             setattr(track, key, np.concatenate([p[key] for p in pieces])[order])
     tracks = {n: t for n, t in tracks.items() if t.t.size}
     _lived_on(tracks, t0)
@@ -215,7 +221,7 @@ def _sample(track: MemberTrack, grid: np.ndarray) -> dict[str, np.ndarray]:
         return np.where(alive, values.astype(float)[safe], np.nan)
 
     return {"x": pick(track.x), "M": pick(track.M), "leader": pick(track.leader), "stable": pick(track.stable),
-            "heard": np.where(alive, track.heard[safe], -1)}
+            "claim": pick(track.claim), "heard": np.where(alive, track.heard[safe], -1)}
 
 
 def stretches(values: np.ndarray) -> list[tuple[int, int, float]]:
@@ -241,11 +247,11 @@ class _Views:
         self._components: dict[tuple[int, ...], list[set[str]]] = {}
 
     def at(self, j: int) -> tuple[list[set[str]], dict[str, int], dict[str, dict[str, Any]]]:
-        column = self.scan.state_at(j)  # M, leader, stable, heard of every member (-1: none, not alive)
+        column = self.scan.state_at(j)  # M, leader, stable, claim, heard of every member (-1: none, not alive)
         rows = len(self.names)
         ids, views, heard = {}, {}, []
         for i, n in enumerate(self.names):
-            code = int(column[3 * rows + i])
+            code = int(column[4 * rows + i])
             heard.append(code)
             if code < 0:
                 continue
@@ -253,7 +259,7 @@ class _Views:
             leader, stable = column[rows + i], column[2 * rows + i] == 1
             named = None if leader < 0 else int(leader)
             views[n] = {"leader": named, "state": "stable" if stable else "electing",
-                        "is_leader": bool(stable and named == ids[n])}
+                        "is_leader": bool(column[3 * rows + i] == 1)}
         key = tuple(heard)
         if key not in self._components:
             if self.one_component:
@@ -293,6 +299,7 @@ class _GridScan:
             self.mstar[a:b] = mstar
             self.agreed[a:b] = np.all(~alive | ((stable == 1) & (leader == mstar)), axis=0) & anyone
             state = np.vstack([np.nan_to_num(M, nan=-1), np.nan_to_num(leader, nan=-1), np.nan_to_num(stable, nan=-1),
+                               np.nan_to_num(block["claim"], nan=-1),
                                block["heard"]])
             before = state[:, :1] if last is None else last
             moved = np.any(state != np.hstack([before, state[:, :-1]]), axis=0)
@@ -429,7 +436,8 @@ def sampled_blocks(tracks: dict[str, MemberTrack], names: list[str], grid: np.nd
     member in ``names`` order) for each block of ``block_points`` of the grid, in order."""
     for a in range(0, grid.size, block_points):
         sampled = [_sample(tracks[n], grid[a:a + block_points]) for n in names]
-        yield a, {key: np.vstack([s[key] for s in sampled]) for key in ("x", "M", "leader", "stable", "heard")}
+        yield a, {key: np.vstack([s[key] for s in sampled])
+                  for key in ("x", "M", "leader", "stable", "claim", "heard")}
 
 
 def write_csv(result: dict[str, Any], path: str | Path, block_points: int = BLOCK_POINTS) -> int:

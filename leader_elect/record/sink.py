@@ -138,8 +138,10 @@ class RecordingSink:
         """The outputs of input ``seq``: its tick record, its sends, its events."""
         if step.tick is not None:
             readout = step.readout
-            self._write("/tick", {"input_seq": seq, **tick_fields(step.tick), "leader": readout.leader,
-                                          "state": readout.state})
+            record = {"input_seq": seq, **tick_fields(step.tick), "leader": readout.leader, "state": readout.state}
+            if readout.is_leader:  # the claim (rules 8: a stable leader may still wait for an old one's)
+                record["claim"] = True
+            self._write("/tick", record)
         for group in group_sends(step.sends):
             self._write("/sent", {"input_seq": seq, **group})
         for event in step.events:

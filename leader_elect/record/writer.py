@@ -80,7 +80,7 @@ SCHEMAS: dict[str, dict[str, Any]] = {
               "properties": {"input_seq": _INT, "tick": _INT, "x_before": _NUMBER, "x_after": _NUMBER, "M": _NUMBER,
                              "mu": _NUMBER, "k": _NUMBER, "h": _NUMBER,
                              "neighbours": {"type": "array", "items": {"type": "array"}},
-                             "leader": {"type": ["integer", "null"]}, "state": _STR},
+                             "leader": {"type": ["integer", "null"]}, "state": _STR, "claim": {"type": "boolean"}},
               "required": ["tick", "x_before", "x_after", "M", "mu", "k", "h", "neighbours"]},
     "/sent": {"title": "leader_elect.Sent", "type": "object",
               "properties": {"input_seq": _INT, "to": {"type": "array", "items": _STR}, "type": _STR, "body": _OBJ},

@@ -1,4 +1,4 @@
-"""Counting the live commands of `leader-elect run` members from their own pid files (tests only).
+"""Counting the live commands of `leader-elect run` members from their own pid files (tests, benchmarks).
 
 Each command is a small Python process (``CHILD``) that writes ``PID-MEMBER-GENERATION.pid`` while it
 lives; a file whose process is gone does not count, so a command killed with SIGKILL stops counting
@@ -43,8 +43,12 @@ def alive(pid: int) -> bool:
 class Children:
     """Live commands, from their pid files, and the longest time two of them lived at once (never > 0)."""
 
-    def __init__(self, directory: Path) -> None:
+    def __init__(self, directory: Path, strict: bool = True) -> None:
+        """``strict``: fail at the first sample with two (tests); else measure (``overlap_s``: benchmarks)."""
         self.directory = directory
+        self.strict = strict
+        self.overlap_s = 0.0  # the longest stretch of samples with two or more live commands
+        self._two_since: float | None = None
         self.most = 0
         self.timeline: list[tuple[float, list[int]]] = []
         self.started = time.monotonic()
@@ -62,10 +66,16 @@ class Children:
                 if (member, generation) not in self.generations:
                     self.generations.append((member, generation))
         owners = sorted(member for _, member in result)
+        now = time.monotonic()
         if not self.timeline or self.timeline[-1][1] != owners:
-            self.timeline.append((round(time.monotonic() - self.started, 3), owners))
+            self.timeline.append((round(now - self.started, 3), owners))
         self.most = max(self.most, len(result))
-        assert len(result) <= 1, f"two commands at once: {result} ({self.timeline})"
+        if len(result) > 1:
+            assert not self.strict, f"two commands at once: {result} ({self.timeline})"
+            self._two_since = now if self._two_since is None else self._two_since
+        elif self._two_since is not None:  # the stretch ends at the first sample that shows it ended
+            self.overlap_s = max(self.overlap_s, round(now - self._two_since, 3))
+            self._two_since = None
         return result
 
     def watch(self, seconds: float) -> None:
@@ -95,3 +105,42 @@ class Children:
                 result.append(round(at - ended, 3))
                 ended = None
         return result
+
+
+#: A command that writes to one SQLite database through a compare-and-set on its fencing token
+#: (docs/OPERATIONS.md, "Fencing"), every 20 ms, and keeps a pid file as ``CHILD`` does. ``argv``: the
+#: database, the pid directory. A write refused (a newer generation has written) is logged in ``refused``.
+FENCED_WRITER = r"""
+import os, signal, sqlite3, sys, time
+database, directory = sys.argv[1], sys.argv[2]
+member, generation = int(os.environ["LEADER_ELECT_MEMBER"]), int(os.environ["LEADER_ELECT_GENERATION"])
+path = os.path.join(directory, f"{os.getpid()}-{member}-{generation}.pid")
+open(path, "w").close()
+def stop(*_):
+    os.unlink(path)
+    sys.exit(0)
+signal.signal(signal.SIGTERM, stop)
+store = sqlite3.connect(database, timeout=30, isolation_level=None)
+while True:
+    store.execute("BEGIN IMMEDIATE")
+    if store.execute("UPDATE fence SET generation = ? WHERE id = 1 AND generation <= ?",
+                     (generation, generation)).rowcount:
+        store.execute("INSERT INTO writes (generation, member) VALUES (?, ?)", (generation, member))
+    else:
+        store.execute("INSERT INTO refused (generation, member) VALUES (?, ?)", (generation, member))
+    store.execute("COMMIT")
+    time.sleep(0.02)
+"""
+
+
+def fenced_store(database: Path) -> None:
+    """The database ``FENCED_WRITER`` writes to, empty."""
+    import sqlite3
+
+    with sqlite3.connect(database) as store:
+        store.executescript("""
+            CREATE TABLE fence (id INTEGER PRIMARY KEY CHECK (id = 1), generation INTEGER NOT NULL);
+            INSERT INTO fence VALUES (1, 0);
+            CREATE TABLE writes (row INTEGER PRIMARY KEY, generation INTEGER NOT NULL, member INTEGER NOT NULL);
+            CREATE TABLE refused (row INTEGER PRIMARY KEY, generation INTEGER NOT NULL, member INTEGER NOT NULL);
+        """)
