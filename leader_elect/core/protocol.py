@@ -54,6 +54,9 @@ CLAIM_FIELDS = struct.Struct("<QQHQH")
 #: unpack (``decode_estimate``): the leader's claim, relayed by everyone.
 ONE_CLAIM = struct.Struct("<BHQBQQHQH")
 ONE_CLAIM_HEAD = (1, 9 + 28, 1)  # kind, length, count (the layout of SECTION_HEAD, CLAIMS_HEAD, CLAIM_FIELDS)
+#: And of every relay between the rounds in which the leader's claim reaches it: the generation alone.
+NO_CLAIM = struct.Struct("<BHQB")
+NO_CLAIM_HEAD = (1, 9, 0)
 #: At most this many claims in one ESTIMATE: a connected component has one holder, two in a handover.
 MAX_CLAIMS = 8
 MAX_HOLD_TICKS = 65535
@@ -284,6 +287,8 @@ def encode_estimate(message: Estimate) -> bytes:
     claims = message.claims
     if len(claims) == 1:
         frame += ONE_CLAIM.pack(*ONE_CLAIM_HEAD[:2], message.generation, 1, *claims[0])
+    elif not claims and message.generation:
+        frame += NO_CLAIM.pack(*NO_CLAIM_HEAD[:2], message.generation, 0)
     elif message.generation or claims:
         payload = CLAIMS_HEAD.pack(message.generation, len(claims)) + \
             b"".join([CLAIM_FIELDS.pack(*claim) for claim in claims])
@@ -391,6 +396,12 @@ def decode_estimate(frame: bytes) -> Estimate:
         raise ProtocolError("endpoint", str(error)[:80]) from None
     if sections_at == len(frame):
         generation, claims = 0, ()
+    elif len(frame) - sections_at == NO_CLAIM.size:
+        kind, length, generation, count = NO_CLAIM.unpack_from(frame, sections_at)
+        if (kind, length, count) != NO_CLAIM_HEAD or generation > MAX_ID:
+            generation, claims = _sections(frame, sections_at)
+        else:
+            claims = ()
     elif len(frame) - sections_at == ONE_CLAIM.size:  # the usual: one claim (checked below with the rest)
         kind, length, generation, count, *claim = ONE_CLAIM.unpack_from(frame, sections_at)
         if (kind, length, count) != ONE_CLAIM_HEAD or not 1 <= claim[0] <= MAX_ID or claim[1] > MAX_ID or \

@@ -162,10 +162,10 @@ class _World:
                 self.work_problems.append((now, "token", f"{work.endpoint} started generation {work.generation}, "
                                            f"not above {other.endpoint}'s {other.generation}"))
 
-    def note_together(self) -> None:
-        """Which members are connected now (as they hear each other), and since when."""
+    def note_together(self, heard: list[set[str]]) -> None:
+        """Which members are connected now (``heard``: the components as they hear each other), since when."""
         now, together = self.net.now_ns, {}
-        for component in self.components(heard=True):
+        for component in heard:
             members = sorted(component)
             for i, a in enumerate(members):
                 for b in members[i + 1:]:
@@ -234,10 +234,15 @@ def _act(world: _World, kind: str) -> str | None:
 
 
 def _check(world: _World, now_ms: float, since: dict[frozenset, float], outcome: Outcome) -> dict[frozenset, float]:
-    """The promises, in every component unchanged for its grace; returns the components' first-seen times."""
+    """The promises, in every component unchanged for its grace; returns the components' first-seen times.
+    Notes who is connected to whom (``note_together``) on the way."""
     fresh: dict[frozenset, float] = {}
     live_ids = {world.ids[e] for e in world.live()}
-    for component in world.components(heard=True, running=True):
+    heard = world.components(heard=True)
+    world.note_together(heard)
+    now_ns = world.net.now_ns
+    stalled = any(node.stalled_until_ns > now_ns for node in world.net.nodes.values() if node.alive)
+    for component in (world.components(heard=True, running=True) if stalled else heard):
         key = frozenset((e, world.ids[e]) for e in component)
         fresh[key] = since.get(key, now_ms)
         slowest = max(world.ticks_ms[e] for e in component)
@@ -289,7 +294,6 @@ def explore(seed: int, max_virtual_s: float = 12.0) -> Outcome:
                 outcome.events.append(f"{now_ms:.0f} ms: {happened}")
             next_event_ms = now_ms + world.rng.choice([world.rng.uniform(50, 700), world.rng.uniform(700, 4000)])
         since = _check(world, now_ms, since, outcome)
-        world.note_together()
         _work_violations(world, outcome)
         if len(outcome.violations) >= 50:
             break
@@ -300,7 +304,6 @@ def explore(seed: int, max_virtual_s: float = 12.0) -> Outcome:
         now_ms += CHECK_EVERY_MS
         world.net.run_until(int(now_ms * MS))
         since = _check(world, now_ms, since, outcome)
-        world.note_together()
         _work_violations(world, outcome)
     for component in world.components():
         readouts = [world.net.nodes[e].readout for e in component]
