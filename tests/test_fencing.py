@@ -173,8 +173,10 @@ def test_a_leaving_leader_releases_its_claim_in_a_last_estimate() -> None:
 def test_the_generation_kept_on_disk_only_grows(tmp_path) -> None:
     kept = GenerationFile(tmp_path, "tcp://127.0.0.1:7701")
     assert kept.load() == 0
-    kept.save(7, durable=True)
-    kept.save(3, durable=False)
+    kept.save(7)
+    kept.save(3)
+    kept.close()
+    assert kept.durable == 7
     assert GenerationFile(tmp_path, "tcp://127.0.0.1:7701").load() == 7
     kept.path.write_text("seven\n")
     with pytest.raises(ValueError, match="not a generation"):

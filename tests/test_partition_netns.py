@@ -7,6 +7,8 @@ as a killed process's do. Root only (skipped with the reason otherwise; CI requi
 
 from __future__ import annotations
 
+import sqlite3
+import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -14,7 +16,8 @@ from pathlib import Path
 import pytest
 from netns_lab import Lab, require_lab
 
-from leader_elect.ops.local import FAST_SETTINGS, LocalMember
+from leader_elect.ops.commands import FENCED_WRITER, Children, fenced_store
+from leader_elect.ops.local import FAST_SETTINGS, LocalMember, wait_until
 from leader_elect.ops.processes import stop_all
 
 pytestmark = pytest.mark.processes  # real member, launcher or CLI processes
@@ -140,3 +143,55 @@ def test_thirty_percent_loss_and_delay_on_one_link_still_elect_one_leader(tmp_pa
             _wait(lab, members, lambda v: _agree(v, [1, 2, 3], 3), 60, "one leader 3 again at the end")
         finally:
             stop_all([m.process for m in members.values() if m.process is not None], graceful=False)
+
+
+def test_a_store_fenced_by_the_token_takes_one_side_at_a_time_across_a_partition(tmp_path: Path) -> None:
+    """Every member a `run` member whose command writes to one SQLite database (reachable from both sides)
+    through a compare-and-set on its generation. Cut, each side runs its leader's command, and the store
+    takes the higher token (the side that claimed after the cut) and refuses the other's; healed, the
+    global minimum yields its old claim (it heard a higher generation) and leads under a new one, which
+    the store takes: it never accepted a lower token than one it had."""
+    require_lab()
+    pids = tmp_path / "pids"
+    pids.mkdir()
+    database = tmp_path / "store.sqlite"
+    fenced_store(database)
+    children = Children(pids, strict=False)  # one command per side while cut is the promise
+    with Lab(len(IDS)) as built:
+        members: dict[int, LocalMember] = {}
+        try:
+            for host, member_id in IDS.items():
+                peers = [members[host - 1].endpoint] if host > 1 else []
+                settings = {**FAST_SETTINGS, "__launcher__": built.launcher(host), "__no_record__": True,
+                            "__grace_s__": 2.0,
+                            "__run__": [sys.executable, "-c", FENCED_WRITER, str(database), str(pids)]}
+                members[host] = LocalMember(member_id, 7200 + host, peers, tmp_path, settings,
+                                            host=built.address(host))
+                members[host].start()
+            _wait(built, members, lambda v: _agree(v, [1, 2, 3, 4], 3), 90, "the line to elect 3")
+            wait_until(lambda: [m for _, m in children.live()] == [3], 30, 0.01, "3's command")
+            built.cut(*SIDES)
+            wait_until(lambda: sorted(m for _, m in children.live()) == [3, 4], 60, 0.01, "a command on each side")
+            wait_until(lambda: _count(database, "refused", 3) > 0, 30, 0.05, "the store to refuse the lower token")
+            built.heal()
+            _wait(built, members, lambda v: _agree(v, [1, 2, 3, 4], 3), HEAL_DEADLINE_S, "3 everywhere again")
+            wait_until(lambda: [m for _, m in children.live()] == [3], 30, 0.01, "only 3's command")
+            first_after = _count(database, "writes", None)
+            wait_until(lambda: _count(database, "writes", None) > first_after + 5, 30, 0.05, "3 to write again")
+        finally:
+            stop_all([m.process for m in members.values() if m.process is not None], graceful=False)
+    with sqlite3.connect(database) as store:
+        writes = store.execute("SELECT generation, member FROM writes ORDER BY row").fetchall()
+        refused = store.execute("SELECT DISTINCT generation, member FROM refused").fetchall()
+    generations = [g for g, _ in writes]
+    assert generations == sorted(generations), "the store went back"
+    assert {member for _, member in refused} == {3}, refused  # only the side of the lower token was refused
+    by_member = list(dict.fromkeys((member, g) for g, member in writes))
+    assert [m for m, _ in by_member] == [3, 4, 3] and by_member[2][1] > by_member[1][1] > by_member[0][1], by_member
+
+
+def _count(database: Path, table: str, member: int | None) -> int:
+    with sqlite3.connect(database, timeout=30) as store:
+        if member is None:
+            return store.execute(f"SELECT COUNT(*) FROM {table}").fetchone()[0]
+        return store.execute(f"SELECT COUNT(*) FROM {table} WHERE member = ?", (member,)).fetchone()[0]

@@ -37,8 +37,10 @@ The rules, each written once below (why: docs/OPERATIONS.md, docs/PROTOCOL.md, d
    advanced. A member that becomes the stable leader claims (``is_leader``) only once no other claim
    is believed, under a generation one above the highest heard of (or kept: ``generation_floor``);
    a ``run`` member's claim lasts until its work has stopped (``work_stopped``), anyone else's
-   until it stops leading. ``resume(missed)``, a stall longer than the staleness: claim nothing until
-   the readout is confirmed again from fresh news.              (``_claim_gate``, ``_claims_to_relay``)
+   until it stops leading. A holder that hears of a generation as high as its own from another member
+   (a partition's other side) yields and claims again. ``resume(missed)``, a stall longer than the
+   staleness: claim nothing until the readout is confirmed again from fresh news.
+                                                                  (``_claim_gate``, ``_claims_to_relay``)
 """
 
 
@@ -346,8 +348,9 @@ class Member:
         self.generation_seen = config.generation_floor
         self.holding = False  # our claim is held: we lead, or our work has not stopped yet
         self.generation = 0  # the generation of our latest claim (0: never claimed)
-        #: Another member's claim with our generation or a higher one was heard while we hold (two sides of a
-        #: partition each claimed): if we lead again, it is under a new generation, above both.
+        #: A generation of another member's claim as high as ours, or a higher one heard of, while we hold (two
+        #: sides of a partition each claimed, and a store may have taken the higher token): we yield the claim
+        #: (our work stops) and claim again through the gate, under a generation above both.
         self._rivalled = False
         self._released_at: int | None = None  # our tick when we released: announced for a while after
         self.waiting_for: tuple[int, ...] = ()  # the stable leader, but other claims are still believed
@@ -853,8 +856,9 @@ class Member:
         if candidate is None:
             return NO_LEADER
         is_leader = self.x == self.member_id == candidate
-        if is_leader and self.config.rules >= 8 and not self.holding:
-            is_leader = self._claim_gate()
+        if is_leader and self.config.rules >= 8:
+            # A rivalled holder yields, to claim again through the gate; a new claim waits at the gate.
+            is_leader = not self._rivalled if self.holding else self._claim_gate()
         held = self.readout
         if held.leader == candidate and held.is_leader == is_leader and held.state == STABLE:
             return held  # the same readout: no new object each round
@@ -881,7 +885,7 @@ class Member:
             return events
         old, self.readout = self.readout, new
         if self.config.rules >= 8:
-            if new.is_leader and (not self.holding or self._rivalled):
+            if new.is_leader and not self.holding:
                 self._claim(events)
             elif not new.is_leader and self.holding and self.config.work_lease_ticks is None:
                 self._release(events)
@@ -920,6 +924,8 @@ class Member:
         later tick of the claim's member replaces what we have; and the highest generation heard of."""
         if message.generation > self.generation_seen:
             self.generation_seen = message.generation
+        if self.holding and message.generation > self.generation:
+            self._rivalled = True
         ticks, own = self.ticks, self.member_id
         for origin, tick, hops, generation, hold in message.claims:
             if generation > self.generation_seen:

@@ -108,6 +108,7 @@ class MemberDaemon:
         self.version_warned_at = -math.inf  # when the last version-mismatch warning was logged
         self.input_seq = 0
         self.stopping = False
+        self.stopping_at = 0.0
         self.reload_requested = False
         self.started_at = time.monotonic()
         self.context = context or zmq.Context.instance()
@@ -131,7 +132,14 @@ class MemberDaemon:
     # --- main loop ------------------------------------------------------------
 
     def request_stop(self, *_: Any) -> None:
+        if not self.stopping:
+            self.stopping_at = time.monotonic()
         self.stopping = True
+
+    def _stop_by(self) -> float:
+        """When a leave stops waiting for the command (its grace and lease, and a second): job.stop then
+        ends it, even if its supervisor no longer answers."""
+        return self.stopping_at + self.job.grace_s + self.job.lease_s + 1.0
 
     def request_reload(self, *_: Any) -> None:
         self.reload_requested = True
@@ -152,7 +160,8 @@ class MemberDaemon:
         self._loop_at = time.monotonic()
         stall_s = self.member.config.staleness_ticks * self.tick_s
         try:
-            while not self.stopping or self.job.busy:  # leaving: the command stops first, renewed meanwhile
+            while not self.stopping or (self.job.busy and time.monotonic() < self._stop_by()):
+                # leaving: the command stops first, its lease renewed meanwhile (job.stop ends what is left)
                 # Resting, it sleeps the whole rest: waking for each message cost a third more CPU
                 # at rest, and bought little (docs/OPERATIONS.md, "Rest"). A lost link ends it.
                 next_tick = last_tick + elapsed * self.tick_s
@@ -198,23 +207,28 @@ class MemberDaemon:
         return code
 
     def _keep_generation(self) -> None:
-        """Kept before anything acts on it (the job starts a new leader's command after this step): our own
-        claim durably, what we hear of without waiting for the disk (node/state.py)."""
-        member = self.member
+        """Kept before anything acts on it: written now, durable soon after, and the job starts a command only
+        once its generation is durable (``_follow_job``; node/state.py)."""
+        member, kept = self.member, self.generations
+        assert kept is not None
+        if kept.error is not None:
+            self._log(f"{kept.error}: a power loss of every host at once could then issue a lower token", "state",
+                      "warning")
+            kept.error = None
         try:
-            self.generations.save(member.generation_seen,  # type: ignore[union-attr]
-                                  durable=member.holding and member.generation == member.generation_seen)
+            kept.save(member.generation_seen)
         except OSError as error:
-            self._log(f"cannot keep generation {self.member.generation_seen} in {self.generations.path}: {error}; "  # type: ignore[union-attr]
-                      "a restart of every member at once could then issue a lower token", "state", "warning")
-            self.generations.saved = self.member.generation_seen  # type: ignore[union-attr]  # said once
+            self._log(f"cannot keep generation {member.generation_seen} in {kept.path}: {error}; a restart of "
+                      "every member at once could then issue a lower token", "state", "warning")
+            kept.saved = kept.durable = member.generation_seen  # said once; the command need not wait for it
 
     def _follow_job(self, leading: bool, now: float) -> None:
         """The job follows the claim (not while we are leaving); once its command is gone and we do not lead,
         the member releases the claim, which lets the next leader start its own (``leave`` releases it
         when we leave)."""
         member = self.member
-        self.job.follow(leading and not self.stopping, member.member_id, member.generation, now)
+        kept = self.generations is None or self.generations.durable >= member.generation
+        self.job.follow(leading and not self.stopping and kept, member.member_id, member.generation, now)
         if member.holding and not self.job.busy and member.config.work_lease_ticks is not None and \
                 not member.readout.is_leader:
             self._feed("work-stopped", member.work_stopped)
@@ -228,6 +242,8 @@ class MemberDaemon:
 
     def close(self) -> None:
         self.transport.close()
+        if self.generations is not None:
+            self.generations.close()
         self.metrics.close()
         self.metrics = NoMetrics()
         self.sink.close()

@@ -222,6 +222,7 @@ class NoJob:
     """A member run with ``member``, not ``run``: no command to follow its leadership."""
 
     busy = False
+    grace_s = lease_s = 0.0
 
     def follow(self, leading: bool, member_id: int, generation: int, now: float) -> None:
         pass
