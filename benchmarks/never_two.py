@@ -82,7 +82,7 @@ def busy_loops(count: int) -> Iterator[None]:
 
 def stall(workdir: Path, stall_s: float) -> dict:
     pids = workdir / "pids"
-    pids.mkdir()
+    pids.mkdir(parents=True)
     children = Children(pids, strict=False)
     with LocalCluster(workdir, _settings(pids)) as cluster:
         three, five, _ = _line(cluster, [3, 5, 7])
@@ -110,7 +110,7 @@ def stall(workdir: Path, stall_s: float) -> dict:
 
 def slow_stop(workdir: Path, slow_s: float) -> dict:
     pids = workdir / "pids"
-    pids.mkdir()
+    pids.mkdir(parents=True)
     children = Children(pids, strict=False)
     with LocalCluster(workdir, _settings(pids, slow_s=slow_s, grace_s=4.0)) as cluster:
         _, _, seven = _line(cluster, [3, 5, 7])
@@ -129,7 +129,7 @@ def slow_stop(workdir: Path, slow_s: float) -> dict:
 
 def resume_claims(workdir: Path, stall_s: float) -> dict:
     pids = workdir / "pids"
-    pids.mkdir()
+    pids.mkdir(parents=True)
     with LocalCluster(workdir, _settings(pids)) as cluster, ThreadPoolExecutor(max_workers=4) as pool:
         members = _line(cluster, [3, 5, 7, 9])
         cluster.wait_for_leader(3, timeout=120)

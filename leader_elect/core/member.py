@@ -421,8 +421,8 @@ class Member:
                 self._hear_directly(message)
             if rules >= 3:
                 self._hear_news(message)
-            if rules >= 8 and (message.claims or message.generation):
-                self._hear_claims(message)
+            if rules >= 8 and (message.claims or message.generation > self.generation_seen):
+                self._hear_claims(message)  # else nothing new: most relays' estimates between claim news
         elif kind is EstimateV1:
             known.x = message.x  # type: ignore[attr-defined]
         if kind is Advert and message.origin != self.member_id:  # type: ignore[attr-defined]
