@@ -38,20 +38,8 @@ from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from pathlib import Path
 
-from leader_elect.ops.commands import CHILD, Children
+from leader_elect.ops.commands import CHILD, Children, line, run_settings
 from leader_elect.ops.local import LocalCluster, LocalMember, views_at_once
-
-
-def _settings(pids: Path, slow_s: float = 0.0, grace_s: float = 4.0) -> dict:
-    return {"tick_ms": 10, "log_format": '"json"', "__no_record__": True, "__grace_s__": grace_s,
-            "__run__": [sys.executable, "-c", CHILD, str(pids), str(slow_s)]}
-
-
-def _line(cluster: LocalCluster, ids: list[int]) -> list[LocalMember]:
-    members: list[LocalMember] = []
-    for member_id in ids:
-        members.append(cluster.add(member_id, members[-1:]))
-    return members
 
 
 def _ended(children: Children, owner: int, after: float) -> float | None:
@@ -84,8 +72,8 @@ def stall(workdir: Path, stall_s: float) -> dict:
     pids = workdir / "pids"
     pids.mkdir(parents=True)
     children = Children(pids, strict=False)
-    with LocalCluster(workdir, _settings(pids)) as cluster:
-        three, five, _ = _line(cluster, [3, 5, 7])
+    with LocalCluster(workdir, run_settings(pids, grace_s=4.0)) as cluster:
+        three, five, _ = line(cluster, [3, 5, 7])
         cluster.wait_for_leader(3, timeout=120)
         children.wait_for(3, timeout=60)
         assert three.process is not None
@@ -98,7 +86,7 @@ def stall(workdir: Path, stall_s: float) -> dict:
         resumed = time.monotonic() - children.started
         children.wait_for(3, timeout=60)
         children.watch(0.5)
-        lease_kills = _job_ends(cluster.members[0], workdir, "lease")
+        lease_kills = _job_ends(cluster.members[0], "lease")
     died = _ended(children, 3, stopped)
     taken = _started(children, 5, stopped)
     back = _started(children, 3, resumed)
@@ -112,8 +100,8 @@ def slow_stop(workdir: Path, slow_s: float) -> dict:
     pids = workdir / "pids"
     pids.mkdir(parents=True)
     children = Children(pids, strict=False)
-    with LocalCluster(workdir, _settings(pids, slow_s=slow_s, grace_s=4.0)) as cluster:
-        _, _, seven = _line(cluster, [3, 5, 7])
+    with LocalCluster(workdir, run_settings(pids, CHILD, str(slow_s), grace_s=4.0)) as cluster:
+        _, _, seven = line(cluster, [3, 5, 7])
         cluster.wait_for_leader(3, timeout=120)
         children.wait_for(3, timeout=60)
         joined = time.monotonic() - children.started
@@ -130,8 +118,8 @@ def slow_stop(workdir: Path, slow_s: float) -> dict:
 def resume_claims(workdir: Path, stall_s: float) -> dict:
     pids = workdir / "pids"
     pids.mkdir(parents=True)
-    with LocalCluster(workdir, _settings(pids)) as cluster, ThreadPoolExecutor(max_workers=4) as pool:
-        members = _line(cluster, [3, 5, 7, 9])
+    with LocalCluster(workdir, run_settings(pids, grace_s=4.0)) as cluster, ThreadPoolExecutor(max_workers=4) as pool:
+        members = line(cluster, [3, 5, 7, 9])
         cluster.wait_for_leader(3, timeout=120)
         first = members[0]
         assert first.process is not None
@@ -156,24 +144,19 @@ def load(workdir: Path, stall_s: float, load_s: float) -> list[dict]:
         pids = workdir / "alone" / "pids"
         pids.mkdir(parents=True)
         children = Children(pids, strict=False)
-        with LocalCluster(workdir / "alone", _settings(pids)) as cluster:
-            _line(cluster, [3, 5, 7])
+        with LocalCluster(workdir / "alone", run_settings(pids, grace_s=4.0)) as cluster:
+            line(cluster, [3, 5, 7])
             cluster.wait_for_leader(3, timeout=120)
             children.wait_for(3, timeout=60)
             children.watch(load_s)
-            lease_kills = _job_ends(cluster.members[0], workdir / "alone", "lease")
+            lease_kills = _job_ends(cluster.members[0], "lease")
         rows.append({"case": f"leader under two busy loops for {load_s:g} s", "two_at_once_s": children.overlap_s,
                      "lease_kills": lease_kills, "commands_started": len(children.generations)})
     return rows
 
 
-def _job_ends(member: LocalMember, workdir: Path, reason: str) -> int:
-    count = 0
-    for line in (workdir / f"member-{member.port}.log").read_text().splitlines():
-        if line.startswith("{"):
-            record = json.loads(line)
-            count += record.get("event") == "job-ended" and record.get("reason") == reason
-    return count
+def _job_ends(member: LocalMember, reason: str) -> int:
+    return sum(1 for r in member.log_records() if r.get("event") == "job-ended" and r.get("reason") == reason)
 
 
 def main() -> None:

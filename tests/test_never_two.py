@@ -11,41 +11,18 @@ earlier one.
 
 from __future__ import annotations
 
-import json
 import signal
 import sqlite3
-import sys
 from pathlib import Path
 
 import pytest
 
 from leader_elect.core.protocol import SetIdRequest, StepDownRequest
 from leader_elect.node import client
-from leader_elect.ops.commands import CHILD, FENCED_WRITER, Children, alive, fenced_store
+from leader_elect.ops.commands import CHILD, FENCED_WRITER, Children, alive, fenced_store, line, run_settings
 from leader_elect.ops.local import LocalCluster, LocalMember, wait_until
 
 pytestmark = pytest.mark.processes  # real member, launcher or CLI processes
-
-
-def _settings(pids: Path, slow_stop_s: float = 0.0, grace_s: float = 2.0) -> dict:
-    return {"tick_ms": 10, "log_format": '"json"', "__no_record__": True, "__grace_s__": grace_s,
-            "__run__": [sys.executable, "-c", CHILD, str(pids), str(slow_stop_s)]}
-
-
-def _line(cluster: LocalCluster, ids: list[int]) -> list[LocalMember]:
-    members: list[LocalMember] = []
-    for member_id in ids:
-        members.append(cluster.add(member_id, members[-1:]))
-    return members
-
-
-def _events(member: LocalMember, tmp_path: Path) -> list[dict]:
-    """The member's JSON log records (its stderr), in order."""
-    records = []
-    for line in (tmp_path / f"member-{member.port}.log").read_text().splitlines():
-        if line.startswith("{"):
-            records.append(json.loads(line))
-    return records
 
 
 def _tokens_grow(children: Children) -> None:
@@ -72,8 +49,8 @@ def test_a_stalled_leader_loses_its_command_before_another_starts_and_claims_not
     pids = tmp_path / "pids"
     pids.mkdir()
     children = Children(pids)
-    with LocalCluster(tmp_path, _settings(pids)) as cluster:
-        three, five, seven = _line(cluster, [3, 5, 7])
+    with LocalCluster(tmp_path, run_settings(pids)) as cluster:
+        three, five, seven = line(cluster, [3, 5, 7])
         cluster.wait_for_leader(3, timeout=90)
         first = children.wait_for(3)
         assert three.process is not None
@@ -87,7 +64,7 @@ def test_a_stalled_leader_loses_its_command_before_another_starts_and_claims_not
         children.watch(1.0)
         assert children.most == 1
         _tokens_grow(children)
-        records = _events(three, tmp_path)
+        records = three.log_records()
         resumed = [r for r in records if r["event"] == "resumed"]
         assert resumed, "the member did not notice its stall"
         lease_ended = [r for r in records if r["event"] == "job-ended" and r.get("reason") == "lease"]
@@ -95,7 +72,7 @@ def test_a_stalled_leader_loses_its_command_before_another_starts_and_claims_not
         # After the stall it claims again only after the member that took over (if any) released.
         after = records[records.index(resumed[0]):]
         taken = [r["ts"] for r in after if r["event"] == "claim-taken"]
-        released = [r["ts"] for r in _events(five, tmp_path) if r["event"] == "claim-released"]
+        released = [r["ts"] for r in five.log_records() if r["event"] == "claim-released"]
         if [m for m, _ in children.generations].count(5):
             assert taken and released and min(taken) >= max(t for t in released if t <= min(taken))
     print("stall", stall_s, "s: live commands over time (s, owners):", children.timeline, "gaps", children.gaps())
@@ -107,8 +84,8 @@ def test_a_slow_stopping_command_is_gone_before_the_next_leader_starts_its_own(t
     pids.mkdir()
     children = Children(pids)
     slow_s = 1.5  # ignores SIGTERM for most of its grace
-    with LocalCluster(tmp_path, _settings(pids, slow_stop_s=slow_s, grace_s=2.0)) as cluster:
-        three, five, seven = _line(cluster, [3, 5, 7])
+    with LocalCluster(tmp_path, run_settings(pids, CHILD, str(slow_s))) as cluster:
+        three, five, seven = line(cluster, [3, 5, 7])
         cluster.wait_for_leader(3, timeout=90)
         children.wait_for(3)
         if change == "lower-joins":
@@ -126,7 +103,7 @@ def test_a_slow_stopping_command_is_gone_before_the_next_leader_starts_its_own(t
         _tokens_grow(children)
         gaps = children.gaps()
         assert gaps and gaps[0] > 0
-        waited = [r for member in cluster.members for r in _events(member, tmp_path) if r["event"] == "claim-waiting"]
+        waited = [r for member in cluster.members for r in member.log_records() if r["event"] == "claim-waiting"]
         assert waited, "the successor never waited for the old command"
     print(change, "live commands over time (s, owners):", children.timeline, "gaps", gaps)
 
@@ -135,8 +112,8 @@ def test_a_killed_supervisor_takes_its_command_with_it_and_the_leader_starts_ano
     pids = tmp_path / "pids"
     pids.mkdir()
     children = Children(pids)
-    with LocalCluster(tmp_path, _settings(pids)) as cluster:
-        three, _, _ = _line(cluster, [3, 5, 7])
+    with LocalCluster(tmp_path, run_settings(pids)) as cluster:
+        three, _, _ = line(cluster, [3, 5, 7])
         cluster.wait_for_leader(3, timeout=90)
         first = children.wait_for(3)
         supervisor = _supervisor_of(three)
@@ -147,7 +124,7 @@ def test_a_killed_supervisor_takes_its_command_with_it_and_the_leader_starts_ano
         second = children.wait_for(3, timeout=30)
         assert second != first and children.most == 1
         assert any(r["event"] == "job-ended" and "supervisor-lost" in r.get("reason", "")
-                   for r in _events(three, tmp_path))
+                   for r in three.log_records())
 
 
 def test_a_store_fenced_by_the_token_never_goes_back_through_stalls_and_handovers(tmp_path: Path) -> None:
@@ -160,10 +137,9 @@ def test_a_store_fenced_by_the_token_never_goes_back_through_stalls_and_handover
     database = tmp_path / "store.sqlite"
     fenced_store(database)
     children = Children(pids)
-    settings = {**_settings(pids, grace_s=2.0), "__run__": [sys.executable, "-c", FENCED_WRITER, str(database),
-                                                            str(pids)]}
+    settings = run_settings(pids, FENCED_WRITER, str(database))
     with LocalCluster(tmp_path, settings) as cluster:
-        three, five, seven = _line(cluster, [3, 5, 7])
+        three, five, seven = line(cluster, [3, 5, 7])
         cluster.wait_for_leader(3, timeout=90)
         children.wait_for(3)
         assert three.process is not None

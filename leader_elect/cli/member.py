@@ -35,7 +35,8 @@ def member(
     config: Path | None = typer.Option(None, "--config", help="Member config TOML (services/member.example.toml)."),
     log_dir: Path = typer.Option(Path("logs"), "--log-dir", help="Record to LOG_DIR/RUN_ID/NAME.NNNN.mcap."),
     state_dir: Path | None = typer.Option(None, "--state-dir", help="Keep the highest fencing generation heard of "
-                                          "here, across restarts (default LOG_DIR/state)."),
+                                          "here, across restarts (default: LOG_DIR/state for `run`, none "
+                                          "for `member`)."),
     no_record: bool = typer.Option(False, "--no-record", help="Do not record (recording is on by default)."),
     run_id: str | None = typer.Option(None, "--run-id", help="Run id shared by a cluster's members (default: "
                                       "start time and member id)."),
@@ -114,7 +115,7 @@ def member(
         daemon = MemberDaemon(settings.config, settings.bind, settings.peers, settings.tick_ms, quiet=quiet,
                               recorder_factory=factory, faults=settings.faults, keys=settings.keys,
                               log_format=settings.log_format, metrics=metrics, job=job,
-                              state_dir=settings.state_dir or log_dir / "state")
+                              state_dir=settings.state_dir or (log_dir / "state" if job is not None else None))
         if job is not None:
             job.log = daemon._log  # the member's own log says what happened to the command
     except (KeyFileError, ValueError) as error:  # ValueError: a generation file that is not one (node/state.py)

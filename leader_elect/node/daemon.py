@@ -39,7 +39,7 @@ import zmq
 
 from ..core import defaults
 from ..core.member import Member, MemberConfig, MemberEvent, Step, link_lost_details, tick_details, woken_elapsed
-from ..core.protocol import ProtocolError, Reply, decode, encode_sends
+from ..core.protocol import Bye, ProtocolError, Reply, decode, encode_sends
 from ..record.sink import NullSink, RecordingSink
 from ..record.writer import Recorder
 from .auth import CurveGuard, Guard, OpenDoor, Refusal
@@ -199,7 +199,8 @@ class MemberDaemon:
                         self.late_ticks += 1
                         last_tick = now
             step = self._feed("leave", self.member.leave)
-            self._log(f"leaving: BYE to {len(step.sends)} neighbour(s)", "leaving")
+            byes = sum(1 for _, message in step.sends if type(message) is Bye)  # rules 8: a last ESTIMATE first
+            self._log(f"leaving: BYE to {byes} neighbour(s)", "leaving")
             self.transport.linger_for_bye()
         finally:
             code = self.job.stop()

@@ -9,8 +9,10 @@ with two.
 from __future__ import annotations
 
 import os
+import sys
 import time
 from pathlib import Path
+from typing import Any, Protocol
 
 #: The command: a pid file while it lives; on SIGTERM it takes ``argv[2]`` seconds (0: none) to stop.
 CHILD = r"""
@@ -144,3 +146,24 @@ def fenced_store(database: Path) -> None:
             CREATE TABLE writes (row INTEGER PRIMARY KEY, generation INTEGER NOT NULL, member INTEGER NOT NULL);
             CREATE TABLE refused (row INTEGER PRIMARY KEY, generation INTEGER NOT NULL, member INTEGER NOT NULL);
         """)
+
+
+def run_settings(pids: Path, command: str = CHILD, *args: str, grace_s: float = 2.0) -> dict[str, Any]:
+    """LocalCluster settings of `run` members whose command is the Python script ``command`` (``CHILD``: its
+    ``args`` after the pid directory; ``FENCED_WRITER``: the database first), with JSON logs to read events
+    from and no recording."""
+    arguments = [str(pids), *args] if command == CHILD else [*args, str(pids)]
+    return {"tick_ms": 10, "log_format": '"json"', "__no_record__": True, "__grace_s__": grace_s,
+            "__run__": [sys.executable, "-c", command, *arguments]}
+
+
+class _Adds(Protocol):
+    def add(self, member_id: int, peers: list[Any] = ...) -> Any: ...
+
+
+def line(cluster: _Adds, ids: list[int]) -> list[Any]:
+    """Members added on a line, in the order given (each seeded with the one before)."""
+    members: list[Any] = []
+    for member_id in ids:
+        members.append(cluster.add(member_id, members[-1:]))
+    return members

@@ -127,6 +127,11 @@ class LocalMember:
     def view(self) -> dict:
         return client.leader(self.endpoint, 1.0, self.client_keys())
 
+    def log_records(self) -> list[dict[str, Any]]:
+        """Its log's records, in order, of a member run with ``log_format = "json"`` (other lines skipped)."""
+        path = self.workdir / f"member-{self.port}.log"
+        return [json.loads(text) for text in path.read_text().splitlines() if text.startswith("{")]
+
     def status(self, timeout: float = 2.0) -> dict:
         from leader_elect.core.protocol import StatusRequest
 
