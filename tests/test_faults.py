@@ -119,6 +119,14 @@ def test_a_hundred_thousand_bad_frames_change_nothing(tmp_path: Path) -> None:
         expected = before["counters"]["rejects_total"] + len(frames)
         assert target.alive
         assert after["counters"]["rejects_total"] == expected
+        # Decoding them all in one drain can keep the loop from its rounds for longer than the staleness (two
+        # busy cores did): it then resumes (docs/SAFETY.md, "Never two at once") and is stable again a
+        # staleness of rounds later. What the frames must not change is where it ends.
+        def stable_again() -> dict | None:
+            view = target.status()
+            return view if view["state"] == "stable" else None
+
+        after = wait_until(stable_again, timeout=60, what="the target to be stable again")
         twin_view = twin.status()
         for key in ("leader", "state", "is_leader"):
             assert after[key] == twin_view[key], key

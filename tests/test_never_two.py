@@ -11,6 +11,7 @@ earlier one.
 
 from __future__ import annotations
 
+import itertools
 import signal
 import sqlite3
 from pathlib import Path
@@ -138,29 +139,41 @@ def test_a_store_fenced_by_the_token_never_goes_back_through_stalls_and_handover
     fenced_store(database)
     children = Children(pids)
     settings = run_settings(pids, FENCED_WRITER, str(database))
+    def written_by(member_id: int) -> None:
+        """Until the store's latest write is ``member_id``'s command's (counting live commands meanwhile)."""
+        def last() -> bool:
+            children.live()
+            with sqlite3.connect(database, timeout=30) as store:
+                row = store.execute("SELECT member FROM writes ORDER BY row DESC LIMIT 1").fetchone()
+            return row is not None and row[0] == member_id
+        wait_until(last, timeout=60, interval=0.01, what=f"a write by member {member_id}'s command")
+
     with LocalCluster(tmp_path, settings) as cluster:
         three, five, seven = line(cluster, [3, 5, 7])
         cluster.wait_for_leader(3, timeout=90)
         children.wait_for(3)
+        written_by(3)
         assert three.process is not None
         three.process.send_signal(signal.SIGSTOP)
         try:
             children.wait_for(5, timeout=30)
+            written_by(5)
         finally:
             three.process.send_signal(signal.SIGCONT)
         children.wait_for(3, timeout=30)
+        written_by(3)
         cluster.add(2, [seven])
         children.wait_for(2, timeout=60)
-        children.watch(0.3)
+        written_by(2)
         cluster.members[-1].signal(signal.SIGKILL)
         children.wait_for(3, timeout=60)
-        children.watch(0.3)
+        written_by(3)
     with sqlite3.connect(database) as store:
         writes = store.execute("SELECT generation, member FROM writes ORDER BY row").fetchall()
         refused = store.execute("SELECT generation, member FROM refused").fetchall()
     generations = [g for g, _ in writes]
     assert generations == sorted(generations), "the store went back"
     assert not refused, f"a command wrote after a newer leader's: {refused[:5]}"
-    leaders = list(dict.fromkeys(member for _, member in writes))
+    leaders = [member for member, _ in itertools.groupby(member for _, member in writes)]  # runs of writes
     assert leaders == [3, 5, 3, 2, 3] and len(set(generations)) == 5, (leaders, sorted(set(generations)))
     _tokens_grow(children)
