@@ -101,12 +101,13 @@ def test_members_that_start_together_join_each_neighbour_once(tmp_path: Path) ->
             assert len(joined) == 2 and not any("neighbour-expired" in line for line in lines), joined
 
 
-def test_a_forger_every_second_for_30_s_leaves_one_leader_after_it_stops(tmp_path: Path) -> None:
+@pytest.mark.parametrize("forgeries", [12, pytest.param(30, marks=pytest.mark.slow)])
+def test_a_forger_every_second_leaves_one_leader_after_it_stops(tmp_path: Path, forgeries: int) -> None:
     with LocalCluster(tmp_path) as cluster:
         three, five, eight = _line(cluster)
         began = time.monotonic()
         sent = 0
-        while sent < 30 and time.monotonic() - began < 60.0:  # once a second, 30 times
+        while sent < forgeries and time.monotonic() - began < 2.0 * forgeries:  # once a second
             _forge(three, five, MAX_ID if sent % 2 else 1, 0.6 if sent % 2 else 3.001)
             _forge(eight, five, MAX_ID, 0.6)
             sent += 1
@@ -138,13 +139,14 @@ def test_reconnects_refuse_no_genuine_message(tmp_path: Path) -> None:
         assert _no_rejects([three, five, eight]) == {}
 
 
-def test_two_busy_cores_for_30_s_refuse_no_genuine_message(tmp_path: Path) -> None:
+@pytest.mark.parametrize("seconds", [12.0, pytest.param(30.0, marks=pytest.mark.slow)])
+def test_two_busy_cores_refuse_no_genuine_message(tmp_path: Path, seconds: float) -> None:
     hogs: list[subprocess.Popen] = []
     with LocalCluster(tmp_path) as cluster:
         members = list(_line(cluster))
         try:
             hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
-            end = time.monotonic() + 30.0
+            end = time.monotonic() + seconds
             while time.monotonic() < end:
                 assert _no_rejects(members) == {}
                 time.sleep(1.0)
