@@ -61,7 +61,16 @@ def test_a_joiner_with_a_lower_id_takes_over_and_a_restart_rejoins(tmp_path: Pat
         joiner = cluster.add(2, [members[3]])
         cluster.wait_for_leader(2)
         recorded = tmp_path / "run" / f"m{joiner.port}.0000.mcap"
-        wait_until(lambda: recorded.exists() and recorded.stat().st_size > 0, what="its first flush")
+
+        def flushed_an_estimate() -> bool:
+            """Its file (still being written) holds an ESTIMATE it sent: a first flush alone may come before
+            its quiet join ended, when a loaded machine stretches the join (two busy cores did)."""
+            from leader_elect.record.reader import read_file
+
+            return recorded.exists() and any(e.topic == "/sent" and e.data["type"] == "ESTIMATE"
+                                             for e in read_file(recorded).entries)
+
+        wait_until(flushed_an_estimate, timeout=60, what="a flush with its estimates")
         joiner.signal(signal.SIGKILL)
         cluster.wait_for_leader(3)
         joiner.start()  # same ID, same endpoint, same peer: it rejoins and leads again
