@@ -130,12 +130,7 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
             live = cluster.alive()
             views = views_at_once(live, asking)
             up = [m for m in live if m.up]
-            counts: dict[int, int] | None = None
-            if children is not None:
-                port_of = {m.member_id: m.port for m in members}
-                counts = {}
-                for _, member_id in children.live():
-                    counts[port_of[member_id]] = counts.get(port_of[member_id], 0) + 1
+            counts = None if children is None else children.by_member({m.member_id: m.port for m in members})
             ledger.observe(time.monotonic(), components_of([m.port for m in up], links),
                            {m.port: m.member_id for m in up}, {m.port: views[m.port] for m in up}, counts)
             return one_stable_leader(views.values()) and next(iter(views.values()))["leader"] == leader_id

@@ -128,11 +128,7 @@ class Soak:
     def live_commands(self) -> dict[int, int]:
         """Live commands by member port (a command's pid file names its member's ID)."""
         assert self.commands is not None
-        port_of = {m.member_id: m.port for m in self.members}
-        counts: dict[int, int] = {}
-        for _, member_id in self.commands.live():
-            counts[port_of[member_id]] = counts.get(port_of[member_id], 0) + 1
-        return counts
+        return self.commands.by_member({m.member_id: m.port for m in self.members})
 
     def churn(self, ended: list[Life]) -> str:
         if self.down is None:

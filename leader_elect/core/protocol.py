@@ -403,12 +403,14 @@ def decode_estimate(frame: bytes) -> Estimate:
         else:
             claims = ()
     elif len(frame) - sections_at == ONE_CLAIM.size:  # the usual: one claim (checked below with the rest)
-        kind, length, generation, count, *claim = ONE_CLAIM.unpack_from(frame, sections_at)
-        if (kind, length, count) != ONE_CLAIM_HEAD or not 1 <= claim[0] <= MAX_ID or claim[1] > MAX_ID or \
-                claim[2] > MAX_HOPS or claim[3] > MAX_ID or generation > MAX_ID:
+        kind, length, generation, count, origin, tick, hops, claim_generation, hold = \
+            ONE_CLAIM.unpack_from(frame, sections_at)
+        # ``_claims_in_range`` written out for one claim: its generator cost 5 us here, on every estimate.
+        if (kind, length, count) != ONE_CLAIM_HEAD or not 1 <= origin <= MAX_ID or tick > MAX_ID or \
+                hops > MAX_HOPS or claim_generation > MAX_ID or generation > MAX_ID:
             generation, claims = _sections(frame, sections_at)
         else:
-            claims = (tuple(claim),)
+            claims = ((origin, tick, hops, claim_generation, hold),)
     else:
         generation, claims = _sections(frame, sections_at)
     if has_low == 0 and frame[_LOW_AT:_LOW_AT + 8] == _NO_LOW:
@@ -452,12 +454,14 @@ def _claims_section(payload: bytes) -> tuple[int, tuple[Claim, ...]]:
     if count > MAX_CLAIMS or len(payload) != CLAIMS_HEAD.size + count * CLAIM_FIELDS.size:
         raise ProtocolError("claims", f"{count} claims in {len(payload)} bytes (at most {MAX_CLAIMS})")
     claims = tuple(CLAIM_FIELDS.iter_unpack(payload[CLAIMS_HEAD.size:]))  # plain tuples: a Claim's fields
-    # Unsigned fields, hold in its 16 bits: only the upper bounds (and an origin of 0) are left to check,
-    # in one pass; anything out of range gets its precise reason from the field checks.
-    if generation <= MAX_ID and all(1 <= o <= MAX_ID and t <= MAX_ID and h <= MAX_HOPS and g <= MAX_ID
-                                    for o, t, h, g, _ in claims):
-        return generation, claims
-    return _checked_claims(generation, claims)
+    return (generation, claims) if _claims_in_range(generation, claims) else _checked_claims(generation, claims)
+
+
+def _claims_in_range(generation: int, claims: tuple[tuple[int, ...], ...]) -> bool:
+    """Unsigned fields of the wire, hold in its 16 bits: only the upper bounds (and an origin of 0) are left
+    to check, in one pass; anything out of range gets its precise reason from ``_checked_claims``."""
+    return generation <= MAX_ID and all(1 <= o <= MAX_ID and t <= MAX_ID and h <= MAX_HOPS and g <= MAX_ID
+                                        for o, t, h, g, _ in claims)
 
 
 def _checked_claims(generation: Any, claims: Any) -> tuple[int, tuple[Claim, ...]]:

@@ -80,6 +80,13 @@ class Children:
             self._two_since = None
         return result
 
+    def by_member(self, key_of: dict[int, Any]) -> dict[Any, int]:
+        """Live commands counted by member, keyed by ``key_of[its ID]`` (a pid file names its member's ID)."""
+        counts: dict[Any, int] = {}
+        for _, member_id in self.live():
+            counts[key_of[member_id]] = counts.get(key_of[member_id], 0) + 1
+        return counts
+
     def watch(self, seconds: float) -> None:
         """Sample for ``seconds``."""
         deadline = time.monotonic() + seconds
