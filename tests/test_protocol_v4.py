@@ -15,8 +15,10 @@ from leader_elect.core.protocol import (
     ENDPOINT_LENGTH,
     ESTIMATE_FIELDS,
     ESTIMATE_HEAD,
+    MAX_CLAIMS,
     MAX_HOPS,
     MAX_ID,
+    Claim,
     Estimate,
     ProtocolError,
     decode,
@@ -92,10 +94,16 @@ _VALUES = st.floats(allow_nan=False, allow_infinity=False)
 _ENDPOINTS = st.text(max_size=40).map(lambda text: "tcp://" + text)
 _ESTIMATES = st.builds(Estimate, _IDS, _ENDPOINTS, _TICKS, _VALUES, st.one_of(st.none(), _VALUES),
                        st.integers(0, MAX_ID), _TICKS, _HOPS, st.integers(0, MAX_ID), _TICKS, _HOPS)
+_CLAIMS = st.lists(st.builds(Claim, _IDS, _TICKS, _HOPS, st.integers(0, MAX_ID), st.integers(0, 2**16 - 1)),
+                   max_size=MAX_CLAIMS).map(tuple)
+#: With a claims section as often as without, and its ticks unrelated to the estimate's (a fast path once
+#: read the claim's tick into the estimate's).
+_FENCED = st.one_of(_ESTIMATES, st.builds(lambda estimate, generation, claims: estimate.fenced(generation, claims),
+                                          _ESTIMATES, st.integers(0, MAX_ID), _CLAIMS))
 
 
 @settings(max_examples=500, deadline=None)
-@given(_ESTIMATES)
+@given(_FENCED)
 def test_every_valid_estimate_round_trips_and_is_recorded_as_the_json_encoder_writes_it(message: Estimate) -> None:
     decoded = decode(encode(message))
     assert decoded == message
@@ -104,7 +112,7 @@ def test_every_valid_estimate_round_trips_and_is_recorded_as_the_json_encoder_wr
     rebuilt = protocol.from_body(Estimate, json.loads(json_body(message)))
     assert rebuilt == decoded
     # and however an Estimate is made, its instance dict is its fields (replay compares sends by it)
-    made = Estimate.of(*message.body().values())
+    made = Estimate.of(*list(message.body().values())[:11]).fenced(message.generation, message.claims)
     assert vars(decoded) == vars(rebuilt) == vars(message) == vars(made) == message.body()
 
 

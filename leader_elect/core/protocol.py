@@ -403,14 +403,14 @@ def decode_estimate(frame: bytes) -> Estimate:
         else:
             claims = ()
     elif len(frame) - sections_at == ONE_CLAIM.size:  # the usual: one claim (checked below with the rest)
-        kind, length, generation, count, origin, tick, hops, claim_generation, hold = \
+        kind, length, generation, count, origin, claim_tick, hops, claim_generation, hold = \
             ONE_CLAIM.unpack_from(frame, sections_at)
         # ``_claims_in_range`` written out for one claim: its generator cost 5 us here, on every estimate.
-        if (kind, length, count) != ONE_CLAIM_HEAD or not 1 <= origin <= MAX_ID or tick > MAX_ID or \
+        if (kind, length, count) != ONE_CLAIM_HEAD or not 1 <= origin <= MAX_ID or claim_tick > MAX_ID or \
                 hops > MAX_HOPS or claim_generation > MAX_ID or generation > MAX_ID:
             generation, claims = _sections(frame, sections_at)
         else:
-            claims = ((origin, tick, hops, claim_generation, hold),)
+            claims = ((origin, claim_tick, hops, claim_generation, hold),)
     else:
         generation, claims = _sections(frame, sections_at)
     if has_low == 0 and frame[_LOW_AT:_LOW_AT + 8] == _NO_LOW:
