@@ -170,6 +170,10 @@ def test_a_store_fenced_by_the_token_takes_one_side_at_a_time_across_a_partition
                 members[host].start()
             _wait(built, members, lambda v: _agree(v, [1, 2, 3, 4], 3), 90, "the line to elect 3")
             wait_until(lambda: [m for _, m in children.live()] == [3], 30, 0.01, "3's command")
+            alone = _count(database, "writes", 3)
+            wait_until(lambda: _count(database, "writes", 3) > alone, 30, 0.05, "3's command to write alone")
+            story_from = _count(database, "writes", None) - 1  # a write of 3's: nobody else's command is alive
+            refused_before = _count(database, "refused", None)
             built.cut(*SIDES)
             wait_until(lambda: sorted(m for _, m in children.live()) == [3, 4], 60, 0.01, "a command on each side")
             wait_until(lambda: _count(database, "refused", 3) > 0, 30, 0.05, "the store to refuse the lower token")
@@ -182,11 +186,15 @@ def test_a_store_fenced_by_the_token_takes_one_side_at_a_time_across_a_partition
             stop_all([m.process for m in members.values() if m.process is not None], graceful=False)
     with sqlite3.connect(database) as store:
         writes = store.execute("SELECT generation, member FROM writes ORDER BY row").fetchall()
-        refused = store.execute("SELECT DISTINCT generation, member FROM refused").fetchall()
+        refused = store.execute("SELECT DISTINCT generation, member FROM refused WHERE rowid > ?",
+                                (refused_before,)).fetchall()
     generations = [g for g, _ in writes]
     assert generations == sorted(generations), "the store went back"
     assert {member for _, member in refused} == {3}, refused  # only the side of the lower token was refused
-    by_member = list(dict.fromkeys((member, g) for g, member in writes))
+    # The members start at once: before 3's news reaches the far end, the part already up may elect its own
+    # minimum, which writes under its own token until 3 supersedes it. The story starts at 3's write once
+    # its command was the only one.
+    by_member = list(dict.fromkeys((member, g) for g, member in writes[story_from:]))
     assert [m for m, _ in by_member] == [3, 4, 3] and by_member[2][1] > by_member[1][1] > by_member[0][1], by_member
 
 
