@@ -15,6 +15,7 @@ import argparse
 import hashlib
 from typing import Any
 
+from leader_elect.core.inputs import Input
 from leader_elect.core.member import Step
 from leader_elect.sim import schedules
 from leader_elect.sim.virtual import Node, VirtualNet
@@ -28,12 +29,12 @@ def main() -> None:
     digest = hashlib.sha256()
     feed = VirtualNet._feed
 
-    def hashed_feed(self: VirtualNet, node: Node, kind: str, call: Any, details: Any = None,
-                    record: Any = None) -> Step:
-        step = feed(self, node, kind, call, details, record)
+    def hashed_feed(self: VirtualNet, node: Node, value: Input, record: Any = None) -> Step:
+        step = feed(self, node, value, record)
         member = node.member
-        digest.update(repr((member.config.endpoint, kind, details, step.sends, step.events, step.tick, step.readout,
-                            member.pace, member.x)).encode())
+        # (kind, details): what the digest hashed before inputs were values, so digests compare across the change
+        digest.update(repr((member.config.endpoint, value.kind, value.details(), step.sends, step.events, step.tick,
+                            step.readout, member.pace, member.x)).encode())
         return step
 
     VirtualNet._feed = hashed_feed  # type: ignore[method-assign]

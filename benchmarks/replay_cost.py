@@ -21,6 +21,7 @@ from pathlib import Path
 
 from fleet_analysis import synthesise
 
+from leader_elect.core.inputs import read_input, received_message
 from leader_elect.core.member import Member, MemberConfig
 from leader_elect.record import replay as replay_module
 from leader_elect.record.reader import member_files, numbered_inputs, read_file
@@ -47,7 +48,7 @@ def main() -> None:
                 body = [e for e in entries if e.topic != "/config"]
                 records = list(numbered_inputs([e.data for e in body if e.topic == "/input"]))
                 started = time.perf_counter()
-                messages = [replay_module.received_message(r) if r["kind"] == "receive" else None for _, r in records]
+                messages = [received_message(r) if r["kind"] == "receive" else None for _, r in records]
                 phases["decode"].append(time.perf_counter() - started)
                 member = Member(MemberConfig.from_dict(header["config"]), tuple(header["seeds"]))
                 receiving = ticking = 0.0
@@ -60,7 +61,7 @@ def main() -> None:
                         member.tick(record.get("elapsed", 1))
                         ticking += time.perf_counter() - started
                     else:
-                        replay_module.apply_input(member, record)
+                        member.step(read_input(record))
                 phases["receive"].append(receiving)
                 phases["tick"].append(ticking)
                 started = time.perf_counter()

@@ -132,7 +132,7 @@ def test_a_killed_member_is_dropped_by_its_lost_links_and_the_run_replays(tmp_pa
     """kill -9 closes the process's sockets: its neighbours' DEALERs see the link close and drop it at
     once (neighbour-lost), not after the staleness timeout, and, resting, run their next round one tick
     after their last instead of a rest after it; the input is recorded and replays."""
-    from leader_elect.core.member import elapsed_of
+    from leader_elect.core.inputs import elapsed_of
     from leader_elect.record.reader import inputs, read_file
     from leader_elect.record.replay import replay
 

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from leader_elect.core.inputs import read_input
 from leader_elect.core.member import ELECTING, STABLE, Member, MemberConfig
 from leader_elect.record import replay as replay_module
 
@@ -53,7 +54,7 @@ def _leader_changes(rules: int) -> list[tuple[int | None, str]]:
     changes = []
     for entry in (e for e in entries if e.topic == "/input"):
         for record in inputs(entry.data):
-            step = replay_module.apply_input(member, record)
+            step = member.step(read_input(record))
             changes += [(e.data["leader"], e.data["state"]) for e in step.events if e.kind == "leader-changed"]
     return changes
 

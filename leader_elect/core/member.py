@@ -1,7 +1,8 @@
 """The member state machine: sans-I/O, deterministic, replayable.
 
-Inputs ``start()``, ``tick()``, ``receive(message)``, ``link_lost(endpoint)``, ``set_id(new)``,
-``leave()``; each returns one ``Step`` (its docstring is the output contract). Time is the
+One way in: ``step(input)``, an input value of core/inputs.py (``Start``, ``Tick``, ``Receive``,
+``LinkLost``, ``SetId``, ``Leave``, ``Resume``, ``WorkStopped``), fed by the one ``Driver`` (core/driver.py),
+returns one ``Step`` (its docstring is the output contract). Time is the
 member's own tick count: the same inputs in the same order give the same Steps, bit for bit.
 The rules, each written once below (why: docs/OPERATIONS.md, docs/PROTOCOL.md, docs/SAFETY.md):
 
@@ -53,6 +54,7 @@ from typing import Any, NamedTuple
 
 from . import defaults, law
 from .excitation import DEFAULT_MOMENTUM, Excitation, excitation_from_dict
+from .inputs import Input, Leave, LinkLost, Receive, Resume, SetId, Start, Tick, WorkStopped
 from .protocol import MAX_CLAIMS, MAX_HOLD_TICKS, Advert, Bye, Claim, Estimate, EstimateV1, Hello, Message, check_advert
 from .protocol import MAX_ID as MAX_TICK
 
@@ -277,16 +279,6 @@ class Step:
     readout: Readout = NO_LEADER
 
 
-def tick_details(elapsed: int) -> dict[str, int] | None:
-    """How a tick input is recorded: its ``elapsed`` when not 1 (``elapsed_of`` reads it back)."""
-    return {"elapsed": elapsed} if elapsed != 1 else None
-
-
-def elapsed_of(record: dict[str, Any]) -> int:
-    """The ``elapsed`` of a recorded tick input (1 when left out, as in recordings made before rest)."""
-    return record.get("elapsed", 1)
-
-
 def woken_elapsed(pace: int, scheduled: int) -> int:
     """The ``elapsed`` of the next tick once an input has come in: ``scheduled``, unless that input ended
     a rest (``pace`` fell below it); then 1, the next round one tick after the last, and the caller
@@ -294,11 +286,6 @@ def woken_elapsed(pace: int, scheduled: int) -> int:
     step by 1 or the rest, which a lost message would not (``receive``). The daemon wakes so for a
     lost link; the virtual network for the same and, if asked, for any input."""
     return scheduled if pace >= scheduled else 1
-
-
-def link_lost_details(endpoint: str) -> dict[str, str]:
-    """How a link-lost input is recorded: the endpoint whose link closed (replay passes it back)."""
-    return {"endpoint": endpoint}
 
 
 def tick_fields(record: TickRecord) -> dict[str, Any]:
@@ -373,6 +360,28 @@ class Member:
         self._beliefs = [self._belief(period) for period in range(config.staleness_ticks // NEWS_BELIEF_PERIODS + 1)]
 
     # --- inputs ---------------------------------------------------------------
+
+    def step(self, value: Input) -> Step:
+        """The one way in: an input (core/inputs.py) through the rules; its Step. Callers go through a
+        ``Driver`` (core/driver.py), which records both; the handlers below are what each input runs."""
+        kind = type(value)  # input classes are final: one lookup per branch, the two common first
+        if kind is Tick:
+            return self.tick(value.elapsed)  # type: ignore[union-attr]
+        if kind is Receive:
+            return self.receive(value.message)  # type: ignore[union-attr]
+        if kind is LinkLost:
+            return self.link_lost(value.endpoint)  # type: ignore[union-attr]
+        if kind is Start:
+            return self.start()
+        if kind is SetId:
+            return self.set_id(value.new_id)  # type: ignore[union-attr]
+        if kind is Leave:
+            return self.leave()
+        if kind is Resume:
+            return self.resume(value.missed_ticks)  # type: ignore[union-attr]
+        if kind is WorkStopped:
+            return self.work_stopped()
+        raise TypeError(f"not a member input: {value!r}")
 
     def start(self) -> Step:
         """Say hello to the seed peers we were given."""

@@ -1,29 +1,30 @@
 """The member daemon: the pure ``Member`` driven by a timer and its sockets, and nothing more.
 
-The whole application loop::
+The whole application loop (every input a value of core/inputs.py)::
 
-    step = member.start()
+    feed Start()
     loop:  wait for input or the next tick (transport.wait)
-           every message in:   a peer message -> step = member.receive(message)
-                               a control request -> control.answer (SET-ID -> member.set_id)
-           a link that closed: step = member.link_lost(endpoint)
-           the tick is due:    step = member.tick(elapsed)   (elapsed: the member's pace when the
-                                                              last tick was done, 1 unless it rests)
-           after every step:   record it (sink), send step.sends, act on step.events
-    on SIGTERM/SIGINT:         step = member.leave() (BYE to every neighbour), exit 0
+           every message in:   a peer message -> feed Receive(message)
+                               a control request -> control.answer (SET-ID -> feed SetId(new))
+           a link that closed: feed LinkLost(endpoint)
+           the loop did not run for longer than the staleness: feed Resume(missed)
+           the tick is due:    feed Tick(elapsed)   (elapsed: the member's pace when the last tick
+                                                    was done, 1 unless it rests)
+           the run command is gone while we do not lead: feed WorkStopped()
+           after every input:  send step.sends, act on step.events
+    on SIGTERM/SIGINT:         feed Leave() (a last ESTIMATE, BYE to every neighbour), exit 0
 
-Every input reaches the member through ``_feed``, which records it before and its Step after,
-in the order they happened: what ``leader-elect replay`` feeds a fresh Member and compares.
-The parts around it are small and always present: ``Transport`` (sockets, heartbeats, the
-guard, faults), ``Control`` (requests and watchers), the recording sink (``NullSink`` with
-``--no-record``), the guard (``OpenDoor`` without ``--keys``), metrics (``NoMetrics`` without
-``--metrics-port``). The tick timer runs on ``time.monotonic``, so a jump of the wall clock
+Every input reaches the member through ``_feed`` and the one ``Driver`` (core/driver.py), which records
+it before and its Step after, in the order they happened: what ``leader-elect replay`` feeds a fresh
+Member, through a Driver too, and compares. The parts around it are small and always present:
+``Transport`` (sockets, heartbeats, the guard, faults), ``Control`` (requests and watchers), the
+recording sink (``NullSink`` with ``--no-record``), the guard (``OpenDoor`` without ``--keys``), metrics
+(``NoMetrics`` without ``--metrics-port``). The tick timer runs on ``time.monotonic``, so a jump of the wall clock
 changes nothing. SIGHUP reloads the allowlist.
 """
 
 from __future__ import annotations
 
-import functools
 import json
 import math
 import os
@@ -38,7 +39,9 @@ from typing import TYPE_CHECKING, Any
 import zmq
 
 from ..core import defaults
-from ..core.member import Member, MemberConfig, MemberEvent, Step, link_lost_details, tick_details, woken_elapsed
+from ..core.driver import Driver
+from ..core.inputs import Input, Leave, LinkLost, Receive, Resume, SetId, Start, Tick, WorkStopped
+from ..core.member import Member, MemberConfig, MemberEvent, Step, woken_elapsed
 from ..core.protocol import Bye, ProtocolError, Reply, decode, encode_sends
 from ..record.sink import NullSink, RecordingSink
 from ..record.writer import Recorder
@@ -106,7 +109,6 @@ class MemberDaemon:
         self.messages_in = 0
         self.rejects: Counter[str] = Counter()
         self.version_warned_at = -math.inf  # when the last version-mismatch warning was logged
-        self.input_seq = 0
         self.stopping = False
         self.stopping_at = 0.0
         self.reload_requested = False
@@ -125,8 +127,8 @@ class MemberDaemon:
                   "process": f"{os.getpid()}-{time.time_ns()}"}
         self.sink: RecordingSink = NullSink() if recorder_factory is None else RecordingSink(
             lambda extra: recorder_factory({**header, **extra}), lambda text: self._log(text, "recording", "warning"))
-        self.control = Control(self.member, self.transport, self.sink,
-                               lambda new: self._feed("set-id", lambda: self.member.set_id(new), {"new_id": new}),
+        self.driver = Driver(self.member, self.sink)
+        self.control = Control(self.member, self.transport, self.sink, lambda new: self._feed(SetId(new)),
                                self._status_extras)
 
     # --- main loop ------------------------------------------------------------
@@ -154,7 +156,7 @@ class MemberDaemon:
         self._log(f"up at {self.bind} (tick {self.tick_s * 1000:g} ms, seeds {list(self.member.seeds)}"
                   f"{', CURVE' if self.guard.keyed else ''})", "up", bind=self.bind)
         self.metrics.publish(self.metrics_snapshot())
-        self._feed("start", self.member.start)
+        self._feed(Start())
         last_tick = time.monotonic()  # when the last tick was due
         elapsed = 1  # ticks from last_tick to the next one: the member's pace when it was due
         self._loop_at = time.monotonic()
@@ -175,8 +177,7 @@ class MemberDaemon:
                         self._handle(frames, user)
                 lost = self.transport.take_lost()
                 for endpoint in lost:  # after what the neighbour sent before it went
-                    self._feed("link-lost", functools.partial(self.member.link_lost, endpoint),
-                               link_lost_details(endpoint))
+                    self._feed(LinkLost(endpoint))
                 now = time.monotonic()
                 if lost or self.member.claims_moved:  # a handover waits for claim news at every hop
                     elapsed = woken_elapsed(self.member.pace, elapsed)
@@ -185,8 +186,7 @@ class MemberDaemon:
                 self.transport.send_due(now)
                 if now >= next_tick:
                     self.tick_lag_s = now - next_tick
-                    step = self._feed("tick", functools.partial(self.member.tick, elapsed),
-                                      tick_details(elapsed))
+                    step = self._feed(Tick(elapsed))
                     self.ticks += 1
                     self._follow_job(step.readout.is_leader, now)
                     self.control.due(now)
@@ -198,7 +198,7 @@ class MemberDaemon:
                     if now - last_tick > defaults.MAX_LAG_TICKS * self.tick_s:  # far behind: skip, do not burst
                         self.late_ticks += 1
                         last_tick = now
-            step = self._feed("leave", self.member.leave)
+            step = self._feed(Leave())
             byes = sum(1 for _, message in step.sends if type(message) is Bye)  # rules 8: a last ESTIMATE first
             self._log(f"leaving: BYE to {byes} neighbour(s)", "leaving")
             self.transport.linger_for_bye()
@@ -232,13 +232,13 @@ class MemberDaemon:
         self.job.follow(leading and not self.stopping and kept, member.member_id, member.generation, now)
         if member.holding and not self.job.busy and member.config.work_lease_ticks is not None and \
                 not member.readout.is_leader:
-            self._feed("work-stopped", member.work_stopped)
+            self._feed(WorkStopped())
 
     def _resume(self, gap_s: float, now: float) -> None:
         missed = max(1, int(gap_s / self.tick_s))
         self._log(f"the loop did not run for {gap_s * 1000:.0f} ms (stopped, swapped or starved): claiming nothing "
                   "until the readout is confirmed again", "resumed", "warning", missed_ticks=missed)
-        self._feed("resume", functools.partial(self.member.resume, missed), {"missed_ticks": missed})
+        self._feed(Resume(missed))
         self._follow_job(False, now)
 
     def close(self) -> None:
@@ -248,7 +248,7 @@ class MemberDaemon:
         self.metrics.close()
         self.metrics = NoMetrics()
         self.sink.close()
-        self.sink = self.control.sink = NullSink()
+        self.sink = self.control.sink = self.driver.sink = NullSink()
 
     def _reload_keys(self, now: float) -> None:
         for endpoint in self.transport.reload_keys(now, force=self.reload_requested):
@@ -281,8 +281,7 @@ class MemberDaemon:
             return
         self.messages_in += 1
         if message.peer:
-            self._feed("receive", lambda: self.member.receive(message),
-                       record=lambda seq: self.sink.received(seq, message, payload, envelope[0]))
+            self._feed(Receive(message), lambda seq: self.sink.received(seq, message, payload, envelope[0]))
         else:
             self.control.answer(envelope, message)
 
@@ -307,17 +306,9 @@ class MemberDaemon:
 
     # --- the one door into the state machine -------------------------------------
 
-    def _feed(self, kind: str, call: Callable[[], Step], details: dict[str, Any] | None = None,
-              record: Callable[[int], None] | None = None) -> Step:
-        """Record an input, run it through the member, record and carry out its Step."""
-        self.input_seq += 1
-        seq = self.input_seq
-        if record is not None:
-            record(seq)
-        else:
-            self.sink.input(seq, kind, details)
-        step = call()
-        self.sink.step(seq, step)
+    def _feed(self, value: Input, record: Callable[[int], None] | None = None) -> Step:
+        """An input through the driver (recorded, stepped, its Step recorded), then its Step carried out."""
+        step = self.driver.feed(value, record)
         if self.generations is not None and self.member.generation_seen > self.generations.saved:
             self._keep_generation()
         for endpoint, _, frames in encode_sends(step.sends):

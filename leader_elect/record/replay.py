@@ -10,7 +10,6 @@ kill -9 (the tail after the last flush) is not counted as a difference.
 
 from __future__ import annotations
 
-import base64
 import gc
 import os
 from collections import defaultdict
@@ -20,8 +19,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..core.member import Member, MemberConfig, Step, TickRecord, elapsed_of, tick_fields
-from ..core.protocol import MESSAGE_TYPES, Claim, Message, decode, from_body, message_type
+from ..core.driver import Driver
+from ..core.inputs import read_input
+from ..core.member import Member, MemberConfig, Step, TickRecord, tick_fields
+from ..core.protocol import Claim, Message
 from .reader import Entry, member_files, numbered_inputs, read_file
 from .writer import group_sends
 
@@ -139,6 +140,7 @@ class _ProcessReplay:
     def __init__(self, report: MemberReplay, header: dict[str, Any]) -> None:
         self.report = report
         self.member = Member(MemberConfig.from_dict(header["config"]), tuple(header["seeds"]))
+        self.driver = Driver(self.member)  # the daemon's way in, without a recording
         self.legacy = self.member.config.rules < 3
         #: Events are compared from rules 3 on: members of rules 1 and 2 were recorded before a
         #: neighbour's expiry was reported as an event (tests/data/rules1-run).
@@ -192,14 +194,8 @@ class _ProcessReplay:
         """One input, fed and compared; False at a difference."""
         member, report = self.member, self.report
         kind = record["kind"]
-        # The two inputs nearly every record is, called straight (``apply_input`` has every kind).
         try:
-            if kind == "receive":
-                step: Step | None = member.receive(received_message(record, self.legacy))
-            elif kind == "tick":
-                step = member.tick(elapsed_of(record))
-            else:
-                step = apply_input(member, record)
+            step: Step | None = self.driver.feed(read_input(record, self.legacy))
         except ValueError:
             step = None  # e.g. a refused set-id: it was refused when recorded too
         report.inputs += 1
@@ -282,47 +278,6 @@ def _sent_difference(member: Member, seq: int, recorded: list[dict[str, Any]], r
         -> dict[str, Any]:
     shown = [{k: group[k] for k in ("to", "type", "body")} for group in recorded[:3]]
     return {"input_seq": seq, "tick": member.ticks, "field": "sent", "recorded": shown, "replayed": replayed[:3]}
-
-
-def apply_input(member: Member, record: dict[str, Any]) -> Step:
-    """Feed one recorded input to ``member``; its Step."""
-    kind = record["kind"]
-    if kind == "start":
-        return member.start()
-    if kind == "tick":
-        return member.tick(elapsed_of(record))
-    if kind == "receive":
-        message = received_message(record, legacy=member.config.rules < 3)
-        return member.receive(message)
-    if kind == "link-lost":
-        return member.link_lost(record["endpoint"])
-    if kind == "set-id":
-        return member.set_id(record["new_id"])
-    if kind == "leave":
-        return member.leave()
-    if kind == "resume":
-        return member.resume(record["missed_ticks"])
-    if kind == "work-stopped":
-        return member.work_stopped()
-    raise ValueError(f"unknown input kind {kind!r}")
-
-
-#: ``protocol.message_type`` by the recorded type name (looked up for every received message).
-_TYPES = {name.decode(): message_type(name) for name in MESSAGE_TYPES}
-_LEGACY_TYPES = {name.decode(): message_type(name, legacy=True) for name in MESSAGE_TYPES}
-
-
-def received_message(record: dict[str, Any], legacy: bool = False) -> Message:
-    """A received message as the member decoded it: from the raw frames where a recording has them
-    (before batching), else from its recorded fields, with the same checks (the other two frames of
-    an accepted message are the protocol tag and the type). ``legacy``: a member of rules 1 or 2,
-    which spoke protocol v1. Raw frames are of protocol v1 or v2: recordings keep fields since before v3."""
-    if "frames_b64" in record:
-        return decode([base64.b64decode(f) for f in record["frames_b64"]], legacy=True)  # LE/1 or LE/2 frames
-    cls = _LEGACY_TYPES.get(record["type"]) if legacy else _TYPES.get(record["type"])
-    if cls is None:
-        raise ValueError(f"unknown message type {record['type']!r}")
-    return from_body(cls, record["message"])
 
 
 def replay(path: str | Path, progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:

@@ -40,6 +40,7 @@ from typing import Any
 from mcap.writer import CompressionType, IndexType, Writer
 
 from ..core import defaults
+from ..core.inputs import INPUT_KINDS
 
 PROFILE = "leader-elect/1"
 #: Every flush closes a zstd chunk, which starts compressing from nothing: at a 10 ms tick with four
@@ -62,8 +63,7 @@ _OBJ = {"type": "object"}
 #: One input to the state machine. Recordings before batching (RECORDING.md) held one of these per
 #: /input record, with its own ``seq`` and, for a receive, the raw frames in ``frames_b64`` too.
 _INPUT = {"type": "object",
-          "properties": {"kind": {"enum": ["start", "tick", "receive", "link-lost", "set-id", "leave", "resume",
-                                           "work-stopped"]},
+          "properties": {"kind": {"enum": list(INPUT_KINDS)},
                          "type": _STR, "message": _OBJ, "sender_b64": _STR, "endpoint": _STR, "new_id": _INT,
                          "elapsed": _INT, "missed_ticks": _INT},
           "required": ["kind"]}

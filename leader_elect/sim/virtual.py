@@ -14,7 +14,6 @@ example) sees each input and its outputs exactly as the daemon's would.
 
 from __future__ import annotations
 
-import functools
 import heapq
 import random
 from collections.abc import Callable
@@ -22,16 +21,17 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 from ..core import defaults
-from ..core.member import Member, MemberConfig, Readout, Step, link_lost_details, tick_details, woken_elapsed
+from ..core.driver import NO_SINK, Driver
+from ..core.driver import Sink as RecorderSink
+from ..core.inputs import Input, Leave, LinkLost, Receive, Resume, SetId, Start, Tick, WorkStopped
+from ..core.member import Member, MemberConfig, Readout, Step, woken_elapsed
 from ..core.protocol import Message, encode_sends
 
 
-class Sink(Protocol):
-    """What a member's recorder is told (record.sink.RecordingSink has this shape)."""
+class Sink(RecorderSink, Protocol):
+    """What a member's recorder is told besides its driver's calls (record.sink.RecordingSink has this shape)."""
 
-    def input(self, seq: int, kind: str, details: dict[str, Any] | None = None) -> None: ...
-    def received(self, seq: int, type_: bytes, payload: list[bytes], sender: bytes) -> None: ...
-    def step(self, seq: int, step: Step) -> None: ...
+    def received(self, seq: int, message: Message, payload: list[bytes], sender: bytes) -> None: ...
     def maybe_flush(self) -> None: ...
     def close(self) -> None: ...
 
@@ -77,7 +77,6 @@ class Node:
     sink: Sink | None = None
     alive: bool = True
     generation: int = 0  # a restart starts a new tick chain; ticks of the old one are dropped
-    input_seq: int = 0
     readout: Readout = field(default_factory=lambda: Readout(None, "electing", False))
     routing_id: bytes = b""
     last_tick_ns: int = 0  # when its last tick was due (or, before the first, one period before it)
@@ -86,6 +85,10 @@ class Node:
     work: Work | None = None  # its command, while one may be alive
     stalled_until_ns: int = 0  # stopped until then: its input waits
     missed_ticks: int = 0  # a stall longer than its staleness, not yet told to it (``Member.resume``)
+    driver: Driver = field(init=False)  # its one way in: numbers, records and steps its inputs
+
+    def __post_init__(self) -> None:
+        self.driver = Driver(self.member, NO_SINK if self.sink is None else self.sink)
 
 
 class VirtualNet:
@@ -131,7 +134,7 @@ class VirtualNet:
         previous = self.nodes.get(config.endpoint)
         node.generation = previous.generation + 1 if previous else 0
         self.nodes[config.endpoint] = node
-        self._feed(node, "start", node.member.start)
+        self._feed(node, Start())
         node.last_tick_ns = self.now_ns + self.rng.randrange(1, node.tick_ns + 1) - node.tick_ns
         self._schedule_tick(node)
         return node
@@ -161,7 +164,7 @@ class VirtualNet:
         if node.work is not None:
             node.work.stop_at_ns = min(node.work.stop_at_ns, self.now_ns)
             node.work = None
-        self._feed(node, "leave", node.member.leave)
+        self._feed(node, Leave())
         self.crash(endpoint)
 
     def stall(self, endpoint: str, for_ms: float) -> None:
@@ -176,7 +179,7 @@ class VirtualNet:
 
     def set_id(self, endpoint: str, new_id: int) -> None:
         node = self.nodes[endpoint]
-        self._feed(node, "set-id", lambda: node.member.set_id(new_id), {"new_id": new_id})
+        self._feed(node, SetId(new_id))
         if self.wake_on_input:
             self._wake(node)
 
@@ -206,15 +209,14 @@ class VirtualNet:
                 continue
             if node.missed_ticks:
                 missed, node.missed_ticks = node.missed_ticks, 0
-                self._feed(node, "resume", functools.partial(node.member.resume, missed), {"missed_ticks": missed})
+                self._feed(node, Resume(missed))
                 self._follow_work(node)
             if kind == "tick":
                 generation, token, due = payload
                 if (generation, token) != (node.generation, node.token):
                     continue
                 elapsed = node.elapsed
-                self._feed(node, "tick", functools.partial(node.member.tick, elapsed),
-                           tick_details(elapsed))
+                self._feed(node, Tick(elapsed))
                 if node.sink is not None:
                     node.sink.maybe_flush()
                 self._follow_work(node)
@@ -225,8 +227,7 @@ class VirtualNet:
                 if observe is not None:
                     observe(when)
             elif kind == "link-lost":
-                self._feed(node, "link-lost", functools.partial(node.member.link_lost, payload),
-                           link_lost_details(payload))
+                self._feed(node, LinkLost(payload))
                 self._wake(node)
             else:
                 self._deliver(node, *payload)
@@ -255,7 +256,7 @@ class VirtualNet:
             if self.on_work_start is not None:
                 self.on_work_start(work)
         if node.work is None and member.holding and not member.readout.is_leader:
-            self._feed(node, "work-stopped", member.work_stopped)
+            self._feed(node, WorkStopped())
 
     def _schedule_tick(self, node: Node) -> None:
         """The next tick is due ``elapsed`` ticks after the last was due; one due already (after a wake)
@@ -275,27 +276,18 @@ class VirtualNet:
     def _deliver(self, node: Node, sender: bytes, message: Message, frames: list[bytes]) -> None:
         self.delivered += 1
         sink = node.sink
-        self._feed(node, "receive", lambda: node.member.receive(message),
-                   record=None if sink is None else lambda seq: sink.received(seq, message, frames, sender))
+        self._feed(node, Receive(message),
+                   None if sink is None else lambda seq: sink.received(seq, message, frames, sender))
 
     def _schedule(self, when: int, kind: str, endpoint: str, payload: Any) -> None:
         self._order += 1
         heapq.heappush(self._queue, (when, self._order, kind, endpoint, payload))
 
-    def _feed(self, node: Node, kind: str, call: Callable[[], Step], details: dict[str, Any] | None = None,
-              record: Callable[[int], None] | None = None) -> Step:
-        """The daemon's one door (node/daemon.py ``_feed``): record the input, run it, record and send."""
-        node.input_seq += 1
-        seq = node.input_seq
-        if node.sink is not None:
-            if record is not None:
-                record(seq)
-            else:
-                node.sink.input(seq, kind, details)
-        step = call()
+    def _feed(self, node: Node, value: Input, record: Callable[[int], None] | None = None) -> Step:
+        """As the daemon's ``_feed``: the input through the node's driver (recorded, stepped, its Step
+        recorded), then its sends on the virtual wire."""
+        step = node.driver.feed(value, record)
         node.readout = step.readout
-        if node.sink is not None:
-            node.sink.step(seq, step)
         for endpoint, message, frames in encode_sends(step.sends):
             self._send(node, endpoint, message, frames)
         return step
