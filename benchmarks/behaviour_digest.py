@@ -16,7 +16,7 @@ import hashlib
 from typing import Any
 
 from leader_elect.core.inputs import Input
-from leader_elect.core.member import Step
+from leader_elect.core.outputs import Step
 from leader_elect.sim import schedules
 from leader_elect.sim.virtual import Node, VirtualNet
 

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from leader_elect.core.member import MemberConfig
+from leader_elect.core.config import MemberConfig
 from leader_elect.record.analysis import analyze
 from leader_elect.record.reader import member_files, read_file
 from leader_elect.record.replay import replay

@@ -23,7 +23,8 @@ import statistics
 import numpy as np
 
 from leader_elect.core import topology
-from leader_elect.core.member import CURRENT_RULES, STABLE
+from leader_elect.core.outputs import STABLE
+from leader_elect.core.rules import CURRENT_RULES
 from leader_elect.sim import graphs
 from leader_elect.sim.members import MemoryNet
 

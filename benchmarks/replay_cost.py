@@ -21,8 +21,9 @@ from pathlib import Path
 
 from fleet_analysis import synthesise
 
+from leader_elect.core.config import MemberConfig
 from leader_elect.core.inputs import read_input, received_message
-from leader_elect.core.member import Member, MemberConfig
+from leader_elect.core.member import Member
 from leader_elect.record import replay as replay_module
 from leader_elect.record.reader import member_files, numbered_inputs, read_file
 

@@ -44,7 +44,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from leader_elect.core.member import MemberConfig
+from leader_elect.core.config import MemberConfig
 from leader_elect.core.safety import SafetyLedger, components_of
 from leader_elect.ops.commands import CHILD, Children
 from leader_elect.ops.local import LocalCluster, LocalMember, views_at_once, wait_until

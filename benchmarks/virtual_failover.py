@@ -22,7 +22,9 @@ import statistics
 import numpy as np
 from failover import build, member_ids
 
-from leader_elect.core.member import CURRENT_RULES, STABLE, MemberConfig
+from leader_elect.core.config import MemberConfig
+from leader_elect.core.outputs import STABLE
+from leader_elect.core.rules import CURRENT_RULES
 from leader_elect.sim.virtual import Network, VirtualNet
 
 MS = 1_000_000

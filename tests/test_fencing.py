@@ -8,7 +8,8 @@ import json
 
 import pytest
 
-from leader_elect.core.member import CURRENT_RULES, Member, MemberConfig
+from leader_elect.core.config import MemberConfig
+from leader_elect.core.member import Member
 from leader_elect.core.protocol import (
     CLAIM_FIELDS,
     CLAIMS_HEAD,
@@ -23,6 +24,7 @@ from leader_elect.core.protocol import (
     from_body,
     json_body,
 )
+from leader_elect.core.rules import CURRENT_RULES
 from leader_elect.node.state import GenerationFile
 from leader_elect.sim.virtual import VirtualNet
 

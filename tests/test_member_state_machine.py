@@ -9,8 +9,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from leader_elect.core.config import MemberConfig
 from leader_elect.core.excitation import Constant
-from leader_elect.core.member import ELECTING, STABLE, Member, MemberConfig
+from leader_elect.core.member import Member
+from leader_elect.core.outputs import ELECTING, STABLE
 from leader_elect.core.protocol import (
     TAG,
     TAG_V2,
@@ -472,7 +474,7 @@ def test_news_that_stopped_advancing_is_believed_a_few_of_its_periods_from_rules
     last news of 30 for staleness ticks and held the readout back that long; rules 5 believes news
     that came every round for NEWS_BELIEF_MIN_TICKS after it stopped, and names 5 then. News that
     keeps coming is believed as long as it comes, at any period up to staleness."""
-    from leader_elect.core.member import CONFIRM_TICKS, NEWS_BELIEF_MIN_TICKS
+    from leader_elect.core.news import CONFIRM_TICKS, NEWS_BELIEF_MIN_TICKS
 
     member = Member(config(20, A, initial_estimate=6.0, rules=rules, staleness_ticks=25), ())
     for tick in range(1, 50):
@@ -534,7 +536,7 @@ def test_news_of_a_member_at_its_id_replaces_its_lower_news_from_rules_7(rules: 
     """We heard member 5 at 3.9, relayed, then only that it sits at its ID (a ceiling, at later ticks of
     its own). That is news of its estimate too: rules 7 replaces 3.9 with 5.0 and names 5 at once;
     rules 6 kept 3.9, at or below 4, the ID under 5, and held the readout back until it ran out."""
-    from leader_elect.core.member import CONFIRM_TICKS, NEWS_BELIEF_MIN_TICKS
+    from leader_elect.core.news import CONFIRM_TICKS, NEWS_BELIEF_MIN_TICKS
 
     member = Member(config(20, A, initial_estimate=6.0, rules=rules, staleness_ticks=25), ())
     for tick in range(1, 15):
@@ -586,7 +588,7 @@ def test_a_restarted_member_and_an_id_change_wait_staleness_not_the_window_from_
     """A member that restarts (its quiet join ends) or changes its ID reads the news, which nobody believes
     for longer than staleness: from rules 6 it may say stable once it has run staleness_ticks rounds, and
     then names the right leader; rules 3-5 waited the whole window."""
-    from leader_elect.core.member import CONFIRM_TICKS
+    from leader_elect.core.news import CONFIRM_TICKS
     from leader_elect.sim.virtual import Network, VirtualNet
 
     net = VirtualNet(7, Network(delay_min_ms=0.1, delay_max_ms=0.5))

@@ -9,10 +9,12 @@ import numpy as np
 import pytest
 from conftest import random_scenario
 
+from leader_elect.core.config import MemberConfig
 from leader_elect.core.errors import ParameterError
 from leader_elect.core.excitation import DEFAULT_MOMENTUM, Momentum, excitation_from_dict, excitation_from_json
-from leader_elect.core.member import CURRENT_RULES, Member, MemberConfig
+from leader_elect.core.member import Member
 from leader_elect.core.protocol import Estimate
+from leader_elect.core.rules import CURRENT_RULES
 from leader_elect.sim import graphs
 from leader_elect.sim.arrays import simulate
 from leader_elect.sim.members import MemoryNet as Net

@@ -13,8 +13,10 @@ from pathlib import Path
 
 import pytest
 
+from leader_elect.core.config import MemberConfig
 from leader_elect.core.inputs import read_input
-from leader_elect.core.member import ELECTING, STABLE, Member, MemberConfig
+from leader_elect.core.member import Member
+from leader_elect.core.outputs import ELECTING, STABLE
 from leader_elect.record import replay as replay_module
 
 OLD_RUN = Path(__file__).parent / "data" / "rules1-run"
@@ -95,8 +97,8 @@ def test_a_rules_7_recording_of_churn_on_lossy_links_replays_bit_for_bit() -> No
 def test_replay_notices_a_readout_one_tick_late(monkeypatch: pytest.MonkeyPatch) -> None:
     """The test above can fail, also where only the readout differs: confirming a leader one tick later
     changes no estimate, but the recorded readout of that tick is no longer what replay computes."""
-    from leader_elect.core import member
+    from leader_elect.core import news
 
-    monkeypatch.setattr(member, "CONFIRM_TICKS", member.CONFIRM_TICKS + 1)
+    monkeypatch.setattr(news, "CONFIRM_TICKS", news.CONFIRM_TICKS + 1)
     difference = replay_module.replay_member("a", sorted(RULES7_RUN.glob("a.*.mcap"))).difference
     assert difference is not None and difference["field"] in ("leader", "state")

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from leader_elect.core.member import Member, MemberConfig
+from leader_elect.core.config import MemberConfig
+from leader_elect.core.member import Member
 from leader_elect.ops.local import LocalCluster, wait_until
 from leader_elect.record.reader import read_file
 from leader_elect.record.sink import LOG_EVERY_S, RETRY_S, RecordingSink

@@ -6,7 +6,9 @@ from __future__ import annotations
 import pytest
 
 from leader_elect.core import defaults
-from leader_elect.core.member import STABLE, Member, MemberConfig, woken_elapsed
+from leader_elect.core.config import MemberConfig
+from leader_elect.core.member import Member, woken_elapsed
+from leader_elect.core.outputs import STABLE
 from leader_elect.core.protocol import Estimate, Hello
 from leader_elect.node.settings import SettingsError, build_settings
 from leader_elect.sim.virtual import Network, VirtualNet

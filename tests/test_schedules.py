@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 
 import leader_elect.core.member as member_module
+from leader_elect.core.config import MemberConfig
 from leader_elect.core.inputs import elapsed_of
-from leader_elect.core.member import MemberConfig
 from leader_elect.record.reader import inputs as record_inputs
 from leader_elect.record.reader import read_file
 from leader_elect.record.replay import replay

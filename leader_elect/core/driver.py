@@ -11,7 +11,8 @@ from collections.abc import Callable
 from typing import Any, Protocol
 
 from .inputs import Input
-from .member import Member, Step
+from .member import Member
+from .outputs import Step
 
 
 class Sink(Protocol):

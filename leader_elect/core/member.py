@@ -1,13 +1,13 @@
 """The member state machine: sans-I/O, deterministic, replayable.
 
-One way in: ``step(input)``, an input value of core/inputs.py (``Start``, ``Tick``, ``Receive``,
-``LinkLost``, ``SetId``, ``Leave``, ``Resume``, ``WorkStopped``), fed by the one ``Driver`` (core/driver.py),
-returns one ``Step`` (its docstring is the output contract). Time is the
-member's own tick count: the same inputs in the same order give the same Steps, bit for bit.
-The rules, each written once below (why: docs/OPERATIONS.md, docs/PROTOCOL.md, docs/SAFETY.md):
+One way in: ``step(input)``, an input value of core/inputs.py, fed by the one ``Driver``
+(core/driver.py); it returns one ``Step`` (core/outputs.py: the output contract). Time is the member's
+own tick count: the same inputs in the same order give the same Steps, bit for bit. The rules, each
+written once (why: docs/OPERATIONS.md, docs/PROTOCOL.md, docs/SAFETY.md), by the current revision
+(core/rules.py has every revision as named switches, ``self.rules``, and what each changed):
 
-0. Time is the member's tick count: ``tick(elapsed)`` advances it by ``elapsed`` (1, or more while
-   the member rests, ``pace``); every timer below counts ticks.
+0. Time is the member's tick count: ``Tick(elapsed)`` advances it by ``elapsed`` (1, or more while
+   the member rests, ``pace``); every timer counts ticks.
 1. Neighbours are keyed by endpoint: added by a HELLO or a first ESTIMATE, dropped by a BYE, a
    lost link or after ``staleness_ticks`` without a message. The last ESTIMATE to arrive is a
    neighbour's estimate, whatever its ``tick``.                   (``receive``, ``link_lost``)
@@ -16,201 +16,35 @@ The rules, each written once below (why: docs/OPERATIONS.md, docs/PROTOCOL.md, d
 3. Quiet join: without an initial estimate, a member sends no ESTIMATE until it hears one
    (or ``listen_ticks`` pass), starts from the lowest heard clipped into [mu, M_i], and says
    HELLO to its neighbours meanwhile.                                (``_listen``, ``_start_from``)
-4. Readout, from the news every ESTIMATE carries (a neighbour's own estimate is news about it,
-   news is relayed the round after it arrived, and believed for a few of its own periods after it
-   last advanced): ``stable`` on the lowest ID known to sit at its ID once no estimate known is at
-   or below the ID under it; not before ``staleness_ticks`` rounds after the quiet join or an ID
-   change; alone, only after ``isolation_ticks`` of silence unless it already led.
-   (``_within_reach``, ``_belief``, ``_to_relay``, ``_confirmed``, ``_rounds_before_stable``, ``_compute_readout``)
-   A ceiling is low news too (its member's x was its ID); and a ``low`` slot that would carry only
-   what the message says anyway carries a rise: the later news of a member we told was low, now
-   above the bar the readout sets.                                    (``_hear_news``, ``_low_slot``)
-5. ``rules`` names the revision; recordings replay by theirs. Rules 1-2 (protocol v1): stable
-   after a steady ``window``. Rules 3: on floor(x + 1e-9) (``defaults.candidate``) once it sat at
-   its ID and no estimate known was below it; hearsay older than a neighbour's own estimate was
-   taken, and the lowest of all news believed was relayed. Rules 4: news was believed for
-   ``staleness_ticks`` after it last advanced, whatever its period. Rules 3-5: a member that joined or
-   changed its ID waited a full ``window`` of rounds before it could say ``stable``, not
-   ``staleness_ticks`` (``_rounds_before_stable``). Rules 3-6: a ceiling was not also low news, and
-   the ``low`` slot carried only the lowest news that had arrived (or nothing).
-6. Rules 8, fencing (docs/SAFETY.md, "Never two at once"): a member's claim to the leader's work is
-   news too (``Claim``), relayed with every ESTIMATE and believed for its ``hold`` ticks after it last
-   advanced. A member that becomes the stable leader claims (``is_leader``) only once no other claim
-   is believed, under a generation one above the highest heard of (or kept: ``generation_floor``);
-   a ``run`` member's claim lasts until its work has stopped (``work_stopped``), anyone else's
-   until it stops leading. A holder that hears of a generation as high as its own from another member
-   (a partition's other side) yields and claims again. ``resume(missed)``, a stall longer than the
-   staleness: claim nothing until the readout is confirmed again from fresh news.
-                                                                  (``_claim_gate``, ``_claims_to_relay``)
+4. Readout, from the news every ESTIMATE carries (core/news.py): ``stable`` on the lowest ID known to
+   sit at its ID once no estimate known is at or below the ID under it; not before
+   ``staleness_ticks`` rounds after the quiet join or an ID change; alone, only after
+   ``isolation_ticks`` of silence unless it already led.
+5. Fencing (core/fencing.py; docs/SAFETY.md, "Never two at once"): the stable leader claims
+   (``is_leader``) only once no other claim is believed, under a generation above every one heard
+   of; a ``run`` member's claim lasts until its work has stopped (``WorkStopped``), anyone else's
+   until it stops leading; after ``Resume(missed)``, a stall longer than the staleness, it claims
+   nothing until the readout is confirmed again from fresh news.
 """
 
 
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Iterable
-from dataclasses import dataclass, field, replace
-from typing import Any, NamedTuple
+from dataclasses import dataclass, replace
+from typing import Any
 
 from . import defaults, law
-from .excitation import DEFAULT_MOMENTUM, Excitation, excitation_from_dict
+from .config import MemberConfig
+from .fencing import Fencing, HeldClaim
 from .inputs import Input, Leave, LinkLost, Receive, Resume, SetId, Start, Tick, WorkStopped
-from .protocol import MAX_CLAIMS, MAX_HOLD_TICKS, Advert, Bye, Claim, Estimate, EstimateV1, Hello, Message, check_advert
-from .protocol import MAX_ID as MAX_TICK
+from .news import NEWS_BELIEF_PERIODS, NOTHING_KNOWN, Known, News, NewsReadout
+from .outputs import NO_LEADER, STABLE, MemberEvent, Step, TickRecord
+from .protocol import Advert, Bye, Estimate, EstimateV1, Hello, Message
+from .rules import rules_of
 
-STABLE = "stable"
-ELECTING = "electing"
-#: Largest movement (in IDs) over the readout window that still counts as steady. An estimate
-#: falling towards a lower leader moves more than this until it is close to its fixed point.
-FALL_TOLERANCE = 0.01
 #: An advertised value not refreshed for this many hello periods is forgotten.
 ADVERT_TTL = 3
-#: Behaviour revisions (module docstring). A recording names the revision it was made with, so
-#: replay runs it by the same rules; recordings made before revisions were named are rules 1.
-RULES = (1, 2, 3, 4, 5, 6, 7, 8)
-CURRENT_RULES = 8
-#: Rules 8: ticks added to a claim's hold beyond the holder's lease and rest: a supervisor woken late
-#: and the kill of the command's group (docs/SAFETY.md, "Never two at once").
-CLAIM_MARGIN_TICKS = 3
-#: Rules 3: a confirmed readout must hold this many ticks in a row before it says ``stable``.
-CONFIRM_TICKS = 3
-#: Rules 3: news no longer believed is remembered this many ticks per hop it may travel, beyond
-#: staleness (``_within_reach``): longer than old news can take to come back by any path, so that
-#: none is ever taken again once forgotten.
-NEWS_MEMORY_TICKS_PER_HOP = 2
-#: Rules 5: news is believed for NEWS_BELIEF_PERIODS times the ticks between its last two advances
-#: (the pace it arrives at: every round while it flows, every rest at rest), at least
-#: NEWS_BELIEF_MIN_TICKS (a few messages lost in a row), at most ``staleness_ticks`` (``_belief``).
-NEWS_BELIEF_PERIODS = 3
-NEWS_BELIEF_MIN_TICKS = 10
-#: Half the largest tick the protocol takes: room for 2**52 ticks after the latest epoch.
-MAX_TICK_EPOCH = MAX_TICK // 2
-NEWS_HOPS = defaults.NEWS_HOPS  # read on every piece of news: a module global, not an attribute
-#: A news table's entry (``Member._lows``, ``Member._ceilings``): (value, its tick, hops, our tick when it
-#: last advanced, our last tick that still believes it by its period, ``Member._belief``).
-News = tuple[float, int, int, int, int]
-
-
-def steady_candidate(window: Iterable[tuple[float, int, float]]) -> int | None:
-    """The readout's steadiness rule over a full window of (x, candidate, h), oldest first: the
-    candidate, if it did not change, is an ID (>= 1), and x moved by less than both half of what the
-    excitation alone would have moved it and FALL_TOLERANCE; else None (electing)."""
-    values, candidates, excitations = zip(*window, strict=True)  # one pass in C: on every tick
-    candidate = candidates[-1]
-    if candidate < 1 or candidates.count(candidate) != len(candidates):
-        return None
-    low = min(values)
-    allowed = min(FALL_TOLERANCE, 0.5 * sum(excitations) * low)
-    return None if max(values) - low > allowed else candidate
-
-
-@dataclass(frozen=True)
-class MemberConfig:
-    """Everything that fixes a member's behaviour; recorded at start for replay."""
-
-    member_id: int
-    endpoint: str
-    mu: float = defaults.MU
-    kappa: float = defaults.KAPPA
-    excitation: Excitation = DEFAULT_MOMENTUM
-    staleness_ticks: int = defaults.STALENESS_TICKS
-    window: int = defaults.WINDOW
-    hello_every: int = defaults.HELLO_EVERY
-    initial_estimate: float | None = None
-    listen_ticks: int = defaults.LISTEN_TICKS
-    isolation_ticks: int = defaults.ISOLATION_TICKS
-    advertise: str | None = None  # what this member tells the others while it leads (an address)
-    rules: int = CURRENT_RULES
-    #: Ticks between rounds at rest (``Member.pace``); None: ``defaults.rest_ticks_for(staleness_ticks)``.
-    rest_ticks: int | None = None
-    #: Where the ticks it sends count from: its own ticks plus this. A process that starts later must
-    #: send later ticks than any of its earlier processes did (the daemon: its start's wall-clock time
-    #: in ticks), or news of it is taken for older than what its earlier process said and refused,
-    #: beyond its neighbours, until that is forgotten (``_note``).
-    tick_epoch: int = 0
-    #: Rules 8: the lease (ticks) of work this member runs outside its own process while it leads (``run``:
-    #: the supervisor kills the command unless renewed within it); None: no such work, the claim ends as
-    #: the member stops leading.
-    work_lease_ticks: int | None = None
-    #: Rules 8: the highest generation this member had heard of before this process (the daemon keeps it on
-    #: disk): a claim's generation is above it, so a restart of every member at once never issues a token
-    #: lower than one a store has already accepted.
-    generation_floor: int = 0
-
-    def __post_init__(self) -> None:
-        if isinstance(self.member_id, bool) or not isinstance(self.member_id, int) or self.member_id < 1:
-            raise ValueError(f"member id must be an integer >= 1, got {self.member_id!r}")
-        law.check_value_bounds(str(self.member_id), self.member_id, self.mu)
-        if not 0 < self.kappa <= 1:
-            raise ValueError(f"kappa = {self.kappa!r} must be in (0, 1] so that k_i = kappa/|N_i| obeys eq. inq.ki_1")
-        for name in ("staleness_ticks", "window", "hello_every"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-        if isinstance(self.listen_ticks, bool) or not isinstance(self.listen_ticks, int) or self.listen_ticks < 0:
-            raise ValueError(f"listen_ticks must be an integer >= 0, got {self.listen_ticks!r}")
-        if isinstance(self.isolation_ticks, bool) or not isinstance(self.isolation_ticks, int) or \
-                self.isolation_ticks < self.staleness_ticks + self.window:
-            raise ValueError(f"isolation_ticks must be an integer >= staleness_ticks + window "
-                             f"({self.staleness_ticks + self.window}), got {self.isolation_ticks!r}")
-        if self.advertise is not None:
-            try:
-                check_advert(self.advertise)
-            except ValueError as error:
-                raise ValueError(f"advertise: {error}") from None
-        if self.rules not in RULES:
-            raise ValueError(f"rules must be one of {RULES}, got {self.rules!r}")
-        if self.initial_estimate is not None:
-            law.check_estimate(str(self.member_id), self.initial_estimate)
-        if isinstance(self.tick_epoch, bool) or not isinstance(self.tick_epoch, int) or \
-                not 0 <= self.tick_epoch <= MAX_TICK_EPOCH:
-            raise ValueError(f"tick_epoch must be an integer in [0, {MAX_TICK_EPOCH}], got {self.tick_epoch!r}")
-        if self.work_lease_ticks is not None and (
-                isinstance(self.work_lease_ticks, bool) or not isinstance(self.work_lease_ticks, int) or
-                not 1 <= self.work_lease_ticks <= MAX_HOLD_TICKS - self.rest - CLAIM_MARGIN_TICKS):
-            most = MAX_HOLD_TICKS - self.rest - CLAIM_MARGIN_TICKS
-            raise ValueError(f"work_lease_ticks must be an integer in [1, {most}], got {self.work_lease_ticks!r}")
-        if isinstance(self.generation_floor, bool) or not isinstance(self.generation_floor, int) or \
-                not 0 <= self.generation_floor < MAX_TICK:
-            raise ValueError(f"generation_floor must be an integer in [0, {MAX_TICK}), "
-                             f"got {self.generation_floor!r}")
-        if self.rest_ticks is not None:
-            if isinstance(self.rest_ticks, bool) or not isinstance(self.rest_ticks, int) or self.rest_ticks < 1:
-                raise ValueError(f"rest_ticks must be an integer >= 1, got {self.rest_ticks!r}")
-            heard = defaults.REST_HEARD_PER_STALENESS
-            if self.rest_ticks > 1 and self.rest_ticks * heard > self.staleness_ticks:
-                raise ValueError(f"rest_ticks {self.rest_ticks} is too long for staleness_ticks "
-                                 f"{self.staleness_ticks}: a resting neighbour must be heard {heard} times before "
-                                 f"it would be dropped (at most {self.staleness_ticks // heard})")
-
-    @property
-    def rest(self) -> int:
-        """Ticks between rounds at rest."""
-        return defaults.rest_ticks_for(self.staleness_ticks) if self.rest_ticks is None else self.rest_ticks
-
-    @property
-    def hold_ticks(self) -> int:
-        """Rules 8: for how many ticks after our news last advanced others believe our claim: our work's
-        lease (it dies within it once we stop renewing), our rest (we renew at every round) and a margin."""
-        return (self.work_lease_ticks or 0) + self.rest + CLAIM_MARGIN_TICKS
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> MemberConfig:
-        """Inverse of to_dict: how replay rebuilds a member from its recorded configuration."""
-        # Recordings made before members listened on joining, or before rules were named, replay as
-        # they ran: listen_ticks 0, rules 1.
-        return cls(**{"listen_ticks": 0, "rules": 1, **data, "excitation": excitation_from_dict(data["excitation"])})
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "member_id": self.member_id, "endpoint": self.endpoint, "mu": self.mu, "kappa": self.kappa,
-            "excitation": self.excitation.to_dict(), "staleness_ticks": self.staleness_ticks,
-            "window": self.window, "hello_every": self.hello_every, "initial_estimate": self.initial_estimate,
-            "listen_ticks": self.listen_ticks, "isolation_ticks": self.isolation_ticks, "advertise": self.advertise,
-            "rules": self.rules, "rest_ticks": self.rest_ticks, "tick_epoch": self.tick_epoch,
-            **({} if self.work_lease_ticks is None else {"work_lease_ticks": self.work_lease_ticks}),
-            **({"generation_floor": self.generation_floor} if self.generation_floor else {}),
-        }
 
 
 @dataclass
@@ -222,63 +56,6 @@ class Neighbour:
     tick: int = 0  # its tick as of its last ESTIMATE
 
 
-@dataclass(frozen=True)
-class Readout:
-    leader: int | None
-    state: str
-    is_leader: bool
-
-
-#: The readout of a member that names no leader (immutable, so one object serves every such Step).
-NO_LEADER = Readout(None, ELECTING, False)
-
-
-@dataclass(frozen=True)
-class MemberEvent:
-    """Something that happened: ``kind`` is one of the names below, ``data`` its fields."""
-
-    kind: str  # neighbour-joined | neighbour-left | neighbour-expired | leader-changed | leader-value | id-changed
-    #            | duplicate-id
-    data: dict[str, Any]
-
-
-class TickRecord(NamedTuple):
-    """The inputs and result of one tick: what replay recomputes and compares. A named tuple, not a
-    dataclass: one is made every round, and a frozen dataclass cost a tenth of the round's law."""
-
-    tick: int
-    x_before: float
-    x_after: float
-    M: float
-    mu: float
-    k: float
-    h: float
-    neighbours: tuple[tuple[str, float], ...]
-
-
-@dataclass
-class Step:
-    """Everything a caller acts on after one input, and the only thing it needs to read.
-
-    Every input (``start``, ``tick``, ``receive``, ``set_id``, ``leave``) returns one:
-
-    - ``sends``: the messages to send, (endpoint, message), in order;
-    - ``events``: what happened, in order (``MemberEvent.kind`` lists the kinds);
-    - ``tick``: the law's inputs and result when the input was a tick that ran the law, None
-      otherwise (a message, an ID change, a tick spent joining quietly);
-    - ``readout``: the readout after the input (leader, state, is_leader).
-
-    The same inputs in the same order give the same Steps, bit for bit: that is what the
-    recording keeps and what replay compares. For what a control client is shown, ask
-    ``leader_view()`` and ``status_view()``, which change nothing.
-    """
-
-    sends: list[tuple[str, Message]] = field(default_factory=list)
-    events: list[MemberEvent] = field(default_factory=list)
-    tick: TickRecord | None = None
-    readout: Readout = NO_LEADER
-
-
 def woken_elapsed(pace: int, scheduled: int) -> int:
     """The ``elapsed`` of the next tick once an input has come in: ``scheduled``, unless that input ended
     a rest (``pace`` fell below it); then 1, the next round one tick after the last, and the caller
@@ -288,13 +65,10 @@ def woken_elapsed(pace: int, scheduled: int) -> int:
     return scheduled if pace >= scheduled else 1
 
 
-def tick_fields(record: TickRecord) -> dict[str, Any]:
-    """A TickRecord as JSON-ready fields (floats round-trip exactly through JSON)."""
-    return {"tick": record.tick, "x_before": record.x_before, "x_after": record.x_after, "M": record.M,
-            "mu": record.mu, "k": record.k, "h": record.h, "neighbours": [list(n) for n in record.neighbours]}
+class Member(NewsReadout, Fencing):
+    """One member of the election: its state, its inputs (``step``) and its views. The news tables and the
+    readout (core/news.py) and the claims (core/fencing.py) are parts of it kept in rooms of their own."""
 
-
-class Member:
     def __init__(self, config: MemberConfig, seeds: tuple[str, ...] = ()) -> None:
         self.config = config
         self.member_id = config.member_id
@@ -314,13 +88,13 @@ class Member:
         self._shown_value: str | None = None  # the leader's value as last reported (leader-value events)
         #: Rules 3: news by the member it is about (``News``); the period of news new to us is a rest, the
         #: slowest it flows.
-        self._lows: dict[int, News] = {}  # origin -> (value, tick, hops, heard at, believed until)
+        self._lows: dict[int, News] = {}
         self._ceilings: dict[int, News] = {}  # the value: 1.0 at its ID, else 0.0
         #: At most the oldest "heard at" in the news tables: noting news only ever sets it to now, so the
         #: tables need a pass to forget old news only once the forgetting horizon passes this.
         self._news_noted_since = 0
         #: Rules 3: what we know (``_within_reach``), sent with every ESTIMATE.
-        self._known: tuple[float | None, int, int, int, int, int, int] = (None, 0, 0, 0, 0, 0, 0)
+        self._known: Known = NOTHING_KNOWN
         self._confirmations = 0  # consecutive ticks that confirmed _last_confirmed
         self._last_confirmed: int | None = None
         self._calm = 0  # consecutive calm rounds (``pace``)
@@ -331,7 +105,7 @@ class Member:
         self._clock_before = 0  # our tick count before the current tick advanced it (``_due``)
         #: Rules 8: claims by the member they are about: (tick, hops, our tick when it last advanced,
         #: generation, hold); the highest generation heard of; our own claim.
-        self._claims: dict[int, tuple[int, int, int, int, int]] = {}
+        self._claims: dict[int, HeldClaim] = {}
         self.generation_seen = config.generation_floor
         self.holding = False  # our claim is held: we lead, or our work has not stopped yet
         self.generation = 0  # the generation of our latest claim (0: never claimed)
@@ -353,6 +127,7 @@ class Member:
         """Take ``config`` (at the start, and again after an ID change) and what the rules derive from it,
         once: the hot paths read these on every message and round."""
         self.config = config
+        self.rules = rules_of(config.rules)  # the revision's switches, read by name (core/rules.py)
         self._rest = config.rest
         self._stable_after = self._rounds_before_stable()
         #: ``_belief`` of every period from 0 to the first for which it is the staleness: looked up, not
@@ -425,12 +200,12 @@ class Member:
                 self._awake_until = self.ticks + defaults.REST_AFTER_LOSS_TICKS
             known.x = message.x
             known.tick = message.tick
-            rules = self.config.rules
-            if rules >= 4:
+            rules = self.rules
+            if rules.direct_news:
                 self._hear_directly(message)
-            if rules >= 3:
+            if rules.news:
                 self._hear_news(message)
-            if rules >= 8 and (message.claims or message.generation > self.generation_seen):
+            if rules.fencing and (message.claims or message.generation > self.generation_seen):
                 self._hear_claims(message)  # else nothing new: most relays' estimates between claim news
         elif kind is EstimateV1:
             known.x = message.x  # type: ignore[attr-defined]
@@ -488,19 +263,20 @@ class Member:
         self._last_k = k
         self._history.append((x, defaults.candidate(x), h))
         self.ticks += 1
-        if config.rules >= 3:
+        rules = self.rules
+        if rules.news:
             self._known = self._within_reach()
         step.events.extend(self._update_readout())
-        if config.rules >= 8:
+        if rules.fencing:
             self._handing_over = self._handover_under_way()
         calm = not expired and not self._stirred and abs(x - before) <= defaults.REST_MOVE and \
             self.readout.state == STABLE
         self._calm = self._calm + 1 if calm else 0
         self._stirred = False
-        if config.rules >= 3:
+        if rules.news:
             estimate: Message = Estimate.of(self.member_id, config.endpoint, config.tick_epoch + self.ticks, x,
                                             *self._news())
-            if config.rules >= 8:
+            if rules.fencing:
                 estimate = estimate.fenced(self.generation_seen, self._claims_to_relay())
         else:
             estimate = EstimateV1(self.member_id, config.endpoint, self.ticks, x)
@@ -579,7 +355,7 @@ class Member:
         self.ticks += 1
         self._calm = 0
         sends = self._hellos_due()
-        if self.config.rules >= 2:  # keep our neighbours from expiring us while we listen
+        if self.rules.listening_hellos:  # keep our neighbours from expiring us while we listen
             hello = self._hello(reply=False)
             sends.extend((endpoint, hello) for endpoint in order)
         return self._done(Step(sends=sends, events=expired))
@@ -618,7 +394,7 @@ class Member:
         bye = Bye(self.member_id, self.config.endpoint)
         order = sorted(self.neighbours)
         step = Step()
-        if self.config.rules >= 8 and self.holding and not self.listening:
+        if self.rules.fencing and self.holding and not self.listening:
             self._release(step.events)
             self.ticks += 1
             self._clock_before = self.ticks
@@ -637,7 +413,7 @@ class Member:
         if isinstance(missed, bool) or not isinstance(missed, int) or missed < 1:
             raise ValueError(f"missed must be an integer >= 1, got {missed!r}")
         step = Step()
-        if self.config.rules < 8:
+        if not self.rules.fencing:
             return self._done(step)
         self._history.clear()
         self._confirmations, self._last_confirmed = 0, None
@@ -662,329 +438,6 @@ class Member:
     def _done(self, step: Step) -> Step:
         step.readout = self.readout
         return step
-
-    # --- readout --------------------------------------------------------------
-
-    @staticmethod
-    def _candidate(x: float) -> int:
-        return defaults.candidate(x)
-
-    def _hear_news(self, message: Estimate) -> None:
-        """Rules 3: note the news the sender relays, keyed by the member it is about; only a later tick
-        of that member replaces what we have (a slower path brings older news), and news that has
-        come NEWS_HOPS hops is not taken. What the sender says of itself is its estimate, which the
-        neighbour table holds."""
-        if message.low is not None and message.low_from not in (0, message.id):
-            self._note(self._lows, message.low_from, message.low_tick, message.low_hops + 1, message.low)
-        if message.ceiling and message.ceiling != message.id:
-            self._note(self._ceilings, message.ceiling, message.ceiling_tick, message.ceiling_hops + 1, 1.0)
-            if self.config.rules >= 7:  # its member's x was its ID at that tick: low news as well
-                self._note(self._lows, message.ceiling, message.ceiling_tick, message.ceiling_hops + 1,
-                           float(message.ceiling))
-
-    def _hear_directly(self, message: Estimate) -> None:
-        """Rules 4: a neighbour's own estimate is the latest news about it, so it goes into the news
-        tables too: relayed news about it from an earlier tick of its own is then refused by ``_note``
-        (a slower path brings older news), whoever relays it, also after the neighbour is gone.
-        Without this, a neighbour that has risen stayed low, as hearsay, for staleness ticks."""
-        self._note(self._lows, message.id, message.tick, 1, message.x)
-        self._note(self._ceilings, message.id, message.tick, 1, 1.0 if message.x == message.id else 0.0)
-
-    def _note(self, table: dict[int, News], origin: int, tick: int, hops: int, value: float) -> None:
-        if origin == self.member_id or hops > NEWS_HOPS:
-            return  # our own news is our own state, never hearsay; news from too far is not taken
-        held = table.get(origin)
-        if held is None or tick > held[1]:
-            period = self._rest if held is None else self.ticks - held[3]
-            beliefs = self._beliefs
-            belief = beliefs[period] if period < len(beliefs) else self.config.staleness_ticks
-            table[origin] = (value, tick, hops, self.ticks, self.ticks + belief)
-
-    def _belief(self, period: int) -> int:
-        """Rules 5: for how many ticks after it last advanced news is believed, given the ticks between
-        its last two advances. A live member's news advances at every hop each round it runs (it is
-        relayed the round after it arrived), so news that stopped for a few of its own periods has
-        stopped: its member left, or rose above lower news that now goes in its place. Believed for
-        staleness, a climbing member's estimate held the readout back for a whole staleness after it
-        had passed the ID that mattered. Never less than NEWS_BELIEF_MIN_TICKS: news lost for a few
-        rounds is still believed. (While our links lose messages, ``_within_reach`` believes all news
-        for staleness instead.)"""
-        return min(self.config.staleness_ticks, max(NEWS_BELIEF_MIN_TICKS, NEWS_BELIEF_PERIODS * period))
-
-    def _within_reach(self) -> tuple[float | None, int, int, int, int, int, int]:
-        """Rules 3: (low, low_from, low_tick, low_hops, ceiling, ceiling_tick, ceiling_hops): the lowest
-        estimate we know of and the lowest ID we know of sitting at its own ID, from us, our neighbours
-        and the news they relay. News of a member whose tick has not advanced for ``staleness_ticks``
-        (it left, crashed, is cut off, or its estimate left its ID) is no longer believed, as a silent
-        neighbour is dropped. It is remembered for longer than it can take to come back (NEWS_HOPS hops
-        at NEWS_MEMORY_TICKS_PER_HOP ticks each), so that the same old news relayed again round a cycle
-        is not taken again; without this, forgotten news taken again kept a grid electing for seconds.
-        This makes a departed leader's news die out on any topology."""
-        forgotten = self.ticks - self.config.staleness_ticks - NEWS_MEMORY_TICKS_PER_HOP * NEWS_HOPS
-        if forgotten > self._news_noted_since:  # else nothing noted is old enough to forget: no pass over it
-            for table in (self._lows, self._ceilings):
-                for origin in [o for o, entry in table.items() if entry[3] < forgotten]:
-                    del table[origin]
-            self._news_noted_since = min([entry[3] for table in (self._lows, self._ceilings)
-                                          for entry in table.values()], default=self.ticks)
-        oldest_told = self.ticks - self.config.staleness_ticks  # nobody believes it any longer
-        if self._told:
-            for origin in [o for o, (_, at) in self._told.items() if at < oldest_told]:
-                del self._told[origin]
-        lows, ceilings = self._candidates(self._believed_since())
-        heard = [n for n in self.neighbours.values() if n.x is not None]
-        lows += [(n.x, n.id, -n.tick, 1) for n in heard]
-        ceilings += [(n.id, -n.tick, 1) for n in heard if n.x == n.id]
-        return self._lowest(lows, ceilings)
-
-    def _believed_since(self) -> int | None:
-        """What is believed, as ``_counts`` takes it. Rules 5: news by its period (``_belief``, None here),
-        but news noted within staleness, as before, while our links lose messages (``_awake_until``, the
-        sign that keeps us from resting): relayed news misses rounds at every lossy hop, and on links
-        losing 20% news believed for 10 ticks ran out now and then and the readout flickered
-        (docs/SAFETY.md)."""
-        by_period = self.config.rules >= 5 and self.ticks >= self._awake_until
-        return None if by_period else self.ticks - self.config.staleness_ticks
-
-    def _counts(self, news: News, since: int | None) -> bool:
-        """News noted (advanced) at our tick ``since`` or later; for ``since`` None, news still believed by
-        ``_belief``."""
-        return news[3] >= since if since is not None else self.ticks <= news[4]
-
-    def _to_relay(self) -> tuple[float | None, int, int, int, int, int, int]:
-        """Rules 4: what we relay is the lowest of the news that advanced since our last round (and our
-        own state), not of all we believe: news is relayed once per hop, the round after it arrived.
-        News we held without relaying (something lower hid it) and relayed when that died passed for
-        fresh at every hop after, and lived staleness ticks more at each: on a grid, news of a member
-        that had long risen kept readouts electing for a hundred rounds. A live member's news advances
-        every round it runs, so it still flows; and a member's readout still reads all it believes."""
-        lows, ceilings = self._candidates(self._clock_before)
-        return self._lowest(lows, ceilings)
-
-    def _candidates(self, since: int | None) -> tuple[list[tuple[float, int, int, int]], list[tuple[int, int, int]]]:
-        """Our own state and the news noted (advanced) at our tick ``since`` or later (None: the news still
-        believed by ``_belief``), as candidates (value, origin, -tick, hops) and (ID, -tick, hops): the
-        lowest wins, and of the same news the latest."""
-        lows = [(self.x, self.member_id, -self.ticks, 0)]
-        ceilings = [(self.member_id, -self.ticks, 0)] if self.x == self.member_id else []
-        # ``_counts`` written out twice, once for each kind of ``since``: this runs twice a round over every
-        # member we hear of, and the call per entry was most of a round's cost.
-        if since is None:
-            ticks = self.ticks
-            lows += [(news[0], origin, -news[1], news[2]) for origin, news in self._lows.items() if ticks <= news[4]]
-            ceilings += [(origin, -news[1], news[2]) for origin, news in self._ceilings.items()
-                         if news[0] and ticks <= news[4]]
-        else:
-            lows += [(news[0], origin, -news[1], news[2]) for origin, news in self._lows.items() if news[3] >= since]
-            ceilings += [(origin, -news[1], news[2]) for origin, news in self._ceilings.items()
-                         if news[0] and news[3] >= since]
-        return lows, ceilings
-
-    @staticmethod
-    def _lowest(lows: list[tuple[float, int, int, int]], ceilings: list[tuple[int, int, int]]) \
-            -> tuple[float | None, int, int, int, int, int, int]:
-        low, low_from, low_tick, low_hops = min(lows)
-        ceiling, ceiling_tick, ceiling_hops = min(ceilings) if ceilings else (0, 0, 0)
-        return low, low_from, -low_tick, low_hops, ceiling, -ceiling_tick, ceiling_hops
-
-    def _news(self) -> tuple[float | None, int, int, int, int, int, int]:
-        """What we relay: our ``_known`` (rules 4: ``_to_relay``), except what our own fields already say
-        (news about us is our x, our ID and our tick), which is left out (None / 0) so it costs nothing
-        on the wire or on disk."""
-        relayed = self._to_relay() if self.config.rules >= 4 else self._known
-        low, low_from, low_tick, low_hops, ceiling, ceiling_tick, ceiling_hops = relayed
-        if low_from == self.member_id:
-            low, low_from, low_tick, low_hops = None, 0, 0, 0
-        if ceiling == self.member_id:
-            ceiling, ceiling_tick, ceiling_hops = 0, 0, 0
-        if self.config.rules >= 7:
-            low, low_from, low_tick, low_hops = self._low_slot(low, low_from, low_tick, low_hops, ceiling, ceiling_tick)
-        return low, low_from, low_tick, low_hops, ceiling, ceiling_tick, ceiling_hops
-
-    def _low_slot(self, low: float | None, low_from: int, low_tick: int, low_hops: int, ceiling: int,
-                  ceiling_tick: int) -> tuple[float | None, int, int, int]:
-        """Rules 7: what the ``low`` slot carries. When it would say only what the message says anyway (our
-        own estimate, or the ceiling's news, which a receiver of rules 7 takes as low news too), it
-        carries a rise (``_rise``). Whatever it carries is remembered as told."""
-        if low is None or (low_from == ceiling and low == ceiling and low_tick == ceiling_tick):
-            if ceiling:
-                self._told[ceiling] = (float(ceiling), self.ticks)
-            rise = self._rise()
-            if rise is not None:
-                low, low_from, low_tick, low_hops = rise
-        if low is not None:
-            self._told[low_from] = (low, self.ticks)
-        return low, low_from, low_tick, low_hops
-
-    def _rise(self) -> tuple[float, int, int, int] | None:
-        """Rules 7: the later news of a member whose news we told at or below the bar (the lowest ID we know
-        at its ID, less 1), which we now believe above it; the most lately told first. Relays forward
-        only the lowest news that arrived, so when a climbing member rose past the bar, the members we
-        had told its lower news kept it, believed for a few periods, and it held their readouts back
-        after the climb was done (docs/SAFETY.md, "A rise follows the low it replaced"). None if there
-        is nothing to correct."""
-        bar = self._known[4] - 1
-        since, best = self._believed_since(), None
-        for origin, (told, at) in self._told.items():
-            news = self._lows.get(origin)
-            if told > bar or news is None or news[0] <= bar or (best is not None and (at, -origin) <= best[0]):
-                continue
-            if self._counts(news, since):
-                best = ((at, -origin), (news[0], origin, news[1], news[2]))
-        return None if best is None else best[1]
-
-    def _confirmed(self) -> int | None:
-        """Rules 3: the candidate, if every estimate within reach is at least it and a member with it as
-        its ID sits at its ID within reach (docs/SAFETY.md); else None. Rules 4: the lowest ID within
-        reach sitting at its ID, if no estimate within reach is at or below the ID under it: a member
-        with a lower ID d holds x <= d, so that is enough, whatever our own estimate or the others'
-        still climbing (after a leader left) or falling (towards a lower joiner) on their way."""
-        low, ceiling = self._known[0], self._known[4]
-        if self.config.rules >= 4:
-            return ceiling if ceiling >= 1 and low is not None and low > ceiling - 1 else None
-        candidate = self._candidate(self.x)
-        if candidate < 1 or ceiling != candidate or low is None:
-            return None
-        return candidate if low >= candidate - defaults.READOUT_TOLERANCE else None
-
-    def _compute_readout(self) -> Readout:
-        window = self._history
-        if len(window) < self._stable_after or (self.config.rules < 2 and self.seeds and not self.neighbours):
-            return NO_LEADER
-        if self.config.rules >= 2 and not self.neighbours and not self.readout.is_leader and \
-                self.ticks - self._last_heard_anyone < self.config.isolation_ticks:
-            return NO_LEADER  # alone, but maybe only for a moment
-        if self.config.rules >= 3:
-            confirmed = self._confirmed()
-            self._confirmations = self._confirmations + 1 if confirmed is not None and \
-                confirmed == self._last_confirmed else (1 if confirmed is not None else 0)
-            self._last_confirmed = confirmed
-            candidate = confirmed if self._confirmations >= CONFIRM_TICKS else None
-        else:
-            candidate = steady_candidate(window)
-        if candidate is None:
-            return NO_LEADER
-        is_leader = self.x == self.member_id == candidate
-        if is_leader and self.config.rules >= 8:
-            # A rivalled holder yields, to claim again through the gate; a new claim waits at the gate.
-            is_leader = not self._rivalled if self.holding else self._claim_gate()
-        held = self.readout
-        if held.leader == candidate and held.is_leader == is_leader and held.state == STABLE:
-            return held  # the same readout: no new object each round
-        return Readout(candidate, STABLE, is_leader)
-
-    def _rounds_before_stable(self) -> int:
-        """Rounds a member runs (after its quiet join, or after its ID changed) before its readout may say
-        ``stable``. Rules 1-2 read steadiness off a full ``window``. From rules 6 the news is what is read,
-        and no news is believed for longer than ``staleness_ticks`` (``_belief``): a member that has
-        listened that long has heard what its neighbours relay of everything still believed, as any
-        member has; waiting the rest of the window only kept a restarted member `electing` (rules 3-5:
-        the window, 40 rounds against 25)."""
-        if self.config.rules < 6:
-            return self.config.window
-        return min(self.config.window, self.config.staleness_ticks)
-
-    def _update_readout(self) -> list[MemberEvent]:
-        waiting = self.waiting_for
-        new = self._compute_readout()
-        events = []
-        if self.waiting_for != waiting and self.waiting_for:
-            events.append(MemberEvent("claim-waiting", {"holders": list(self.waiting_for), "tick": self.ticks}))
-        if new is self.readout or new == self.readout:
-            return events
-        old, self.readout = self.readout, new
-        if self.config.rules >= 8:
-            if new.is_leader and not self.holding:
-                self._claim(events)
-            elif not new.is_leader and self.holding and self.config.work_lease_ticks is None:
-                self._release(events)
-        if not new.is_leader:
-            self.waiting_for = self.waiting_for if new.leader == self.member_id else ()
-        events.append(MemberEvent("leader-changed", {
-            "old_leader": old.leader, "leader": new.leader, "state": new.state, "is_leader": new.is_leader,
-            "tick": self.ticks, **({"generation": self.generation} if new.is_leader and self.config.rules >= 8 else {}),
-        }))
-        return events
-
-    # --- fencing (rules 8) ------------------------------------------------------
-
-    def _claim_gate(self) -> bool:
-        """Rules 8: may the stable leader that we are claim now? Only while no other member's claim is
-        believed (its holder may still run the work: it has not said it released, and its news has not
-        been silent for its hold). Sets ``waiting_for``."""
-        ticks = self.ticks
-        self.waiting_for = tuple(sorted(origin for origin, (_, _, heard_at, _, hold) in self._claims.items()
-                                        if hold and ticks - heard_at <= hold))
-        return not self.waiting_for
-
-    def _claim(self, events: list[MemberEvent]) -> None:
-        """Take the claim: a generation above every one heard of (and kept from before: ``generation_floor``),
-        so that a later leader's token is greater than every earlier one it could have heard of."""
-        self.generation = self.generation_seen + 1
-        self.generation_seen = self.generation
-        self.holding = True
-        self._rivalled = False
-        self._released_at = None
-        self.waiting_for = ()
-        events.append(MemberEvent("claim-taken", {"generation": self.generation, "tick": self.ticks}))
-
-    def _hear_claims(self, message: Estimate) -> None:
-        """Rules 8: note the claims the sender relays (its own among them), as ``_note`` notes news: only a
-        later tick of the claim's member replaces what we have; and the highest generation heard of."""
-        if message.generation > self.generation_seen:
-            self.generation_seen = message.generation
-        if self.holding and message.generation > self.generation:
-            self._rivalled = True
-        ticks, own = self.ticks, self.member_id
-        for origin, tick, hops, generation, hold in message.claims:
-            if generation > self.generation_seen:
-                self.generation_seen = generation
-            if origin == own or hops >= NEWS_HOPS:
-                continue
-            if self.holding and generation >= self.generation:
-                self._rivalled = True
-            held = self._claims.get(origin)
-            if held is None or tick > held[0]:
-                self._claims[origin] = (tick, hops + 1, ticks, generation, hold)
-                if held is None or bool(held[4]) != bool(hold):  # a claim taken or released: pass it on now
-                    self._stirred = self.claims_moved = True
-
-    def _claims_to_relay(self) -> tuple[Claim, ...]:
-        """Rules 8: our own claim (held, or released lately: said for a staleness so that whoever believes
-        it hears it end) and the claims that advanced since our last round (relayed once per hop, as news
-        is), holding ones first, at most MAX_CLAIMS. Claims long silent are forgotten here."""
-        config, ticks = self.config, self.ticks
-        claims = []
-        if self.holding or (self._released_at is not None and ticks - self._released_at <= config.staleness_ticks):
-            claims.append(Claim(self.member_id, config.tick_epoch + ticks, 0, self.generation,
-                                config.hold_ticks if self.holding else 0))
-        if self._claims:
-            since = self._clock_before
-            horizon = ticks - config.staleness_ticks - NEWS_MEMORY_TICKS_PER_HOP * NEWS_HOPS
-            for origin in [o for o, entry in self._claims.items() if entry[2] + entry[4] < horizon]:
-                del self._claims[origin]
-            fresh = sorted(((not entry[4], origin), Claim(origin, entry[0], entry[1], entry[3], entry[4]))
-                           for origin, entry in self._claims.items() if entry[2] >= since)
-            claims += [claim for _, claim in fresh[:MAX_CLAIMS - len(claims)]]
-        return tuple(claims)
-
-    def _handover_under_way(self) -> bool:
-        if self.waiting_for or (self.holding and not self.readout.is_leader):
-            return True
-        leader, ticks = self.readout.leader, self.ticks
-        return any(hold and origin != leader and ticks - heard_at <= hold
-                   for origin, (_, _, heard_at, _, hold) in self._claims.items())
-
-    def leader_generation(self) -> int | None:
-        """The generation of the stable leader's claim as we know it: ours while we lead, else the latest
-        claim heard from our readout's leader (None: none heard, or no stable leader)."""
-        if self.readout.is_leader:
-            return self.generation
-        leader = self.readout.leader
-        if leader is None or self.readout.state != STABLE:
-            return None
-        entry = self._claims.get(leader)
-        return None if entry is None or not entry[4] else entry[3]
 
     # --- views ----------------------------------------------------------------
 

@@ -39,9 +39,11 @@ from typing import TYPE_CHECKING, Any
 import zmq
 
 from ..core import defaults
+from ..core.config import MemberConfig
 from ..core.driver import Driver
 from ..core.inputs import Input, Leave, LinkLost, Receive, Resume, SetId, Start, Tick, WorkStopped
-from ..core.member import Member, MemberConfig, MemberEvent, Step, woken_elapsed
+from ..core.member import Member, woken_elapsed
+from ..core.outputs import MemberEvent, Step
 from ..core.protocol import Bye, ProtocolError, Reply, decode, encode_sends
 from ..record.sink import NullSink, RecordingSink
 from ..record.writer import Recorder

@@ -15,9 +15,9 @@ from pathlib import Path
 from typing import Any
 
 from ..core import defaults
+from ..core.config import MemberConfig
 from ..core.errors import ParameterError
 from ..core.excitation import DEFAULT_MOMENTUM, Excitation, excitation_from_dict
-from ..core.member import MemberConfig
 from ..record.writer import DEFAULT_MAX_AGE_S, DEFAULT_MAX_BYTES, Retention
 from .endpoints import SettingsError, check_endpoint, parse_id
 from .faults import FaultInjector

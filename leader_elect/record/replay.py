@@ -19,9 +19,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..core.config import MemberConfig
 from ..core.driver import Driver
 from ..core.inputs import read_input
-from ..core.member import Member, MemberConfig, Step, TickRecord, tick_fields
+from ..core.member import Member
+from ..core.outputs import Step, TickRecord, tick_fields
 from ..core.protocol import Claim, Message
 from .reader import Entry, member_files, numbered_inputs, read_file
 from .writer import group_sends

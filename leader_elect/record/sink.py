@@ -22,7 +22,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from ..core.member import Step, tick_fields
+from ..core.outputs import Step, tick_fields
 from ..core.protocol import Message, json_body
 from .writer import MAX_RAW_BYTES, Recorder, b64, encode_record, group_sends
 

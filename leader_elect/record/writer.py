@@ -287,7 +287,7 @@ def write_trajectory(trajectory: Any, scenario: Any, path: Path, tick_ms: float 
     import math
     from collections import deque
 
-    from ..core.member import steady_candidate
+    from ..core.news import steady_candidate
 
     specs = {m.name: m for m in scenario.all_members()}
     # Each member's readout by the daemons' rule (a steady window of the default length), so that

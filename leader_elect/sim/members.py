@@ -10,7 +10,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..core.member import STABLE, Member, MemberConfig, Readout
+from ..core.config import MemberConfig
+from ..core.member import Member
+from ..core.outputs import STABLE, Readout
 from ..core.protocol import Message
 
 Edges = list[tuple[str, str]]

@@ -40,7 +40,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..core import defaults
-from ..core.member import STABLE, MemberConfig
+from ..core.config import MemberConfig
+from ..core.outputs import STABLE
 from ..core.safety import components_of
 from .virtual import Network, VirtualNet, Work
 

@@ -21,10 +21,12 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 from ..core import defaults
+from ..core.config import MemberConfig
 from ..core.driver import NO_SINK, Driver
 from ..core.driver import Sink as RecorderSink
 from ..core.inputs import Input, Leave, LinkLost, Receive, Resume, SetId, Start, Tick, WorkStopped
-from ..core.member import Member, MemberConfig, Readout, Step, woken_elapsed
+from ..core.member import Member, woken_elapsed
+from ..core.outputs import Readout, Step
 from ..core.protocol import Message, encode_sends
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from leader_elect.core.member import MemberConfig
+from leader_elect.core.config import MemberConfig
 from leader_elect.record.sink import RecordingSink
 from leader_elect.record.writer import Recorder
 from leader_elect.sim.virtual import Network, VirtualNet

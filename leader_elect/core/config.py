@@ -1,0 +1,126 @@
+"""A member's configuration: everything that fixes its behaviour, checked once, recorded at start for replay."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from . import defaults, law
+from .excitation import DEFAULT_MOMENTUM, Excitation, excitation_from_dict
+from .protocol import MAX_HOLD_TICKS, check_advert
+from .protocol import MAX_ID as MAX_TICK
+from .rules import CURRENT_RULES, rules_of
+
+#: Rules 8: ticks added to a claim's hold beyond the holder's lease and rest: a supervisor woken late
+#: and the kill of the command's group (docs/SAFETY.md, "Never two at once").
+CLAIM_MARGIN_TICKS = 3
+#: Half the largest tick the protocol takes: room for 2**52 ticks after the latest epoch.
+MAX_TICK_EPOCH = MAX_TICK // 2
+
+
+@dataclass(frozen=True)
+class MemberConfig:
+    """Everything that fixes a member's behaviour; recorded at start for replay."""
+
+    member_id: int
+    endpoint: str
+    mu: float = defaults.MU
+    kappa: float = defaults.KAPPA
+    excitation: Excitation = DEFAULT_MOMENTUM
+    staleness_ticks: int = defaults.STALENESS_TICKS
+    window: int = defaults.WINDOW
+    hello_every: int = defaults.HELLO_EVERY
+    initial_estimate: float | None = None
+    listen_ticks: int = defaults.LISTEN_TICKS
+    isolation_ticks: int = defaults.ISOLATION_TICKS
+    advertise: str | None = None  # what this member tells the others while it leads (an address)
+    rules: int = CURRENT_RULES
+    #: Ticks between rounds at rest (``Member.pace``); None: ``defaults.rest_ticks_for(staleness_ticks)``.
+    rest_ticks: int | None = None
+    #: Where the ticks it sends count from: its own ticks plus this. A process that starts later must
+    #: send later ticks than any of its earlier processes did (the daemon: its start's wall-clock time
+    #: in ticks), or news of it is taken for older than what its earlier process said and refused,
+    #: beyond its neighbours, until that is forgotten (``_note``).
+    tick_epoch: int = 0
+    #: Rules 8: the lease (ticks) of work this member runs outside its own process while it leads (``run``:
+    #: the supervisor kills the command unless renewed within it); None: no such work, the claim ends as
+    #: the member stops leading.
+    work_lease_ticks: int | None = None
+    #: Rules 8: the highest generation this member had heard of before this process (the daemon keeps it on
+    #: disk): a claim's generation is above it, so a restart of every member at once never issues a token
+    #: lower than one a store has already accepted.
+    generation_floor: int = 0
+
+    def __post_init__(self) -> None:
+        if isinstance(self.member_id, bool) or not isinstance(self.member_id, int) or self.member_id < 1:
+            raise ValueError(f"member id must be an integer >= 1, got {self.member_id!r}")
+        law.check_value_bounds(str(self.member_id), self.member_id, self.mu)
+        if not 0 < self.kappa <= 1:
+            raise ValueError(f"kappa = {self.kappa!r} must be in (0, 1] so that k_i = kappa/|N_i| obeys eq. inq.ki_1")
+        for name in ("staleness_ticks", "window", "hello_every"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        if isinstance(self.listen_ticks, bool) or not isinstance(self.listen_ticks, int) or self.listen_ticks < 0:
+            raise ValueError(f"listen_ticks must be an integer >= 0, got {self.listen_ticks!r}")
+        if isinstance(self.isolation_ticks, bool) or not isinstance(self.isolation_ticks, int) or \
+                self.isolation_ticks < self.staleness_ticks + self.window:
+            raise ValueError(f"isolation_ticks must be an integer >= staleness_ticks + window "
+                             f"({self.staleness_ticks + self.window}), got {self.isolation_ticks!r}")
+        if self.advertise is not None:
+            try:
+                check_advert(self.advertise)
+            except ValueError as error:
+                raise ValueError(f"advertise: {error}") from None
+        rules_of(self.rules)  # ValueError for a revision that does not exist
+        if self.initial_estimate is not None:
+            law.check_estimate(str(self.member_id), self.initial_estimate)
+        if isinstance(self.tick_epoch, bool) or not isinstance(self.tick_epoch, int) or \
+                not 0 <= self.tick_epoch <= MAX_TICK_EPOCH:
+            raise ValueError(f"tick_epoch must be an integer in [0, {MAX_TICK_EPOCH}], got {self.tick_epoch!r}")
+        if self.work_lease_ticks is not None and (
+                isinstance(self.work_lease_ticks, bool) or not isinstance(self.work_lease_ticks, int) or
+                not 1 <= self.work_lease_ticks <= MAX_HOLD_TICKS - self.rest - CLAIM_MARGIN_TICKS):
+            most = MAX_HOLD_TICKS - self.rest - CLAIM_MARGIN_TICKS
+            raise ValueError(f"work_lease_ticks must be an integer in [1, {most}], got {self.work_lease_ticks!r}")
+        if isinstance(self.generation_floor, bool) or not isinstance(self.generation_floor, int) or \
+                not 0 <= self.generation_floor < MAX_TICK:
+            raise ValueError(f"generation_floor must be an integer in [0, {MAX_TICK}), "
+                             f"got {self.generation_floor!r}")
+        if self.rest_ticks is not None:
+            if isinstance(self.rest_ticks, bool) or not isinstance(self.rest_ticks, int) or self.rest_ticks < 1:
+                raise ValueError(f"rest_ticks must be an integer >= 1, got {self.rest_ticks!r}")
+            heard = defaults.REST_HEARD_PER_STALENESS
+            if self.rest_ticks > 1 and self.rest_ticks * heard > self.staleness_ticks:
+                raise ValueError(f"rest_ticks {self.rest_ticks} is too long for staleness_ticks "
+                                 f"{self.staleness_ticks}: a resting neighbour must be heard {heard} times before "
+                                 f"it would be dropped (at most {self.staleness_ticks // heard})")
+
+    @property
+    def rest(self) -> int:
+        """Ticks between rounds at rest."""
+        return defaults.rest_ticks_for(self.staleness_ticks) if self.rest_ticks is None else self.rest_ticks
+
+    @property
+    def hold_ticks(self) -> int:
+        """Rules 8: for how many ticks after our news last advanced others believe our claim: our work's
+        lease (it dies within it once we stop renewing), our rest (we renew at every round) and a margin."""
+        return (self.work_lease_ticks or 0) + self.rest + CLAIM_MARGIN_TICKS
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> MemberConfig:
+        """Inverse of to_dict: how replay rebuilds a member from its recorded configuration."""
+        # Recordings made before members listened on joining, or before rules were named, replay as
+        # they ran: listen_ticks 0, rules 1.
+        return cls(**{"listen_ticks": 0, "rules": 1, **data, "excitation": excitation_from_dict(data["excitation"])})
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "member_id": self.member_id, "endpoint": self.endpoint, "mu": self.mu, "kappa": self.kappa,
+            "excitation": self.excitation.to_dict(), "staleness_ticks": self.staleness_ticks,
+            "window": self.window, "hello_every": self.hello_every, "initial_estimate": self.initial_estimate,
+            "listen_ticks": self.listen_ticks, "isolation_ticks": self.isolation_ticks, "advertise": self.advertise,
+            "rules": self.rules, "rest_ticks": self.rest_ticks, "tick_epoch": self.tick_epoch,
+            **({} if self.work_lease_ticks is None else {"work_lease_ticks": self.work_lease_ticks}),
+            **({"generation_floor": self.generation_floor} if self.generation_floor else {}),
+        }
