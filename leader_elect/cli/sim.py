@@ -41,7 +41,7 @@ def simulate(
         write_plot(trajectory, plot, parsed.name)
         result["plot"] = str(plot)
     if mcap is not None:
-        from ..record.writer import write_trajectory
+        from ..sim.export import write_trajectory
 
         result["mcap"] = {"path": str(mcap), "messages": write_trajectory(trajectory, parsed, mcap)}
     if emit(result, as_json, indent=2):

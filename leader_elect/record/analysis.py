@@ -29,8 +29,10 @@ from typing import Any
 import numpy as np
 
 from ..core import defaults
+from ..core.outputs import STABLE
 from ..core.safety import SafetyLedger, components_of
 from .reader import first_log_time, member_files, read_file
+from .records import recorded_claim, recorded_readout, recorded_tick
 from .writer import DEFAULT_FLUSH_MS
 
 GRID_S = 0.01
@@ -77,7 +79,9 @@ def _file_ticks(file: Path, between: tuple[int, int] | None = None) -> dict[str,
     configs = read.topic("/config")
     counts = read.counts
     sets: dict[tuple[str, ...], int] = {}
-    heard = np.array([sets.setdefault(tuple(n[0] for n in e.data["neighbours"]), len(sets)) for e in ticks],
+    laws = [recorded_tick(e.data) for e in ticks]
+    readouts = [recorded_readout(e.data) or (None, "electing") for e in ticks]
+    heard = np.array([sets.setdefault(tuple(n[0] for n in law.neighbours), len(sets)) for law in laws],
                      dtype=np.int64)
     header = configs[0].data if configs else {}
     config = header.get("config", {})
@@ -89,13 +93,11 @@ def _file_ticks(file: Path, between: tuple[int, int] | None = None) -> dict[str,
         "file": file, "complete": read.complete, "note": read.note,
         "received": read.receives, "sent": counts["/sent"], "rejects": counts["/rejects"],
         "log_time": np.array([e.log_time for e in ticks], dtype=np.int64),
-        "x": np.array([e.data["x_after"] for e in ticks], dtype=float),
-        "M": np.array([e.data["M"] for e in ticks], dtype=float),
-        "leader": np.array([np.nan if e.data.get("leader") is None else e.data["leader"] for e in ticks], dtype=float),
-        "stable": np.array([e.data.get("state") == "stable" for e in ticks], dtype=bool),
-        "claim": np.array([e.data.get("claim", False) if config.get("rules", 1) >= 8 else
-                           e.data.get("state") == "stable" and e.data.get("leader") == e.data["M"] for e in ticks],
-                          dtype=bool),
+        "x": np.array([law.x_after for law in laws], dtype=float),
+        "M": np.array([law.M for law in laws], dtype=float),
+        "leader": np.array([np.nan if leader is None else leader for leader, _ in readouts], dtype=float),
+        "stable": np.array([state == STABLE for _, state in readouts], dtype=bool),
+        "claim": np.array([recorded_claim(e.data, config.get("rules", 1)) for e in ticks], dtype=bool),
         "heard": heard, "heard_sets": list(sets),
         "member": [e.data.get("member") for e in ticks] if any("member" in e.data for e in ticks[:1]) else None,
         "endpoint": config.get("endpoint"), "grace_s": grace,

@@ -23,12 +23,10 @@ from ..core.config import MemberConfig
 from ..core.driver import Driver
 from ..core.inputs import read_input
 from ..core.member import Member
-from ..core.outputs import Step, TickRecord, tick_fields
-from ..core.protocol import Claim, Message
+from ..core.outputs import Step, TickRecord
+from ..core.protocol import Message
 from .reader import Entry, member_files, numbered_inputs, read_file
-from .writer import group_sends
-
-TICK_KEYS = ("tick", "x_before", "x_after", "M", "mu", "k", "h", "neighbours")
+from .records import TICK_FIELDS, recorded_body, recorded_event, recorded_readout, recorded_tick, sent_records
 
 
 @dataclass
@@ -164,7 +162,7 @@ class _ProcessReplay:
                 recorded.sends[data["input_seq"]].append(data)
             elif topic == "/events" and recorded.events is not None:
                 if "input_seq" in data:
-                    recorded.events[data["input_seq"]].append((data["kind"], data["data"]))
+                    recorded.events[data["input_seq"]].append(recorded_event(data))
                 else:  # the oldest recordings' events name no input: not compared
                     recorded.events = None
                     self.compare_events = False
@@ -219,13 +217,13 @@ def _difference(member: Member, seq: int, kind: str, step: Step | None, recorded
     if kind == "tick":
         tick = recorded.ticks.get(seq)
         replayed = None if step is None else step.tick
-        if (tick is None) != (replayed is None) or (replayed is not None and not _same_tick(tick, replayed)):  # type: ignore[arg-type]
+        if (tick is None) != (replayed is None) or (replayed is not None and recorded_tick(tick) != replayed):  # type: ignore[arg-type]
             return _tick_difference(seq, tick, replayed)
         # neither: a listening tick (member.py), which applies no law and records none
-        if tick is not None and "state" in tick and step is not None and \
-                (tick["leader"] != step.readout.leader or tick["state"] != step.readout.state):  # named since v2
-            key = "leader" if tick["leader"] != step.readout.leader else "state"
-            return {"input_seq": seq, "tick": tick["tick"], "field": key, "recorded": tick[key],
+        readout = None if tick is None else recorded_readout(tick)
+        if readout is not None and step is not None and readout != (step.readout.leader, step.readout.state):
+            key, value = ("leader", readout[0]) if readout[0] != step.readout.leader else ("state", readout[1])
+            return {"input_seq": seq, "tick": recorded_tick(tick).tick, "field": key, "recorded": value,  # type: ignore[arg-type]
                     "replayed": getattr(step.readout, key)}
     if recorded.events is not None and ((step is not None and step.events) or seq in recorded.events):
         events = recorded.events.get(seq, [])
@@ -236,12 +234,12 @@ def _difference(member: Member, seq: int, kind: str, step: Step | None, recorded
     sends = recorded.sends.get(seq, [])
     replayed_sends = [] if step is None else step.sends
     if not _same_sends(replayed_sends, sends):
-        return _sent_difference(member, seq, sends, group_sends(replayed_sends))
+        return _sent_difference(member, seq, sends, sent_records(seq, replayed_sends))
     return None
 
 
 def _same_sends(sends: list[tuple[str, Message]], groups: list[dict[str, Any]]) -> bool:
-    """The sends are the recorded /sent groups (``writer.group_sends``: one per message, with every
+    """The sends are the recorded /sent groups (``records.sent_records``: one per message, with every
     recipient), compared without regrouping them: each group is a run of sends of one message. A
     message's fields are its instance dict (a frozen dataclass has no other attributes), which is
     what its recorded ``body`` decodes to."""
@@ -251,9 +249,7 @@ def _same_sends(sends: list[tuple[str, Message]], groups: list[dict[str, Any]]) 
         run = sends[at:at + len(recipients)]
         if len(run) != len(recipients) or not run:
             return False
-        message, body = run[0][1], group["body"]
-        if "claims" in body:  # rules 8: JSON holds the claims as lists
-            body = {**body, "claims": tuple([Claim(*claim) for claim in body["claims"]])}
+        message, body = run[0][1], recorded_body(group)
         if message.type.decode() != group["type"] or vars(message) != body:
             return False
         for (endpoint, sent), recipient in zip(run, recipients, strict=True):
@@ -263,23 +259,20 @@ def _same_sends(sends: list[tuple[str, Message]], groups: list[dict[str, Any]]) 
     return at == len(sends)
 
 
-def _same_tick(recorded: dict[str, Any], replayed: TickRecord) -> bool:
-    """Every field of the tick record equal to the recorded one (floats bit for bit: JSON keeps them)."""
-    return replayed == (recorded["tick"], recorded["x_before"], recorded["x_after"], recorded["M"],
-                        recorded["mu"], recorded["k"], recorded["h"], tuple(map(tuple, recorded["neighbours"])))
-
-
 def _tick_difference(seq: int, recorded: dict[str, Any] | None, replayed: TickRecord | None) -> dict[str, Any]:
-    fields = None if replayed is None else tick_fields(replayed)
-    key = next((k for k in TICK_KEYS if recorded and fields and recorded[k] != fields[k]), "tick")
-    return {"input_seq": seq, "tick": fields["tick"] if fields else None, "field": key,
-            "recorded": recorded.get(key) if recorded else None, "replayed": fields.get(key) if fields else None}
+    was = None if recorded is None else recorded_tick(recorded)
+    key = next((k for k in TICK_FIELDS if was is not None and replayed is not None and
+                getattr(was, k) != getattr(replayed, k)), "tick")
+    return {"input_seq": seq, "tick": replayed.tick if replayed else None, "field": key,
+            "recorded": getattr(was, key) if was else None, "replayed": getattr(replayed, key) if replayed else None}
 
 
 def _sent_difference(member: Member, seq: int, recorded: list[dict[str, Any]], replayed: list[dict[str, Any]]) \
         -> dict[str, Any]:
-    shown = [{k: group[k] for k in ("to", "type", "body")} for group in recorded[:3]]
-    return {"input_seq": seq, "tick": member.ticks, "field": "sent", "recorded": shown, "replayed": replayed[:3]}
+    def shown(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+        return [{k: group[k] for k in ("to", "type", "body")} for group in records[:3]]
+    return {"input_seq": seq, "tick": member.ticks, "field": "sent", "recorded": shown(recorded),
+            "replayed": shown(replayed)}
 
 
 def replay(path: str | Path, progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:

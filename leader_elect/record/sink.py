@@ -22,9 +22,10 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from ..core.outputs import Step, tick_fields
+from ..core.outputs import Step
 from ..core.protocol import Message, json_body
-from .writer import MAX_RAW_BYTES, Recorder, b64, encode_record, group_sends
+from .records import control_record, event_record, reject_record, sent_records, tick_record
+from .writer import MAX_RAW_BYTES, Recorder, b64, encode_record
 
 RETRY_S = 5.0
 LOG_EVERY_S = 60.0
@@ -137,23 +138,17 @@ class RecordingSink:
     def step(self, seq: int, step: Step) -> None:
         """The outputs of input ``seq``: its tick record, its sends, its events."""
         if step.tick is not None:
-            readout = step.readout
-            record = {"input_seq": seq, **tick_fields(step.tick), "leader": readout.leader, "state": readout.state}
-            if readout.is_leader:  # the claim (rules 8: a stable leader may still wait for an old one's)
-                record["claim"] = True
-            self._write("/tick", record)
-        for group in group_sends(step.sends):
-            self._write("/sent", {"input_seq": seq, **group})
+            self._write("/tick", tick_record(seq, step.tick, step.readout))
+        for record in sent_records(seq, step.sends):
+            self._write("/sent", record)
         for event in step.events:
-            self._write("/events", {"input_seq": seq, "kind": event.kind, "data": event.data})
+            self._write("/events", event_record(seq, event))
 
     def rejected(self, reason: str, detail: str, frames: list[bytes]) -> None:
-        self._write("/rejects", {"reason": reason, "detail": detail[:200],
-                                         "frames_b64": [b64(f, MAX_RAW_BYTES) for f in list(frames)[:8]]})
+        self._write("/rejects", reject_record(reason, detail, [b64(f, MAX_RAW_BYTES) for f in list(frames)[:8]]))
 
     def control(self, request_type: bytes, request: dict[str, Any], reply_kind: str, reply: dict[str, Any]) -> None:
-        self._write("/control", {"request_type": request_type.decode(), "request": request,
-                                         "reply_kind": reply_kind, "reply": reply})
+        self._write("/control", control_record(request_type, request, reply_kind, reply))
 
     def maybe_flush(self) -> None:
         """Flush or rotate when due; while paused, retry a new file every RETRY_S (and say so once a minute)."""

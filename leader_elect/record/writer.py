@@ -39,8 +39,7 @@ from typing import Any
 
 from mcap.writer import CompressionType, IndexType, Writer
 
-from ..core import defaults
-from ..core.inputs import INPUT_KINDS
+from .records import CHANNELS, SCHEMAS
 
 PROFILE = "leader-elect/1"
 #: Every flush closes a zstd chunk, which starts compressing from nothing: at a 10 ms tick with four
@@ -55,61 +54,7 @@ DEFAULT_ROTATE_CHUNKS = 300  # 5 minutes a file: the in-memory chunk index stays
 DEFAULT_MAX_BYTES = 8 * 1024**3
 DEFAULT_MAX_AGE_S = 48 * 3600.0
 
-_NUMBER = {"type": "number"}
-_INT = {"type": "integer"}
-_STR = {"type": "string"}
-_OBJ = {"type": "object"}
-
-#: One input to the state machine. Recordings before batching (RECORDING.md) held one of these per
-#: /input record, with its own ``seq`` and, for a receive, the raw frames in ``frames_b64`` too.
-_INPUT = {"type": "object",
-          "properties": {"kind": {"enum": list(INPUT_KINDS)},
-                         "type": _STR, "message": _OBJ, "sender_b64": _STR, "endpoint": _STR, "new_id": _INT,
-                         "elapsed": _INT, "missed_ticks": _INT},
-          "required": ["kind"]}
-
-SCHEMAS: dict[str, dict[str, Any]] = {
-    "/config": {"title": "leader_elect.Config", "type": "object",
-                "properties": {"member": _STR, "run_id": _STR, "file_seq": _INT, "config": _OBJ,
-                               "seeds": {"type": "array", "items": _STR}, "tick_ms": _NUMBER, "bind": _STR},
-                "required": ["member", "config", "seeds"]},
-    "/input": {"title": "leader_elect.Inputs", "type": "object",
-               "properties": {"seq": _INT, "inputs": {"type": "array", "items": _INPUT}},
-               "required": ["seq", "inputs"]},
-    "/tick": {"title": "leader_elect.Tick", "type": "object",
-              "properties": {"input_seq": _INT, "tick": _INT, "x_before": _NUMBER, "x_after": _NUMBER, "M": _NUMBER,
-                             "mu": _NUMBER, "k": _NUMBER, "h": _NUMBER,
-                             "neighbours": {"type": "array", "items": {"type": "array"}},
-                             "leader": {"type": ["integer", "null"]}, "state": _STR, "claim": {"type": "boolean"}},
-              "required": ["tick", "x_before", "x_after", "M", "mu", "k", "h", "neighbours"]},
-    "/sent": {"title": "leader_elect.Sent", "type": "object",
-              "properties": {"input_seq": _INT, "to": {"type": "array", "items": _STR}, "type": _STR, "body": _OBJ},
-              "required": ["input_seq", "to", "type", "body"]},
-    "/events": {"title": "leader_elect.Event", "type": "object",
-                "properties": {"input_seq": _INT, "kind": _STR, "data": _OBJ}, "required": ["kind", "data"]},
-    "/control": {"title": "leader_elect.Control", "type": "object",
-                 "properties": {"request_type": _STR, "request": _OBJ, "reply_kind": _STR, "reply": _OBJ},
-                 "required": ["request_type", "reply_kind"]},
-    "/rejects": {"title": "leader_elect.Reject", "type": "object",
-                 "properties": {"reason": _STR, "detail": _STR, "frames_b64": {"type": "array", "items": _STR}},
-                 "required": ["reason"]},
-}
-CHANNELS = tuple(SCHEMAS)
 MAX_RAW_BYTES = 4096  # per rejected frame: enough to see what it was, bounded against floods
-
-
-def group_sends(sends: list[tuple[str, Any]]) -> list[dict[str, Any]]:
-    """One /sent record per message, with every recipient: a tick's ESTIMATE goes to all
-    neighbours, and recording it once per neighbour would multiply the cost of recording."""
-    groups: list[dict[str, Any]] = []
-    previous = None
-    for endpoint, message in sends:
-        if groups and (message is previous or message == previous):  # a tick sends one object to all
-            groups[-1]["to"].append(endpoint)
-        else:
-            groups.append({"to": [endpoint], "type": message.type.decode(), "body": message.body()})
-            previous = message
-    return groups
 
 
 def b64(data: bytes, limit: int | None = None) -> str:
@@ -280,48 +225,3 @@ class Retention:
             total -= size
             removed += 1
         return removed
-
-
-def write_trajectory(trajectory: Any, scenario: Any, path: Path, tick_ms: float = defaults.TICK_MS) -> int:
-    """simulate --mcap: one file, /tick records per member and iteration (t -> t * tick_ms)."""
-    import math
-    from collections import deque
-
-    from ..core.news import steady_candidate
-
-    specs = {m.name: m for m in scenario.all_members()}
-    # Each member's readout by the daemons' rule (a steady window of the default length), so that
-    # `analyze` reads a simulated run as it reads a real one.
-    windows: dict[str, deque] = {name: deque(maxlen=defaults.WINDOW) for name in trajectory.names}
-    count = 0
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "wb") as stream:
-        writer = Writer(stream, compression=CompressionType.ZSTD)
-        writer.start(profile=PROFILE, library="leader_elect simulate")
-        schema = SCHEMAS["/tick"]
-        channel = writer.register_channel("/tick", "json", writer.register_schema(
-            schema["title"], "jsonschema", json.dumps(schema).encode()))
-        for t in range(trajectory.horizon):
-            for i, name in enumerate(trajectory.names):
-                x = trajectory.x[t, i]
-                if math.isnan(x):
-                    windows[name].clear()  # absent: its readout starts again when it returns
-                    continue
-                spec = specs[name]
-                previous = trajectory.x[t - 1, i] if t else x
-                if math.isnan(previous):
-                    previous = x
-                # h in force at iteration t (applied to x^t); adaptive designs read x^t and x^(t-1).
-                h = spec.h.h(t, float(x), float(previous))
-                window = windows[name]
-                window.append((float(x), defaults.candidate(x), h))
-                leader = steady_candidate(window) if len(window) == window.maxlen else None
-                record = {"member": name, "tick": t, "x_before": float(previous),
-                          "x_after": float(x), "M": float(trajectory.M[t, i]), "mu": spec.mu,
-                          "k": spec.k if spec.k is not None else -1.0, "h": h, "neighbours": [],
-                          "leader": leader, "state": "electing" if leader is None else "stable"}
-                stamp = int(t * tick_ms * 1e6)
-                writer.add_message(channel, stamp, json.dumps(record, separators=(",", ":")).encode(), stamp, count)
-                count += 1
-        writer.finish()
-    return count
