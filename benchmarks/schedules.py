@@ -27,7 +27,8 @@ def run_batch(first: int) -> list[tuple[int, bool, float, int, str]]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=60.0)
-    parser.add_argument("--first", type=int, default=100_000, help="first seed (the test suite runs 0..299)")
+    parser.add_argument("--first", type=int, default=100_000,
+                        help="first seed (the test suite runs 0..35, 0..299 with --run-slow)")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     args = parser.parse_args()
     started = time.monotonic()

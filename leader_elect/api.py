@@ -72,10 +72,8 @@ class LeaderElection:
 
         self._context = zmq.Context()
         settings = self.settings
-        self._daemon = MemberDaemon(settings.config, settings.bind, settings.peers, settings.tick_ms,
-                                    context=self._context, quiet=self._quiet, recorder_factory=factory,
-                                    faults=settings.faults, keys=settings.keys, log_format=settings.log_format,
-                                    on_leader_change=self._on_change, state_dir=settings.state_dir)
+        self._daemon = MemberDaemon.from_settings(settings, context=self._context, quiet=self._quiet,
+                                                  recorder_factory=factory, on_leader_change=self._on_change)
         self._threads = [threading.Thread(target=self._daemon.run, kwargs={"install_signals": False},
                                           name=f"leader-elect {self._name}", daemon=True),
                          threading.Thread(target=self._deliver, name=f"leader-elect {self._name} callbacks",

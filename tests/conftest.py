@@ -15,7 +15,20 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption("--run-slow", action="store_true", help="also run the long soak versions")
 
 
+#: Tests that bind ports without starting processes: with the process tests, so that no two tests of a
+#: parallel run (pytest-xdist) ever pick ports at the same time.
+BINDS_PORTS = ("test_api.py", "test_ports.py", "test_recording_limits.py")
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The slow soak versions skipped unless asked; and every test that starts processes or binds ports in
+    one xdist group (``--dist loadgroup``): one worker runs them one after another, as a serial run does,
+    while the other workers run the pure tests. Timing-sensitive process tests then share the machine only
+    with pure tests, which is less than the two busy loops they are checked under."""
+    together = pytest.mark.xdist_group("processes")
+    for item in items:
+        if "processes" in item.keywords or item.path.name in BINDS_PORTS:
+            item.add_marker(together)
     if config.getoption("--run-slow"):
         return
     skip = pytest.mark.skip(reason="slow soak version: run with --run-slow")

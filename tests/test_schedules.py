@@ -22,12 +22,24 @@ from leader_elect.record.writer import Recorder
 from leader_elect.sim.schedules import explore
 from leader_elect.sim.virtual import Network, VirtualNet
 
-CI_SEEDS = range(200)
+#: The suite's seeds: 36 (about 30 s on this 2-core machine); ``--run-slow`` adds seeds 36-299. The explorer
+#: itself is exercised at scale by benchmarks/schedules.py, which runs other seeds on every core for as long as
+#: it is given (it prints how many), and is the place to look for a rare schedule.
+SEEDS, SLOW_SEEDS = range(36), range(36, 300)
 
 
-@pytest.mark.parametrize("block", range(6))
+@pytest.mark.parametrize("block", range(3))
 def test_no_schedule_breaks_a_promise(block: int) -> None:
-    seeds = [s for s in CI_SEEDS if s % 6 == block]
+    _no_failing([s for s in SEEDS if s % 3 == block])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("block", range(6))
+def test_no_schedule_breaks_a_promise_soak(block: int) -> None:
+    _no_failing([s for s in SLOW_SEEDS if s % 6 == block])
+
+
+def _no_failing(seeds: list[int]) -> None:
     failing = [o.to_dict() for o in map(explore, seeds) if not o.ok]
     assert not failing, json.dumps(failing[:2], indent=1)
 
@@ -44,9 +56,10 @@ def test_the_checker_catches_a_readout_that_names_passing_values(monkeypatch: py
         return candidate if candidate >= 1 else None
 
     monkeypatch.setattr(member_module.Member, "_confirmed", sloppy)
-    broken = [o for o in map(explore, range(40)) if not o.ok]
-    assert broken, "a readout this sloppy must be caught"
-    assert {v.kind for o in broken for v in o.violations} & {"departed", "not-minimum", "split"}
+    # The first of 40 seeds whose schedule breaks a readout promise (explored one by one: usually within a few).
+    caught = next((o for o in map(explore, range(40))
+                   if {v.kind for v in o.violations} & {"departed", "not-minimum", "split"}), None)
+    assert caught is not None, "a readout this sloppy must be caught"
 
 
 def test_the_cli_runs_schedules_and_names_the_replay_command() -> None:

@@ -112,10 +112,9 @@ def member(
             from ..node.metrics import MetricsServer
 
             metrics = MetricsServer(settings.metrics_port, settings.metrics_host)
-        daemon = MemberDaemon(settings.config, settings.bind, settings.peers, settings.tick_ms, quiet=quiet,
-                              recorder_factory=factory, faults=settings.faults, keys=settings.keys,
-                              log_format=settings.log_format, metrics=metrics, job=job,
-                              state_dir=settings.state_dir or (log_dir / "state" if job is not None else None))
+        daemon = MemberDaemon.from_settings(
+            settings, quiet=quiet, recorder_factory=factory, metrics=metrics, job=job,
+            state_dir=settings.state_dir or (log_dir / "state" if job is not None else None))
         if job is not None:
             job.log = daemon._log  # the member's own log says what happened to the command
     except (KeyFileError, ValueError) as error:  # ValueError: a generation file that is not one (node/state.py)

@@ -57,6 +57,7 @@ from .transport import Transport
 
 if TYPE_CHECKING:  # prometheus-client is imported only by a member that serves metrics
     from .metrics import MetricsServer
+    from .settings import DaemonSettings
 
 METRICS_EVERY_TICKS = 10
 VERSION_WARNING_EVERY_S = 60.0  # a version mismatch is logged at once, then at most once a minute
@@ -84,6 +85,15 @@ class NoMetrics:
 
 
 class MemberDaemon:
+    @classmethod
+    def from_settings(cls, settings: DaemonSettings, **parts: Any) -> MemberDaemon:
+        """The daemon of ``settings`` (node/settings.py: a config file, the command line or the API's dict, checked):
+        the one place that turns them into a daemon. ``parts``: what the caller adds (``context``, ``quiet``,
+        ``recorder_factory``, ``metrics``, ``job``, ``on_leader_change``; a ``state_dir`` of its own)."""
+        parts.setdefault("state_dir", settings.state_dir)
+        return cls(settings.config, settings.bind, settings.peers, settings.tick_ms, faults=settings.faults,
+                   keys=settings.keys, log_format=settings.log_format, **parts)
+
     def __init__(self, config: MemberConfig, bind: str, seeds: tuple[str, ...] = (),
                  tick_ms: float = defaults.TICK_MS, context: zmq.Context | None = None, quiet: bool = False,
                  recorder_factory: Callable[[dict[str, Any]], Recorder] | None = None,
