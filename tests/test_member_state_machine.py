@@ -240,14 +240,14 @@ def estimate_body(head: bytes, news: bytes = NEWS) -> bytes:
     # an integer too large for a float: once an OverflowError that took the member down
     ([TAG_V2, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1' + b"0" * 400)], "x"),
     ([TAG_V2, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1',
-                                      NEWS.replace(b'"low": null', b'"low": 1' + b"0" * 400))], "x"),
+                                      NEWS.replace(b'"low": null', b'"low": 1' + b"0" * 400))], "low"),
     ([TAG_V2, b"ESTIMATE", b'{"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1.0}'], "fields"),  # a v1 body
     ([TAG_V2, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1',
                                       NEWS.replace(b'"low_hops": 0', b'"low_hops": -1'))], "low_hops"),
     ([TAG_V2, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1',
                                       NEWS.replace(b'"ceiling": 0', b'"ceiling": 2.5'))], "ceiling"),
     ([TAG_V2, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1',
-                                      NEWS.replace(b'"low": null', b'"low": "1"'))], "x"),
+                                      NEWS.replace(b'"low": null', b'"low": "1"'))], "low"),
     ([TAG, b"HELLO", b'{"id": 1, "endpoint": "udp://a:1", "reply": false}'], "endpoint"),
     ([TAG, b"BYE", b'{"id": 1}'], "fields"),
     ([TAG, b"BYE", b"[]"], "json"),

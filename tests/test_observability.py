@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import urllib.request
 from pathlib import Path
 
@@ -90,3 +91,35 @@ def test_a_settled_member_shows_its_rest_and_a_kill_is_seen_from_rest(tmp_path: 
         wait_until(lambda: (v := second.view())["leader"] == 6 and v["state"] == "stable", timeout=60,
                    what="the survivor leading itself")
         assert second.view()["is_leader"]
+
+
+def _documented(table_heading: str) -> list[str]:
+    """The first column's field names of one of docs/PROTOCOL.md's tables."""
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "PROTOCOL.md").read_text()
+    table = doc[doc.index(table_heading):].split("\n\n")[1]
+    return [row.split("|")[1].strip().strip("`") for row in table.splitlines()[2:]]
+
+
+def test_status_answers_exactly_the_documented_fields_and_its_tick_epoch_is_the_start_in_ticks(
+        tmp_path: Path) -> None:
+    """What a third-party client reads of STATUS? is what docs/PROTOCOL.md lists, no field more or less, and
+    ``parameters.tick_epoch`` is floor(Unix time in ms / tick_ms) at the member's start."""
+    import math
+    import time
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "PROTOCOL.md").read_text()
+    parameters_row = next(row for row in doc.splitlines() if row.startswith("| `parameters` |"))
+    documented_parameters = set(re.findall(r"`([a-z_]+)`", parameters_row))
+    with LocalCluster(tmp_path) as cluster:
+        before_ms = time.time() * 1000.0
+        first = cluster.add(3)
+        cluster.add(6, [first])
+        cluster.wait_for_leader(3)
+        after_ms = time.time() * 1000.0
+        status = first.status()
+    assert set(status) == set(_documented("### Leader fields")) | set(_documented("### Status fields"))
+    parameters = status["parameters"]
+    assert set(parameters) <= documented_parameters, set(parameters) - documented_parameters
+    tick_ms = parameters["tick_ms"]
+    assert math.floor(before_ms / tick_ms) <= parameters["tick_epoch"] <= math.floor(after_ms / tick_ms)
+    assert status["claim"]["holding"] and status["claim"]["generation"] == status["generation"]

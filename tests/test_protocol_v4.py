@@ -63,12 +63,13 @@ def test_an_estimate_is_one_frame_that_decodes_to_the_same_message() -> None:
     (frame(with_field(2, math.nan)), "x"),
     (frame(with_field(3, 2)), "low"),
     (frame(with_field(3, 0)), "low"),  # absent, but its eight bytes are not zero
-    (frame(with_field(4, -math.inf)), "x"),
+    (frame(with_field(4, -math.inf)), "low"),
+    (frame(with_field(4, math.nan)), "low"),  # each field is refused under its own name (docs/PROTOCOL.md)
     (frame(with_field(5, MAX_ID + 1)), "low_from"),
-    (frame(with_field(6, MAX_ID + 1)), "tick"),
+    (frame(with_field(6, MAX_ID + 1)), "low_tick"),
     (frame(with_field(7, MAX_HOPS + 1)), "low_hops"),
     (frame(with_field(8, MAX_ID + 1)), "ceiling"),
-    (frame(with_field(9, MAX_ID + 1)), "tick"),
+    (frame(with_field(9, MAX_ID + 1)), "ceiling_tick"),
     (frame(with_field(10, MAX_HOPS + 1)), "ceiling_hops"),
     (frame(endpoint=b"udp://a:1"), "endpoint"),
     (frame(endpoint=b"tcp://\xff\xfe"), "endpoint"),

@@ -102,6 +102,7 @@ class Control:
             "parameters": {**self.member.config.to_dict(), "tick_ms": tick_ms, "k": view["k"]},
             "counters": extras["counters"],
             "duplicate_ids": view["duplicate_ids"],
+            "claim": view["claim"],
             "recording": extras["recording"],
             "stepping_down": None if self.stepped_down is None else {
                 "back_to": self.stepped_down[0], "s_left": max(0.0, self.stepped_down[1] - time.monotonic())},
