@@ -64,7 +64,7 @@ class Fencing:
                 self._rivalled = True
             held = self._claims.get(origin)
             if held is None or tick > held.tick:
-                self._claims[origin] = HeldClaim(tick, hops + 1, ticks, generation, hold)
+                self._claims[origin] = tuple.__new__(HeldClaim, (tick, hops + 1, ticks, generation, hold))
                 if held is None or bool(held.hold) != bool(hold):  # a claim taken or released: pass it on now
                     self._stirred = self.claims_moved = True
 

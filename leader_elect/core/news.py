@@ -56,6 +56,9 @@ class Known(NamedTuple):
 
 
 NOTHING_KNOWN = Known(None, 0, 0, 0, 0, 0, 0)
+#: How the hot paths make a News or a Known: ``tuple.__new__`` with the values, the named tuple without its
+#: Python-level ``__new__`` (0.4 µs against 0.9 µs; several are made for every message and round).
+_made = tuple.__new__
 
 
 def steady_candidate(window: Iterable[tuple[float, int, float]]) -> int | None:
@@ -107,7 +110,7 @@ class NewsReadout:
             period = self._rest if held is None else self.ticks - held.heard_at
             beliefs = self._beliefs
             belief = beliefs[period] if period < len(beliefs) else self.config.staleness_ticks
-            table[origin] = News(value, tick, hops, self.ticks, self.ticks + belief)
+            table[origin] = _made(News, (value, tick, hops, self.ticks, self.ticks + belief))
 
     def _belief(self, period: int) -> int:
         """Rules 5: for how many ticks after it last advanced news is believed, given the ticks between
@@ -196,7 +199,7 @@ class NewsReadout:
             -> Known:
         low, low_from, low_tick, low_hops = min(lows)
         ceiling, ceiling_tick, ceiling_hops = min(ceilings) if ceilings else (0, 0, 0)
-        return Known(low, low_from, -low_tick, low_hops, ceiling, -ceiling_tick, ceiling_hops)
+        return _made(Known, (low, low_from, -low_tick, low_hops, ceiling, -ceiling_tick, ceiling_hops))
 
     def _news(self) -> Known:
         """What we relay: our ``_known`` (rules 4: ``_to_relay``), except what our own fields already say
@@ -210,7 +213,7 @@ class NewsReadout:
             ceiling, ceiling_tick, ceiling_hops = 0, 0, 0
         if self.rules.rises:
             low, low_from, low_tick, low_hops = self._low_slot(low, low_from, low_tick, low_hops, ceiling, ceiling_tick)
-        return Known(low, low_from, low_tick, low_hops, ceiling, ceiling_tick, ceiling_hops)
+        return _made(Known, (low, low_from, low_tick, low_hops, ceiling, ceiling_tick, ceiling_hops))
 
     def _low_slot(self, low: float | None, low_from: int, low_tick: int, low_hops: int, ceiling: int,
                   ceiling_tick: int) -> tuple[float | None, int, int, int]:
