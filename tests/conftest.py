@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
 from leader_elect.core import topology
 from leader_elect.core.excitation import Excitation
 from leader_elect.core.scenario import MemberSpec, Scenario
+from leader_elect.ops import ports
 from leader_elect.sim import graphs
 
 
@@ -15,20 +18,30 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption("--run-slow", action="store_true", help="also run the long soak versions")
 
 
-#: Tests that bind ports without starting processes: with the process tests, so that no two tests of a
-#: parallel run (pytest-xdist) ever pick ports at the same time.
-BINDS_PORTS = ("test_api.py", "test_ports.py", "test_recording_limits.py")
+#: Tests that build network namespaces run one after another, in one xdist group (``--dist loadgroup``).
+TOGETHER = {"test_partition_netns.py": "netns"}
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """In a parallel run (pytest-xdist), each worker picks ports from a range of its own (ops/ports.py), so
+    that two tests starting members at once never choose the same port."""
+    worker, count = os.environ.get("PYTEST_XDIST_WORKER"), os.environ.get("PYTEST_XDIST_WORKER_COUNT")
+    if worker is None or count is None or ports.PORTS_ENV in os.environ:
+        return
+    low, high = ports.port_range()
+    share = (high - low + 1) // int(count)
+    first = low + int(worker.removeprefix("gw")) * share
+    os.environ[ports.PORTS_ENV] = f"{first}-{first + share - 1}"
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """The slow soak versions skipped unless asked; and every test that starts processes or binds ports in
-    one xdist group (``--dist loadgroup``): one worker runs them one after another, as a serial run does,
-    while the other workers run the pure tests. Timing-sensitive process tests then share the machine only
-    with pure tests, which is less than the two busy loops they are checked under."""
-    together = pytest.mark.xdist_group("processes")
+    """The slow soak versions skipped unless asked; the network-namespace tests together (``TOGETHER``). Every
+    other test, with processes or without, goes to whichever worker is free: the process tests are checked
+    under two busy loops, which load the machine more than a second test beside them does."""
     for item in items:
-        if "processes" in item.keywords or item.path.name in BINDS_PORTS:
-            item.add_marker(together)
+        group = TOGETHER.get(item.path.name)
+        if group is not None:
+            item.add_marker(pytest.mark.xdist_group(group))
     if config.getoption("--run-slow"):
         return
     skip = pytest.mark.skip(reason="slow soak version: run with --run-slow")

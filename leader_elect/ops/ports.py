@@ -6,11 +6,14 @@ ports from the ephemeral range, the same range the kernel uses for the source po
 outgoing connection; a busy machine (members dialling each other, a parallel test run) can
 take the port in that window. So ports come from below the ephemeral range, at random, are
 checked by binding them, and are never handed out twice by one process: a test that
-restarts a member on its old port does so on purpose, not by accident.
+restarts a member on its old port does so on purpose, not by accident. Several processes that pick
+ports at once (a parallel test run's workers) are given disjoint ranges in ``LEADER_ELECT_PORTS``
+(``LOW-HIGH``), so that none takes a port another has handed out.
 """
 
 from __future__ import annotations
 
+import os
 import random
 import socket
 from pathlib import Path
@@ -19,6 +22,7 @@ EPHEMERAL_RANGE_FILE = Path("/proc/sys/net/ipv4/ip_local_port_range")
 FALLBACK_EPHEMERAL_LOW = 49152  # IANA's dynamic range, where /proc does not say
 LOWEST_PORT = 20000  # above the registered services that are commonly running
 ATTEMPTS = 200
+PORTS_ENV = "LEADER_ELECT_PORTS"
 
 _handed_out: set[int] = set()
 _chooser = random.SystemRandom()
@@ -41,12 +45,28 @@ def _bindable(host: str, port: int) -> bool:
     return True
 
 
+def port_range() -> tuple[int, int]:
+    """Where ports are chosen: ``LEADER_ELECT_PORTS`` (``LOW-HIGH``) if set, else from LOWEST_PORT to just
+    below the ephemeral range."""
+    given = os.environ.get(PORTS_ENV)
+    if given:
+        try:
+            low, high = (int(part) for part in given.split("-"))
+        except ValueError:
+            raise ValueError(f"{PORTS_ENV} must be LOW-HIGH (two port numbers), got {given!r}") from None
+        if not 1 <= low <= high <= 65535:
+            raise ValueError(f"{PORTS_ENV} must be LOW-HIGH with 1 <= LOW <= HIGH <= 65535, got {given!r}")
+        return low, high
+    return LOWEST_PORT, ephemeral_low() - 1
+
+
 def free_port(host: str = "127.0.0.1") -> int:
-    """A TCP port free right now on ``host``, outside the ephemeral range, new to this process."""
-    high = ephemeral_low() - 1
-    if high - LOWEST_PORT >= 1000:
+    """A TCP port free right now on ``host``, in ``port_range()`` (outside the ephemeral range), new to this
+    process."""
+    low, high = port_range()
+    if high - low >= 1000 or os.environ.get(PORTS_ENV):
         for _ in range(ATTEMPTS):
-            port = _chooser.randint(LOWEST_PORT, high)
+            port = _chooser.randint(low, high)
             if port not in _handed_out and _bindable(host, port):
                 _handed_out.add(port)
                 return port
