@@ -104,8 +104,10 @@ def _rejected(frames: list[bytes], decode, error) -> bool:  # noqa: ANN001
     return False
 
 
-def test_a_hundred_thousand_bad_frames_change_nothing(tmp_path: Path) -> None:
-    """The target ends where its twin (same ring, same settings, no bad frames) ends."""
+@pytest.mark.parametrize("count", [25_000, pytest.param(100_000, marks=pytest.mark.slow)])
+def test_a_hundred_thousand_bad_frames_change_nothing(tmp_path: Path, count: int) -> None:
+    """The target ends where its twin (same ring, same settings, no bad frames) ends. CI sends a quarter of
+    the hundred thousand (``--run-slow``: all of them)."""
     with LocalCluster(tmp_path) as cluster:
         target = cluster.ring([3, 6, 4])[1]
         twin = cluster.ring([3, 6, 4])[1]  # a second, separate ring: two members lead, one in each
@@ -113,8 +115,8 @@ def test_a_hundred_thousand_bad_frames_change_nothing(tmp_path: Path) -> None:
                    timeout=60, what="both rings to elect 3")
         wait_steady(target)
         wait_steady(twin)
-        frames = _fuzz_frames(100_000, seed=11)
-        assert sum(1 for f in frames if len(f) == 3 and f[0] == TAG) > 1000  # many are near-valid
+        frames = _fuzz_frames(count, seed=11)
+        assert sum(1 for f in frames if len(f) == 3 and f[0] == TAG) > count // 100  # many are near-valid
         before, after = send_and_count(target, frames, timeout=180)
         expected = before["counters"]["rejects_total"] + len(frames)
         assert target.alive
