@@ -8,6 +8,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -42,6 +43,31 @@ def test_no_schedule_breaks_a_promise_soak(block: int) -> None:
 def _no_failing(seeds: list[int]) -> None:
     failing = [o.to_dict() for o in map(explore, seeds) if not o.ok]
     assert not failing, json.dumps(failing[:2], indent=1)
+
+
+def test_members_handed_the_decoded_frames_do_exactly_what_they_do_when_handed_the_objects(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The virtual network hands over the sender's objects; a daemon, what the frames decode to. Every step of
+    every member is the same both ways, so the codec loses nothing a member reads (a decoder that once read a
+    claim's tick into the estimate's own kept every member awake, and only real processes showed it)."""
+    def steps(decoding: bool) -> list[str]:
+        seen: list[str] = []
+        feed = VirtualNet._feed
+
+        def recorded_feed(self: VirtualNet, node: Any, value: Any, record: Any = None) -> Any:
+            step = feed(self, node, value, record)
+            seen.append(repr((node.member.config.endpoint, value.kind, value.details(), step.sends, step.events,
+                              step.tick, step.readout, node.member.pace)))
+            return step
+
+        with monkeypatch.context() as patch:
+            patch.setattr(VirtualNet, "_feed", recorded_feed)
+            patch.setattr(VirtualNet, "decode_on_delivery", decoding)
+            for seed in (3, 8):
+                explore(seed)
+        return seen
+
+    assert steps(decoding=True) == steps(decoding=False)
 
 
 def test_a_seed_replays_exactly() -> None:

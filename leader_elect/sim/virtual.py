@@ -27,7 +27,7 @@ from ..core.driver import Sink as RecorderSink
 from ..core.inputs import Input, Leave, LinkLost, Receive, Resume, SetId, Start, Tick, WorkStopped
 from ..core.member import Member, woken_elapsed
 from ..core.outputs import Readout, Step
-from ..core.protocol import Message, encode_sends
+from ..core.protocol import Message, decode, encode_sends
 
 
 class Sink(RecorderSink, Protocol):
@@ -95,6 +95,10 @@ class Node:
 
 class VirtualNet:
     """Members by endpoint; ``run_until`` advances virtual time, event by event, in a fixed order."""
+
+    #: Hand each member what its frames decode to, as a daemon does, rather than the sender's object: slower,
+    #: and the same run unless the codec loses something (tests/test_schedules.py runs schedules both ways).
+    decode_on_delivery = False
 
     def __init__(self, seed: int, network: Network | None = None, wake_on_input: bool = False,
                  work_stop_ms: float = 0.0, on_work_start: Callable[[Work], None] | None = None) -> None:
@@ -277,6 +281,8 @@ class VirtualNet:
 
     def _deliver(self, node: Node, sender: bytes, message: Message, frames: list[bytes]) -> None:
         self.delivered += 1
+        if self.decode_on_delivery:
+            message = decode(frames)
         sink = node.sink
         self._feed(node, Receive(message),
                    None if sink is None else lambda seq: sink.received(seq, message, frames, sender))
