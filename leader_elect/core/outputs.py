@@ -65,9 +65,3 @@ class Step:
     events: list[MemberEvent] = field(default_factory=list)
     tick: TickRecord | None = None
     readout: Readout = NO_LEADER
-
-
-def tick_fields(record: TickRecord) -> dict[str, Any]:
-    """A TickRecord as JSON-ready fields (floats round-trip exactly through JSON)."""
-    return {"tick": record.tick, "x_before": record.x_before, "x_after": record.x_after, "M": record.M,
-            "mu": record.mu, "k": record.k, "h": record.h, "neighbours": [list(n) for n in record.neighbours]}
