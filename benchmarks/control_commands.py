@@ -2,7 +2,8 @@
 and how long a member process takes from its spawn until it answers.
 
 `leader`, `is-leader`, `status` and `set-id` (to the same ID) as real processes, the way a script
-or a probe runs them; `etcdctl version` beside them when etcd-client is installed. A restarted
+or a probe runs them, two commands that talk to no member, and `--help` (the one path that loads
+typer); `etcdctl version` beside them when etcd-client is installed. A restarted
 member is away for its start-up (a soak counts that time against agreement), so the last row
 starts a member beside the running two and asks it until it answers (each ask waits 30 ms: a
 joining member answers at its next tick), then stops it by its PID, N times. Prints medians in
@@ -27,10 +28,11 @@ from leader_elect.ops.local import LocalCluster, LocalMember
 
 
 def timed(command: list[str], runs: int) -> float:
+    """Median ms of ``command`` (``{n}`` in a part becomes the run's number, for a fresh file each run)."""
     times = []
-    for _ in range(runs):
+    for n in range(runs):
         began = time.perf_counter()
-        subprocess.run(command, capture_output=True, timeout=60)
+        subprocess.run([part.replace("{n}", str(n)) for part in command], capture_output=True, timeout=60)
         times.append(time.perf_counter() - began)
     return statistics.median(times) * 1000.0
 
@@ -65,8 +67,12 @@ def main() -> None:
         cluster.add(6, [first])
         cluster.wait_for_leader(3)
         endpoint = ["--connect", first.endpoint]
+        keys = Path(workdir) / "keys"
         rows = {"leader": [*cli, "leader", *endpoint], "is-leader": [*cli, "is-leader", *endpoint],
                 "status": [*cli, "status", *endpoint], "set-id (same id)": [*cli, "set-id", "3", *endpoint],
+                "keys generate (a client key)": [*cli, "keys", "generate", str(keys), "--name", "ops-{n}"],
+                "logs recover of a missing file (exit 2)": [*cli, "logs", "recover", str(keys / "none.mcap")],
+                "replay --help (typer prints it)": [*cli, "replay", "--help"],
                 "python -c pass (the interpreter alone)": [sys.executable, "-c", "pass"]}
         for label, command in rows.items():
             print(f"{label:<40} {timed(command, args.runs):7.0f} ms", flush=True)

@@ -1,8 +1,7 @@
-"""The ``leader-elect`` command line: a thin typer edge over the core, one module per command group.
-
-Control commands that a script or a probe runs often take the fast path (``fast``) and never
-load typer; everything else goes through the typer app. Commands import what they need when
-they run, so a control command does not load the simulator.
+"""The ``leader-elect`` command line: a thin edge over the core. Every command and option is declared
+once (``commands``); argparse runs them (``parse``) and typer, loaded only for ``--help`` and bad
+input, explains them (``app``); each command group's body is a module of its own that imports what it
+needs when it runs, so a control command does not load the simulator.
 """
 
 from __future__ import annotations
@@ -11,11 +10,10 @@ import sys
 
 
 def main() -> None:
-    from . import fast
+    from . import parse
 
-    if fast.run(sys.argv[1:]):
+    if parse.run(sys.argv[1:]):
         return
-    from . import cluster, control, keys, member, record, sim  # noqa: F401 - each registers its commands
     from .app import app
 
     app()

@@ -1,8 +1,10 @@
-"""What the control commands do, without typer: the typer commands (``control``) and the fast path
-(``fast``, which answers a script in a tenth of a second) both call these."""
+"""The control commands (`leader`, `is-leader`, `status`, `step-down`, `set-id`, `watch`:
+docs/PROTOCOL.md), without typer."""
 
 from __future__ import annotations
 
+import json
+import sys
 import time
 from pathlib import Path
 
@@ -102,3 +104,24 @@ def set_id(new_id: str, endpoint: str, as_json: bool, timeout: float, keys: Path
     emit(reply.data, as_json, f"member at {endpoint} now has id {value}")
 
 
+
+
+def watch(endpoint: str, as_json: bool, timeout: float, count: int, keys: Path | None, key_name: str | None) -> None:
+    from ..node.client import Unreachable
+    from ..node.client import watch as subscribe
+
+    curve = client_keys(endpoint, keys, key_name)
+    seen = 0
+    try:
+        for reply in subscribe(endpoint, timeout, curve):
+            say(json.dumps({"kind": reply.kind, **reply.data}) if as_json else
+                f"{time.strftime('%H:%M:%S')} {leader_line(reply.data)}")
+            sys.stdout.flush()
+            if reply.kind == "leader-changed":
+                seen += 1
+                if count and seen >= count:
+                    return
+    except Unreachable as error:
+        fail(str(error), 1)
+    except KeyboardInterrupt:
+        return

@@ -1,4 +1,4 @@
-"""What every command shares, without typer (so the fast path stays fast): errors and exit codes, the
+"""What every command shares, without typer (so a command starts fast: ``parse``): errors and exit codes, the
 one way a result is printed, endpoint and key checks, the control request, spec loading.
 
 Every command that prints a result has ``--json``. Bad input ends with one line on

@@ -4,33 +4,18 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import typer
-
-from .app import JSON, app
 from .common import emit, fail
 
-keys_app = typer.Typer(no_args_is_help=True, help="CurveZMQ keys for --keys (docs/SECURITY.md).")
 
-
-app.add_typer(keys_app, name="keys")
-
-
-@keys_app.command("generate")
-def keys_generate(
-    directory: Path = typer.Argument(..., help="Key directory (made if missing)."),
-    name: str = typer.Option(..., "--name", help="Key name: files NAME.key and NAME.key_secret."),
-    endpoint: str | None = typer.Option(None, "--endpoint", help="A member key: the endpoint that member binds. "
-                                        "Without it, a client key for operators' CLI calls."),
-    as_json: bool = JSON,
-) -> None:
-    """Write a key pair. Copy every NAME.key to every member's key directory; keep NAME.key_secret private."""
-    from ..node.keys import KeyFileError, generate
+def generate(directory: Path, name: str, endpoint: str | None, as_json: bool) -> None:
+    from ..node.keys import KeyFileError
+    from ..node.keys import generate as write_pair
     from ..node.settings import SettingsError, check_endpoint
 
     try:
         if endpoint is not None:
             check_endpoint(endpoint, "--endpoint")
-        public, secret = generate(directory, name, endpoint)
+        public, secret = write_pair(directory, name, endpoint)
     except (SettingsError, KeyFileError) as error:
         fail(str(error))
     role = "member" if endpoint else "client"

@@ -1,68 +1,28 @@
-"""`member` and `run`: one member daemon (with `run`, and a command that runs while it leads)."""
+"""`member` and `run`: one member daemon (with `run`, and a command that runs while it leads), without typer."""
 
 from __future__ import annotations
 
-import json
 import math
-import sys
 import time
 from dataclasses import replace
 from pathlib import Path
-from typing import TYPE_CHECKING
-
-import typer
+from typing import TYPE_CHECKING, Any
 
 from ..core import defaults
-from .app import app
 from .common import check_name, fail
 
 if TYPE_CHECKING:
     from ..node.settings import DaemonSettings
 
 
-@app.command()
-def member(
-    member_id: str | None = typer.Option(None, "--id", help="This member's ID: an integer >= 1 (lowest leads)."),
-    bind: str | None = typer.Option(None, "--bind", help="Endpoint to serve peers and clients, tcp://HOST:PORT."),
-    peer: list[str] = typer.Option([], "--peer", help="A current member to join through (repeatable)."),
-    tick_ms: float | None = typer.Option(None, "--tick-ms",
-                                         help=f"Tick period in milliseconds (default {defaults.TICK_MS:g})."),
-    detect_ms: float | None = typer.Option(None, "--detect-ms", help="Failure detection: drop a neighbour "
-                                           "silent this many milliseconds (default staleness_ticks x tick, 250)."),
-    rest_ms: float | None = typer.Option(None, "--rest-ms", help="At rest (nothing moving, leader stable) run a "
-                                         f"round only this often (default {defaults.REST_TICKS} ticks, shorter "
-                                         "when --detect-ms is short; 0: never rest)."),
-    config: Path | None = typer.Option(None, "--config", help="Member config TOML (services/member.example.toml)."),
-    log_dir: Path = typer.Option(Path("logs"), "--log-dir", help="Record to LOG_DIR/RUN_ID/NAME.NNNN.mcap."),
-    state_dir: Path | None = typer.Option(None, "--state-dir", help="Keep the highest fencing generation heard of "
-                                          "here, across restarts (default: LOG_DIR/state for `run`, none "
-                                          "for `member`)."),
-    no_record: bool = typer.Option(False, "--no-record", help="Do not record (recording is on by default)."),
-    run_id: str | None = typer.Option(None, "--run-id", help="Run id shared by a cluster's members (default: "
-                                      "start time and member id)."),
-    name: str | None = typer.Option(None, "--name", help="Member name in file names (default: member-ID)."),
-    quiet: bool = typer.Option(False, "--quiet", help="Do not log events to stderr."),
-    drop_probability: float | None = typer.Option(None, "--drop-probability",
-                                                  help="Fault injection: drop each outgoing peer message with P."),
-    delay_ms: float | None = typer.Option(None, "--delay-ms", help="Fault injection: delay outgoing peer messages."),
-    keys: Path | None = typer.Option(None, "--keys", help="CurveZMQ key directory: our secret key and the "
-                                     "allowlist (docs/SECURITY.md)."),
-    log_max_bytes: str | None = typer.Option(None, "--log-max-bytes", help="Keep at most this much of this "
-                                             "member's recording, oldest files first (default 8G; 0: no limit)."),
-    log_max_age: str | None = typer.Option(None, "--log-max-age", help="Remove this member's recording files "
-                                           "older than this (default 48h; 0: no limit)."),
-    advertise: str | None = typer.Option(None, "--advertise", help="A short string every member shows as the "
-                                         "leader's value while this member leads (e.g. http://db-1:8080)."),
-    metrics_port: int | None = typer.Option(None, "--metrics-port", help="Serve Prometheus metrics on this port."),
-    metrics_host: str | None = typer.Option(None, "--metrics-host", help="Address for --metrics-port "
-                                            "(default 127.0.0.1)."),
-    log_format: str | None = typer.Option(None, "--log-format", help="text (default) or json: one object a line."),
-    leader_command: str | None = typer.Option(None, "--leader-command", hidden=True,
-                                              help="JSON list: the command of `leader-elect run`."),
-    grace_s: float = typer.Option(5.0, "--grace-s", hidden=True, help="See `leader-elect run`."),
-    lease_ms: float | None = typer.Option(None, "--lease-ms", hidden=True, help="See `leader-elect run`."),
-) -> None:
-    """Run one member daemon until SIGTERM/SIGINT (then BYE to every neighbour, exit 0)."""
+def member(member_id: str | None, bind: str | None, peer: list[str], tick_ms: float | None,
+           detect_ms: float | None, rest_ms: float | None, config: Path | None, log_dir: Path,
+           state_dir: Path | None, no_record: bool, run_id: str | None, name: str | None, quiet: bool,
+           drop_probability: float | None, delay_ms: float | None, keys: Path | None, log_max_bytes: str | None,
+           log_max_age: str | None, advertise: str | None, metrics_port: int | None, metrics_host: str | None,
+           log_format: str | None, leader_command: list[str] | None = None, grace_s: float = 5.0,
+           lease_ms: float | None = None) -> None:
+    """One member daemon (with ``leader_command``, `run`'s), until SIGTERM/SIGINT."""
     from ..node.daemon import MemberDaemon
     from ..node.settings import SettingsError, build_settings, load_config_file
 
@@ -97,14 +57,12 @@ def member(
     if leader_command is not None:
         from ..node.job import LeaderJob
 
-        command = json.loads(leader_command)
-        if not command or not all(isinstance(part, str) for part in command):
-            fail("leader-elect run needs a command after --, for example: -- /usr/bin/my-scheduler --flag")
         if not grace_s > 0:
             fail(f"--grace-s must be > 0, got {grace_s!r}")
         settings = _with_lease(settings, lease_ms)
         lease_s = settings.config.work_lease_ticks * settings.tick_ms / 1000.0
-        job = LeaderJob(command, grace_s, lambda text, event="job", level="info", **fields: None, lease_s=lease_s)
+        job = LeaderJob(leader_command, grace_s, lambda text, event="job", level="info", **fields: None,
+                        lease_s=lease_s)
 
     metrics = None
     try:
@@ -124,7 +82,7 @@ def member(
     except OSError as error:
         where = f"metrics port {settings.metrics_port}" if metrics is None and settings.metrics_port else log_dir
         fail(f"cannot use {where}: {error}", 1)
-    raise typer.Exit(daemon.run())
+    raise SystemExit(daemon.run())
 
 
 def _with_lease(settings: DaemonSettings, lease_ms: float | None) -> DaemonSettings:
@@ -149,39 +107,13 @@ def _with_lease(settings: DaemonSettings, lease_ms: float | None) -> DaemonSetti
         raise
 
 
-@app.command(context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
-def run(ctx: typer.Context,
-        grace_s: float = typer.Option(5.0, "--grace-s", help="Seconds between SIGTERM and SIGKILL when the "
-                                      "command must stop."),
-        lease_ms: float | None = typer.Option(None, "--lease-ms", help="The command's lease: its supervisor "
-                                              "kills it unless this member renews it within this many ms (default "
-                                              f"{defaults.LEASE_OF_STALENESS:g} x --detect-ms, 100).")) -> None:
-    """A member (options as for `member`) that runs `-- CMD ARGS...` only while it is the stable leader.
+RUN_USAGE = "usage: leader-elect run [member options] -- CMD [ARGS...]"
 
-    Started when it becomes the stable leader and no earlier leader's command can still be alive,
-    SIGTERM (then SIGKILL after --grace-s) when it stops being the leader, leaves or is stopped;
-    started again when leadership returns. Its supervisor kills it if this member stalls for longer
-    than --lease-ms. The command gets LEADER_ELECT_MEMBER, LEADER_ELECT_LEADER and
-    LEADER_ELECT_GENERATION (a fencing token); it dies with the member, even on kill -9. The member
-    exits 0, or 1 if the command had to be killed.
-    """
-    # Click drops the "--" that ends the member's options, so the split is read off argv itself.
-    argv = sys.argv[sys.argv.index("run") + 1:] if "run" in sys.argv else list(ctx.args)
-    if "--" not in argv:
-        fail("usage: leader-elect run [member options] -- CMD [ARGS...]")
-    split = argv.index("--")
-    member_args: list[str] = []
-    skip = False
-    for arg in argv[:split]:  # everything but our own --grace-s and --lease-ms goes to the member
-        if skip or arg in ("--grace-s", "--lease-ms") or arg.startswith(("--grace-s=", "--lease-ms=")):
-            skip = arg in ("--grace-s", "--lease-ms")
-            continue
-        member_args.append(arg)
-    command = argv[split + 1:]
+
+def run(command: list[str] | None, grace_s: float, lease_ms: float | None, **member_options: Any) -> None:
+    """`run`: a member with a command after ``--`` (None when there was no ``--``)."""
+    if command is None:
+        fail(RUN_USAGE)
     if not command:
-        fail("usage: leader-elect run [member options] -- CMD [ARGS...]: the command is missing")
-    group = typer.main.get_command(app)
-    member_command = group.commands["member"]  # type: ignore[attr-defined]
-    lease = [] if lease_ms is None else ["--lease-ms", str(lease_ms)]
-    member_command.main([*member_args, "--leader-command", json.dumps(command), "--grace-s", str(grace_s), *lease],
-                        prog_name="leader-elect member", standalone_mode=True)
+        fail(f"{RUN_USAGE}: the command is missing, for example: -- /usr/bin/my-scheduler --flag")
+    member(**member_options, leader_command=command, grace_s=grace_s, lease_ms=lease_ms)

@@ -4,34 +4,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import typer
-
-from .app import JSON, app
-from .common import emit, fail, with_progress
+from .common import emit, fail, say, with_progress
 
 #: Recordings smaller than this are read in a few seconds: no progress bar for them.
 PROGRESS_BYTES = 20 * 2**20
 
-logs_app = typer.Typer(no_args_is_help=True, help="Inspect and mend MCAP recordings.")
-
-
-app.add_typer(logs_app, name="logs")
-
-
-@logs_app.command("recover")
-def logs_recover(
-    path: Path = typer.Argument(..., help="A (possibly truncated) recording."),
-    out: Path | None = typer.Option(None, "--out", help="Where to write (default: PATH with .recovered.mcap)."),
-    as_json: bool = JSON,
-) -> None:
-    """Rewrite a truncated recording as a valid indexed MCAP with every complete message."""
-    from ..record.reader import recover
-
+def recover(path: Path, out: Path | None, as_json: bool) -> None:
     if not path.is_file():
         fail(f"{path}: no such file")
+    from ..record.reader import recover as rewrite
+
     target = out or path.with_name(path.name.removesuffix(".mcap") + ".recovered.mcap")
     try:
-        result = recover(path, target)
+        result = rewrite(path, target)
     except Exception as error:  # noqa: BLE001 - a file we cannot read at all
         fail(f"{path}: cannot recover: {error}", 1)
     emit(result, as_json, f"wrote {result['out']}: {result['messages']} messages ({result['note']})")
@@ -44,14 +29,11 @@ def _run_bytes(path: Path) -> int:
     return sum(file.stat().st_size for files in member_files(path).values() for file in files)
 
 
-@app.command()
-def replay(path: Path = typer.Argument(..., help="A run folder or one member's .mcap file."),
-           as_json: bool = JSON) -> None:
-    """Re-run every recorded member from its inputs; exit 0 only if every output matches bit for bit."""
-    from ..record.replay import replay as run
-
+def replay(path: Path, as_json: bool) -> None:
     if not path.exists():
         fail(f"{path}: no such file or folder")
+    from ..record.replay import replay as run
+
     try:
         result = with_progress(lambda progress: run(path, progress=progress), _run_bytes(path), "replaying",
                                at_least=PROGRESS_BYTES)
@@ -60,11 +42,11 @@ def replay(path: Path = typer.Argument(..., help="A run folder or one member's .
     if not emit(result, as_json, indent=2):
         for member in result["members"]:
             verdict = "matches" if member["match"] else f"DIFFERS: {member['first_difference']}"
-            typer.echo(f"{member['member']}: {member['ticks_replayed']} ticks, {member['inputs']} inputs, "
+            say(f"{member['member']}: {member['ticks_replayed']} ticks, {member['inputs']} inputs, "
                        f"{member['messages_compared']} sent messages compared: {verdict}")
             for note in member["notes"]:
-                typer.echo(f"  note: {note}")
-    raise typer.Exit(0 if result["match"] else 1)
+                say(f"  note: {note}")
+    raise SystemExit(0 if result["match"] else 1)
 
 
 def _window_time(text: str | None, flag: str, path: Path) -> float | None:
@@ -91,24 +73,14 @@ def _window_time(text: str | None, flag: str, path: Path) -> float | None:
     return moment.timestamp() - start / 1e9
 
 
-@app.command()
-def analyze(
-    path: Path = typer.Argument(..., help="A run folder, one member's .mcap, or a simulate --mcap file."),
-    plot: Path | None = typer.Option(None, "--plot", help="PNG: every estimate over time, M* dashed, and a row "
-                                                          "per member coloured by the leader it named."),
-    csv_out: Path | None = typer.Option(None, "--csv", help="Long CSV: t_s,member,x,M,mstar,leader,stable."),
-    start: str | None = typer.Option(None, "--from", help="Start of the window: seconds from the run's first "
-                                                          "record, or an ISO time."),
-    end: str | None = typer.Option(None, "--to", help="End of the window (as --from)."),
-    as_json: bool = JSON,
-) -> None:
-    """Merge a run's members on one time axis: leader timeline, time to agree, the safety ledger, counts."""
+def analyze(path: Path, plot: Path | None, csv_out: Path | None, start: str | None, end: str | None,
+            as_json: bool) -> None:
+    if not path.exists():
+        fail(f"{path}: no such file or folder")
     from ..record.analysis import analyze as run
     from ..record.analysis import write_csv
     from ..record.plot import write_plot
 
-    if not path.exists():
-        fail(f"{path}: no such file or folder")
     try:
         window = _window_time(start, "--from", path), _window_time(end, "--to", path)
         result = with_progress(lambda progress: run(path, start_s=window[0], end_s=window[1], progress=progress),
@@ -124,9 +96,9 @@ def analyze(
         return
     low, high = result["window_s"]
     safety = result["safety"]
-    typer.echo(f"{result['path']}: {len(result['members'])} members, {low:.1f} to {high:.1f} s; all agreed on the "
+    say(f"{result['path']}: {len(result['members'])} members, {low:.1f} to {high:.1f} s; all agreed on the "
                f"right leader {result['agreed_fraction']:.1%} of the time")
-    typer.echo(f"  safety: two members claiming the lead {safety['two_claims_s']:.3f} s, a departed leader named "
+    say(f"  safety: two members claiming the lead {safety['two_claims_s']:.3f} s, a departed leader named "
                f"stable {safety['departed_stable_s']:.3f} s, a wrong stable leader {safety['wrong_stable_s']:.3f} s, "
                f"longest without one stable leader {safety['longest_leaderless_s']:.3f} s "
                f"(components: {safety['components']})")
@@ -135,11 +107,11 @@ def analyze(
         took = f"all named it stable after {agreed:.2f} s, residual error {change['residual_error']:.3g}" \
             if agreed is not None else "never all named it stable"
         ledger = change["safety"]
-        typer.echo(f"  {change['t_s']:8.2f} s  leader {change['leader']}: {took}; two claims "
+        say(f"  {change['t_s']:8.2f} s  leader {change['leader']}: {took}; two claims "
                    f"{ledger['two_claims_s']:.3f} s, departed named {ledger['departed_stable_s']:.3f} s, "
                    f"longest leaderless {ledger['longest_leaderless_s']:.3f} s")
     for member, counts in result["counts"].items():
-        typer.echo(f"  {member}: {counts['ticks']} ticks, {counts['received']} received, {counts['sent']} sent, "
+        say(f"  {member}: {counts['ticks']} ticks, {counts['received']} received, {counts['sent']} sent, "
                    f"{counts['rejects']} rejects")
     for note in result["notes"]:
-        typer.echo(f"  note: {note}")
+        say(f"  note: {note}")

@@ -1,0 +1,54 @@
+"""How a command and its options are declared, without typer: the one table (``commands``) is read
+by both the argparse path that runs every command (``parse``) and the typer app that prints help
+and errors (``app``), so an option is written once and a command starts without loading typer."""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, NamedTuple
+
+#: The default of an option that must be given (typer's ``...``).
+REQUIRED: Any = ...
+
+#: The value types an option may have: what argparse converts with and typer annotates with.
+KINDS: dict[str, type] = {"str": str, "int": int, "float": float, "Path": Path, "bool": bool}
+
+
+class Opt(NamedTuple):
+    """One option (``flag`` set) or positional argument (``flag`` None) of a command."""
+
+    name: str  # the body's parameter
+    flag: str | None
+    kind: str  # a key of KINDS
+    default: Any = None
+    help: str = ""
+    many: bool = False  # repeatable: a list, [] when absent
+    minimum: int | None = None
+
+    @property
+    def value_type(self) -> type:
+        return KINDS[self.kind]
+
+    @property
+    def may_be_none(self) -> bool:
+        return self.default is None and not self.many
+
+
+class Command(NamedTuple):
+    """A command: its words (``("keys", "generate")``), its options, and the body that runs it,
+    named as ``module:function`` under ``leader_elect.cli`` and imported only when it runs."""
+
+    words: tuple[str, ...]
+    body: str
+    help: str
+    options: tuple[Opt, ...] = ()
+    after_dashes: bool = False  # `run`: a command follows ``--``, handed to the body as ``command``
+
+    def function(self) -> Callable[..., None]:
+        module, name = self.body.split(":")
+        return getattr(importlib.import_module(f"leader_elect.cli.{module}"), name)
+
+    def call(self, values: dict[str, Any]) -> None:
+        self.function()(**values)
