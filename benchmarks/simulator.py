@@ -30,7 +30,7 @@ def random_network(n: int, rng: np.random.Generator) -> NetworkArrays:
     M = rng.permutation(n).astype(float) + 1
     k = np.where(degree > 0, 0.9 / np.maximum(degree, 1), 0.5)
     bank = ExcitationBank([Constant(1e-3)] * n)
-    return NetworkArrays(np.ones(n, dtype=bool), M, np.full(n, 0.5), k, adjacency, bank)
+    return NetworkArrays(np.ones(n, dtype=bool), M, np.full(n, 0.5), k, adjacency.indptr, adjacency.indices, bank)
 
 
 def measure(n: int, steps: int, seed: int = 0) -> dict[str, float]:
@@ -42,7 +42,7 @@ def measure(n: int, steps: int, seed: int = 0) -> dict[str, float]:
     for t in range(steps):
         x = network.excited_step(x, t)
     elapsed = time.perf_counter() - started
-    edges = network.adjacency.nnz
+    edges = network.indices.size
     return {"n": n, "edges": edges, "steps": steps, "seconds": elapsed,
             "agent_updates_per_s": n * steps / elapsed, "edge_updates_per_s": edges * steps / elapsed}
 

@@ -83,7 +83,7 @@ def test_the_checker_catches_a_readout_that_names_passing_values(monkeypatch: py
 
     monkeypatch.setattr(member_module.Member, "_confirmed", sloppy)
     # The first of 40 seeds whose schedule breaks a readout promise (explored one by one: usually within a few).
-    caught = next((o for o in map(explore, range(40))
+    caught = next((o for o in (explore(seed, stop_after=1) for seed in range(40))
                    if {v.kind for v in o.violations} & {"departed", "not-minimum", "split"}), None)
     assert caught is not None, "a readout this sloppy must be caught"
 

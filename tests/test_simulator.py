@@ -7,8 +7,8 @@ import pytest
 from conftest import random_scenario
 
 from leader_elect.core import law
-from leader_elect.core.excitation import Constant, RectifiedSine, SquareWave
-from leader_elect.sim.arrays import DENSE_LIMIT, simulate
+from leader_elect.core.excitation import Constant, HalfWaveSine, Harmonic, RectifiedSine, SquareWave
+from leader_elect.sim.arrays import DENSE_LIMIT, ExcitationBank, simulate
 
 
 def _scalar_run(scenario, law_name: str, steps: int) -> np.ndarray:  # noqa: ANN001
@@ -57,3 +57,15 @@ def test_absent_members_are_nan_and_joiners_start_at_their_value() -> None:
     assert np.all(np.isnan(trajectory.x[:10, c])) and trajectory.x[10, c] == 42
     assert np.all(np.isnan(trajectory.x[30:, a])) and not np.isnan(trajectory.x[29, a])
     assert np.all(trajectory.mstar[10:, c] == 3) and np.all(trajectory.mstar[:10, a] == 5)
+
+
+@pytest.mark.parametrize("signals", [
+    [Constant(2e-3), None, Constant(1e-4)],
+    [SquareWave(5e-3, 7, 0.4), RectifiedSine(3e-3, 11), None, HalfWaveSine(2e-3, 13), Harmonic(1.5), Constant(1e-3)],
+], ids=["constant", "every-clock-driven-design"])
+def test_a_block_of_gains_is_exactly_the_gains_one_iteration_at_a_time(signals: list) -> None:
+    """The simulator evaluates clock-driven excitations a block of iterations at once: the same bits."""
+    bank = ExcitationBank(signals)
+    block = bank.gains(995, 1400)
+    one_by_one = np.array([bank.gain(t) for t in range(995, 1400)])
+    assert block.shape == one_by_one.shape and np.array_equal(block, one_by_one)

@@ -1,7 +1,9 @@
 """Vectorised synchronous simulator of a scenario under the excited law or Max-Consensus.
 
 One step is a handful of numpy operations on whole arrays (a sparse or dense
-matrix product for the neighbour sums): there is no Python loop over members.
+matrix product for the neighbour sums): there is no Python loop over members. A clock-driven
+excitation is evaluated for a block of iterations at once, and scipy is loaded only for a network
+too large for a dense matrix (it costs a command that simulates a few members more than the run).
 The scalar reference law lives in ``law.py``; tests hold the two together.
 
 Absent members are kept as zero in the working vector (so they add nothing to
@@ -16,7 +18,6 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..core.excitation import Excitation
 from ..core.scenario import Phase, Scenario
@@ -26,6 +27,9 @@ LAWS: tuple[str, ...] = ("excited", "max-consensus")
 
 #: Below this many members a dense adjacency matrix beats scipy.sparse per step.
 DENSE_LIMIT = 256
+
+#: How many excitation values (iterations x members) are evaluated in one block.
+GAIN_BLOCK_VALUES = 2**18
 
 
 class ExcitationBank:
@@ -68,27 +72,49 @@ class ExcitationBank:
             return self._constant_gain
         return np.exp(self._evaluate(t))
 
+    def gains(self, start: int, stop: int) -> np.ndarray:
+        """exp(h(t)) for t in [start, stop), a row per t: the same values as ``gain(t)``, in one go
+        (every clock-driven design's batch evaluator is elementwise, so it takes a column of t)."""
+        if self._constant_gain is not None:
+            return np.broadcast_to(self._constant_gain, (stop - start, self.size))
+        h = np.zeros((stop - start, self.size))
+        t = np.arange(start, stop)[:, None]
+        for indices, evaluate in self._groups:
+            h[:, indices] = evaluate(t)  # type: ignore[arg-type]
+        return np.exp(h)
+
 
 @dataclass
 class NetworkArrays:
-    """The per-phase arrays one step needs. Absent members: mask False, empty rows."""
+    """The per-phase arrays one step needs. Absent members: mask False, empty rows. The links are
+    in compressed rows: row i's neighbours are ``indices[indptr[i]:indptr[i + 1]]``, each once."""
 
     present: np.ndarray
     M: np.ndarray
     mu: np.ndarray
     k: np.ndarray
-    adjacency: sp.csr_matrix
+    indptr: np.ndarray
+    indices: np.ndarray
     excitation: ExcitationBank
 
     def __post_init__(self) -> None:
-        self.degree = np.asarray(self.adjacency.sum(axis=1)).ravel()
-        small = self.adjacency.shape[0] <= DENSE_LIMIT
-        self._product = self.adjacency.toarray() if small else self.adjacency
-        self._rows_with_neighbours = np.flatnonzero(np.diff(self.adjacency.indptr) > 0)
-        self._row_starts = self.adjacency.indptr[:-1][self._rows_with_neighbours]
+        n = self.present.size
+        row_sizes = np.diff(self.indptr)
+        self.degree = row_sizes.astype(float)
+        if n <= DENSE_LIMIT:
+            self._product = np.zeros((n, n))
+            self._product[np.repeat(np.arange(n), row_sizes), self.indices] = 1.0
+        else:
+            import scipy.sparse as sp
 
-    def excited_step(self, x: np.ndarray, t: int, previous: np.ndarray | None = None) -> np.ndarray:
-        """x^{t+1} from x^t by eq. s.xi for every member at once (``previous``: x^{t-1}, for adaptive h)."""
+            self._product = sp.csr_matrix((np.ones(self.indices.size), self.indices, self.indptr), shape=(n, n))
+        self._rows_with_neighbours = np.flatnonzero(row_sizes > 0)
+        self._row_starts = self.indptr[:-1][self._rows_with_neighbours]
+
+    def excited_step(self, x: np.ndarray, t: int, previous: np.ndarray | None = None,
+                     gain: np.ndarray | None = None) -> np.ndarray:
+        """x^{t+1} from x^t by eq. s.xi for every member at once (``previous``: x^{t-1}, for adaptive h;
+        ``gain``: exp(h(t)) if already evaluated, for clock-driven h)."""
         neighbour_sum = self._product @ x - self.degree * x
         if self.excitation.stateful:
             pull = self.k * neighbour_sum
@@ -96,14 +122,14 @@ class NetworkArrays:
             h = self.excitation.values(t, safe, safe if previous is None else np.where(self.present, previous, 1.0))
             y = np.exp(h) * x + pull
         else:
-            y = self.excitation.gain(t) * x + self.k * neighbour_sum
+            y = (self.excitation.gain(t) if gain is None else gain) * x + self.k * neighbour_sum
         return np.where(self.present, np.minimum(np.maximum(y, self.mu), self.M), 0.0)
 
     def max_consensus_step(self, x: np.ndarray) -> np.ndarray:
         """x^{t+1} = min(M_i, x_i, min over neighbours of x_j) for every member at once."""
         best = np.minimum(self.M, x)
         if self._rows_with_neighbours.size:
-            gathered = x[self.adjacency.indices]
+            gathered = x[self.indices]
             neighbour_min = np.minimum.reduceat(gathered, self._row_starts)
             best[self._rows_with_neighbours] = np.minimum(best[self._rows_with_neighbours], neighbour_min)
         return np.where(self.present, best, 0.0)
@@ -116,19 +142,17 @@ def phase_arrays(phase: Phase, index: dict[str, int]) -> NetworkArrays:
     mu = np.zeros(n)
     k = np.zeros(n)
     signals: list[Excitation | None] = [None] * n
-    rows: list[int] = []
-    cols: list[int] = []
+    neighbours: list[list[int]] = [[] for _ in range(n)]
     for name, spec in phase.members.items():
         i = index[name]
         present[i] = True
         M[i], mu[i], k[i] = spec.M, spec.mu, phase.gain(name)
         signals[i] = spec.h
-        for j in sorted(phase.structure[name]):
-            rows.append(i)
-            cols.append(index[j])
-    adjacency = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
-    adjacency.sort_indices()
-    return NetworkArrays(present, M, mu, k, adjacency, ExcitationBank(signals))
+        neighbours[i] = sorted(index[j] for j in phase.structure[name])
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    indptr[1:] = np.cumsum([len(row) for row in neighbours])
+    indices = np.array([j for row in neighbours for j in row], dtype=np.int64)
+    return NetworkArrays(present, M, mu, k, indptr, indices, ExcitationBank(signals))
 
 
 @dataclass
@@ -182,13 +206,22 @@ def simulate(scenario: Scenario, law: Law = "excited", t_offset: int = 0,
         m_row = np.where(arrays.present, arrays.M, np.nan)
         m_hist[phase.start:end] = m_row
         mstar_hist[phase.start:end] = mstar_row
+        clocked = law == "excited" and not arrays.excitation.stateful
+        block = max(1, GAIN_BLOCK_VALUES // max(1, n))
+        gains = None
         for t in range(phase.start, end):
-            x_hist[t] = np.where(arrays.present, x, np.nan)
+            x_hist[t] = x  # absent members (zero in x) become NaN below, once per phase
             if t + 1 < horizon:
-                if law == "excited":
+                if clocked:
+                    at = (t - phase.start) % block
+                    if at == 0:
+                        gains = arrays.excitation.gains(t + t_offset, min(t + block, end) + t_offset)
+                    x, previous = arrays.excited_step(x, t + t_offset, gain=gains[at]), x  # type: ignore[index]
+                elif law == "excited":
                     x, previous = arrays.excited_step(x, t + t_offset, previous), x
                 else:
                     x = arrays.max_consensus_step(x)
             if progress is not None and t % report_every == 0:
                 progress(t, horizon)
+        x_hist[phase.start:end, ~arrays.present] = np.nan
     return Trajectory([s.name for s in specs], networks, x_hist, m_hist, mstar_hist, law)

@@ -276,8 +276,9 @@ def _work_violations(world: _World, outcome: Outcome) -> None:
     world.work_problems.clear()
 
 
-def explore(seed: int, max_virtual_s: float = 12.0) -> Outcome:
-    """Generate schedule ``seed``, run it, and check it (module docstring)."""
+def explore(seed: int, max_virtual_s: float = 12.0, stop_after: int = 50) -> Outcome:
+    """Generate schedule ``seed``, run it, and check it (module docstring); stop early once ``stop_after``
+    promises are broken (a checker's own test needs only the first)."""
     world = _World(seed)
     for _ in range(world.rng.randint(2, 6)):
         world.join()
@@ -296,12 +297,12 @@ def explore(seed: int, max_virtual_s: float = 12.0) -> Outcome:
             next_event_ms = now_ms + world.rng.choice([world.rng.uniform(50, 700), world.rng.uniform(700, 4000)])
         since = _check(world, now_ms, since, outcome)
         _work_violations(world, outcome)
-        if len(outcome.violations) >= 50:
+        if len(outcome.violations) >= stop_after:
             break
     # Liveness: heal, let it settle, and ask every component for its one stable leader.
     world.net.heal()
     settle_until = now_ms + SETTLE_MS
-    while now_ms < settle_until and len(outcome.violations) < 50:
+    while now_ms < settle_until and len(outcome.violations) < stop_after:
         now_ms += CHECK_EVERY_MS
         world.net.run_until(int(now_ms * MS))
         since = _check(world, now_ms, since, outcome)
