@@ -90,3 +90,24 @@ def random_scenario(
         for i, name in enumerate(member_names)
     )
     return Scenario(name="random", horizon=horizon, members=members, structure=structure)
+
+
+def side_by_side(scenarios: list[Scenario]) -> tuple[Scenario, list[slice]]:
+    """Scenarios of one horizon and no events as one scenario, each its own network that hears no other, and
+    the columns of each in its trajectory. A step of the array simulator is a few numpy calls whatever the
+    size, so a dozen small scenarios run in about the time of one; each sees the same law on the same graph
+    (its sums are the same terms, maybe added in another order: equal up to rounding)."""
+    import dataclasses
+
+    assert len({s.horizon for s in scenarios}) == 1 and not any(s.events for s in scenarios)
+    members: list[MemberSpec] = []
+    structure: dict[str, frozenset[str]] = {}
+    columns: list[slice] = []
+    for number, scenario in enumerate(scenarios):
+        tag = f"s{number}"
+        columns.append(slice(len(members), len(members) + len(scenario.members)))
+        members += [dataclasses.replace(m, name=f"{tag}.{m.name}", network=tag) for m in scenario.members]
+        structure.update({f"{tag}.{name}": frozenset(f"{tag}.{j}" for j in linked)
+                          for name, linked in scenario.structure.items()})
+    return Scenario(name="side-by-side", horizon=scenarios[0].horizon, members=tuple(members),
+                    structure=structure), columns

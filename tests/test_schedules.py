@@ -23,15 +23,16 @@ from leader_elect.record.writer import Recorder
 from leader_elect.sim.schedules import explore
 from leader_elect.sim.virtual import Network, VirtualNet
 
-#: The suite's seeds: 36 (about 30 s on this 2-core machine); ``--run-slow`` adds seeds 36-299. The explorer
-#: itself is exercised at scale by benchmarks/schedules.py, which runs other seeds on every core for as long as
-#: it is given (it prints how many), and is the place to look for a rare schedule.
-SEEDS, SLOW_SEEDS = range(36), range(36, 300)
+#: The suite's seeds: 24 (about 20 s of one core here), in four blocks so the workers share them; ``--run-slow``
+#: adds seeds 24-299. The explorer itself is exercised at scale by benchmarks/schedules.py, which runs other
+#: seeds on every core for as long as it is given (about 300 a minute here; it prints how many), and is the
+#: place to look for a rare schedule.
+SEEDS, SLOW_SEEDS = range(24), range(24, 300)
 
 
-@pytest.mark.parametrize("block", range(3))
+@pytest.mark.parametrize("block", range(4))
 def test_no_schedule_breaks_a_promise(block: int) -> None:
-    _no_failing([s for s in SEEDS if s % 3 == block])
+    _no_failing([s for s in SEEDS if s % 4 == block])
 
 
 @pytest.mark.slow
@@ -82,8 +83,10 @@ def test_the_checker_catches_a_readout_that_names_passing_values(monkeypatch: py
         return candidate if candidate >= 1 else None
 
     monkeypatch.setattr(member_module.Member, "_confirmed", sloppy)
-    # The first of 40 seeds whose schedule breaks a readout promise (explored one by one: usually within a few).
-    caught = next((o for o in (explore(seed, stop_after=1) for seed in range(40))
+    # The first of 40 seeds whose schedule breaks a readout promise, explored one by one and each only until its
+    # first broken promise. Seeds 21 and 29 (a leader crashes) catch it today, so they go first; the others
+    # keep the test as strong if the schedules' generator changes.
+    caught = next((o for o in (explore(seed, stop_after=1) for seed in (21, 29, *range(40)))
                    if {v.kind for v in o.violations} & {"departed", "not-minimum", "split"}), None)
     assert caught is not None, "a readout this sloppy must be caught"
 

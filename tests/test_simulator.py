@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import random_scenario
+from conftest import random_scenario, side_by_side
 
 from leader_elect.core import law
 from leader_elect.core.excitation import Constant, HalfWaveSine, Harmonic, RectifiedSine, SquareWave
@@ -69,3 +69,13 @@ def test_a_block_of_gains_is_exactly_the_gains_one_iteration_at_a_time(signals: 
     block = bank.gains(995, 1400)
     one_by_one = np.array([bank.gain(t) for t in range(995, 1400)])
     assert block.shape == one_by_one.shape and np.array_equal(block, one_by_one)
+
+
+def test_scenarios_side_by_side_run_as_each_runs_alone() -> None:
+    """The theorem tests run several scenarios as one (conftest.side_by_side): each as if alone."""
+    scenarios = [random_scenario(np.random.default_rng(seed), SquareWave(5e-3, 7, 0.4), start=start, horizon=3000)
+                 for seed, start in ((1, "below"), (2, "above"), (3, "random"))]
+    union, columns = side_by_side(scenarios)
+    together = simulate(union).x
+    for scenario, where in zip(scenarios, columns, strict=True):
+        assert np.allclose(together[:, where], simulate(scenario).x, rtol=1e-12, atol=1e-12)

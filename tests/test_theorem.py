@@ -11,7 +11,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from conftest import random_scenario
+from conftest import random_scenario, side_by_side
 
 from leader_elect.core.excitation import Constant, Harmonic, SquareWave
 from leader_elect.core.scenario import Event, Scenario
@@ -42,17 +42,20 @@ def test_claim1_finite_time_lower_bound_and_holders_exact(start: str, seed: int)
         assert np.all(tail[:, i] == mstar), "a minimum holder is not pinned at exactly M*"
 
 
-@pytest.mark.parametrize("start", STARTS)
-@pytest.mark.parametrize("seed", [4, 5])
-def test_claim2_error_shrinks_with_amplitude(start: str, seed: int) -> None:
-    errors = []
+def test_claim2_error_shrinks_with_amplitude() -> None:
+    """For every start and seed (run side by side: conftest.side_by_side) the settled error shrinks with h."""
+    cases = [(start, seed) for start in STARTS for seed in (4, 5)]
+    errors: dict[tuple[str, int], list[float]] = {case: [] for case in cases}
     for amplitude in (3e-2, 3e-3, 3e-4):
-        rng = np.random.default_rng(seed)
-        scenario = random_scenario(rng, Constant(amplitude), start=start, horizon=int(12 / amplitude) + 2000)
-        trajectory = simulate(scenario)
-        errors.append(float(np.max(np.abs(trajectory.x[-200:] - _mstar(scenario)))))
-    assert errors[0] > errors[1] > errors[2], errors
-    assert errors[2] < 0.05 * errors[0]
+        scenarios = [random_scenario(np.random.default_rng(seed), Constant(amplitude), start=start,
+                                     horizon=int(12 / amplitude) + 2000) for start, seed in cases]
+        union, columns = side_by_side(scenarios)
+        x = simulate(union).x
+        for case, scenario, where in zip(cases, scenarios, columns, strict=True):
+            errors[case].append(float(np.max(np.abs(x[-200:, where] - _mstar(scenario)))))
+    for case, (large, middle, small) in errors.items():
+        assert large > middle > small, (case, errors[case])
+        assert small < 0.05 * large, (case, errors[case])
 
 
 def _time_to_band(trajectory, mstar: float, band: float) -> int:  # noqa: ANN001
@@ -89,15 +92,19 @@ def test_harmonic_convergence_time_grows_with_start() -> None:
     assert times[0] < times[1] < times[2], times
 
 
-@pytest.mark.parametrize("start", STARTS)
-@pytest.mark.parametrize("seed", [10, 11])
-def test_claim5_harmonic_converges_exactly(start: str, seed: int) -> None:
-    rng = np.random.default_rng(seed)
-    scenario = random_scenario(rng, Harmonic(float(rng.uniform(0.5, 2.0))), start=start, horizon=100_000)
-    trajectory = simulate(scenario)
-    error = np.max(np.abs(trajectory.x - _mstar(scenario)), axis=1)
-    assert error[-1] < 1e-3 * _mstar(scenario)
-    assert error[-1] < error[25_000] < error[5_000]
+def test_claim5_harmonic_converges_exactly() -> None:
+    """For every start and seed (run side by side: conftest.side_by_side), slowly but to M* itself."""
+    cases = [(start, seed) for start in STARTS for seed in (10, 11)]
+    scenarios = []
+    for start, seed in cases:
+        rng = np.random.default_rng(seed)
+        scenarios.append(random_scenario(rng, Harmonic(float(rng.uniform(0.5, 2.0))), start=start, horizon=100_000))
+    union, columns = side_by_side(scenarios)
+    x = simulate(union).x
+    for case, scenario, where in zip(cases, scenarios, columns, strict=True):
+        error = np.max(np.abs(x[:, where] - _mstar(scenario)), axis=1)
+        assert error[-1] < 1e-3 * _mstar(scenario), case
+        assert error[-1] < error[25_000] < error[5_000], case
 
 
 def test_max_consensus_fails_after_an_increase() -> None:
