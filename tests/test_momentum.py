@@ -7,7 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest import random_scenario
+from conftest import random_scenario, side_by_side
 
 from leader_elect.core.config import MemberConfig
 from leader_elect.core.errors import ParameterError
@@ -88,20 +88,22 @@ def test_a_restarted_member_that_is_not_the_leader_leaves_the_others_stable(dead
         assert others_unsettled > 50
 
 
-@pytest.mark.parametrize("start", ["below", "above", "consensual", "random"])
-@pytest.mark.parametrize("seed", [21, 22, 23])
 @pytest.mark.parametrize("design", [DESIGN, DEFAULT_MOMENTUM])
-def test_global_attractiveness_from_any_state(start: str, seed: int, design: Momentum) -> None:
-    """Theorem 1 claim 1, and a right readout, for the adaptive design from adversarial starts."""
-    rng = np.random.default_rng(seed)
-    scenario = random_scenario(rng, design, start=start, horizon=6000)
-    trajectory = simulate(scenario)
-    mstar = min(m.M for m in scenario.members)
-    tail = trajectory.x[-500:]
-    assert np.all(tail >= mstar - 1e-9)
-    holders = [i for i, m in enumerate(scenario.members) if m.M == mstar]
-    assert np.all(tail[:, holders] == mstar)
-    assert np.all(np.floor(tail + 1e-9) == mstar), float(np.max(tail - mstar))
+def test_global_attractiveness_from_any_state(design: Momentum) -> None:
+    """Theorem 1 claim 1, and a right readout, for the adaptive design from adversarial starts: every start
+    and seed, run side by side (conftest.side_by_side)."""
+    cases = [(start, seed) for start in ("below", "above", "consensual", "random") for seed in (21, 22, 23)]
+    scenarios = [random_scenario(np.random.default_rng(seed), design, start=start, horizon=6000)
+                 for start, seed in cases]
+    union, columns = side_by_side(scenarios)
+    x = simulate(union).x
+    for case, scenario, where in zip(cases, scenarios, columns, strict=True):
+        mstar = min(m.M for m in scenario.members)
+        tail = x[-500:, where]
+        assert np.all(tail >= mstar - 1e-9), case
+        holders = [i for i, m in enumerate(scenario.members) if m.M == mstar]
+        assert np.all(tail[:, holders] == mstar), case
+        assert np.all(np.floor(tail + 1e-9) == mstar), (case, float(np.max(tail - mstar)))
 
 
 def test_member_with_momentum_is_deterministic_and_climbs_fast() -> None:
