@@ -21,13 +21,14 @@ def _root() -> None:
     """Dynamic leader election by minimum sharing (the paper's excited update)."""
 
 
-def _parameter(option: Opt) -> inspect.Parameter:
+def _parameter(option: Opt, env: bool) -> inspect.Parameter:
     """``option`` as typer reads a parameter: its annotation says the type, its default the declaration."""
     kind: Any = option.value_type
     annotation = list[kind] if option.many else (kind | None if option.may_be_none else kind)
     default = [] if option.many else option.default
     declared = typer.Argument(default, help=option.help) if option.flag is None else \
-        typer.Option(default, option.flag, help=option.help, min=option.minimum)
+        typer.Option(default, option.flag, help=option.help, min=option.minimum,
+                     envvar=option.env_name if env else None)
     return inspect.Parameter(option.name, inspect.Parameter.KEYWORD_ONLY, default=declared, annotation=annotation)
 
 
@@ -39,7 +40,7 @@ def _callback(command: Command) -> Callable[..., None]:
             values["command"] = list(context.args) if "--" in sys.argv[1:] else None
         command.call(values)
 
-    parameters = [_parameter(option) for option in command.options]
+    parameters = [_parameter(option, command.env) for option in command.options]
     if command.after_dashes:
         parameters.insert(0, inspect.Parameter("ctx", inspect.Parameter.KEYWORD_ONLY, annotation=typer.Context))
     callback.__signature__ = inspect.Signature(parameters)  # type: ignore[attr-defined]

@@ -41,7 +41,13 @@ CONTROL = (
 )
 
 MEMBER_OPTIONS = (
-    Opt("member_id", "--id", "str", None, "This member's ID: an integer >= 1 (lowest leads)."),
+    Opt("member_id", "--id", "str", None, "This member's ID: an integer >= 1 (lowest leads).",
+        excludes=("id_from_hostname", "id_offset")),
+    Opt("id_from_hostname", "--id-from-hostname", "bool", False, "Take the ID from this host's name as a "
+        "StatefulSet names its pods, NAME-N: N + --id-offset ($HOSTNAME, else the system's host name).",
+        excludes=("member_id",)),
+    Opt("id_offset", "--id-offset", "int", None, "Added to the N of --id-from-hostname (default 1: pod 0 gets ID "
+        "1), so the priority order stays yours."),
     Opt("bind", "--bind", "str", None, "Endpoint to serve peers and clients, tcp://HOST:PORT."),
     Opt("peer", "--peer", "str", None, "A current member to join through (repeatable).", many=True),
     Opt("tick_ms", "--tick-ms", "float", None, f"Tick period in milliseconds (default {defaults.TICK_MS:g})."),
@@ -82,14 +88,16 @@ RUN_OPTIONS = (
 
 MEMBERS = (
     Command(("member",), "member:member", "Run one member daemon until SIGTERM/SIGINT (then BYE to every "
-            "neighbour, exit 0).", MEMBER_OPTIONS),
+            "neighbour, exit 0). Every option can also come from the environment, LEADER_ELECT_<OPTION> "
+            "(LEADER_ELECT_TICK_MS): the command line wins over the environment, which wins over --config.",
+            MEMBER_OPTIONS, env=True),
     Command(("run",), "member:run", "A member that runs `-- CMD ARGS...` only while it is the stable leader.\n\n"
             "Started when it becomes the stable leader and no earlier leader's command can still be alive, SIGTERM "
             "(then SIGKILL after --grace-s) when it stops being the leader, leaves or is stopped; started again when "
             "leadership returns. Its supervisor kills it if this member stalls for longer than --lease-ms. The "
             "command gets LEADER_ELECT_MEMBER, LEADER_ELECT_LEADER and LEADER_ELECT_GENERATION (a fencing token); "
             "it dies with the member, even on kill -9. The member exits 0, or 1 if the command had to be killed.",
-            (*RUN_OPTIONS, *MEMBER_OPTIONS), after_dashes=True),
+            (*RUN_OPTIONS, *MEMBER_OPTIONS), after_dashes=True, env=True),
 )
 
 CLUSTERS = (

@@ -15,8 +15,9 @@ if TYPE_CHECKING:
     from ..node.settings import DaemonSettings
 
 
-def member(member_id: str | None, bind: str | None, peer: list[str], tick_ms: float | None,
-           detect_ms: float | None, rest_ms: float | None, config: Path | None, log_dir: Path,
+def member(member_id: str | None, id_from_hostname: bool, id_offset: int | None, bind: str | None,
+           peer: list[str], tick_ms: float | None, detect_ms: float | None, rest_ms: float | None,
+           config: Path | None, log_dir: Path,
            state_dir: Path | None, no_record: bool, run_id: str | None, name: str | None, quiet: bool,
            drop_probability: float | None, delay_ms: float | None, keys: Path | None, log_max_bytes: str | None,
            log_max_age: str | None, advertise: str | None, metrics_port: int | None, metrics_host: str | None,
@@ -28,12 +29,15 @@ def member(member_id: str | None, bind: str | None, peer: list[str], tick_ms: fl
 
     try:
         values = load_config_file(config) if config is not None else {}
-        overrides = {"id": member_id, "bind": bind, "tick_ms": tick_ms, "detect_ms": detect_ms, "rest_ms": rest_ms,
+        overrides = {"id": member_id, "id_from_hostname": id_from_hostname or None, "id_offset": id_offset,
+                     "bind": bind, "tick_ms": tick_ms, "detect_ms": detect_ms, "rest_ms": rest_ms,
                      "peers": peer or None,
                      "drop_probability": drop_probability, "delay_ms": delay_ms, "keys": keys,
                      "metrics_port": metrics_port, "metrics_host": metrics_host, "log_format": log_format,
                      "log_max_bytes": log_max_bytes, "log_max_age": log_max_age, "advertise": advertise,
                      "state_dir": state_dir}
+        if (member_id is not None) != bool(id_from_hostname):  # one way to the ID given here: it beats the file's
+            values.pop("id_from_hostname" if member_id is not None else "id", None)
         values.update({k: v for k, v in overrides.items() if v is not None})
         settings = build_settings(values)
     except SettingsError as error:

@@ -9,6 +9,7 @@ bad value) it leaves to typer (``app``), which prints its usual help or error fr
 from __future__ import annotations
 
 import argparse
+import os
 from typing import Any
 
 from .commands import find
@@ -33,18 +34,43 @@ def _at_least(option: Opt):  # noqa: ANN202
     return convert
 
 
-def _add(parser: argparse.ArgumentParser, option: Opt) -> None:
+#: What an option of an ``env`` command holds when the command line did not give it.
+_UNSET: Any = object()
+
+
+def _add(parser: argparse.ArgumentParser, option: Opt, unset: bool) -> None:
+    """``option`` as argparse reads it; with ``unset``, its default is _UNSET so the environment can fill it."""
     convert = _at_least(option) if option.minimum is not None else option.value_type
+    default = _UNSET if unset else ([] if option.many else option.default)
     if option.flag is None:
         parser.add_argument(option.name, type=convert)
     elif option.kind == "bool":
-        parser.add_argument(option.flag, dest=option.name, action="store_true")
-    elif option.many:
-        parser.add_argument(option.flag, dest=option.name, type=convert, action="append", default=[])
+        parser.add_argument(option.flag, dest=option.name, action="store_true", default=default)
+    elif option.many:  # argparse appends to a list default: start from None and fill in after
+        parser.add_argument(option.flag, dest=option.name, type=convert, action="append", default=None)
     elif option.default is REQUIRED:
         parser.add_argument(option.flag, dest=option.name, type=convert, required=True)
     else:
-        parser.add_argument(option.flag, dest=option.name, type=convert, default=option.default)
+        parser.add_argument(option.flag, dest=option.name, type=convert, default=default)
+
+
+#: How click reads a flag from the environment (BoolParamType), so both paths read it alike.
+_TRUE, _FALSE = {"1", "true", "t", "yes", "y", "on"}, {"0", "false", "f", "no", "n", "off"}
+
+
+def _from_env(option: Opt) -> Any:
+    """``option``'s value in the environment, converted as typer would; None if unset or empty (click's rule);
+    ValueError if it does not convert (typer then says which variable)."""
+    text = os.environ.get(option.env_name)
+    if not text:
+        return None
+    if option.kind == "bool":
+        word = text.strip().lower()
+        if word not in _TRUE | _FALSE:
+            raise ValueError(text)
+        return word in _TRUE
+    convert = _at_least(option) if option.minimum is not None else option.value_type
+    return [convert(part) for part in text.split()] if option.many else convert(text)
 
 
 def parser_for(command: Command) -> argparse.ArgumentParser:
@@ -52,7 +78,7 @@ def parser_for(command: Command) -> argparse.ArgumentParser:
     parser = _Parser(prog=f"leader-elect {' '.join(command.words)}", add_help=False, exit_on_error=False,
                      allow_abbrev=False)
     for option in command.options:
-        _add(parser, option)
+        _add(parser, option, command.env)
     return parser
 
 
@@ -64,11 +90,24 @@ def values(command: Command, argv: list[str]) -> dict[str, Any] | None:
         argv, command_line = argv[:split], argv[split + 1:]
     try:
         parsed = vars(parser_for(command).parse_args(argv))
-    except (argparse.ArgumentError, _NotOurs):
+        _fill_unset(command, parsed)
+    except (argparse.ArgumentError, _NotOurs, ValueError):
         return None
     if command.after_dashes:
         parsed["command"] = command_line
     return parsed
+
+
+def _fill_unset(command: Command, parsed: dict[str, Any]) -> None:
+    """Options the command line did not give: the environment's value (``env`` commands, unless the command
+    line gave an option that excludes it), else the default."""
+    given = [o for o in command.options if o.flag is not None and parsed[o.name] not in (_UNSET, None)]
+    excluded = {name for option in given for name in option.excludes} if command.env else set()
+    for option in command.options:
+        value = parsed[option.name]
+        if value is _UNSET or (option.many and value is None):
+            from_env = _from_env(option) if command.env and option.name not in excluded else None
+            parsed[option.name] = from_env if from_env is not None else ([] if option.many else option.default)
 
 
 def run(argv: list[str]) -> bool:

@@ -12,6 +12,9 @@ from typing import Any, NamedTuple
 #: The default of an option that must be given (typer's ``...``).
 REQUIRED: Any = ...
 
+#: Options of a command with ``env`` also come from ``LEADER_ELECT_<OPTION>`` (``--tick-ms``: LEADER_ELECT_TICK_MS).
+ENV_PREFIX = "LEADER_ELECT_"
+
 #: The value types an option may have: what argparse converts with and typer annotates with.
 KINDS: dict[str, type] = {"str": str, "int": int, "float": float, "Path": Path, "bool": bool}
 
@@ -26,6 +29,9 @@ class Opt(NamedTuple):
     help: str = ""
     many: bool = False  # repeatable: a list, [] when absent
     minimum: int | None = None
+    #: Options that set the same thing another way (``--id``, ``--id-from-hostname``): given on the command
+    #: line, this one keeps their values out of the environment (the command line wins as a whole).
+    excludes: tuple[str, ...] = ()
 
     @property
     def value_type(self) -> type:
@@ -34,6 +40,11 @@ class Opt(NamedTuple):
     @property
     def may_be_none(self) -> bool:
         return self.default is None and not self.many
+
+    @property
+    def env_name(self) -> str:
+        """The environment variable this option is read from when the command line does not give it."""
+        return ENV_PREFIX + (self.flag or self.name).lstrip("-").upper().replace("-", "_")
 
 
 class Command(NamedTuple):
@@ -45,6 +56,7 @@ class Command(NamedTuple):
     help: str
     options: tuple[Opt, ...] = ()
     after_dashes: bool = False  # `run`: a command follows ``--``, handed to the body as ``command``
+    env: bool = False  # its options also come from the environment (ENV_PREFIX): command line > env > rest
 
     def function(self) -> Callable[..., None]:
         module, name = self.body.split(":")

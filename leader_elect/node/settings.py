@@ -1,4 +1,5 @@
-"""Member settings: built-in defaults < config file (TOML) < command-line flags.
+"""Member settings: built-in defaults < config file (TOML) < environment (LEADER_ELECT_<OPTION>) < command-line
+flags (the CLI merges the last two: cli/parse.py).
 
 The defaults are justified by simulation in docs/OPERATIONS.md (``leader-elect tune``
 reproduces them); every value is checked here so a bad setting stops the daemon at
@@ -34,8 +35,11 @@ CONFIG_KEYS = {
     "id", "bind", "peers", "tick_ms", "mu", "kappa", "h", "staleness_ticks", "detect_ms", "window", "hello_every",
     "initial_estimate", "listen_ticks", "isolation_ticks", "drop_probability", "delay_ms", "fault_seed",
     "keys", "metrics_port", "metrics_host", "log_format", "log_max_bytes", "log_max_age", "advertise", "rest_ms",
-    "state_dir",
+    "state_dir", "id_from_hostname", "id_offset",
 }
+
+#: A StatefulSet's pod names: NAME-ORDINAL (the host name's first label).
+_ORDINAL = re.compile(r"^.+-([0-9]+)$")
 
 
 
@@ -110,13 +114,44 @@ def rest_from(values: dict[str, Any], tick_ms: float) -> int | None:
     return max(1, round(rest_ms / tick_ms))
 
 
+def host_name() -> str:
+    """This host's name as a pod sees its own: $HOSTNAME (Kubernetes sets it), else the system's."""
+    import os
+    import socket
+
+    return os.environ.get("HOSTNAME") or socket.gethostname()
+
+
+def id_from_hostname(hostname: str, offset: Any) -> int:
+    """A StatefulSet pod's ID: the ordinal N of NAME-N (first label of the host name) plus ``offset``."""
+    if isinstance(offset, bool) or not isinstance(offset, int) or offset < 0:
+        raise SettingsError(f"id_offset must be an integer >= 0, got {offset!r}")
+    match = _ORDINAL.match(hostname.split(".", 1)[0])
+    if match is None:
+        raise SettingsError(f"--id-from-hostname: host name {hostname!r} does not end in -N (a StatefulSet pod's "
+                            "ordinal, for example leader-elect-3)")
+    return parse_id(str(int(match[1]) + offset))
+
+
+def member_id_from(values: dict[str, Any]) -> int:
+    """The ID: ``id``, or from the host name with ``id_from_hostname`` (not both)."""
+    given = values.get("id") is not None
+    if values.get("id_from_hostname"):
+        if given:
+            raise SettingsError("give --id or --id-from-hostname, not both")
+        return id_from_hostname(host_name(), values.get("id_offset", 1))
+    if values.get("id_offset") is not None:
+        raise SettingsError("--id-offset goes with --id-from-hostname")
+    if not given:
+        raise SettingsError("a member needs --id or --id-from-hostname (or id in its config file)")
+    return parse_id(values["id"])
+
+
 def build_settings(values: dict[str, Any]) -> DaemonSettings:
     """Merge, check and freeze the settings of one member."""
-    if "id" not in values or values["id"] is None:
-        raise SettingsError("a member needs --id (or id in its config file)")
+    member_id = member_id_from(values)
     if not values.get("bind"):
         raise SettingsError("a member needs --bind tcp://HOST:PORT (or bind in its config file)")
-    member_id = parse_id(values["id"])
     bind = check_endpoint(values["bind"], "--bind")
     peers = tuple(check_endpoint(p, "--peer") for p in values.get("peers") or ())
     tick_ms = values.get("tick_ms", DEFAULT_TICK_MS)
