@@ -4,6 +4,7 @@ not fully understand goes to typer; no command loads typer to run."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -112,3 +113,33 @@ def test_no_command_loads_typer_or_click_to_run() -> None:
              "print(sorted(m for m in ('typer', 'click', 'rich', 'numpy') if m in sys.modules))")
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60, check=True)
     assert done.stdout.strip() == "[]"
+
+
+def test_the_version_is_the_packages_on_both_paths() -> None:
+    from importlib.metadata import version
+
+    import leader_elect
+
+    for argv in (["--version"], ["--version", "--help"]):  # the second is typer's (an eager option)
+        done = subprocess.run([sys.executable, "-m", "leader_elect", *argv], capture_output=True, text=True,
+                              timeout=60)
+        assert done.returncode == 0 and done.stdout.strip() == f"leader-elect {leader_elect.__version__}"
+    assert version("leader_elect") == leader_elect.__version__  # pyproject reads it from the package
+
+
+def test_the_shell_completes_commands_and_options_from_the_one_table() -> None:
+    script = Path(sys.executable).parent / "leader-elect"
+    if not script.exists():
+        pytest.skip(f"{script} is not installed (pip install -e . makes it)")
+
+    def complete(words: str) -> list[str]:
+        env = {**os.environ, "_LEADER_ELECT_COMPLETE": "complete_bash", "COMP_WORDS": words,
+               "COMP_CWORD": str(len(words.split()) - 1)}
+        done = subprocess.run([str(script)], capture_output=True, text=True, timeout=60, env=env)
+        assert done.returncode == 0, done.stderr
+        return done.stdout.split()
+
+    assert complete("leader-elect sta") == ["status"]
+    assert "--id-from-hostname" in complete("leader-elect member --id")
+    shown = subprocess.run([str(script), "--show-completion", "bash"], capture_output=True, text=True, timeout=60)
+    assert shown.returncode == 0 and "_LEADER_ELECT_COMPLETE=complete_bash" in shown.stdout

@@ -10,9 +10,12 @@ import sys
 
 
 def main() -> None:
+    import os
+
     from . import parse
 
-    if parse.run(sys.argv[1:]):
+    completing = any(name.startswith("_") and name.endswith("_COMPLETE") for name in os.environ)
+    if not completing and parse.run(sys.argv[1:]):  # a shell asking for completions asks typer
         return
     from .app import app
 

@@ -13,11 +13,20 @@ import typer
 from .commands import COMMANDS, GROUPS
 from .spec import Command, Opt
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, help="Dynamic leader election by minimum sharing.")
+app = typer.Typer(no_args_is_help=True, help="Dynamic leader election by minimum sharing.")
+
+
+def _version(shown: bool) -> None:
+    if shown:
+        from .common import say, version_line
+
+        say(version_line())
+        raise typer.Exit()
 
 
 @app.callback()
-def _root() -> None:
+def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                       help="Print the version and exit.")) -> None:
     """Dynamic leader election by minimum sharing (the paper's excited update)."""
 
 

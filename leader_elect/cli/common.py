@@ -32,6 +32,12 @@ def emit(data: Any, as_json: bool, text: str | None = None, indent: int | None =
     return as_json
 
 
+def version_line() -> str:
+    from .. import __version__
+
+    return f"leader-elect {__version__}"
+
+
 def say(text: str, err: bool = False) -> None:
     print(text, file=sys.stderr if err else sys.stdout, flush=err)
 

@@ -112,6 +112,11 @@ def _fill_unset(command: Command, parsed: dict[str, Any]) -> None:
 
 def run(argv: list[str]) -> bool:
     """Run ``argv`` if it is a command this path knows in full; False to leave it to typer."""
+    if argv == ["--version"]:
+        from .common import say, version_line
+
+        say(version_line())
+        return True
     command = find(argv)
     options = argv[:argv.index("--")] if "--" in argv else argv  # what follows "--" is `run`'s command's
     if command is None or any(a in ("--help", "-h") or a.startswith("--help") for a in options):
