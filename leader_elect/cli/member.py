@@ -44,6 +44,9 @@ def member(member_id: str | None, id_from_hostname: bool, id_offset: int | None,
         fail(str(error))
     import zmq
 
+    from ..node.systemd import Notifier
+
+    notifier = Notifier.from_environment()  # first, so that no child of ours (`run`'s) inherits systemd's socket
     factory = None
     if not no_record:
         from ..record.writer import Recorder
@@ -75,7 +78,7 @@ def member(member_id: str | None, id_from_hostname: bool, id_offset: int | None,
 
             metrics = MetricsServer(settings.metrics_port, settings.metrics_host)
         daemon = MemberDaemon.from_settings(
-            settings, quiet=quiet, recorder_factory=factory, metrics=metrics, job=job,
+            settings, quiet=quiet, recorder_factory=factory, metrics=metrics, job=job, notifier=notifier,
             state_dir=settings.state_dir or (log_dir / "state" if job is not None else None))
         if job is not None:
             job.log = daemon._log  # the member's own log says what happened to the command

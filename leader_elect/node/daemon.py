@@ -53,6 +53,7 @@ from .eventlog import EventLog
 from .faults import FaultInjector
 from .job import LeaderJob, NoJob
 from .state import GenerationFile
+from .systemd import Notifier
 from .transport import Transport
 
 if TYPE_CHECKING:  # prometheus-client is imported only by a member that serves metrics
@@ -74,6 +75,12 @@ def _unanswered(payload: list[bytes]) -> bool:
     return len(payload) >= 2 and bytes(payload[1]) in UNANSWERED_TYPES
 
 
+def status_line(readout: Any) -> str:
+    """The leader view in one line, for systemd's STATUS= (``systemctl status`` shows it)."""
+    who = f"leader {readout.leader}" if readout.leader is not None else "no leader yet"
+    return f"{who}, {readout.state}{' (this member leads)' if readout.is_leader else ''}"
+
+
 class NoMetrics:
     """The metrics of a member run without ``--metrics-port``: nothing served."""
 
@@ -89,7 +96,7 @@ class MemberDaemon:
     def from_settings(cls, settings: DaemonSettings, **parts: Any) -> MemberDaemon:
         """The daemon of ``settings`` (node/settings.py: a config file, the command line or the API's dict, checked):
         the one place that turns them into a daemon. ``parts``: what the caller adds (``context``, ``quiet``,
-        ``recorder_factory``, ``metrics``, ``job``, ``on_leader_change``; a ``state_dir`` of its own)."""
+        ``recorder_factory``, ``metrics``, ``job``, ``on_leader_change``, ``notifier``; a ``state_dir`` of its own)."""
         parts.setdefault("state_dir", settings.state_dir)
         return cls(settings.config, settings.bind, settings.peers, settings.tick_ms, faults=settings.faults,
                    keys=settings.keys, log_format=settings.log_format, **parts)
@@ -101,7 +108,7 @@ class MemberDaemon:
                  log_format: str = "text", metrics: MetricsServer | None = None,
                  job: LeaderJob | None = None,
                  on_leader_change: Callable[[dict[str, Any]], None] | None = None,
-                 state_dir: str | os.PathLike | None = None) -> None:
+                 state_dir: str | os.PathLike | None = None, notifier: Notifier | None = None) -> None:
         # Ticks on the wire count from this process's start, in ticks of wall-clock time, so that they
         # continue above those of any earlier process of this member (MemberConfig.tick_epoch).
         config = replace(config, tick_epoch=int(time.time() * 1000.0 / tick_ms))
@@ -110,6 +117,7 @@ class MemberDaemon:
         if self.generations is not None:
             config = replace(config, generation_floor=max(config.generation_floor, self.generations.load()))
         self.member = Member(config, seeds)
+        self.notifier = notifier or Notifier()  # systemd's (node/systemd.py): silent unless it asked
         self.seeds = set(self.member.seeds)
         self.neighbours: set[str] = set()  # kept from the member's events, for the transport
         self.bind = bind
@@ -179,8 +187,10 @@ class MemberDaemon:
                 # Resting, it sleeps the whole rest: waking for each message cost a third more CPU
                 # at rest, and bought little (docs/OPERATIONS.md, "Rest"). A lost link ends it.
                 next_tick = last_tick + elapsed * self.tick_s
-                ready = self.transport.wait(next_tick)
+                ping = self.notifier.next_ping()  # the watchdog's ping is due even in a long rest
+                ready = self.transport.wait(next_tick if ping is None else min(next_tick, ping))
                 now = time.monotonic()
+                self.notifier.ping(now)
                 if now - self._loop_at > stall_s:  # we did not run: what we believe may be that old
                     self._resume(now - self._loop_at, now)
                 self._loop_at = now
@@ -200,6 +210,7 @@ class MemberDaemon:
                     self.tick_lag_s = now - next_tick
                     step = self._feed(Tick(elapsed))
                     self.ticks += 1
+                    self.notifier.update(status_line(step.readout))
                     self._follow_job(step.readout.is_leader, now)
                     self.control.due(now)
                     if self.ticks % METRICS_EVERY_TICKS == 0:
@@ -210,6 +221,7 @@ class MemberDaemon:
                     if now - last_tick > defaults.MAX_LAG_TICKS * self.tick_s:  # far behind: skip, do not burst
                         self.late_ticks += 1
                         last_tick = now
+            self.notifier.stopping()
             step = self._feed(Leave())
             byes = sum(1 for _, message in step.sends if type(message) is Bye)  # rules 8: a last ESTIMATE first
             self._log(f"leaving: BYE to {byes} neighbour(s)", "leaving")
@@ -259,6 +271,7 @@ class MemberDaemon:
             self.generations.close()
         self.metrics.close()
         self.metrics = NoMetrics()
+        self.notifier.close()
         self.sink.close()
         self.sink = self.control.sink = self.driver.sink = NullSink()
 
