@@ -674,3 +674,21 @@ def test_after_a_failover_the_rises_clear_the_climbers_old_news_sooner_from_rule
     to 150 ms more on this graph, benchmarks/virtual_failover.py). Deterministic: virtual time."""
     before, after = _failovers_ms(6, 3), _failovers_ms(7, 3)
     assert max(after) < min(before), (before, after)
+
+
+def test_new_seeds_get_a_hello_at_once_and_old_ones_none_more() -> None:
+    """SetSeeds (what --peers-dns found): HELLO now to seeds that are new and not neighbours, never to
+    ourselves; a seed no longer listed is no longer greeted every hello_every ticks."""
+    from leader_elect.core.inputs import SetSeeds, read_input
+
+    own = "tcp://127.0.0.1:7001"
+    member = Member(MemberConfig(3, own, hello_every=5), ("tcp://127.0.0.1:7002",))
+    member.step(SetSeeds(("tcp://127.0.0.1:7002",)))
+    step = member.step(SetSeeds((own, "tcp://127.0.0.1:7003", "tcp://127.0.0.1:7002", "tcp://127.0.0.1:7003")))
+    assert [(to, type(m).__name__) for to, m in step.sends] == [("tcp://127.0.0.1:7003", "Hello")]
+    assert member.seeds == ("tcp://127.0.0.1:7003", "tcp://127.0.0.1:7002")
+    member.step(SetSeeds(("tcp://127.0.0.1:7003",)))
+    greeted = {to for _ in range(12) for to, m in member.tick().sends if type(m).__name__ == "Hello"}
+    assert greeted == {"tcp://127.0.0.1:7003"}
+    value = SetSeeds(("tcp://a:1", "tcp://b:2"))
+    assert read_input({"kind": value.kind, **value.details()}) == value  # as recorded, as replayed

@@ -50,6 +50,12 @@ MEMBER_OPTIONS = (
         "1), so the priority order stays yours."),
     Opt("bind", "--bind", "str", None, "Endpoint to serve peers and clients, tcp://HOST:PORT."),
     Opt("peer", "--peer", "str", None, "A current member to join through (repeatable).", many=True),
+    Opt("peers_dns", "--peers-dns", "str", None, "More seeds from DNS, NAME[:PORT]: NAME's A records (or, for "
+        "_service._proto.NAME, its SRV records), looked up again every --peers-dns-every-s (a headless Service; "
+        "PORT defaults to --bind's)."),
+    Opt("peers_dns_server", "--peers-dns-server", "str", None, "The DNS server to ask, IPv4[:PORT] (default: the "
+        "system's, /etc/resolv.conf)."),
+    Opt("peers_dns_every_s", "--peers-dns-every-s", "float", None, "Seconds between DNS lookups (default 5)."),
     Opt("tick_ms", "--tick-ms", "float", None, f"Tick period in milliseconds (default {defaults.TICK_MS:g})."),
     Opt("detect_ms", "--detect-ms", "float", None, "Failure detection: drop a neighbour silent this many "
         "milliseconds (default staleness_ticks x tick, 250)."),

@@ -16,7 +16,8 @@ if TYPE_CHECKING:
 
 
 def member(member_id: str | None, id_from_hostname: bool, id_offset: int | None, bind: str | None,
-           peer: list[str], tick_ms: float | None, detect_ms: float | None, rest_ms: float | None,
+           peer: list[str], peers_dns: str | None, peers_dns_server: str | None, peers_dns_every_s: float | None,
+           tick_ms: float | None, detect_ms: float | None, rest_ms: float | None,
            config: Path | None, log_dir: Path,
            state_dir: Path | None, no_record: bool, run_id: str | None, name: str | None, quiet: bool,
            drop_probability: float | None, delay_ms: float | None, keys: Path | None, log_max_bytes: str | None,
@@ -30,8 +31,9 @@ def member(member_id: str | None, id_from_hostname: bool, id_offset: int | None,
     try:
         values = load_config_file(config) if config is not None else {}
         overrides = {"id": member_id, "id_from_hostname": id_from_hostname or None, "id_offset": id_offset,
-                     "bind": bind, "tick_ms": tick_ms, "detect_ms": detect_ms, "rest_ms": rest_ms,
-                     "peers": peer or None,
+                     "bind": bind, "peers_dns": peers_dns, "peers_dns_server": peers_dns_server,
+                     "peers_dns_every_s": peers_dns_every_s, "tick_ms": tick_ms, "detect_ms": detect_ms,
+                     "rest_ms": rest_ms, "peers": peer or None,
                      "drop_probability": drop_probability, "delay_ms": delay_ms, "keys": keys,
                      "metrics_port": metrics_port, "metrics_host": metrics_host, "log_format": log_format,
                      "log_max_bytes": log_max_bytes, "log_max_age": log_max_age, "advertise": advertise,

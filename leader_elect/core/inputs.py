@@ -100,8 +100,20 @@ class WorkStopped:
         return None
 
 
-Input = Start | Tick | Receive | LinkLost | SetId | Leave | Resume | WorkStopped
-INPUT_TYPES: tuple[type, ...] = (Start, Tick, Receive, LinkLost, SetId, Leave, Resume, WorkStopped)
+@dataclass(frozen=True, slots=True)
+class SetSeeds:
+    """The peers to say HELLO to while they are not neighbours are now these (the daemon's ``--peer``
+    seeds and what ``--peers-dns`` resolves to, looked up again every few seconds)."""
+
+    seeds: tuple[str, ...]
+    kind: ClassVar[str] = "set-seeds"
+
+    def details(self) -> dict[str, Any] | None:
+        return {"seeds": list(self.seeds)}
+
+
+Input = Start | Tick | Receive | LinkLost | SetId | Leave | Resume | WorkStopped | SetSeeds
+INPUT_TYPES: tuple[type, ...] = (Start, Tick, Receive, LinkLost, SetId, Leave, Resume, WorkStopped, SetSeeds)
 #: Every kind a recording may hold (record/writer.py's schema lists them from here).
 INPUT_KINDS: tuple[str, ...] = tuple(cls.kind for cls in INPUT_TYPES)
 
@@ -151,4 +163,6 @@ def read_input(record: dict[str, Any], legacy: bool = False) -> Input:
         return Resume(record["missed_ticks"])
     if kind == "work-stopped":
         return WorkStopped()
+    if kind == "set-seeds":
+        return SetSeeds(tuple(record["seeds"]))
     raise ValueError(f"unknown input kind {kind!r}")

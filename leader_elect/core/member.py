@@ -37,7 +37,7 @@ from typing import Any
 from . import defaults, law
 from .config import MemberConfig
 from .fencing import Fencing, HeldClaim
-from .inputs import Input, Leave, LinkLost, Receive, Resume, SetId, Start, Tick, WorkStopped
+from .inputs import Input, Leave, LinkLost, Receive, Resume, SetId, SetSeeds, Start, Tick, WorkStopped
 from .news import NEWS_BELIEF_PERIODS, NOTHING_KNOWN, Known, News, NewsReadout
 from .outputs import NO_LEADER, STABLE, MemberEvent, Step, TickRecord
 from .protocol import Advert, Bye, Estimate, EstimateV1, Hello, Message
@@ -156,6 +156,8 @@ class Member(NewsReadout, Fencing):
             return self.resume(value.missed_ticks)  # type: ignore[union-attr]
         if kind is WorkStopped:
             return self.work_stopped()
+        if kind is SetSeeds:
+            return self.set_seeds(value.seeds)  # type: ignore[union-attr]
         raise TypeError(f"not a member input: {value!r}")
 
     def start(self) -> Step:
@@ -372,6 +374,15 @@ class Member(NewsReadout, Fencing):
             self.duplicates.discard(endpoint)
             step.events.append(MemberEvent("neighbour-lost", {"endpoint": endpoint, "id": neighbour.id}))
         return self._done(step)
+
+    def set_seeds(self, seeds: tuple[str, ...]) -> Step:
+        """New seeds: HELLO now to those that are new and not yet neighbours (then every ``hello_every``
+        ticks while they are not); seeds no longer listed get no more HELLOs, and a neighbour among them
+        stays while it is heard."""
+        new = tuple(dict.fromkeys(s for s in seeds if s != self.config.endpoint))
+        added = [s for s in new if s not in self.seeds and s not in self.neighbours]
+        self.seeds = new
+        return self._done(Step(sends=[(seed, self._hello(reply=True)) for seed in added]))
 
     def set_id(self, new_id: int) -> Step:
         """Change M_i at run time; the estimate is clipped into the new [mu, M]."""

@@ -41,7 +41,7 @@ import zmq
 from ..core import defaults
 from ..core.config import MemberConfig
 from ..core.driver import Driver
-from ..core.inputs import Input, Leave, LinkLost, Receive, Resume, SetId, Start, Tick, WorkStopped
+from ..core.inputs import Input, Leave, LinkLost, Receive, Resume, SetId, SetSeeds, Start, Tick, WorkStopped
 from ..core.member import Member, woken_elapsed
 from ..core.outputs import MemberEvent, Step
 from ..core.protocol import Bye, ProtocolError, Reply, decode, encode_sends
@@ -49,6 +49,7 @@ from ..record.sink import NullSink, RecordingSink
 from ..record.writer import Recorder
 from .auth import CurveGuard, Guard, OpenDoor, Refusal
 from .control import Control
+from .discovery import DnsSeeds, Found
 from .eventlog import EventLog
 from .faults import FaultInjector
 from .job import LeaderJob, NoJob
@@ -96,8 +97,13 @@ class MemberDaemon:
     def from_settings(cls, settings: DaemonSettings, **parts: Any) -> MemberDaemon:
         """The daemon of ``settings`` (node/settings.py: a config file, the command line or the API's dict, checked):
         the one place that turns them into a daemon. ``parts``: what the caller adds (``context``, ``quiet``,
-        ``recorder_factory``, ``metrics``, ``job``, ``on_leader_change``, ``notifier``; a ``state_dir`` of its own)."""
+        ``recorder_factory``, ``metrics``, ``job``, ``on_leader_change``, ``notifier``, ``discovery``; a
+        ``state_dir`` of its own)."""
         parts.setdefault("state_dir", settings.state_dir)
+        if settings.peers_dns is not None:
+            name, port = settings.peers_dns
+            parts.setdefault("discovery", DnsSeeds(name, port, settings.bind, settings.peers_dns_every_s,
+                                                   settings.peers_dns_server))
         return cls(settings.config, settings.bind, settings.peers, settings.tick_ms, faults=settings.faults,
                    keys=settings.keys, log_format=settings.log_format, **parts)
 
@@ -108,7 +114,8 @@ class MemberDaemon:
                  log_format: str = "text", metrics: MetricsServer | None = None,
                  job: LeaderJob | None = None,
                  on_leader_change: Callable[[dict[str, Any]], None] | None = None,
-                 state_dir: str | os.PathLike | None = None, notifier: Notifier | None = None) -> None:
+                 state_dir: str | os.PathLike | None = None, notifier: Notifier | None = None,
+                 discovery: DnsSeeds | None = None) -> None:
         # Ticks on the wire count from this process's start, in ticks of wall-clock time, so that they
         # continue above those of any earlier process of this member (MemberConfig.tick_epoch).
         config = replace(config, tick_epoch=int(time.time() * 1000.0 / tick_ms))
@@ -119,6 +126,8 @@ class MemberDaemon:
         self.member = Member(config, seeds)
         self.notifier = notifier or Notifier()  # systemd's (node/systemd.py): silent unless it asked
         self.seeds = set(self.member.seeds)
+        self.static_seeds = self.member.seeds  # --peer: kept whatever DNS says
+        self.discovery = discovery  # --peers-dns (node/discovery.py): more seeds, looked up in a thread
         self.neighbours: set[str] = set()  # kept from the member's events, for the transport
         self.bind = bind
         self.tick_s = tick_ms / 1000.0
@@ -177,6 +186,8 @@ class MemberDaemon:
                   f"{', CURVE' if self.guard.keyed else ''})", "up", bind=self.bind)
         self.metrics.publish(self.metrics_snapshot())
         self._feed(Start())
+        if self.discovery is not None:
+            self.discovery.start()
         last_tick = time.monotonic()  # when the last tick was due
         elapsed = 1  # ticks from last_tick to the next one: the member's pace when it was due
         self._loop_at = time.monotonic()
@@ -211,6 +222,9 @@ class MemberDaemon:
                     step = self._feed(Tick(elapsed))
                     self.ticks += 1
                     self.notifier.update(status_line(step.readout))
+                    if self.discovery is not None:
+                        for found in self.discovery.take():
+                            self._discovered(found)
                     self._follow_job(step.readout.is_leader, now)
                     self.control.due(now)
                     if self.ticks % METRICS_EVERY_TICKS == 0:
@@ -265,7 +279,25 @@ class MemberDaemon:
         self._feed(Resume(missed))
         self._follow_job(False, now)
 
+    def _discovered(self, found: Found) -> None:
+        """What a DNS lookup found: the seeds are ours (with the --peer ones), or say why there are none."""
+        discovery = self.discovery
+        assert discovery is not None
+        name = discovery.name
+        if found.seeds is None:
+            self._log(f"peers-dns: {found.error}; trying again every {discovery.every_s:g} s, keeping the "
+                      f"{len(self.seeds)} seed(s) known", "peers-dns-failed", "warning", name=name)
+            return
+        self._log(f"peers-dns {name}: {list(found.seeds)}", "peers-dns", name=name, seeds=list(found.seeds))
+        before = self.seeds
+        self._feed(SetSeeds(tuple(dict.fromkeys((*self.static_seeds, *found.seeds)))))
+        self.seeds = set(self.member.seeds)
+        for endpoint in before - self.seeds - self.neighbours:  # no longer a seed nor a neighbour: hang up
+            self.transport.forget(endpoint)
+
     def close(self) -> None:
+        if self.discovery is not None:
+            self.discovery.close()
         self.transport.close()
         if self.generations is not None:
             self.generations.close()

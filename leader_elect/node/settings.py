@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import re
+import socket
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,7 +36,7 @@ CONFIG_KEYS = {
     "id", "bind", "peers", "tick_ms", "mu", "kappa", "h", "staleness_ticks", "detect_ms", "window", "hello_every",
     "initial_estimate", "listen_ticks", "isolation_ticks", "drop_probability", "delay_ms", "fault_seed",
     "keys", "metrics_port", "metrics_host", "log_format", "log_max_bytes", "log_max_age", "advertise", "rest_ms",
-    "state_dir", "id_from_hostname", "id_offset",
+    "state_dir", "id_from_hostname", "id_offset", "peers_dns", "peers_dns_server", "peers_dns_every_s",
 }
 
 #: A StatefulSet's pod names: NAME-ORDINAL (the host name's first label).
@@ -57,6 +58,11 @@ class DaemonSettings:
     retention: Retention = Retention()
     #: Where the member keeps its highest fencing generation between processes (node/state.py); None: not kept.
     state_dir: Path | None = None
+    #: Seeds from DNS (node/discovery.py): the name and the port its A records are reached at; None: none.
+    peers_dns: tuple[str, int] | None = None
+    #: The DNS server to ask (address, port); None: the system's (/etc/resolv.conf).
+    peers_dns_server: tuple[str, int] | None = None
+    peers_dns_every_s: float = 5.0
 
 
 SIZE_UNITS = {"": 1, "K": 1024, "M": 1024**2, "G": 1024**3, "T": 1024**4}
@@ -117,7 +123,6 @@ def rest_from(values: dict[str, Any], tick_ms: float) -> int | None:
 def host_name() -> str:
     """This host's name as a pod sees its own: $HOSTNAME (Kubernetes sets it), else the system's."""
     import os
-    import socket
 
     return os.environ.get("HOSTNAME") or socket.gethostname()
 
@@ -145,6 +150,43 @@ def member_id_from(values: dict[str, Any]) -> int:
     if not given:
         raise SettingsError("a member needs --id or --id-from-hostname (or id in its config file)")
     return parse_id(values["id"])
+
+
+_DNS_NAME = re.compile(r"^(?=.{1,253}$)[A-Za-z0-9_]([A-Za-z0-9_-]{0,62})(\.[A-Za-z0-9_]([A-Za-z0-9_-]{0,62}))*\.?$")
+
+
+def _port_of(text: str, what: str, example: str) -> int:
+    if not text.isdigit() or not 0 < int(text) < 65536:
+        raise SettingsError(f"{what}: the port must be in 1..65535 ({example}), got {text!r}")
+    return int(text)
+
+
+def dns_from(values: dict[str, Any], bind: str) -> tuple[tuple[str, int] | None, tuple[str, int] | None, float]:
+    """``peers_dns`` NAME[:PORT] (the port defaults to our own), ``peers_dns_server`` IPv4[:PORT] (default 53)
+    and ``peers_dns_every_s``, checked."""
+    every = values.get("peers_dns_every_s", 5.0)
+    if isinstance(every, bool) or not isinstance(every, (int, float)) or not 0.1 <= every <= 3600:
+        raise SettingsError(f"peers_dns_every_s must be a number of seconds in [0.1, 3600], got {every!r}")
+    text = values.get("peers_dns")
+    server_text = values.get("peers_dns_server")
+    if text is None:
+        if server_text is not None:
+            raise SettingsError("--peers-dns-server goes with --peers-dns")
+        return None, None, float(every)
+    name, _, port = str(text).partition(":")
+    if not _DNS_NAME.match(name):
+        raise SettingsError(f"peers_dns must be NAME[:PORT], a DNS name (example: leader-elect.default.svc:7700), "
+                            f"got {text!r}")
+    peers = name, _port_of(port, "peers_dns", "leader-elect.default.svc:7700") if port else int(bind.rpartition(":")[2])
+    server = None
+    if server_text is not None:
+        address, _, server_port = str(server_text).partition(":")
+        try:
+            socket.inet_aton(address)
+        except OSError:
+            raise SettingsError(f"peers_dns_server must be IPv4[:PORT], got {server_text!r}") from None
+        server = address, _port_of(server_port, "peers_dns_server", "10.0.0.10:53") if server_port else 53
+    return peers, server, float(every)
 
 
 def build_settings(values: dict[str, Any]) -> DaemonSettings:
@@ -200,6 +242,7 @@ def build_settings(values: dict[str, Any]) -> DaemonSettings:
     state_dir = values.get("state_dir")
     if state_dir is not None and (not isinstance(state_dir, (str, Path)) or not str(state_dir)):
         raise SettingsError(f"state_dir must be a directory path, got {state_dir!r}")
+    peers_dns, dns_server, dns_every = dns_from(values, bind)
     return DaemonSettings(config, bind, peers, float(tick_ms), faults, Path(keys) if keys is not None else None,
                           metrics_port, str(values.get("metrics_host", "127.0.0.1")), log_format, retention,
-                          Path(state_dir) if state_dir is not None else None)
+                          Path(state_dir) if state_dir is not None else None, peers_dns, dns_server, dns_every)
