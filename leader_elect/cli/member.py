@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import replace
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..core import defaults
@@ -15,42 +14,45 @@ if TYPE_CHECKING:
     from ..node.settings import DaemonSettings
 
 
-def member(member_id: str | None, id_from_hostname: bool, id_offset: int | None, bind: str | None,
-           peer: list[str], peers_dns: str | None, peers_dns_server: str | None, peers_dns_every_s: float | None,
-           tick_ms: float | None, detect_ms: float | None, rest_ms: float | None,
-           config: Path | None, log_dir: Path,
-           state_dir: Path | None, no_record: bool, run_id: str | None, name: str | None, quiet: bool,
-           drop_probability: float | None, delay_ms: float | None, keys: Path | None, log_max_bytes: str | None,
-           log_max_age: str | None, advertise: str | None, metrics_port: int | None, metrics_host: str | None,
-           log_format: str | None, leader_command: list[str] | None = None, grace_s: float = 5.0,
-           lease_ms: float | None = None) -> None:
-    """One member daemon (with ``leader_command``, `run`'s), until SIGTERM/SIGINT."""
+#: Member options kept under another name in a config file (node/settings.py, CONFIG_KEYS).
+CONFIG_NAMES = {"member_id": "id", "peer": "peers"}
+
+
+def settings_of(options: dict[str, Any]) -> DaemonSettings:
+    """The settings of a member started with ``options`` (its command line, the environment filled in): its
+    ``--config`` file's values, each replaced by an option that was given. SettingsError if refused."""
+    from ..node.settings import CONFIG_KEYS, build_settings, load_config_file
+
+    config = options.get("config")
+    values = load_config_file(config) if config is not None else {}
+    given = {CONFIG_NAMES.get(name, name): value for name, value in options.items()
+             if CONFIG_NAMES.get(name, name) in CONFIG_KEYS and value is not None and value is not False
+             and value != []}
+    if ("id" in given) != ("id_from_hostname" in given):  # one way to the ID given here: it beats the file's
+        values.pop("id_from_hostname" if "id" in given else "id", None)
+    values.update(given)
+    return build_settings(values)
+
+
+def member(leader_command: list[str] | None = None, grace_s: float = 5.0, lease_ms: float | None = None,
+           **options: Any) -> None:
+    """One member daemon with the options of cli/commands.py (with ``leader_command``, `run`'s), until
+    SIGTERM/SIGINT."""
     from ..node.daemon import MemberDaemon
-    from ..node.settings import SettingsError, build_settings, load_config_file
+    from ..node.settings import SettingsError
 
     try:
-        values = load_config_file(config) if config is not None else {}
-        overrides = {"id": member_id, "id_from_hostname": id_from_hostname or None, "id_offset": id_offset,
-                     "bind": bind, "peers_dns": peers_dns, "peers_dns_server": peers_dns_server,
-                     "peers_dns_every_s": peers_dns_every_s, "tick_ms": tick_ms, "detect_ms": detect_ms,
-                     "rest_ms": rest_ms, "peers": peer or None,
-                     "drop_probability": drop_probability, "delay_ms": delay_ms, "keys": keys,
-                     "metrics_port": metrics_port, "metrics_host": metrics_host, "log_format": log_format,
-                     "log_max_bytes": log_max_bytes, "log_max_age": log_max_age, "advertise": advertise,
-                     "state_dir": state_dir}
-        if (member_id is not None) != bool(id_from_hostname):  # one way to the ID given here: it beats the file's
-            values.pop("id_from_hostname" if member_id is not None else "id", None)
-        values.update({k: v for k, v in overrides.items() if v is not None})
-        settings = build_settings(values)
+        settings = settings_of(options)
     except SettingsError as error:
         fail(str(error))
+    log_dir, name, run_id = options["log_dir"], options["name"], options["run_id"]
     import zmq
 
     from ..node.systemd import Notifier
 
     notifier = Notifier.from_environment()  # first, so that no child of ours (`run`'s) inherits systemd's socket
     factory = None
-    if not no_record:
+    if not options["no_record"]:
         from ..record.writer import Recorder
 
         member_name = name or f"member-{settings.config.member_id}"
@@ -80,7 +82,7 @@ def member(member_id: str | None, id_from_hostname: bool, id_offset: int | None,
 
             metrics = MetricsServer(settings.metrics_port, settings.metrics_host)
         daemon = MemberDaemon.from_settings(
-            settings, quiet=quiet, recorder_factory=factory, metrics=metrics, job=job, notifier=notifier,
+            settings, quiet=options["quiet"], recorder_factory=factory, metrics=metrics, job=job, notifier=notifier,
             state_dir=settings.state_dir or (log_dir / "state" if job is not None else None))
         if job is not None:
             job.log = daemon._log  # the member's own log says what happened to the command
