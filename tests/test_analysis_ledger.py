@@ -93,6 +93,7 @@ def test_a_window_reports_only_what_happened_in_it(departed_run: Path) -> None:
     assert all(b["beliefs"][0]["from_s"] >= 4.5 for b in during["beliefs"])
 
 
+@pytest.mark.processes  # runs the leader-elect command as a process
 def test_the_cli_takes_a_window_in_seconds_or_as_a_wall_time(departed_run: Path, tmp_path: Path) -> None:
     from datetime import datetime
 

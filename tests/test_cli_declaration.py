@@ -99,6 +99,7 @@ BAD_INPUT = [(["member", "--tick-ms", "abc"], "--tick-ms"),
              (["leader", "--conn", "tcp://127.0.0.1:1"], "--conn")]
 
 
+@pytest.mark.processes  # runs the leader-elect command as a process
 @pytest.mark.parametrize("argv, message", BAD_INPUT)
 def test_bad_input_still_gets_a_clear_error_and_exit_2(argv: list[str], message: str, tmp_path: Path) -> None:
     done = subprocess.run([sys.executable, "-m", "leader_elect", *argv], capture_output=True, text=True,
@@ -107,6 +108,7 @@ def test_bad_input_still_gets_a_clear_error_and_exit_2(argv: list[str], message:
     assert message in done.stderr + done.stdout
 
 
+@pytest.mark.processes  # runs the leader-elect command as a process
 def test_no_command_loads_typer_or_click_to_run() -> None:
     probe = ("import sys\nfrom leader_elect.cli import commands, parse\n"
              "for command in commands.COMMANDS:\n    command.function()\n"
@@ -115,6 +117,7 @@ def test_no_command_loads_typer_or_click_to_run() -> None:
     assert done.stdout.strip() == "[]"
 
 
+@pytest.mark.processes  # runs the leader-elect command as a process
 def test_the_version_is_the_packages_on_both_paths() -> None:
     from importlib.metadata import version
 
@@ -127,6 +130,7 @@ def test_the_version_is_the_packages_on_both_paths() -> None:
     assert version("leader_elect") == leader_elect.__version__  # pyproject reads it from the package
 
 
+@pytest.mark.processes  # runs the leader-elect command as a process
 def test_the_shell_completes_commands_and_options_from_the_one_table() -> None:
     script = Path(sys.executable).parent / "leader-elect"
     if not script.exists():

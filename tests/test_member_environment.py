@@ -58,6 +58,7 @@ def test_both_paths_read_the_environment_alike_and_the_command_line_wins(monkeyp
     assert ran is not None and ran["quiet"] is True and ran["command"] == ["true"]
 
 
+@pytest.mark.processes  # runs the leader-elect command as a process
 @pytest.mark.parametrize("name, value", [("LEADER_ELECT_TICK_MS", "fast"), ("LEADER_ELECT_QUIET", "maybe")])
 def test_a_bad_value_in_the_environment_names_its_variable(name: str, value: str, tmp_path: Path) -> None:
     assert parse.values(MEMBER, []) is not None

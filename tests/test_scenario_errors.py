@@ -45,6 +45,7 @@ CASES = {
 }
 
 
+@pytest.mark.processes  # runs the leader-elect command as a process
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_bad_scenario_is_one_line_naming_file_member_rule(tmp_path: Path, case: str) -> None:
     text, fragments = CASES[case]
@@ -61,6 +62,7 @@ def test_bad_scenario_is_one_line_naming_file_member_rule(tmp_path: Path, case: 
         assert fragment in lines[0], lines[0]
 
 
+@pytest.mark.processes  # runs the leader-elect command as a process
 def test_good_scenario_runs(tmp_path: Path) -> None:
     path = tmp_path / "good.toml"
     path.write_text(GOOD)
@@ -69,6 +71,7 @@ def test_good_scenario_runs(tmp_path: Path) -> None:
     assert result.returncode == 0, result.stderr
 
 
+@pytest.mark.processes  # runs the leader-elect command as a process
 def test_missing_file_is_exit_2(tmp_path: Path) -> None:
     result = subprocess.run([sys.executable, "-m", "leader_elect", "simulate", str(tmp_path / "nope.toml")],
                             capture_output=True, text=True, timeout=60)

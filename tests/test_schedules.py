@@ -91,6 +91,7 @@ def test_the_checker_catches_a_readout_that_names_passing_values(monkeypatch: py
     assert caught is not None, "a readout this sloppy must be caught"
 
 
+@pytest.mark.processes  # runs the leader-elect command as a process
 def test_the_cli_runs_schedules_and_names_the_replay_command() -> None:
     result = subprocess.run([sys.executable, "-m", "leader_elect", "explore", "--seeds", "3", "--first", "11",
                              "--json", "--verbose"], capture_output=True, text=True, timeout=120)
