@@ -5,9 +5,9 @@ restarting anyone.
 
 A lookup can block for seconds, so it runs in a thread of its own; the daemon's loop takes the results
 (``take``) and hands the member the seeds as an input (``SetSeeds``), which the recording keeps, so a
-replay needs no DNS. A name that does not resolve is reported and tried again; the last seeds found are
-kept meanwhile. The member's own address (its ``--bind``, and this host's addresses at that port) is
-left out. AAAA records are not used: the transport speaks IPv4.
+replay needs no DNS. A name that does not resolve, or names no member but this one, is reported and tried
+again; the last seeds found are kept meanwhile. The member's own address (its ``--bind``, and this host's
+addresses at that port) is left out. AAAA records are not used: the transport speaks IPv4.
 """
 
 from __future__ import annotations
@@ -98,9 +98,10 @@ class DnsSeeds:
         resolver = self._resolver()
         while not self._stop.is_set():
             try:
-                seeds = tuple(s for s in lookup(resolver, self.name, self.port) if s not in own)
-                found = Found(seeds) if seeds or self.name.startswith("_") else \
-                    Found(None, f"{self.name} has no A record")
+                every = lookup(resolver, self.name, self.port)
+                seeds = tuple(s for s in every if s not in own)
+                found = Found(seeds) if seeds else \
+                    Found(None, f"{self.name} names only this member" if every else f"{self.name} has no record")
             except dns.exception.DNSException as error:
                 found = Found(None, f"{self.name} does not resolve: {type(error).__name__}: {error}")
             self.lookups += 1
