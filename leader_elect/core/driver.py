@@ -48,10 +48,13 @@ class Driver:
         run through the member, and its Step recorded."""
         self.seq += 1
         seq = self.seq
+        sink = self.sink
+        if sink is NO_SINK:  # nothing recorded (the virtual network's members, mostly): not even the details
+            return self.member.step(value)
         if record is not None:
             record(seq)
         else:
-            self.sink.input(seq, value.kind, value.details())
+            sink.input(seq, value.kind, value.details())
         step = self.member.step(value)
-        self.sink.step(seq, step)
+        sink.step(seq, step)
         return step

@@ -27,7 +27,7 @@ from ..core.driver import Sink as RecorderSink
 from ..core.inputs import Input, Leave, LinkLost, Receive, Resume, SetId, Start, Tick, WorkStopped
 from ..core.member import Member, woken_elapsed
 from ..core.outputs import Readout, Step
-from ..core.protocol import Message, decode, encode_sends
+from ..core.protocol import Message, decode, encode, encode_sends
 
 
 class Sink(RecorderSink, Protocol):
@@ -49,6 +49,8 @@ class Network:
 
 
 NEVER = 2**63
+#: The frames of a message on a virtual network where no member records and none decodes.
+NOT_ENCODED: list[bytes] = []
 
 
 @dataclass
@@ -118,6 +120,7 @@ class VirtualNet:
         self.work_stop_ns = int(work_stop_ms * 1e6)
         self.on_work_start = on_work_start
         self.works: list[Work] = []
+        self._recorded = False  # a member with a sink: every delivery then carries its frames
 
     def clock_ns(self) -> int:
         return self.now_ns
@@ -136,6 +139,7 @@ class VirtualNet:
         tick_ns = int(tick_ms * 1e6)
         config = replace(config, tick_epoch=self.now_ns // tick_ns)
         sink = None if sink_for is None else sink_for(config)
+        self._recorded = self._recorded or sink is not None
         node = Node(Member(config, seeds), tick_ns, sink, routing_id=self.rng.randbytes(5))
         previous = self.nodes.get(config.endpoint)
         node.generation = previous.generation + 1 if previous else 0
@@ -281,6 +285,8 @@ class VirtualNet:
 
     def _deliver(self, node: Node, sender: bytes, message: Message, frames: list[bytes]) -> None:
         self.delivered += 1
+        if frames is NOT_ENCODED and (self.decode_on_delivery or node.sink is not None):
+            frames = encode(message)  # sent before anyone recorded: made now, the same bytes
         if self.decode_on_delivery:
             message = decode(frames)
         sink = node.sink
@@ -296,8 +302,13 @@ class VirtualNet:
         recorded), then its sends on the virtual wire."""
         step = node.driver.feed(value, record)
         node.readout = step.readout
-        for endpoint, message, frames in encode_sends(step.sends):
-            self._send(node, endpoint, message, frames)
+        if step.sends:
+            if self.decode_on_delivery or self._recorded:
+                for endpoint, message, frames in encode_sends(step.sends):
+                    self._send(node, endpoint, message, frames)
+            else:  # nobody reads the frames (no recorder, no decoding): they are not made
+                for endpoint, message in step.sends:
+                    self._send(node, endpoint, message, NOT_ENCODED)
         return step
 
     def _send(self, sender: Node, endpoint: str, message: Message, frames: list[bytes]) -> None:
