@@ -103,11 +103,13 @@ class VirtualNet:
     decode_on_delivery = False
 
     def __init__(self, seed: int, network: Network | None = None, wake_on_input: bool = False,
-                 work_stop_ms: float = 0.0, on_work_start: Callable[[Work], None] | None = None) -> None:
+                 work_stop_ms: float = 0.0, on_work_start: Callable[[Work], None] | None = None,
+                 count_bytes: bool = False) -> None:
         """``wake_on_input``: a message or ID change that ends a member's rest brings its tick forward to
         the next whole tick; False (the daemon's way): a resting member sleeps its whole rest unless a
         link it holds is lost. ``work_stop_ms``: how long a member's work takes to stop once asked;
-        ``on_work_start``: told of each work as it starts (``works`` keeps them all)."""
+        ``on_work_start``: told of each work as it starts (``works`` keeps them all); ``count_bytes``: encode
+        every message and count its bytes (``bytes_sent``), as a benchmark asks."""
         self.rng = random.Random(seed)
         self.wake_on_input = wake_on_input
         self.network = network or Network()
@@ -117,10 +119,11 @@ class VirtualNet:
         self._queue: list[tuple[int, int, str, str, Any]] = []
         self._order = 0
         self.delivered = self.lost = self.duplicated = 0
+        self.rounds = self.sent = self.bytes_sent = 0  # ticks run; messages and bytes put on the wire
         self.work_stop_ns = int(work_stop_ms * 1e6)
         self.on_work_start = on_work_start
         self.works: list[Work] = []
-        self._recorded = False  # a member with a sink: every delivery then carries its frames
+        self._recorded = count_bytes  # a member with a sink (or bytes to count): every message is encoded
 
     def clock_ns(self) -> int:
         return self.now_ns
@@ -226,6 +229,7 @@ class VirtualNet:
                 if (generation, token) != (node.generation, node.token):
                     continue
                 elapsed = node.elapsed
+                self.rounds += 1
                 self._feed(node, Tick(elapsed))
                 if node.sink is not None:
                     node.sink.maybe_flush()
@@ -312,6 +316,8 @@ class VirtualNet:
         return step
 
     def _send(self, sender: Node, endpoint: str, message: Message, frames: list[bytes]) -> None:
+        self.sent += 1
+        self.bytes_sent += sum(len(frame) for frame in frames)  # 0 for frames NOT_ENCODED
         network = self.network
         if frozenset((sender.member.config.endpoint, endpoint)) in self.cut or self.rng.random() < network.loss:
             self.lost += 1
