@@ -221,7 +221,8 @@ class MemberDaemon:
                     self.tick_lag_s = now - next_tick
                     step = self._feed(Tick(elapsed))
                     self.ticks += 1
-                    self.notifier.update(status_line(step.readout))
+                    if self.notifier.enabled:
+                        self.notifier.update(status_line(step.readout))
                     if self.discovery is not None:
                         for found in self.discovery.take():
                             self._discovered(found)
