@@ -130,7 +130,14 @@ def test_members_find_each_other_through_dns_records_that_change(zone: tuple[Zon
         one = cluster.add(1)
         records.set_service([four, two, one])
         cluster.wait_for_leader(1)
-        assert 1 in {n["id"] for n in client.status(four.endpoint)["neighbours"]}
+        status = client.status(four.endpoint)
+        assert 1 in {n["id"] for n in status["neighbours"]}
+        assert sorted(status["seeds"]) == sorted([two.endpoint, one.endpoint])
+        assert status["peers_dns"]["name"] == SERVICE and status["peers_dns"]["lookups"] >= 3
+        assert status["peers_dns"]["error"] is None
+        text = subprocess.run([sys.executable, "-m", "leader_elect", "status", "--connect", four.endpoint],
+                              capture_output=True, text=True, timeout=60)
+        assert text.returncode == 0 and f"seeds from DNS {SERVICE}" in text.stdout
         for member in (one, two, four):  # SIGTERM: each closes its recording (a kill -9 loses its tail)
             assert member.signal(signal.SIGTERM, timeout=60) == 0
     handed = [item["seeds"] for file in sorted(tmp_path.rglob(f"m{four.port}*.mcap"))

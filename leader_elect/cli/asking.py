@@ -66,6 +66,12 @@ def status(endpoint: str, as_json: bool, timeout: float, keys: Path | None, key_
         say("  joining quietly: waiting for a neighbour's estimate to start from (docs/OPERATIONS.md)")
     if view.get("pace_ticks", 1) > 1:  # older members do not report it
         say(f"  resting: a round every {view['pace_ticks']} ticks until something moves (docs/OPERATIONS.md)")
+    dns = view.get("peers_dns")  # older members do not report it
+    if dns is not None:
+        say(f"  seeds from DNS {dns['name']} (every {dns['every_s']:g} s, {dns['lookups']} lookups)"
+            + (f": {dns['error']}" if dns["error"] else ""))
+    if view.get("seeds"):
+        say(f"  seeds: {', '.join(view['seeds'])}")
     for n in view["neighbours"]:
         estimate = "-" if n["estimate"] is None else f"{n['estimate']:.6g}"
         say(f"  neighbour {n['id']:>6} at {n['endpoint']}: estimate {estimate}, age {n['age_ms']:.0f} ms")

@@ -108,6 +108,8 @@ class Control:
                 "back_to": self.stepped_down[0], "s_left": max(0.0, self.stepped_down[1] - time.monotonic())},
             "uptime_s": extras["uptime_s"],
             "watchers": len(self.watchers),
+            "seeds": extras["seeds"],
+            "peers_dns": extras["peers_dns"],
         }
 
     def push(self, reply: Reply) -> None:

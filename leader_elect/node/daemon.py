@@ -128,6 +128,7 @@ class MemberDaemon:
         self.seeds = set(self.member.seeds)
         self.static_seeds = self.member.seeds  # --peer: kept whatever DNS says
         self.discovery = discovery  # --peers-dns (node/discovery.py): more seeds, looked up in a thread
+        self.dns_error: str | None = None  # why the last lookup found no seeds (None once one did)
         self.neighbours: set[str] = set()  # kept from the member's events, for the transport
         self.bind = bind
         self.tick_s = tick_ms / 1000.0
@@ -285,6 +286,7 @@ class MemberDaemon:
         discovery = self.discovery
         assert discovery is not None
         name = discovery.name
+        self.dns_error = found.error
         if found.seeds is None:
             self._log(f"peers-dns: {found.error}; trying again every {discovery.every_s:g} s, keeping the "
                       f"{len(self.seeds)} seed(s) known", "peers-dns-failed", "warning", name=name)
@@ -413,9 +415,12 @@ class MemberDaemon:
                 "log_files_removed": self.sink.files_removed}
 
     def _status_extras(self) -> dict[str, Any]:
+        dns = self.discovery
         return {"endpoint": self.bind, "tick_ms": self.tick_s * 1000.0, "recording": self.sink.state,
                 "counters": {**self.counters(), "injected_drops": self.faults.dropped},
-                "uptime_s": time.monotonic() - self.started_at}
+                "uptime_s": time.monotonic() - self.started_at, "seeds": sorted(self.member.seeds),
+                "peers_dns": None if dns is None else {"name": dns.name, "every_s": dns.every_s,
+                                                       "lookups": dns.lookups, "error": self.dns_error}}
 
     def status(self) -> dict[str, Any]:
         return self.control.status()
