@@ -55,7 +55,8 @@ MEMBER_OPTIONS = (
         "PORT defaults to --bind's)."),
     Opt("peers_dns_server", "--peers-dns-server", "str", None, "The DNS server to ask, IPv4[:PORT] (default: the "
         "system's, /etc/resolv.conf)."),
-    Opt("peers_dns_every_s", "--peers-dns-every-s", "float", None, "Seconds between DNS lookups (default 5)."),
+    Opt("peers_dns_every_s", "--peers-dns-every-s", "float", None,
+        f"Seconds between DNS lookups (default {defaults.PEERS_DNS_EVERY_S:g})."),
     Opt("tick_ms", "--tick-ms", "float", None, f"Tick period in milliseconds (default {defaults.TICK_MS:g})."),
     Opt("detect_ms", "--detect-ms", "float", None, "Failure detection: drop a neighbour silent this many "
         "milliseconds (default staleness_ticks x tick, 250)."),

@@ -25,7 +25,11 @@ class _Parser(argparse.ArgumentParser):
         raise _NotOurs(message)  # never print or exit here
 
 
-def _at_least(option: Opt):  # noqa: ANN202
+def _converter(option: Opt):  # noqa: ANN202
+    """How a value of ``option`` is read from text: its type, and for an integer with a minimum, that too."""
+    if option.minimum is None:
+        return option.value_type
+
     def convert(text: str) -> int:
         value = int(text)
         if value < option.minimum:  # type: ignore[operator]
@@ -40,7 +44,7 @@ _UNSET: Any = object()
 
 def _add(parser: argparse.ArgumentParser, option: Opt, unset: bool) -> None:
     """``option`` as argparse reads it; with ``unset``, its default is _UNSET so the environment can fill it."""
-    convert = _at_least(option) if option.minimum is not None else option.value_type
+    convert = _converter(option)
     default = _UNSET if unset else ([] if option.many else option.default)
     if option.flag is None:
         parser.add_argument(option.name, type=convert)
@@ -69,7 +73,7 @@ def _from_env(option: Opt) -> Any:
         if word not in _TRUE | _FALSE:
             raise ValueError(text)
         return word in _TRUE
-    convert = _at_least(option) if option.minimum is not None else option.value_type
+    convert = _converter(option)
     return [convert(part) for part in text.split()] if option.many else convert(text)
 
 

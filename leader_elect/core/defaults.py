@@ -72,6 +72,10 @@ NEWS_HOPS = 64
 #: rounding error below an integer ID still names that ID.
 READOUT_TOLERANCE = 1e-9
 
+#: Seconds between the DNS lookups of ``--peers-dns`` (node/discovery.py): members that come and go are
+#: found within this, and a resolver is asked a few times a minute per member.
+PEERS_DNS_EVERY_S = 5.0
+
 
 def candidate(x: float) -> int:
     """The leader an estimate names, before the readout's steadiness checks."""

@@ -17,7 +17,8 @@ import socket
 import threading
 from typing import NamedTuple
 
-DEFAULT_EVERY_S = 5.0
+from ..core import defaults
+
 LOOKUP_TIMEOUT_S = 2.0
 
 
@@ -68,7 +69,7 @@ def own_addresses(bind: str) -> set[str]:
 class DnsSeeds:
     """Looks NAME up every ``every_s`` in a daemon thread; the loop takes what changed with ``take``."""
 
-    def __init__(self, name: str, port: int, bind: str, every_s: float = DEFAULT_EVERY_S,
+    def __init__(self, name: str, port: int, bind: str, every_s: float = defaults.PEERS_DNS_EVERY_S,
                  server: tuple[str, int] | None = None) -> None:
         self.name, self.port, self.bind, self.every_s, self.server = name, port, bind, every_s, server
         self._results: queue.SimpleQueue[Found] = queue.SimpleQueue()

@@ -62,7 +62,7 @@ class DaemonSettings:
     peers_dns: tuple[str, int] | None = None
     #: The DNS server to ask (address, port); None: the system's (/etc/resolv.conf).
     peers_dns_server: tuple[str, int] | None = None
-    peers_dns_every_s: float = 5.0
+    peers_dns_every_s: float = defaults.PEERS_DNS_EVERY_S
 
 
 SIZE_UNITS = {"": 1, "K": 1024, "M": 1024**2, "G": 1024**3, "T": 1024**4}
@@ -164,7 +164,7 @@ def _port_of(text: str, what: str, example: str) -> int:
 def dns_from(values: dict[str, Any], bind: str) -> tuple[tuple[str, int] | None, tuple[str, int] | None, float]:
     """``peers_dns`` NAME[:PORT] (the port defaults to our own), ``peers_dns_server`` IPv4[:PORT] (default 53)
     and ``peers_dns_every_s``, checked."""
-    every = values.get("peers_dns_every_s", 5.0)
+    every = values.get("peers_dns_every_s", defaults.PEERS_DNS_EVERY_S)
     if isinstance(every, bool) or not isinstance(every, (int, float)) or not 0.1 <= every <= 3600:
         raise SettingsError(f"peers_dns_every_s must be a number of seconds in [0.1, 3600], got {every!r}")
     text = values.get("peers_dns")

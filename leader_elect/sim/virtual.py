@@ -317,7 +317,8 @@ class VirtualNet:
 
     def _send(self, sender: Node, endpoint: str, message: Message, frames: list[bytes]) -> None:
         self.sent += 1
-        self.bytes_sent += sum(len(frame) for frame in frames)  # 0 for frames NOT_ENCODED
+        if frames is not NOT_ENCODED:
+            self.bytes_sent += sum(len(frame) for frame in frames)
         network = self.network
         if frozenset((sender.member.config.endpoint, endpoint)) in self.cut or self.rng.random() < network.loss:
             self.lost += 1
