@@ -29,9 +29,10 @@ from typing import Any
 
 import zmq
 
+from .core.protocol import DEFAULT_ELECTION
 from .node.daemon import MemberDaemon
 from .node.settings import build_settings
-from .record.writer import Recorder
+from .record.writer import Recorder, recording_name
 
 log = logging.getLogger("leader_elect")
 _STOP = object()
@@ -43,10 +44,18 @@ class LeaderElection:
                  on_stopped_leading: Callable[[], Any] | None = None,
                  on_new_leader: Callable[[int], Any] | None = None,
                  record_to: str | Path | None = None, name: str | None = None,
-                 settings: dict[str, Any] | None = None, quiet: bool = True) -> None:
-        """``settings``: any key of a member config file (docs/OPERATIONS.md), e.g. ``{"tick_ms": 10}``;
-        ``record_to``: a directory to record into (``RECORD_TO/NAME.NNNN.mcap``), or None."""
-        values = {**(settings or {}), "id": member_id, "bind": bind, "peers": list(peers)}
+                 settings: dict[str, Any] | None = None, quiet: bool = True,
+                 election: str = DEFAULT_ELECTION) -> None:
+        """``member_id``: this member's ID in ``election`` (the one this object follows; the daemon may take part
+        in more, from ``settings``' ``elections`` and ``relays``). ``settings``: any key of a member config file
+        (docs/OPERATIONS.md), e.g. ``{"tick_ms": 10}``; ``record_to``: a directory to record into
+        (``RECORD_TO/NAME.NNNN.mcap``, and ``NAME.ELECTION.NNNN.mcap`` for a named election), or None."""
+        values = {**(settings or {}), "bind": bind, "peers": list(peers)}
+        if election == DEFAULT_ELECTION:
+            values["id"] = member_id
+        else:
+            values["elections"] = {election: member_id, **dict(values.get("elections") or {})}
+        self.election = election
         self.settings = build_settings(values)  # SettingsError (a ValueError) for bad input, before any thread
         self._callbacks = (on_started_leading, on_stopped_leading, on_new_leader)
         self._record_to = Path(record_to) if record_to is not None else None
@@ -68,7 +77,8 @@ class LeaderElection:
             directory, name = self._record_to, self._name
 
             def factory(header: dict) -> Recorder:
-                return Recorder(directory, name, directory.name, header, retention=self.settings.retention)
+                return Recorder(directory, recording_name(name, header), directory.name, header,
+                                retention=self.settings.retention)
 
         self._context = zmq.Context()
         settings = self.settings
@@ -127,7 +137,9 @@ class LeaderElection:
     # --- the member's thread and the callbacks' thread ---------------------------------
 
     def _on_change(self, view: dict[str, Any]) -> None:
-        """Called in the member's thread at every change of its readout: note it, hand it on."""
+        """Called in the member's thread at every change of a readout: note this election's, hand it on."""
+        if view.get("election", self.election) != self.election:
+            return
         with self._changed:
             self._view = {key: view.get(key) for key in ("leader", "state", "is_leader")}
             self._changed.notify_all()

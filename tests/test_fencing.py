@@ -1,4 +1,4 @@
-"""Rules 8, fencing (docs/SAFETY.md, "Never two at once"): the CLAIMS section of protocol v4, the claim
+"""Rules 8, fencing (docs/SAFETY.md, "Never two at once"): the claims in a recording, the claim
 gate, generations, a resume after a stall, and work that must stop before the next leader's starts,
 on real Member state machines over the virtual-time network (sim/virtual.py)."""
 
@@ -11,16 +11,10 @@ import pytest
 from leader_elect.core.config import MemberConfig
 from leader_elect.core.member import Member
 from leader_elect.core.protocol import (
-    CLAIM_FIELDS,
-    CLAIMS_HEAD,
     MAX_CLAIMS,
-    SECTION_CLAIMS,
-    SECTION_HEAD,
     Claim,
     Estimate,
     ProtocolError,
-    decode,
-    encode,
     from_body,
     json_body,
 )
@@ -38,37 +32,14 @@ def _estimate(generation: int = 0, claims: tuple[Claim, ...] = ()) -> Estimate:
 
 # --- the wire ------------------------------------------------------------------------
 
-def test_the_claims_section_round_trips_on_the_wire_and_in_a_recording() -> None:
+def test_the_claims_round_trip_in_a_recording() -> None:
+    """On the wire: tests/test_protocol_v5.py."""
     claims = (Claim(3, 9, 0, 7, 18), Claim(5, 2**40, 3, 6, 0))
     message = _estimate(7, claims)
-    decoded = decode(encode(message))
-    assert decoded == message and decoded.claims == claims and decoded.generation == 7
     rebuilt = from_body(Estimate, json.loads(json_body(message)))
     assert rebuilt == message and vars(rebuilt) == vars(message)
     plain = _estimate()
-    assert "claims" not in vars(plain) and decode(encode(plain)) == plain and plain != message
-
-
-def test_a_section_of_a_kind_not_known_is_skipped() -> None:
-    frame = encode(_estimate(7, (Claim(3, 9, 0, 7, 18),)))[0] + SECTION_HEAD.pack(99, 3) + b"new"
-    assert decode([frame]) == _estimate(7, (Claim(3, 9, 0, 7, 18),))
-
-
-@pytest.mark.parametrize(("tail", "reason"), [
-    (b"\x01", "section"),  # less than a head
-    (SECTION_HEAD.pack(SECTION_CLAIMS, 40) + b"x", "section"),  # a length beyond the frame
-    (SECTION_HEAD.pack(SECTION_CLAIMS, 3) + b"abc", "claims"),  # shorter than its own head
-    (SECTION_HEAD.pack(SECTION_CLAIMS, CLAIMS_HEAD.size + CLAIM_FIELDS.size) + CLAIMS_HEAD.pack(1, 2) +
-     CLAIM_FIELDS.pack(3, 1, 0, 1, 1), "claims"),  # two claims said, one there
-    (SECTION_HEAD.pack(SECTION_CLAIMS, CLAIMS_HEAD.size) + CLAIMS_HEAD.pack(2**60, 0), "generation"),
-    (SECTION_HEAD.pack(SECTION_CLAIMS, CLAIMS_HEAD.size + CLAIM_FIELDS.size) + CLAIMS_HEAD.pack(1, 1) +
-     CLAIM_FIELDS.pack(0, 1, 0, 1, 1), "id"),  # a claim by no member
-])
-def test_a_bad_claims_section_is_refused_with_its_reason(tail: bytes, reason: str) -> None:
-    frame = encode(_estimate())[0] + tail
-    with pytest.raises(ProtocolError) as error:
-        decode([frame])
-    assert error.value.reason == reason
+    assert "claims" not in vars(plain) and plain != message
 
 
 def test_too_many_claims_are_refused_from_a_recording_too() -> None:

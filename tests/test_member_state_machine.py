@@ -16,6 +16,7 @@ from leader_elect.core.outputs import ELECTING, STABLE
 from leader_elect.core.protocol import (
     TAG,
     TAG_V2,
+    Advert,
     Bye,
     Estimate,
     EstimateV1,
@@ -27,6 +28,7 @@ from leader_elect.core.protocol import (
     decode,
     encode,
     json_body,
+    member_messages,
 )
 from leader_elect.sim.members import MemoryNet as Net
 
@@ -212,10 +214,14 @@ def test_config_refuses_bad_values() -> None:
 
 
 def test_codec_round_trip() -> None:
-    for message in (Hello(3, A, True), Estimate(3, A, 17, 3.25), Bye(3, A), LeaderRequest(), SetIdRequest(8),
+    for message in (LeaderRequest(), LeaderRequest("backups"), SetIdRequest(8), SetIdRequest(8, "db.shard-2"),
                     Reply("leader", {"leader": 3, "nested": {"a": [1, 2]}})):
         frames = encode(message)
         assert frames[0].startswith(TAG) and decode(frames) == message
+    # a member's own peer messages go on the wire in the default election, and come back as they were
+    for message in (Hello(3, A, True), Estimate(3, A, 17, 3.25), Bye(3, A), Advert(3, A, 3, "http://a")):
+        frames = encode(message)
+        assert frames[0].startswith(TAG) and member_messages(decode(frames)) == [("default", message)]
 
 
 NEWS = b'"low": null, "low_from": 0, "low_tick": 0, "low_hops": 0, "ceiling": 0, "ceiling_tick": 0, "ceiling_hops": 0'
@@ -228,7 +234,8 @@ def estimate_body(head: bytes, news: bytes = NEWS) -> bytes:
 @pytest.mark.parametrize(("frames", "reason"), [
     ([TAG, b"ESTIMATE"], "frame-count"),
     ([b"LE/1", b"ESTIMATE", b'{"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1.0}'], "version"),
-    ([b"LE/5", b"HELLO", b"{}"], "version"),
+    ([b"LE/6", b"HELLO", b"{}"], "version"),
+    ([b"LE/4", b"HELLO", b'{"id": 1, "endpoint": "tcp://a:1", "reply": false}'], "version"),  # one election each
     ([b"LE/3", b"HELLO", b"{}"], "version"),  # protocol v3: before claims were fenced
     ([TAG_V2, b"HELLO", b'{"id": 1, "endpoint": "tcp://a:1", "reply": false}'], "version"),
     ([TAG, b"ESTIMATE", b"{}"], "frame-count"),
@@ -248,7 +255,13 @@ def estimate_body(head: bytes, news: bytes = NEWS) -> bytes:
                                       NEWS.replace(b'"ceiling": 0', b'"ceiling": 2.5'))], "ceiling"),
     ([TAG_V2, b"ESTIMATE", estimate_body(b'"id": 1, "endpoint": "tcp://a:1", "tick": 1, "x": 1',
                                       NEWS.replace(b'"low": null', b'"low": "1"'))], "low"),
-    ([TAG, b"HELLO", b'{"id": 1, "endpoint": "udp://a:1", "reply": false}'], "endpoint"),
+    ([TAG, b"HELLO", b'{"endpoint": "udp://a:1", "reply": false, "elections": {"default": 1}}'], "endpoint"),
+    ([TAG, b"HELLO", b'{"id": 1, "endpoint": "tcp://a:1", "reply": false}'], "fields"),  # a v4 body
+    ([TAG, b"HELLO", b'{"endpoint": "tcp://a:1", "reply": false, "elections": {}}'], "elections"),
+    ([TAG, b"HELLO", b'{"endpoint": "tcp://a:1", "reply": false, "elections": {"-x": 1}}'], "election"),
+    ([TAG, b"HELLO", b'{"endpoint": "tcp://a:1", "reply": false, "elections": {"a": 0}}'], "id"),
+    ([TAG, b"LEADER?", b'{"election": ""}'], "election"),
+    ([TAG, b"LEADER?", b'{"election": "a", "id": 1}'], "fields"),
     ([TAG, b"BYE", b'{"id": 1}'], "fields"),
     ([TAG, b"BYE", b"[]"], "json"),
     ([TAG, b"BYE", b"\xff"], "json"),
@@ -263,7 +276,8 @@ def test_strict_decoding(frames: list[bytes], reason: str) -> None:
 def test_replay_of_old_recordings_still_decodes_protocol_v1() -> None:
     v1 = [b"LE/1", b"ESTIMATE", b'{"id": 4, "endpoint": "tcp://a:1", "tick": 9, "x": 4.5}']
     assert decode(v1, legacy=True) == EstimateV1(4, "tcp://a:1", 9, 4.5)
-    assert decode(encode(Hello(4, A, True)), legacy=True) == Hello(4, A, True)
+    assert decode([b"LE/1", b"HELLO", b'{"id": 4, "endpoint": "tcp://a:1", "reply": true}'], legacy=True) == \
+        Hello(4, "tcp://a:1", True)
 
 
 def test_replay_of_old_recordings_still_decodes_protocol_v2_and_members_refuse_it() -> None:

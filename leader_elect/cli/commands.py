@@ -15,34 +15,53 @@ KEYS = Opt("keys", "--keys", "Path", None, "Key directory (members run with --ke
            "members' public keys.")
 KEY_NAME = Opt("key_name", "--key-name", "str", None, "Which client key in --keys (default: the only one).")
 CLIENT = (CONNECT, KEYS, KEY_NAME)
+ELECTION = Opt("election", "--election", "str", "default", "The election to ask about (a member may take part in "
+               "several: `status` lists them).")
 LOG_DIR = Opt("log_dir", "--log-dir", "Path", Path("logs"), "Folder for the run's member configs and logs.")
 
 CONTROL = (
     Command(("leader",), "asking:leader", "Print the leader as the member at ENDPOINT sees it.", (
-        *CLIENT, JSON,
+        *CLIENT, ELECTION, JSON,
         Opt("timeout", "--timeout", "float", None, "Seconds to wait for the member's reply (default 2), or with "
             "--wait for a stable leader (default 30)."),
         Opt("wait", "--wait", "bool", False, "Block until the member reports a stable leader (exit 1 if it does "
             "not within --timeout)."))),
     Command(("is-leader",), "asking:is_leader", "Exit 0 if the member at ENDPOINT is the stable leader, 1 if it is "
             "not, 2 for bad input, 3 if unreachable.", (
-                *CLIENT, TIMEOUT, Opt("quiet", "--quiet", "bool", False, "Print nothing; the exit code says it."))),
+                *CLIENT, ELECTION, TIMEOUT,
+                Opt("quiet", "--quiet", "bool", False, "Print nothing; the exit code says it."))),
     Command(("status",), "asking:status", "Neighbours with their last estimates and ages, parameters, message and "
             "reject counts.", (*CLIENT, JSON, TIMEOUT)),
     Command(("step-down",), "asking:step_down", "Make the member at ENDPOINT give up leadership for a while without "
             "leaving; then it returns.", (
-                *CLIENT, JSON, TIMEOUT,
+                *CLIENT, ELECTION, JSON, TIMEOUT,
                 Opt("for_s", "--for", "float", 30.0, "Seconds to stay out of the lead (at most a day)."))),
     Command(("set-id",), "asking:set_id", "Change the ID of the member at ENDPOINT at run time.", (
-        Opt("new_id", None, "str", REQUIRED, "The new ID, an integer >= 1."), *CLIENT, JSON, TIMEOUT)),
+        Opt("new_id", None, "str", REQUIRED, "The new ID, an integer >= 1."), *CLIENT, ELECTION, JSON, TIMEOUT)),
+    Command(("join-election",), "asking:join_election", "Make the member at ENDPOINT take part in election NAME "
+            "from now on, with ID (or as a relay: it carries the election's news, never leads it).", (
+                Opt("election", None, "str", REQUIRED, "The election's name."),
+                Opt("new_id", None, "str", REQUIRED, "The member's ID in it, an integer >= 1 (a relay's only "
+                    "names it)."),
+                Opt("relay", "--relay", "bool", False, "Only relay the election."), *CLIENT, JSON, TIMEOUT)),
+    Command(("leave-election",), "asking:leave_election", "Make the member at ENDPOINT leave election NAME (its "
+            "claim released, BYE in it to every neighbour) and keep its other elections.", (
+                Opt("election", None, "str", REQUIRED, "The election's name."), *CLIENT, JSON, TIMEOUT)),
     Command(("watch",), "asking:watch", "Stream leader changes of the member at ENDPOINT until interrupted.", (
-        *CLIENT, JSON, TIMEOUT,
+        *CLIENT, ELECTION, JSON, TIMEOUT,
         Opt("count", "--count", "int", 0, "Stop after this many changes (0: until interrupted)."))),
 )
 
 MEMBER_OPTIONS = (
     Opt("member_id", "--id", "str", None, "This member's ID: an integer >= 1 (lowest leads).",
         excludes=("id_from_hostname", "id_offset")),
+    Opt("elections", "--election", "str", None, "Take part in election NAME with ID, NAME=ID (repeatable; --id is "
+        "the ID in the election named default): each election elects its own minimum over the same links.",
+        many=True),
+    Opt("relays", "--relay", "str", None, "Relay election NAME, NAME=ID (repeatable): carry its news, never lead "
+        "it; the ID only names this member in it.", many=True),
+    Opt("advertise_in", "--advertise-in", "str", None, "What to advertise while leading election NAME, NAME=VALUE "
+        "(repeatable; --advertise is for every election).", many=True),
     Opt("id_from_hostname", "--id-from-hostname", "bool", False, "Take the ID from this host's name as a "
         "StatefulSet names its pods, NAME-N: N + --id-offset ($HOSTNAME, else the system's host name).",
         excludes=("member_id",)),
@@ -88,6 +107,8 @@ MEMBER_OPTIONS = (
 )
 
 RUN_OPTIONS = (
+    Opt("run_election", "--run-election", "str", None, "The election whose leader runs the command (default: the "
+        "default election, or the first --election)."),
     Opt("grace_s", "--grace-s", "float", 5.0, "Seconds between SIGTERM and SIGKILL when the command must stop."),
     Opt("lease_ms", "--lease-ms", "float", None, "The command's lease: its supervisor kills it unless this member "
         f"renews it within this many ms (default {defaults.LEASE_OF_STALENESS:g} x --detect-ms, 100)."),

@@ -77,9 +77,12 @@ def control_request(endpoint: str, message, timeout: float, keys: Path | None, k
 
     curve = client_keys(endpoint, keys, key_name)
     try:
-        return request(endpoint, message, timeout, curve)
+        reply = request(endpoint, message, timeout, curve)
     except Unreachable as error:
         fail(str(error), 1)
+    if reply.kind == "error" and reply.data.get("reason") == "election":  # not in it: say so, whatever was asked
+        fail(reply.data["error"], 1)
+    return reply
 
 
 def leader_line(view: dict) -> str:
@@ -87,7 +90,10 @@ def leader_line(view: dict) -> str:
     who = f"leader {leader}" if leader is not None else "no leader yet"
     me = f" (this member leads, generation {view.get('generation')})" if view.get("is_leader") else ""
     value = f", at {view['leader_value']}" if view.get("leader_value") else ""
-    return f"member {view['member']}: {who}{value}, {view['state']}, estimate {view['estimate']:.6g}{me}"
+    election = view.get("election", "default")
+    where = "" if election == "default" else f" in {election}"
+    role = "relay" if view.get("relay") else "member"
+    return f"{role} {view['member']}{where}: {who}{value}, {view['state']}, estimate {view['estimate']:.6g}{me}"
 
 
 def load_spec(spec: str) -> Scenario:

@@ -53,15 +53,16 @@ def member(leader_command: list[str] | None = None, grace_s: float = 5.0, lease_
     notifier = Notifier.from_environment()  # first, so that no child of ours (`run`'s) inherits systemd's socket
     factory = None
     if not options["no_record"]:
-        from ..record.writer import Recorder
+        from ..record.writer import Recorder, recording_name
 
-        member_name = name or f"member-{settings.config.member_id}"
+        member_name = name or f"member-{settings.election_specs()[0].member_id}"
         run = run_id or f"{time.strftime('%Y%m%d-%H%M%S')}-{member_name}"
         check_name(member_name, "--name")
         check_name(run, "--run-id")
 
         def factory(header: dict) -> Recorder:
-            return Recorder(log_dir / run, member_name, run, header, retention=settings.retention)
+            return Recorder(log_dir / run, recording_name(member_name, header), run, header,
+                            retention=settings.retention)
     from ..node.keys import KeyFileError
 
     job = None

@@ -11,6 +11,9 @@ from .protocol import MAX_HOLD_TICKS, check_advert
 from .protocol import MAX_ID as MAX_TICK
 from .rules import CURRENT_RULES, rules_of
 
+#: A relay's M_i (``MemberConfig.relay``): above every ID, so its estimate never bounds the election's.
+RELAY_CEILING = float(MAX_TICK)
+
 #: Rules 8: ticks added to a claim's hold beyond the holder's lease and rest: a supervisor woken late
 #: and the kill of the command's group (docs/SAFETY.md, "Never two at once").
 CLAIM_MARGIN_TICKS = 3
@@ -50,6 +53,10 @@ class MemberConfig:
     #: disk): a claim's generation is above it, so a restart of every member at once never issues a token
     #: lower than one a store has already accepted.
     generation_floor: int = 0
+    #: The member only relays this election (docs/ALGORITHM.md, "Relays"): it runs the law with M_i =
+    #: RELAY_CEILING, so the news crosses it, never sits at its ID, and so never leads; ``member_id`` only
+    #: names it among the election's members.
+    relay: bool = False
 
     def __post_init__(self) -> None:
         if isinstance(self.member_id, bool) or not isinstance(self.member_id, int) or self.member_id < 1:
@@ -73,6 +80,8 @@ class MemberConfig:
             except ValueError as error:
                 raise ValueError(f"advertise: {error}") from None
         rules_of(self.rules)  # ValueError for a revision that does not exist
+        if not isinstance(self.relay, bool):
+            raise ValueError(f"relay must be true or false, got {self.relay!r}")
         if self.initial_estimate is not None:
             law.check_estimate(str(self.member_id), self.initial_estimate)
         if isinstance(self.tick_epoch, bool) or not isinstance(self.tick_epoch, int) or \
@@ -95,6 +104,11 @@ class MemberConfig:
                 raise ValueError(f"rest_ticks {self.rest_ticks} is too long for staleness_ticks "
                                  f"{self.staleness_ticks}: a resting neighbour must be heard {heard} times before "
                                  f"it would be dropped (at most {self.staleness_ticks // heard})")
+
+    @property
+    def ceiling(self) -> float:
+        """M_i of the law: the ID, or a relay's RELAY_CEILING."""
+        return RELAY_CEILING if self.relay else float(self.member_id)
 
     @property
     def rest(self) -> int:
@@ -123,4 +137,5 @@ class MemberConfig:
             "rules": self.rules, "rest_ticks": self.rest_ticks, "tick_epoch": self.tick_epoch,
             **({} if self.work_lease_ticks is None else {"work_lease_ticks": self.work_lease_ticks}),
             **({"generation_floor": self.generation_floor} if self.generation_floor else {}),
+            **({"relay": True} if self.relay else {}),
         }

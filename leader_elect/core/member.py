@@ -73,7 +73,7 @@ class Member(NewsReadout, Fencing):
         self.config = config
         self.member_id = config.member_id
         self.seeds = tuple(s for s in seeds if s != config.endpoint)
-        self.x = float(config.member_id if config.initial_estimate is None else config.initial_estimate)
+        self.x = config.ceiling if config.initial_estimate is None else float(config.initial_estimate)
         self.ticks = 0
         self.neighbours: dict[str, Neighbour] = {}
         self._history: deque[tuple[float, int, float]] = deque(maxlen=config.window)
@@ -259,7 +259,7 @@ class Member(NewsReadout, Fencing):
         before = self.x
         h = config.excitation.h(self.ticks, before, self._previous_x)
         self._previous_x = before
-        M = float(self.member_id)
+        M = config.ceiling
         self.x = x = law.excited_update(before, [x for _, x in heard], M, config.mu, k, h)
         step.tick = TickRecord(self.ticks, before, x, M, config.mu, k, h, heard)
         self._last_k = k
@@ -280,6 +280,8 @@ class Member(NewsReadout, Fencing):
                                             *self._news())
             if rules.fencing:
                 estimate = estimate.fenced(self.generation_seen, self._claims_to_relay())
+            if config.relay:
+                estimate = estimate.relayed()  # type: ignore[attr-defined]
         else:
             estimate = EstimateV1(self.member_id, config.endpoint, self.ticks, x)
         step.sends = [(endpoint, estimate) for endpoint in order]
@@ -348,7 +350,7 @@ class Member(NewsReadout, Fencing):
     def _start_from(self, lowest_heard: float) -> None:
         """End the quiet join: the initial state is the lowest estimate heard, within [mu, M_i]."""
         self.listening = False
-        self.x = self._previous_x = law.clip(lowest_heard, self.config.mu, float(self.member_id))
+        self.x = self._previous_x = law.clip(lowest_heard, self.config.mu, self.config.ceiling)
         self._history.clear()
 
     def _listen(self, expired: list[MemberEvent], order: list[str]) -> Step:
@@ -390,7 +392,7 @@ class Member(NewsReadout, Fencing):
         old = self.member_id
         self._configure(config)
         self.member_id = new_id
-        self.x = law.clip(self.x, config.mu, float(new_id))
+        self.x = law.clip(self.x, config.mu, config.ceiling)
         self._history.clear()
         self._stirred = True
         step = Step(events=[MemberEvent("id-changed", {"old": old, "new": new_id})])
@@ -411,6 +413,8 @@ class Member(NewsReadout, Fencing):
             self._clock_before = self.ticks
             last = Estimate.of(self.member_id, self.config.endpoint, self.config.tick_epoch + self.ticks, self.x,
                                *self._news()).fenced(self.generation_seen, self._claims_to_relay())
+            if self.config.relay:
+                last = last.relayed()
             step.sends += [(endpoint, last) for endpoint in order]
         step.sends += [(endpoint, bye) for endpoint in order]
         return self._done(step)

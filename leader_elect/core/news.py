@@ -100,7 +100,8 @@ class NewsReadout:
         (a slower path brings older news), whoever relays it, also after the neighbour is gone.
         Without this, a neighbour that has risen stayed low, as hearsay, for staleness ticks."""
         self._note(self._lows, message.id, message.tick, 1, message.x)
-        self._note(self._ceilings, message.id, message.tick, 1, 1.0 if message.x == message.id else 0.0)
+        self._note(self._ceilings, message.id, message.tick, 1,
+                   1.0 if message.x == message.id and not message.relay else 0.0)
 
     def _note(self, table: dict[int, News], origin: int, tick: int, hops: int, value: float) -> None:
         if origin == self.member_id or hops > NEWS_HOPS:
@@ -178,7 +179,7 @@ class NewsReadout:
         believed by ``_belief``), as candidates (value, origin, -tick, hops) and (ID, -tick, hops): the
         lowest wins, and of the same news the latest."""
         lows = [(self.x, self.member_id, -self.ticks, 0)]
-        ceilings = [(self.member_id, -self.ticks, 0)] if self.x == self.member_id else []
+        ceilings = [(self.member_id, -self.ticks, 0)] if self.x == self.member_id and not self.config.relay else []
         # ``_counts`` written out twice, once for each kind of ``since``: this runs twice a round over every
         # member we hear of, and the call per entry was most of a round's cost.
         if since is None:
@@ -278,7 +279,7 @@ class NewsReadout:
             candidate = steady_candidate(window)
         if candidate is None:
             return NO_LEADER
-        is_leader = self.x == self.member_id == candidate
+        is_leader = self.x == self.member_id == candidate and not self.config.relay
         if is_leader and self.rules.fencing:
             # A rivalled holder yields, to claim again through the gate; a new claim waits at the gate.
             is_leader = not self._rivalled if self.holding else self._claim_gate()

@@ -1,20 +1,31 @@
-"""Wire protocol v4: versioned frames with a strict decoder (docs/PROTOCOL.md).
+"""Wire protocol v5: versioned frames with a strict decoder (docs/PROTOCOL.md).
 
-ESTIMATE, sent by every member to every neighbour every round, is one binary frame:
+A daemon takes part in one or more named elections over one set of links (core/elections.py). What
+its members of every election send one neighbour in one round travels as one ESTIMATES frame:
 
-    [ b"LE/4" b"E" FIELDS (struct ESTIMATE_FIELDS) ENDPOINT_LENGTH (u16) ENDPOINT (UTF-8) SECTIONS ]
+    [ b"LE/5" b"E" ENDPOINT_LENGTH (u16) ENDPOINT (UTF-8) SECTIONS ]
 
-SECTIONS is zero or more (kind u8, length u16, payload): what later features add travels as a
-section of its own kind, and a member skips the kinds it does not know, so the frame need not
-change version for each (v4's one kind: CLAIMS, the fencing news of docs/SAFETY.md).
+SECTIONS is zero or more (kind u8, length u16, payload). Kind 1, ELECTION, is one election's estimate
+(``ELECTION_*`` below): its name, the eleven fields of the member's ESTIMATE, whether the sender only
+relays that election, and the claims it relays (the fencing news of docs/SAFETY.md). A member skips
+the kinds it does not know, so what later features add travels as sections of their own kinds
+without a new version (kind 2 is kept for the membership digest of ``--expect``).
 
 Every other message is three ZeroMQ frames:
 
-    [ b"LE/4", TYPE (ASCII), BODY (UTF-8 JSON object) ]
+    [ b"LE/5", TYPE (ASCII), BODY (UTF-8 JSON object) ]
+
+HELLO and BYE name the sender's ID in each of its elections (``Greeting``, ``Farewell``), ADVERT and
+the control requests the election they are about (``election``, "default" when left out).
+
+Inside a daemon each election is one ``Member`` that speaks the messages of one election (``Hello``,
+``Estimate``, ``Advert``, ``Bye``): what the recording keeps and replay feeds. ``member_messages``
+splits a wire message into them and core/elections.py merges them back; ``encode`` of a member's own
+message sends it in the default election.
 
 Why the estimate is binary: a member decodes one per neighbour per round, and after a rest
 the JSON path ran cold, ten times slower than warm (profiled); one frame also halves the socket
-calls per message. Members of protocol v1, v2 or v3 (``LE/1``, ``LE/2``, ``LE/3``) are refused
+calls per message. Members of protocol v1 to v4 (``LE/1`` .. ``LE/4``) are refused
 with the reason ``version``; replay of recordings made with raw frames still decodes them (``legacy``).
 
 Decoding is strict: exact frame count, tag and type; size limits; a JSON object
@@ -28,39 +39,45 @@ from __future__ import annotations
 import functools
 import json
 import math
+import re
 import struct
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 from typing import Any, ClassVar, NamedTuple
 
-TAG = b"LE/4"
+TAG = b"LE/5"
+TAG_V4 = b"LE/4"  # members of one election each (refused on the wire)
 TAG_V3 = b"LE/3"  # members before claims were fenced (refused on the wire)
 TAG_V2 = b"LE/2"  # recordings of raw frames made while ESTIMATE was JSON too
 TAG_V1 = b"LE/1"  # recordings made before the ESTIMATE carried its confirmation fields
-#: The start of an ESTIMATE's one frame: the tag and the type code.
+#: The start of an ESTIMATES frame: the tag and the type code.
 ESTIMATE_HEAD = TAG + b"E"
-#: id, tick, x, low present (0 or 1), low (0.0 when absent), low_from, low_tick, low_hops, ceiling,
-#: ceiling_tick, ceiling_hops; little-endian, no padding. The endpoint's UTF-8 fills the rest.
-ESTIMATE_FIELDS = struct.Struct("<QQdBdQQHQQH")
 ENDPOINT_LENGTH = struct.Struct("<H")
 #: A section's head: its kind and the length of its payload.
 SECTION_HEAD = struct.Struct("<BH")
-#: Section kind 1, CLAIMS: the highest generation heard of (u64), the number of claims (u8), and each
-#: claim (``Claim``): origin, its tick, hops, its generation, hold ticks (0: released).
-SECTION_CLAIMS = 1
-CLAIMS_HEAD = struct.Struct("<QB")
+#: Section kind 1, ELECTION: the name's length (u8) and UTF-8, then ``ELECTION_FIELDS``: the member's
+#: ESTIMATE (id, tick, x, low present (0 or 1), low (0.0 when absent), low_from, low_tick, low_hops,
+#: ceiling, ceiling_tick, ceiling_hops), flags (bit 0: the sender only relays this election), the
+#: highest generation heard of and the number of claims; then each claim (``CLAIM_FIELDS``: origin,
+#: its tick, hops, its generation, hold ticks, 0 once released). Little-endian, no padding.
+SECTION_ELECTION = 1
+#: Section kind 2 is kept for the membership digest of ``--expect`` (a later release).
+SECTION_MEMBERSHIP = 2
+NAME_LENGTH = struct.Struct("<B")
+ESTIMATE_FIELDS = struct.Struct("<QQdBdQQHQQH")
+ELECTION_FIELDS = struct.Struct("<QQdBdQQHQQHBQB")
 CLAIM_FIELDS = struct.Struct("<QQHQH")
-#: The sections of nearly every ESTIMATE of a cluster with a leader: CLAIMS holding one claim, read in one
-#: unpack (``decode_estimate``): the leader's claim, relayed by everyone.
-ONE_CLAIM = struct.Struct("<BHQBQQHQH")
-ONE_CLAIM_HEAD = (1, 9 + 28, 1)  # kind, length, count (the layout of SECTION_HEAD, CLAIMS_HEAD, CLAIM_FIELDS)
-#: And of every relay between the rounds in which the leader's claim reaches it: the generation alone.
-NO_CLAIM = struct.Struct("<BHQB")
-NO_CLAIM_HEAD = (1, 9, 0)
-#: At most this many claims in one ESTIMATE: a connected component has one holder, two in a handover.
+FLAG_RELAY = 1
+#: At most this many claims in one election's section: a connected component has one holder, two in a handover.
 MAX_CLAIMS = 8
+#: At most this many elections in one daemon, and so in one ESTIMATES frame, HELLO or BYE.
+MAX_ELECTIONS = 128
+MAX_ELECTION_CHARS = 64
+#: The election of a member given only ``--id``, and of a request that names none.
+DEFAULT_ELECTION = "default"
+_ELECTION_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 MAX_HOLD_TICKS = 65535
-MAX_SECTIONS_BYTES = 1024
+MAX_SECTION_BYTES = 1024
 MAX_HOPS = 4096
 MAX_BODY_BYTES = 16 * 1024
 MAX_ENDPOINT_CHARS = 256
@@ -82,6 +99,8 @@ class ProtocolError(ValueError):
 class Message:
     type: ClassVar[bytes] = b""
     peer: ClassVar[bool] = False
+    #: Fields a body may leave out (they take their defaults): ``election`` of a control request.
+    optional: ClassVar[tuple[str, ...]] = ()
 
     def body(self) -> dict[str, Any]:
         return {name: getattr(self, name) for name in field_names(type(self))}
@@ -126,6 +145,9 @@ class Estimate(Message):
     #: fields in its instance dict, as before, so recordings of earlier rules replay bit for bit.
     generation: ClassVar[int] = 0
     claims: ClassVar[tuple[Claim, ...]] = ()
+    #: The sender only relays this election (``MemberConfig.relay``): it never sits at its ID, so its
+    #: estimate is never news of a candidate at its ID. Set only on a relay's estimates, as the claims are.
+    relay: ClassVar[bool] = False
 
     @classmethod
     def of(cls, *values: Any) -> Estimate:
@@ -141,6 +163,11 @@ class Estimate(Message):
         if generation or claims:
             self.__dict__["generation"] = generation
             self.__dict__["claims"] = claims
+        return self
+
+    def relayed(self) -> Estimate:
+        """This ESTIMATE marked as a relay's."""
+        self.__dict__["relay"] = True
         return self
 
     def body(self) -> dict[str, Any]:  # the fields, and the claims section when there is one
@@ -205,8 +232,56 @@ class Bye(Message):
 # --- control requests and replies ----------------------------------------------
 
 @dataclass(frozen=True)
+class Greeting(Message):
+    """HELLO on the wire: I am at ``endpoint``, with ``elections`` (name -> my ID in it); ``reply`` asks the
+    receiver to greet back. Each of the receiver's elections named here hears a ``Hello``."""
+
+    endpoint: str
+    reply: bool
+    elections: dict[str, int]
+    type: ClassVar[bytes] = b"HELLO"
+    peer: ClassVar[bool] = True
+
+
+@dataclass(frozen=True)
+class Farewell(Message):
+    """BYE on the wire: I leave ``elections`` (name -> my ID in it; every one of them when I stop)."""
+
+    endpoint: str
+    elections: dict[str, int]
+    type: ClassVar[bytes] = b"BYE"
+    peer: ClassVar[bool] = True
+
+
+@dataclass(frozen=True)
+class ElectionAdvert(Message):
+    """ADVERT on the wire: an ``Advert`` of election ``election``."""
+
+    election: str
+    id: int
+    endpoint: str
+    origin: int
+    value: str
+    type: ClassVar[bytes] = b"ADVERT"
+    peer: ClassVar[bool] = True
+
+
+@dataclass(frozen=True)
+class Estimates(Message):
+    """ESTIMATES on the wire: the sender's estimate in each of its elections, (name, ``Estimate``) in
+    order, all from ``endpoint``: one frame per neighbour per round, whatever the number of elections."""
+
+    endpoint: str
+    elections: tuple[tuple[str, Estimate], ...]
+    type: ClassVar[bytes] = b"ESTIMATES"
+    peer: ClassVar[bool] = True
+
+
+@dataclass(frozen=True)
 class LeaderRequest(Message):
+    election: str = DEFAULT_ELECTION
     type: ClassVar[bytes] = b"LEADER?"
+    optional: ClassVar[tuple[str, ...]] = ("election",)
 
 
 @dataclass(frozen=True)
@@ -217,7 +292,9 @@ class StatusRequest(Message):
 @dataclass(frozen=True)
 class SetIdRequest(Message):
     id: int
+    election: str = DEFAULT_ELECTION
     type: ClassVar[bytes] = b"SET-ID"
+    optional: ClassVar[tuple[str, ...]] = ("election",)
 
 
 @dataclass(frozen=True)
@@ -225,14 +302,36 @@ class StepDownRequest(Message):
     """Give up leadership for ``for_s`` seconds without leaving (docs/OPERATIONS.md, "Step down")."""
 
     for_s: float
+    election: str = DEFAULT_ELECTION
     type: ClassVar[bytes] = b"STEP-DOWN"
+    optional: ClassVar[tuple[str, ...]] = ("election",)
 
 
 @dataclass(frozen=True)
 class WatchRequest(Message):
-    """Subscribe (or renew) this DEALER identity to leader changes for ``WATCH_LEASE_S``."""
+    """Subscribe (or renew) this DEALER identity to leader changes of ``election`` for ``WATCH_LEASE_S``."""
 
+    election: str = DEFAULT_ELECTION
     type: ClassVar[bytes] = b"WATCH"
+    optional: ClassVar[tuple[str, ...]] = ("election",)
+
+
+@dataclass(frozen=True)
+class JoinElectionRequest(Message):
+    """Take part in ``election`` from now on: with ID ``id``, or as a relay (``relay``: ``id`` names it only)."""
+
+    election: str
+    id: int
+    relay: bool
+    type: ClassVar[bytes] = b"JOIN-ELECTION"
+
+
+@dataclass(frozen=True)
+class LeaveElectionRequest(Message):
+    """Leave ``election`` (its claim released, BYE in it to every neighbour) and keep the others."""
+
+    election: str
+    type: ClassVar[bytes] = b"LEAVE-ELECTION"
 
 
 @dataclass(frozen=True)
@@ -252,9 +351,16 @@ def field_names(cls: type[Message]) -> tuple[str, ...]:
 
 _ESTIMATE_FIELD_NAMES = field_names(Estimate)
 
+#: The messages of one election, as members speak them and recordings keep them, and the control messages.
 MESSAGE_TYPES: dict[bytes, type[Message]] = {
     cls.type: cls for cls in (Hello, Estimate, Advert, Bye, LeaderRequest, StatusRequest, SetIdRequest, StepDownRequest,
-                              WatchRequest, Reply)
+                              WatchRequest, JoinElectionRequest, LeaveElectionRequest, Reply)
+}
+_WIRE_PEER = (Greeting, Farewell, ElectionAdvert, Estimates)
+#: What three frames decode to on the wire: the peer messages of protocol v5 and the control messages.
+WIRE_TYPES: dict[bytes, type[Message]] = {
+    **{kind: cls for kind, cls in MESSAGE_TYPES.items() if not cls.peer},
+    **{cls.type: cls for cls in (Greeting, Farewell, ElectionAdvert)},
 }
 
 
@@ -271,29 +377,70 @@ _ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
 
 
 def encode(message: Message) -> list[bytes]:
-    if type(message) is Estimate:
-        return [encode_estimate(message)]
+    """A wire message's frames; a member's own peer message (``Hello``, ``Estimate``...) is sent as its
+    wire message in the default election (``wire_of``)."""
+    kind = type(message)
+    if kind is Estimates:
+        return [encode_estimates(message)]  # type: ignore[arg-type]
+    if message.peer and kind not in _WIRE_PEER:
+        return encode(wire_of(DEFAULT_ELECTION, message))
     return [TAG, message.type, json_body(message)]
 
 
-def encode_estimate(message: Estimate) -> bytes:
-    """An ESTIMATE's one frame (docs/PROTOCOL.md, "ESTIMATE")."""
-    low = message.low
+def encode_estimates(message: Estimates) -> bytes:
+    """An ESTIMATES frame (docs/PROTOCOL.md, "ESTIMATES")."""
     endpoint = message.endpoint.encode()
-    frame = ESTIMATE_HEAD + ESTIMATE_FIELDS.pack(
-        message.id, message.tick, message.x, low is not None, 0.0 if low is None else low, message.low_from,
-        message.low_tick, message.low_hops, message.ceiling, message.ceiling_tick, message.ceiling_hops) + \
-        ENDPOINT_LENGTH.pack(len(endpoint)) + endpoint
-    claims = message.claims
-    if len(claims) == 1:
-        frame += ONE_CLAIM.pack(*ONE_CLAIM_HEAD[:2], message.generation, 1, *claims[0])
-    elif not claims and message.generation:
-        frame += NO_CLAIM.pack(*NO_CLAIM_HEAD[:2], message.generation, 0)
-    elif message.generation or claims:
-        payload = CLAIMS_HEAD.pack(message.generation, len(claims)) + \
-            b"".join([CLAIM_FIELDS.pack(*claim) for claim in claims])
-        frame += SECTION_HEAD.pack(SECTION_CLAIMS, len(payload)) + payload
-    return frame
+    parts = [ESTIMATE_HEAD, ENDPOINT_LENGTH.pack(len(endpoint)), endpoint]
+    for name, estimate in message.elections:
+        payload = election_section(name, estimate)
+        parts += (SECTION_HEAD.pack(SECTION_ELECTION, len(payload)), payload)
+    return b"".join(parts)
+
+
+def election_section(name: str, m: Estimate) -> bytes:
+    """One election's section payload: its name, the estimate's fields, the flags and the claims."""
+    raw = name.encode()
+    low = m.low
+    claims = m.claims
+    payload = NAME_LENGTH.pack(len(raw)) + raw + ELECTION_FIELDS.pack(
+        m.id, m.tick, m.x, low is not None, 0.0 if low is None else low, m.low_from, m.low_tick, m.low_hops,
+        m.ceiling, m.ceiling_tick, m.ceiling_hops, FLAG_RELAY if m.relay else 0, m.generation, len(claims))
+    if claims:
+        payload += b"".join([CLAIM_FIELDS.pack(*claim) for claim in claims])
+    return payload
+
+
+def wire_of(election: str, message: Message) -> Message:
+    """A member's peer message of ``election`` as it goes on the wire (alone; core/elections.py merges
+    several elections' into one)."""
+    kind = type(message)
+    if kind is Estimate:
+        return Estimates(message.endpoint, ((election, message),))  # type: ignore[arg-type, attr-defined]
+    if kind is Hello:
+        return Greeting(message.endpoint, message.reply, {election: message.id})  # type: ignore[attr-defined]
+    if kind is Bye:
+        return Farewell(message.endpoint, {election: message.id})  # type: ignore[attr-defined]
+    if kind is Advert:
+        return ElectionAdvert(election, message.id, message.endpoint, message.origin, message.value)  # type: ignore[attr-defined]
+    raise TypeError(f"{kind.__name__} is not a member's peer message")
+
+
+def member_messages(message: Message) -> list[tuple[str, Message]]:
+    """A wire peer message as the messages of each election it speaks for, (election, message) in order:
+    what each election's ``Member`` receives."""
+    kind = type(message)
+    if kind is Estimates:
+        return list(message.elections)  # type: ignore[attr-defined]
+    if kind is Greeting:
+        return [(name, Hello(id_, message.endpoint, message.reply))  # type: ignore[attr-defined]
+                for name, id_ in message.elections.items()]  # type: ignore[attr-defined]
+    if kind is Farewell:
+        return [(name, Bye(id_, message.endpoint)) for name, id_ in message.elections.items()]  # type: ignore[attr-defined]
+    if kind is ElectionAdvert:
+        m: ElectionAdvert = message  # type: ignore[assignment]
+        return [(m.election, Advert(m.id, m.endpoint, m.origin, m.value))]
+    raise TypeError(f"{kind.__name__} is not a wire peer message")
+
 
 
 #: An ESTIMATE's fields as ``_ENCODER`` writes them (the same bytes: tested), without building a dict:
@@ -314,6 +461,8 @@ def json_body(message: Message) -> bytes:
         if m.generation or m.claims:  # the claims section, only when there is one (``Estimate.fenced``)
             claims = ",".join(["[%d,%d,%d,%d,%d]" % claim for claim in m.claims])  # noqa: UP031 - the faster
             text = '%s,"generation":%d,"claims":[%s]}' % (text[:-1], m.generation, claims)  # noqa: UP031
+        if m.relay:
+            text = text[:-1] + ',"relay":true}'
         return text.encode()
     return _ENCODER.encode(message.body()).encode()
 
@@ -341,19 +490,19 @@ _DECODER = json.JSONDecoder(parse_constant=_reject_constant)
 def decode(frames: list[bytes], legacy: bool = False) -> Message:
     """Frames -> Message, or ProtocolError. Never trusts anything from the network. ``legacy``
     (replay of a recording of raw frames made under protocol v1 or v2): also take LE/1 frames, as
-    v1 messages, and LE/2 frames, whose ESTIMATE was three frames of JSON."""
+    v1 messages, and LE/2 frames, whose ESTIMATE was three frames of JSON, as the member messages they were."""
     if len(frames) == 1:
-        return decode_estimate(frames[0])
+        return decode_estimates(frames[0])
     if len(frames) != 3:
-        raise ProtocolError("frame-count", f"{len(frames)} frames, expected 1 (ESTIMATE) or 3")
+        raise ProtocolError("frame-count", f"{len(frames)} frames, expected 1 (ESTIMATES) or 3")
     tag, kind, raw = frames
     if tag != TAG and not (legacy and tag in (TAG_V1, TAG_V2)):
         raise ProtocolError("version", repr(bytes(tag[:16])))
-    cls = message_type(bytes(kind), legacy=tag == TAG_V1)
+    cls = WIRE_TYPES.get(bytes(kind)) if tag == TAG else message_type(bytes(kind), legacy=tag == TAG_V1)
     if cls is None:
+        if tag == TAG and bytes(kind) == b"ESTIMATE":
+            raise ProtocolError("frame-count", "an ESTIMATES message of protocol v5 is one binary frame")
         raise ProtocolError("type", repr(bytes(kind[:16])))
-    if cls is Estimate and tag == TAG:
-        raise ProtocolError("frame-count", "an ESTIMATE of protocol v3 is one binary frame")
     if len(raw) > MAX_BODY_BYTES:
         raise ProtocolError("size", f"{len(raw)} bytes > {MAX_BODY_BYTES}")
     try:
@@ -365,96 +514,109 @@ def decode(frames: list[bytes], legacy: bool = False) -> Message:
     return from_body(cls, body)
 
 
-_LENGTH_AT = len(ESTIMATE_HEAD) + ESTIMATE_FIELDS.size
-_ENDPOINT_AT = _LENGTH_AT + ENDPOINT_LENGTH.size
-#: UTF-8: at most 4 bytes a character; then the sections.
-_MAX_ESTIMATE_BYTES = _ENDPOINT_AT + 4 * MAX_ENDPOINT_CHARS + MAX_SECTIONS_BYTES
+_ENDPOINT_AT = len(ESTIMATE_HEAD) + ENDPOINT_LENGTH.size
+_SECTION_BYTES = SECTION_HEAD.size + NAME_LENGTH.size + MAX_ELECTION_CHARS + ELECTION_FIELDS.size + \
+    MAX_CLAIMS * CLAIM_FIELDS.size
+#: UTF-8: at most 4 bytes a character; then a section of each election, and as much for what a later
+#: release adds in sections of other kinds.
+_MAX_ESTIMATE_BYTES = _ENDPOINT_AT + 4 * MAX_ENDPOINT_CHARS + 2 * MAX_ELECTIONS * _SECTION_BYTES
 _NO_LOW = bytes(8)
-_LOW_AT = len(ESTIMATE_HEAD) + struct.calcsize("<QQdB")
+_LOW_AT = struct.calcsize("<QQdB")  # in ELECTION_FIELDS
 
 
-def decode_estimate(frame: bytes) -> Estimate:
-    """An ESTIMATE's one frame -> Estimate, or ProtocolError: the same checks as every other message
-    (``_from_fields`` gives the reason of a refusal), and ``low`` absent only as 0 and eight zero bytes."""
+def decode_estimates(frame: bytes) -> Estimates:
+    """An ESTIMATES frame -> Estimates, or ProtocolError: each election's estimate with the same checks as
+    every other message (``_from_fields`` gives the reason of a refusal), sections of kinds this release
+    does not know skipped."""
     frame = bytes(frame)
     if not frame.startswith(ESTIMATE_HEAD):
         if frame[:3] == b"LE/" and frame[:4] != TAG:
             raise ProtocolError("version", repr(frame[:16]))
-        raise ProtocolError("frame-count", f"1 frame that is not an ESTIMATE: {frame[:16]!r}")
+        raise ProtocolError("frame-count", f"1 frame that is not an ESTIMATES: {frame[:16]!r}")
     if not _ENDPOINT_AT <= len(frame) <= _MAX_ESTIMATE_BYTES:
-        raise ProtocolError("size", f"an ESTIMATE of {len(frame)} bytes, expected {_ENDPOINT_AT} to "
+        raise ProtocolError("size", f"an ESTIMATES of {len(frame)} bytes, expected {_ENDPOINT_AT} to "
                                     f"{_MAX_ESTIMATE_BYTES}")
-    id_, tick, x, has_low, low, low_from, low_tick, low_hops, ceiling, ceiling_tick, ceiling_hops = \
-        ESTIMATE_FIELDS.unpack_from(frame, len(ESTIMATE_HEAD))
-    (length,) = ENDPOINT_LENGTH.unpack_from(frame, _LENGTH_AT)
-    sections_at = _ENDPOINT_AT + length
-    if sections_at > len(frame) or length > 4 * MAX_ENDPOINT_CHARS:
-        raise ProtocolError("size", f"an endpoint of {length} bytes in an ESTIMATE of {len(frame)}")
+    (length,) = ENDPOINT_LENGTH.unpack_from(frame, len(ESTIMATE_HEAD))
+    at = _ENDPOINT_AT + length
+    if at > len(frame) or length > 4 * MAX_ENDPOINT_CHARS:
+        raise ProtocolError("size", f"an endpoint of {length} bytes in an ESTIMATES of {len(frame)}")
     try:
-        endpoint = frame[_ENDPOINT_AT:sections_at].decode("utf-8")
+        endpoint = frame[_ENDPOINT_AT:at].decode("utf-8")
     except UnicodeDecodeError as error:
         raise ProtocolError("endpoint", str(error)[:80]) from None
-    if sections_at == len(frame):
-        generation, claims = 0, ()
-    elif len(frame) - sections_at == NO_CLAIM.size:
-        kind, length, generation, count = NO_CLAIM.unpack_from(frame, sections_at)
-        if (kind, length, count) != NO_CLAIM_HEAD or generation > MAX_ID:
-            generation, claims = _sections(frame, sections_at)
-        else:
-            claims = ()
-    elif len(frame) - sections_at == ONE_CLAIM.size:  # the usual: one claim (checked below with the rest)
-        kind, length, generation, count, origin, claim_tick, hops, claim_generation, hold = \
-            ONE_CLAIM.unpack_from(frame, sections_at)
-        # ``_claims_in_range`` written out for one claim: its generator cost 5 us here, on every estimate.
-        if (kind, length, count) != ONE_CLAIM_HEAD or not 1 <= origin <= MAX_ID or claim_tick > MAX_ID or \
-                hops > MAX_HOPS or claim_generation > MAX_ID or generation > MAX_ID:
-            generation, claims = _sections(frame, sections_at)
-        else:
-            claims = ((origin, claim_tick, hops, claim_generation, hold),)
-    else:
-        generation, claims = _sections(frame, sections_at)
-    if has_low == 0 and frame[_LOW_AT:_LOW_AT + 8] == _NO_LOW:
+    _endpoint(endpoint)
+    elections: list[tuple[str, Estimate]] = []
+    end = len(frame)
+    while at < end:
+        if at + SECTION_HEAD.size > end:
+            raise ProtocolError("section", f"{end - at} bytes left, less than a section's head")
+        kind, size = SECTION_HEAD.unpack_from(frame, at)
+        at += SECTION_HEAD.size
+        if at + size > end:
+            raise ProtocolError("section", f"section {kind} of {size} bytes, {end - at} left")
+        if kind == SECTION_ELECTION:
+            if len(elections) == MAX_ELECTIONS:
+                raise ProtocolError("elections", f"more than {MAX_ELECTIONS} elections")
+            elections.append(_election(frame[at:at + size], endpoint))
+        at += size
+    if len({name for name, _ in elections}) != len(elections):
+        raise ProtocolError("elections", "an election named twice")
+    return Estimates(endpoint, tuple(elections))
+
+
+def _election(payload: bytes, endpoint: str) -> tuple[str, Estimate]:
+    """One ELECTION section -> (name, the member's Estimate), or ProtocolError."""
+    if not payload or len(payload) < NAME_LENGTH.size + payload[0] + ELECTION_FIELDS.size:
+        raise ProtocolError("section", f"an ELECTION section of {len(payload)} bytes")
+    name_end = NAME_LENGTH.size + payload[0]
+    try:
+        name = check_election(payload[NAME_LENGTH.size:name_end].decode("utf-8"))
+    except UnicodeDecodeError as error:
+        raise ProtocolError("election", str(error)[:80]) from None
+    id_, tick, x, has_low, low, low_from, low_tick, low_hops, ceiling, ceiling_tick, ceiling_hops, flags, \
+        generation, count = ELECTION_FIELDS.unpack_from(payload, name_end)
+    claims_at = name_end + ELECTION_FIELDS.size
+    if count > MAX_CLAIMS or len(payload) != claims_at + count * CLAIM_FIELDS.size:
+        raise ProtocolError("claims", f"{count} claims in {len(payload) - claims_at} bytes (at most {MAX_CLAIMS})")
+    if flags & ~FLAG_RELAY:
+        raise ProtocolError("flags", f"unknown flags {flags:#x}")
+    claims = tuple(CLAIM_FIELDS.iter_unpack(payload[claims_at:])) if count else ()  # plain tuples: a Claim's fields
+    if not _claims_in_range(generation, claims):
+        generation, claims = _checked_claims(generation, claims)
+    if has_low == 0 and payload[name_end + _LOW_AT:name_end + _LOW_AT + 8] == _NO_LOW:
         low = None
     elif has_low != 1:
         raise ProtocolError("low", f"low present is {has_low}, expected 0 (with low 0.0) or 1")
     # Unsigned fields: only the upper bounds are left to check.
     if 1 <= id_ <= MAX_ID and tick <= MAX_ID and low_tick <= MAX_ID and ceiling_tick <= MAX_ID and \
             low_from <= MAX_ID and ceiling <= MAX_ID and low_hops <= MAX_HOPS and ceiling_hops <= MAX_HOPS and \
-            math.isfinite(x) and (low is None or math.isfinite(low)) and endpoint.startswith("tcp://") and \
-            len(endpoint) <= MAX_ENDPOINT_CHARS:
-        return Estimate.of(id_, endpoint, tick, x, low, low_from, low_tick, low_hops, ceiling, ceiling_tick,
-                           ceiling_hops).fenced(generation, claims)
+            math.isfinite(x) and (low is None or math.isfinite(low)):
+        estimate = Estimate.of(id_, endpoint, tick, x, low, low_from, low_tick, low_hops, ceiling, ceiling_tick,
+                               ceiling_hops).fenced(generation, claims)
+        return name, estimate.relayed() if flags & FLAG_RELAY else estimate
     body = {"id": id_, "endpoint": endpoint, "tick": tick, "x": x, "low": low, "low_from": low_from,
             "low_tick": low_tick, "low_hops": low_hops, "ceiling": ceiling, "ceiling_tick": ceiling_tick,
             "ceiling_hops": ceiling_hops}
-    return _from_fields(Estimate, body)  # type: ignore[return-value]  # raises: the precise reason
+    _from_fields(Estimate, body)  # raises: the precise reason
+    raise AssertionError("unreachable")  # pragma: no cover
 
 
-def _sections(frame: bytes, at: int) -> tuple[int, tuple[Claim, ...]]:
-    """The sections after an ESTIMATE's endpoint: (generation, claims) from CLAIMS, other kinds skipped
-    (a later protocol's, which this member does not read); ProtocolError if they do not fill the frame."""
-    generation, claims = 0, ()
-    while at < len(frame):
-        if at + SECTION_HEAD.size > len(frame):
-            raise ProtocolError("section", f"{len(frame) - at} bytes left, less than a section's head")
-        kind, length = SECTION_HEAD.unpack_from(frame, at)
-        at += SECTION_HEAD.size
-        if at + length > len(frame):
-            raise ProtocolError("section", f"section {kind} of {length} bytes, {len(frame) - at} left")
-        if kind == SECTION_CLAIMS:
-            generation, claims = _claims_section(frame[at:at + length])
-        at += length
-    return generation, claims
+def check_election(value: Any) -> str:
+    """An election's name: 1 to 64 letters, digits, '_', '.' or '-', starting with a letter or digit."""
+    if not isinstance(value, str) or not _ELECTION_NAME.fullmatch(value):
+        raise ProtocolError("election", f"{value!r}"[:70] + " is not an election name (1 to 64 letters, digits, "
+                                        "'_', '.', '-', starting with a letter or digit)")
+    return value
 
 
-def _claims_section(payload: bytes) -> tuple[int, tuple[Claim, ...]]:
-    if len(payload) < CLAIMS_HEAD.size:
-        raise ProtocolError("claims", f"a CLAIMS section of {len(payload)} bytes")
-    generation, count = CLAIMS_HEAD.unpack_from(payload)
-    if count > MAX_CLAIMS or len(payload) != CLAIMS_HEAD.size + count * CLAIM_FIELDS.size:
-        raise ProtocolError("claims", f"{count} claims in {len(payload)} bytes (at most {MAX_CLAIMS})")
-    claims = tuple(CLAIM_FIELDS.iter_unpack(payload[CLAIMS_HEAD.size:]))  # plain tuples: a Claim's fields
-    return (generation, claims) if _claims_in_range(generation, claims) else _checked_claims(generation, claims)
+def _elections(value: Any) -> dict[str, int]:
+    if not isinstance(value, dict) or not 1 <= len(value) <= MAX_ELECTIONS:
+        raise ProtocolError("elections", f"not an object of 1 to {MAX_ELECTIONS} elections")
+    for name, id_ in value.items():
+        check_election(name)
+        _id(id_)
+    return value
+
 
 
 def _claims_in_range(generation: int, claims: tuple[tuple[int, ...], ...]) -> bool:
@@ -484,6 +646,11 @@ def from_body(cls: type[Message], body: Any) -> Message:
     """A decoded JSON body -> a message of ``cls``, with every check ``decode`` makes on the fields
     (replay rebuilds recorded messages here without encoding them to JSON again)."""
     if cls is Estimate:  # most of what members receive and replay decodes
+        if isinstance(body, dict) and "relay" in body:  # a relay's estimate
+            body = dict(body)
+            if body.pop("relay") is not True:
+                raise ProtocolError("relay", "relay is true when present")
+            return from_body(Estimate, body).relayed()  # type: ignore[attr-defined]
         if isinstance(body, dict) and "claims" in body:  # rules 8: the claims section, then the fields
             body = dict(body)
             generation, claims = _checked_claims(body.pop("generation", None), body.pop("claims"))
@@ -499,9 +666,11 @@ def _from_fields(cls: type[Message], body: Any) -> Message:
     if not isinstance(body, dict):
         raise ProtocolError("json", "body is not an object")
     expected = field_names(cls)
-    if len(body) != len(expected) or not all(name in body for name in expected):
+    optional = cls.optional
+    if not all(name in body for name in expected if name not in optional) or \
+            not all(name in expected for name in body):
         raise ProtocolError("fields", f"got {sorted(body)[:8]}, expected {sorted(expected)}")
-    values = {name: _field(name, body[name]) for name in expected}
+    values = {name: _field(name, body[name]) for name in expected if name in body}
     if cls is Reply and _depth(values["data"]) > 8:
         raise ProtocolError("json", "reply data nested too deep")
     return cls(**values)
@@ -570,9 +739,9 @@ def _for_s(value: Any) -> float:
     return float(value)
 
 
-def _flag(value: Any) -> bool:
+def _flag(name: str, value: Any) -> bool:
     if not isinstance(value, bool):
-        raise ProtocolError("reply", repr(value)[:40])
+        raise ProtocolError(name, repr(value)[:40])
     return value
 
 
@@ -609,7 +778,10 @@ _FIELDS: dict[str, Callable[[Any], Any]] = {
     "ceiling_hops": lambda value: _integer("ceiling_hops", value, 0, MAX_HOPS),
     "ceiling": lambda value: _integer("ceiling", value, 0, MAX_ID, "is not 0 or an ID"),
     "low_from": lambda value: _integer("low_from", value, 0, MAX_ID, "is not 0 or an ID"),
-    "reply": _flag,
+    "reply": lambda value: _flag("reply", value),
+    "relay": lambda value: _flag("relay", value),
+    "election": check_election,
+    "elections": _elections,
     "kind": _kind,
     "data": _data,
 }

@@ -7,7 +7,17 @@ from collections.abc import Iterator
 
 import zmq
 
-from ..core.protocol import LeaderRequest, Message, ProtocolError, Reply, StatusRequest, WatchRequest, decode, encode
+from ..core.protocol import (
+    DEFAULT_ELECTION,
+    LeaderRequest,
+    Message,
+    ProtocolError,
+    Reply,
+    StatusRequest,
+    WatchRequest,
+    decode,
+    encode,
+)
 from .keys import ClientKeys
 
 DEFAULT_TIMEOUT_S = 2.0
@@ -65,8 +75,9 @@ def request(endpoint: str, message: Message, timeout_s: float = DEFAULT_TIMEOUT_
         socket.close()
 
 
-def leader(endpoint: str, timeout_s: float = DEFAULT_TIMEOUT_S, keys: ClientKeys | None = None) -> dict:
-    return request(endpoint, LeaderRequest(), timeout_s, keys).data
+def leader(endpoint: str, timeout_s: float = DEFAULT_TIMEOUT_S, keys: ClientKeys | None = None,
+           election: str = DEFAULT_ELECTION) -> dict:
+    return request(endpoint, LeaderRequest(election), timeout_s, keys).data
 
 
 def status(endpoint: str, timeout_s: float = DEFAULT_TIMEOUT_S, keys: ClientKeys | None = None) -> dict:
@@ -74,12 +85,13 @@ def status(endpoint: str, timeout_s: float = DEFAULT_TIMEOUT_S, keys: ClientKeys
     return request(endpoint, StatusRequest(), timeout_s, keys).data
 
 
-def watch(endpoint: str, timeout_s: float = DEFAULT_TIMEOUT_S, keys: ClientKeys | None = None) -> Iterator[Reply]:
-    """Yield the subscription reply, then every leader change, renewing the lease as we go."""
+def watch(endpoint: str, timeout_s: float = DEFAULT_TIMEOUT_S, keys: ClientKeys | None = None,
+          election: str = DEFAULT_ELECTION) -> Iterator[Reply]:
+    """Yield the subscription reply, then every leader change of ``election``, renewing the lease as we go."""
     context = zmq.Context.instance()
     socket = _socket(context, endpoint, keys)
     try:
-        socket.send_multipart(encode(WatchRequest()))
+        socket.send_multipart(encode(WatchRequest(election)))
         try:
             first = _receive(socket, time.monotonic() + timeout_s)
         except TimeoutError:
@@ -96,7 +108,7 @@ def watch(endpoint: str, timeout_s: float = DEFAULT_TIMEOUT_S, keys: ClientKeys 
             except TimeoutError:
                 pass
             if time.monotonic() >= renew_at:
-                socket.send_multipart(encode(WatchRequest()))
+                socket.send_multipart(encode(WatchRequest(election)))
                 renew_at = time.monotonic() + WATCH_RENEW_S
             if time.monotonic() - last_heard > 3 * WATCH_RENEW_S + timeout_s:
                 raise Unreachable(f"{endpoint} stopped answering")

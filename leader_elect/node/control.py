@@ -1,16 +1,18 @@
-"""Control requests (LEADER?, STATUS?, SET-ID, WATCH): exactly one reply each, and leader changes
-pushed to watchers. The replies' fields are docs/PROTOCOL.md's tables."""
+"""Control requests (LEADER?, STATUS?, SET-ID, STEP-DOWN, WATCH, JOIN-ELECTION, LEAVE-ELECTION): exactly one
+reply each, and leader changes pushed to watchers, each about the election it names. The replies' fields
+are docs/PROTOCOL.md's tables."""
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from ..core.member import Member
 from ..core.protocol import (
     MAX_ID,
+    JoinElectionRequest,
     LeaderRequest,
+    LeaveElectionRequest,
     Message,
     Reply,
     SetIdRequest,
@@ -19,8 +21,10 @@ from ..core.protocol import (
     WatchRequest,
     encode,
 )
-from ..record.sink import RecordingSink
 from .transport import Transport
+
+if TYPE_CHECKING:
+    from .daemon import MemberDaemon
 
 WATCH_LEASE_S = 10.0
 MAX_WATCHERS = 64
@@ -35,21 +39,21 @@ def error_reply(reason: str, detail: str) -> Reply:
 
 
 class Control:
-    def __init__(self, member: Member, transport: Transport, sink: RecordingSink, set_id: Callable[[int], object],
+    def __init__(self, daemon: MemberDaemon, transport: Transport,
                  status_extras: Callable[[], dict[str, Any]]) -> None:
-        self.member = member
+        self.daemon = daemon  # its elections, and the door into them (``set_id``, ``join_election``...)
         self.transport = transport
-        self.sink = sink
-        self.set_id = set_id  # feeds SET-ID to the member through the daemon's one door (recorded)
         self.status_extras = status_extras  # what only the daemon knows: endpoint, counters, uptime
-        self.watchers: dict[bytes, float] = {}  # routing id -> lease end (monotonic)
+        self.watchers: dict[bytes, tuple[str, float]] = {}  # routing id -> (its election, lease end: monotonic)
         self.requests = 0
-        self.stepped_down: tuple[int, float] | None = None  # (the ID to take back, when: monotonic)
+        #: Elections stepped down from: name -> (the ID to take back, when: monotonic).
+        self.stepped_down: dict[str, tuple[int, float]] = {}
 
     def answer(self, envelope: list[bytes], message: Message) -> None:
         self.requests += 1
         reply = self._reply_to(envelope, message)
-        self.sink.control(message.type, message.body(), reply.kind, reply.data)
+        self.daemon.sink_of(getattr(message, "election", "")).control(message.type, message.body(), reply.kind,
+                                                                      reply.data)
         self.transport.reply(envelope, encode(reply))
 
     def refuse(self, envelope: list[bytes], reason: str, detail: str) -> None:
@@ -57,65 +61,112 @@ class Control:
         self.transport.reply(envelope, encode(error_reply(reason, detail)))
 
     def _reply_to(self, envelope: list[bytes], message: Message) -> Reply:
-        if isinstance(message, LeaderRequest):
-            return Reply("leader", self.member.leader_view())
+        daemon = self.daemon
         if isinstance(message, StatusRequest):
             return Reply("status", self.status())
+        name = message.election  # type: ignore[attr-defined]  # every other request names one
+        if isinstance(message, JoinElectionRequest):
+            try:
+                daemon.join_election(name, message.id, message.relay)
+            except ValueError as error:
+                return error_reply("election", str(error))
+            return Reply("ok", {"election": name, "id": message.id, "relay": message.relay})
+        if name not in daemon.elections:
+            return error_reply("election", f"this member is not in election {name!r} (its elections: "
+                                           f"{sorted(daemon.elections.drivers)})")
+        if isinstance(message, LeaveElectionRequest):
+            try:
+                daemon.leave_election(name)
+            except ValueError as error:
+                return error_reply("election", str(error))
+            return Reply("ok", {"election": name})
+        if isinstance(message, LeaderRequest):
+            return Reply("leader", daemon.leader_view(name))
+        member = daemon.elections.member(name)
+        if isinstance(message, (SetIdRequest, StepDownRequest)) and member.config.relay:
+            return error_reply("relay", f"this member only relays election {name!r}: it has no ID to change "
+                                        "and never leads")
         if isinstance(message, SetIdRequest):
             try:
-                self.set_id(message.id)
+                daemon.set_id(name, message.id)
             except ValueError as error:
                 return error_reply("id", str(error))
-            self.stepped_down = None  # an operator's explicit ID ends a step-down
-            return Reply("ok", {"id": message.id})
+            self.stepped_down.pop(name, None)  # an operator's explicit ID ends a step-down
+            return Reply("ok", {"election": name, "id": message.id})
         if isinstance(message, StepDownRequest):
-            original = self.stepped_down[0] if self.stepped_down else self.member.member_id
-            if self.stepped_down is None:
-                self.set_id(STEP_DOWN_ID)
-            self.stepped_down = (original, time.monotonic() + message.for_s)
-            return Reply("ok", {"id": original, "for_s": message.for_s})
+            held = self.stepped_down.get(name)
+            original = held[0] if held else member.member_id
+            if held is None:
+                daemon.set_id(name, STEP_DOWN_ID)
+            self.stepped_down[name] = (original, time.monotonic() + message.for_s)
+            return Reply("ok", {"election": name, "id": original, "for_s": message.for_s})
         if isinstance(message, WatchRequest):
             identity = envelope[0]
             if identity not in self.watchers and len(self.watchers) >= MAX_WATCHERS:
                 return error_reply("watchers", f"too many watchers (limit {MAX_WATCHERS})")
-            self.watchers[identity] = time.monotonic() + WATCH_LEASE_S
-            return Reply("watching", {"lease_s": WATCH_LEASE_S, **self.member.leader_view()})
+            self.watchers[identity] = (name, time.monotonic() + WATCH_LEASE_S)
+            return Reply("watching", {"lease_s": WATCH_LEASE_S, **daemon.leader_view(name)})
         return error_reply("type", f"unsupported request {message.type!r}")  # pragma: no cover
 
     def due(self, now: float) -> None:
         """Take the ID back when a step-down's time is up."""
-        if self.stepped_down is not None and now >= self.stepped_down[1]:
-            original, self.stepped_down = self.stepped_down[0], None
-            self.set_id(original)
+        for name, (original, until) in list(self.stepped_down.items()):
+            if now >= until:
+                del self.stepped_down[name]
+                self.daemon.set_id(name, original)
 
-    def status(self) -> dict[str, Any]:
-        view = self.member.status_view()
-        extras = self.status_extras()
-        tick_ms = extras["tick_ms"]
+    def forget(self, name: str) -> None:
+        """An election left: its step-down and its watchers are gone with it."""
+        self.stepped_down.pop(name, None)
+        for identity, (watched, _) in list(self.watchers.items()):
+            if watched == name:
+                del self.watchers[identity]
+
+    def election_status(self, name: str, tick_ms: float) -> dict[str, Any]:
+        """What ``status`` shows of one election."""
+        member = self.daemon.elections.member(name)
+        view = member.status_view()
         neighbours = [{**n, "age_ms": n["age_ticks"] * tick_ms} for n in view["neighbours"]]
+        held = self.stepped_down.get(name)
         return {
-            **self.member.leader_view(),
-            "endpoint": extras["endpoint"],
+            **self.daemon.leader_view(name),
             "joining": view["joining"],
             "pace_ticks": view["pace_ticks"],  # ticks between rounds: 1, or more while at rest
             "neighbours": neighbours,
-            "parameters": {**self.member.config.to_dict(), "tick_ms": tick_ms, "k": view["k"]},
-            "counters": extras["counters"],
+            "parameters": {**member.config.to_dict(), "tick_ms": tick_ms, "k": view["k"]},
             "duplicate_ids": view["duplicate_ids"],
             "claim": view["claim"],
+            "stepping_down": None if held is None else {"back_to": held[0],
+                                                        "s_left": max(0.0, held[1] - time.monotonic())},
+        }
+
+    def status(self) -> dict[str, Any]:
+        """The first election's fields at the top (the default election, if we are in it: what a member of one
+        election always showed), every election's under ``elections``, then what the daemon has once."""
+        extras = self.status_extras()
+        tick_ms = extras["tick_ms"]
+        elections = {name: self.election_status(name, tick_ms) for name in self.daemon.elections.drivers}
+        first = next(iter(elections.values()))
+        return {
+            **first,
+            "endpoint": extras["endpoint"],
+            "counters": extras["counters"],
             "recording": extras["recording"],
-            "stepping_down": None if self.stepped_down is None else {
-                "back_to": self.stepped_down[0], "s_left": max(0.0, self.stepped_down[1] - time.monotonic())},
             "uptime_s": extras["uptime_s"],
             "watchers": len(self.watchers),
             "seeds": extras["seeds"],
             "peers_dns": extras["peers_dns"],
+            "elections": elections,
         }
 
-    def push(self, reply: Reply) -> None:
-        """To every watcher whose lease runs; a watcher that is gone or not reading is dropped."""
+    def push(self, name: str, reply: Reply) -> None:
+        """To every watcher of election ``name`` whose lease runs; a watcher that is gone or not reading is dropped."""
         now = time.monotonic()
-        frames = encode(reply)
-        for identity, expiry in list(self.watchers.items()):
+        frames = None
+        for identity, (watched, expiry) in list(self.watchers.items()):
+            if watched != name:
+                continue
+            if frames is None:
+                frames = encode(reply)
             if expiry < now or not self.transport.reply([identity], frames):
                 del self.watchers[identity]

@@ -14,6 +14,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from typing import Any
+from urllib.parse import parse_qs
 from wsgiref.simple_server import WSGIRequestHandler, make_server
 
 from prometheus_client import CollectorRegistry, make_wsgi_app
@@ -23,8 +24,9 @@ from prometheus_client.registry import Collector
 
 PREFIX = "leader_elect_"
 
-GAUGES = {
-    "member_id": "This member's ID (M_i).",
+#: Gauges of each election, labelled ``election``.
+ELECTION_GAUGES = {
+    "member_id": "This member's ID (M_i) in the election.",
     "estimate": "This member's estimate x_i of the minimum ID.",
     "leader": "The leader this member reads out (0 while electing).",
     "stable": "1 when the readout is stable, 0 while electing.",
@@ -33,9 +35,13 @@ GAUGES = {
     "claim_waiting": "Other members' claims that this member, the stable leader, waits to end before it claims.",
     "neighbours": "Neighbours heard from within the staleness timeout.",
     "duplicate_ids": "Neighbours that claim this member's own ID.",
+    "pace_ticks": "Ticks between the election's rounds at this member: 1, or its rest while it rests.",
+    "relay": "1 when this member only relays the election (it never leads it).",
+}
+#: Gauges of the daemon (all its elections share them).
+GAUGES = {
     "watchers": "Control clients subscribed to leader changes.",
     "tick_lag_seconds": "How late the last tick ran after its scheduled time.",
-    "pace_ticks": "Ticks between this member's rounds: 1, or its rest while it rests.",
     "allowed_keys": "Keys on the CURVE allowlist (0 without --keys).",
     "recording_paused": "1 while recording is paused by a write error (a full disk), else 0.",
 }
@@ -47,6 +53,7 @@ COUNTERS = {
     "injected_drops": "Outgoing messages dropped by fault injection.",
     "late_ticks": "Times the loop fell more than 5 ticks behind and skipped ahead.",
     "control_requests": "Control requests answered.",
+    "other_elections": "Parts of messages about elections this member is not in, dropped.",
     "records_lost": "Records that could not be written (disk full, log directory unwritable).",
     "log_files_removed": "Recording files removed by --log-max-bytes / --log-max-age.",
 }
@@ -60,18 +67,24 @@ class SnapshotCollector(Collector):
 
     def collect(self) -> Iterator[GaugeMetricFamily | CounterMetricFamily]:
         snapshot = self.snapshot
+        elections = snapshot.get("elections", {})
+        for name, help_text in ELECTION_GAUGES.items():
+            family = GaugeMetricFamily(PREFIX + name, help_text, labels=["election"])
+            for election, values in elections.items():
+                family.add_metric([election], float(values[name]))
+            yield family
         for name, help_text in GAUGES.items():
             if name in snapshot:
                 yield GaugeMetricFamily(PREFIX + name, help_text, value=float(snapshot[name]))
         for name, help_text in COUNTERS.items():
             if name in snapshot:
                 yield CounterMetricFamily(PREFIX + name, help_text, value=float(snapshot[name]))
-        value = snapshot.get("leader_value")
-        if value is not None:
-            info = GaugeMetricFamily(PREFIX + "leader_value", "The stable leader's advertised value (--advertise), "
-                                     "as a label; absent while unknown.", labels=["value"])
-            info.add_metric([value], 1.0)
-            yield info
+        info = GaugeMetricFamily(PREFIX + "leader_value", "The stable leader's advertised value (--advertise), "
+                                 "as a label; absent while unknown.", labels=["election", "value"])
+        for election, values in elections.items():
+            if values["leader_value"] is not None:
+                info.add_metric([election, values["leader_value"]], 1.0)
+        yield info
         rejects = CounterMetricFamily(PREFIX + "rejects", "Inputs refused, by reason (protocol, auth, identity).",
                                       labels=["reason"])
         for reason, count in sorted(snapshot.get("rejects", {}).items()):
@@ -83,9 +96,10 @@ class MetricsServer:
     """HTTP on ``--metrics-port``: ``/metrics`` (Prometheus), ``/healthz`` and ``/leader`` (JSON).
 
     ``/healthz``: 200 while the member's loop publishes (every 10 ticks), 503 once it has not
-    for STALE_S (a stuck or overloaded member). ``/leader``: this member's view as JSON, with
-    status 200 only on the stable leader and 503 elsewhere, so that an HTTP readiness probe
-    (a load balancer's, Kubernetes') routes to the leader.
+    for STALE_S (a stuck or overloaded member). ``/leader`` (``?election=NAME``, default the member's
+    first election): this member's view of that election as JSON, with status 200 only on the stable
+    leader and 503 elsewhere, so that an HTTP readiness probe (a load balancer's, Kubernetes') routes
+    to the leader; 404 for an election the member is not in.
     """
 
     def __init__(self, port: int, host: str = "127.0.0.1") -> None:
@@ -103,11 +117,17 @@ class MetricsServer:
                 return _json(start_response, 200 if fresh else 503,
                              {"ok": fresh, "snapshot_age_s": round(age, 3)})
             if path == "/leader":
-                snapshot = self.collector.snapshot
-                view = {"member": snapshot.get("member_id"), "leader": snapshot.get("leader") or None,
-                        "state": "stable" if snapshot.get("stable") else "electing",
-                        "is_leader": bool(snapshot.get("is_leader")), "estimate": snapshot.get("estimate"),
-                        "generation": snapshot.get("generation") or None}
+                elections = self.collector.snapshot.get("elections", {})
+                asked = parse_qs(environ.get("QUERY_STRING", "")).get("election")
+                name = asked[-1] if asked else next(iter(elections), None)
+                values = elections.get(name)
+                if values is None:
+                    return _json(start_response, 404, {"error": f"this member is not in election {name!r}",
+                                                       "elections": sorted(elections)})
+                view = {"election": name, "member": values["member_id"], "leader": values["leader"] or None,
+                        "state": "stable" if values["stable"] else "electing",
+                        "is_leader": bool(values["is_leader"]), "estimate": values["estimate"],
+                        "generation": values["generation"] or None}
                 return _json(start_response, 200 if view["is_leader"] else 503, view)
             return metrics_app(environ, start_response)
 
@@ -135,8 +155,11 @@ class _QuietHandler(WSGIRequestHandler):
         pass
 
 
+_REASONS = {200: "OK", 404: "Not Found", 503: "Service Unavailable"}
+
+
 def _json(start_response: Callable[..., Any], status: int, body: dict[str, Any]) -> list[bytes]:
     data = json.dumps(body).encode()
-    start_response(f"{status} {'OK' if status == 200 else 'Service Unavailable'}",
+    start_response(f"{status} {_REASONS[status]}",
                    [("Content-Type", "application/json"), ("Content-Length", str(len(data)))])
     return [data]

@@ -12,7 +12,7 @@ import math
 import re
 import socket
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +20,7 @@ from ..core import defaults
 from ..core.config import MemberConfig
 from ..core.errors import ParameterError
 from ..core.excitation import DEFAULT_MOMENTUM, Excitation, excitation_from_dict
+from ..core.protocol import DEFAULT_ELECTION, MAX_ELECTIONS, ProtocolError, check_advert, check_election
 from ..record.writer import DEFAULT_MAX_AGE_S, DEFAULT_MAX_BYTES, Retention
 from .endpoints import SettingsError, check_endpoint, parse_id
 from .faults import FaultInjector
@@ -37,6 +38,7 @@ CONFIG_KEYS = {
     "initial_estimate", "listen_ticks", "isolation_ticks", "drop_probability", "delay_ms", "fault_seed",
     "keys", "metrics_port", "metrics_host", "log_format", "log_max_bytes", "log_max_age", "advertise", "rest_ms",
     "state_dir", "id_from_hostname", "id_offset", "peers_dns", "peers_dns_server", "peers_dns_every_s",
+    "elections", "relays", "advertise_in", "run_election",
 }
 
 #: A StatefulSet's pod names: NAME-ORDINAL (the host name's first label).
@@ -45,7 +47,19 @@ _ORDINAL = re.compile(r"^.+-([0-9]+)$")
 
 
 @dataclass(frozen=True)
+class ElectionSpec:
+    """One election a member takes part in: its name, the member's ID in it, whether it only relays it, and
+    what it advertises while it leads it."""
+
+    name: str
+    member_id: int
+    relay: bool = False
+    advertise: str | None = None
+
+
+@dataclass(frozen=True)
 class DaemonSettings:
+    #: The configuration every election's member shares; its ID is the first election's (``election_config``).
     config: MemberConfig
     bind: str
     peers: tuple[str, ...]
@@ -63,6 +77,17 @@ class DaemonSettings:
     #: The DNS server to ask (address, port); None: the system's (/etc/resolv.conf).
     peers_dns_server: tuple[str, int] | None = None
     peers_dns_every_s: float = defaults.PEERS_DNS_EVERY_S
+    #: The elections, the default one (``--id``) first; empty: the default election with ``config``'s ID.
+    elections: tuple[ElectionSpec, ...] = ()
+    #: The election whose leader runs `run`'s command (None: the first).
+    run_election: str | None = None
+
+    def election_specs(self) -> tuple[ElectionSpec, ...]:
+        return self.elections or (ElectionSpec(DEFAULT_ELECTION, self.config.member_id, False, self.config.advertise),)
+
+    def election_config(self, spec: ElectionSpec) -> MemberConfig:
+        """The member configuration of one election."""
+        return replace(self.config, member_id=spec.member_id, relay=spec.relay, advertise=spec.advertise)
 
 
 SIZE_UNITS = {"": 1, "K": 1024, "M": 1024**2, "G": 1024**3, "T": 1024**4}
@@ -138,8 +163,9 @@ def id_from_hostname(hostname: str, offset: Any) -> int:
     return parse_id(str(int(match[1]) + offset))
 
 
-def member_id_from(values: dict[str, Any]) -> int:
-    """The ID: ``id``, or from the host name with ``id_from_hostname`` (not both)."""
+def member_id_from(values: dict[str, Any]) -> int | None:
+    """The ID in the default election: ``id``, or from the host name with ``id_from_hostname`` (not both);
+    None for a member only in named elections."""
     given = values.get("id") is not None
     if values.get("id_from_hostname"):
         if given:
@@ -148,8 +174,67 @@ def member_id_from(values: dict[str, Any]) -> int:
     if values.get("id_offset") is not None:
         raise SettingsError("--id-offset goes with --id-from-hostname")
     if not given:
-        raise SettingsError("a member needs --id or --id-from-hostname (or id in its config file)")
+        if values.get("elections") or values.get("relays"):
+            return None
+        raise SettingsError("a member needs --id, --id-from-hostname or --election NAME=ID (or id in its config file)")
     return parse_id(values["id"])
+
+
+def _pairs(value: Any, what: str, example: str) -> list[tuple[str, Any]]:
+    """NAME=VALUE items: a TOML table, or the strings of a repeatable option."""
+    if isinstance(value, dict):
+        return list(value.items())
+    if isinstance(value, str):
+        value = value.split()
+    if not isinstance(value, (list, tuple)):
+        raise SettingsError(f"{what} must be a table or NAME=VALUE items ({example}), got {value!r}")
+    pairs = []
+    for item in value:
+        name, equals, rest = str(item).partition("=")
+        if not equals or not rest:
+            raise SettingsError(f"{what} takes NAME=VALUE ({example}), got {item!r}")
+        pairs.append((name.strip(), rest.strip()))
+    return pairs
+
+
+def _name(name: Any, what: str) -> str:
+    try:
+        return check_election(name)
+    except ProtocolError as error:
+        raise SettingsError(f"{what}: {error.detail}") from None
+
+
+def elections_from(values: dict[str, Any], default_id: int | None) -> tuple[ElectionSpec, ...]:
+    """The elections: the default one with ``default_id``, ``elections`` (NAME=ID) and ``relays`` (NAME=ID,
+    the ID naming the relay only), each with its ``advertise_in`` value (NAME=VALUE) or ``advertise``."""
+    specs: dict[str, tuple[int, bool]] = {}
+    if default_id is not None:
+        specs[DEFAULT_ELECTION] = (default_id, False)
+    for key, relay, option in (("elections", False, "--election"), ("relays", True, "--relay")):
+        for name, id_text in _pairs(values.get(key) or [], option, f"{option} backups=3"):
+            name = _name(name, option)
+            if name in specs:
+                why = " (the default election is --id's)" if name == DEFAULT_ELECTION and default_id else ""
+                raise SettingsError(f"{option}: election {name!r} is given twice{why}")
+            specs[name] = (parse_id(str(id_text)), relay)
+    if len(specs) > MAX_ELECTIONS:
+        raise SettingsError(f"at most {MAX_ELECTIONS} elections in one member, got {len(specs)}")
+    advertised = {}
+    for name, value in _pairs(values.get("advertise_in") or [], "--advertise-in", "--advertise-in db=tcp://db-1:5432"):
+        name = _name(name, "--advertise-in")
+        if name not in specs:
+            raise SettingsError(f"--advertise-in: this member is not in election {name!r}")
+        try:
+            advertised[name] = check_advert(value)
+        except ProtocolError as error:
+            raise SettingsError(f"--advertise-in {name}: {error.detail}") from None
+    run_election = values.get("run_election")
+    if run_election is not None and run_election not in specs:
+        raise SettingsError(f"--run-election: this member is not in election {run_election!r} "
+                            f"(its elections: {sorted(specs)})")
+    advertise = values.get("advertise")
+    return tuple(ElectionSpec(name, id_, relay, None if relay else advertised.get(name, advertise))
+                 for name, (id_, relay) in specs.items())
 
 
 _DNS_NAME = re.compile(r"^(?=.{1,253}$)[A-Za-z0-9_]([A-Za-z0-9_-]{0,62})(\.[A-Za-z0-9_]([A-Za-z0-9_-]{0,62}))*\.?$")
@@ -191,7 +276,8 @@ def dns_from(values: dict[str, Any], bind: str) -> tuple[tuple[str, int] | None,
 
 def build_settings(values: dict[str, Any]) -> DaemonSettings:
     """Merge, check and freeze the settings of one member."""
-    member_id = member_id_from(values)
+    elections = elections_from(values, member_id_from(values))
+    member_id = elections[0].member_id
     if not values.get("bind"):
         raise SettingsError("a member needs --bind tcp://HOST:PORT (or bind in its config file)")
     bind = check_endpoint(values["bind"], "--bind")
@@ -245,4 +331,5 @@ def build_settings(values: dict[str, Any]) -> DaemonSettings:
     peers_dns, dns_server, dns_every = dns_from(values, bind)
     return DaemonSettings(config, bind, peers, float(tick_ms), faults, Path(keys) if keys is not None else None,
                           metrics_port, str(values.get("metrics_host", "127.0.0.1")), log_format, retention,
-                          Path(state_dir) if state_dir is not None else None, peers_dns, dns_server, dns_every)
+                          Path(state_dir) if state_dir is not None else None, peers_dns, dns_server, dns_every,
+                          elections, values.get("run_election"))

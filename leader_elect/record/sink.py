@@ -105,12 +105,10 @@ class RecordingSink:
         self._add_input(seq, encode_record({"kind": kind, **(details or {})}))
         self._write_batch()
 
-    def received(self, seq: int, message: Message, payload: list[bytes], sender: bytes) -> None:
-        """A peer message's input, held for the batch that the next tick writes, as the message's
-        fields in JSON: all replay needs (docs/RECORDING.md). A message of three frames has them as its
-        body frame, validated just now, which is embedded as it is; an ESTIMATE (one binary frame)
-        is written from the decoded message."""
-        body = bytes(payload[2]) if len(payload) == 3 else json_body(message)
+    def received(self, seq: int, message: Message, sender: bytes) -> None:
+        """A peer message's input (one election's part of a wire message), held for the batch that the next
+        tick writes, as the message's fields in JSON: all replay needs (docs/RECORDING.md)."""
+        body = json_body(message)
         encoded = self._senders.get(sender)
         if encoded is None:
             if len(self._senders) >= MAX_SENDERS_KEPT:  # connections come and go: keep only the recent
@@ -191,7 +189,7 @@ class NullSink(RecordingSink):
     def input(self, seq: int, kind: str, details: dict[str, Any] | None = None) -> None:
         pass
 
-    def received(self, seq: int, message: Message, payload: list[bytes], sender: bytes) -> None:
+    def received(self, seq: int, message: Message, sender: bytes) -> None:
         pass
 
     def step(self, seq: int, step: Step) -> None:

@@ -57,6 +57,13 @@ DEFAULT_MAX_AGE_S = 48 * 3600.0
 MAX_RAW_BYTES = 4096  # per rejected frame: enough to see what it was, bounded against floods
 
 
+def recording_name(member: str, header: dict[str, Any]) -> str:
+    """The file-name stem of one election's chain: the member's name, with ``.ELECTION`` for a named election
+    (the default election's chain is named as a member of one election always was)."""
+    election = header.get("election")
+    return member if election is None else f"{member}.{election}"
+
+
 def b64(data: bytes, limit: int | None = None) -> str:
     return base64.b64encode(bytes(data[:limit] if limit else data)).decode("ascii")
 

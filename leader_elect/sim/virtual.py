@@ -27,13 +27,13 @@ from ..core.driver import Sink as RecorderSink
 from ..core.inputs import Input, Leave, LinkLost, Receive, Resume, SetId, Start, Tick, WorkStopped
 from ..core.member import Member, woken_elapsed
 from ..core.outputs import Readout, Step
-from ..core.protocol import Message, decode, encode, encode_sends
+from ..core.protocol import Message, decode, encode, encode_sends, member_messages
 
 
 class Sink(RecorderSink, Protocol):
     """What a member's recorder is told besides its driver's calls (record.sink.RecordingSink has this shape)."""
 
-    def received(self, seq: int, message: Message, payload: list[bytes], sender: bytes) -> None: ...
+    def received(self, seq: int, message: Message, sender: bytes) -> None: ...
     def maybe_flush(self) -> None: ...
     def close(self) -> None: ...
 
@@ -291,11 +291,10 @@ class VirtualNet:
         self.delivered += 1
         if frames is NOT_ENCODED and (self.decode_on_delivery or node.sink is not None):
             frames = encode(message)  # sent before anyone recorded: made now, the same bytes
-        if self.decode_on_delivery:
-            message = decode(frames)
+        if self.decode_on_delivery:  # one election here: the wire message's only part
+            ((_, message),) = member_messages(decode(frames))
         sink = node.sink
-        self._feed(node, Receive(message),
-                   None if sink is None else lambda seq: sink.received(seq, message, frames, sender))
+        self._feed(node, Receive(message), None if sink is None else lambda seq: sink.received(seq, message, sender))
 
     def _schedule(self, when: int, kind: str, endpoint: str, payload: Any) -> None:
         self._order += 1

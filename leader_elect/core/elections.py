@@ -1,0 +1,188 @@
+"""A daemon's elections over its one set of links: one ``Member`` per election, one wire message per neighbour.
+
+Each election is the paper's law and the readout on its own: a ``Member`` (core/member.py) fed through a
+``Driver`` of its own (core/driver.py), so that each is recorded, replayed and analysed on its own, as a
+daemon of one election always was. What they share is the links: a wire message in is split into the
+messages of each election it speaks for (``protocol.member_messages``), and what the elections send after
+one input is merged into one message per neighbour and kind (``merge``): one ESTIMATES frame carries every
+election's estimate, one HELLO or BYE names the sender's ID in each. All of them tick together, at the
+pace of the most awake (``pace``), so that a round of ten elections is still one frame to each neighbour.
+
+Sans-I/O like the members: the daemon (node/daemon.py) hands in wire messages and ticks, and sends what
+comes out.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+from .driver import Driver
+from .inputs import Input, Leave, Receive, Start
+from .member import Member
+from .outputs import Step
+from .protocol import (
+    MAX_ELECTIONS,
+    Advert,
+    Bye,
+    ElectionAdvert,
+    Estimate,
+    Estimates,
+    Farewell,
+    Greeting,
+    Hello,
+    Message,
+    check_election,
+    member_messages,
+)
+
+
+@dataclass
+class WireStep:
+    """What one input to the elections gives: the wire messages to send, (endpoint, message) in order, and
+    each election's own Step, (election, Step), for the caller to act on its events and readout."""
+
+    sends: list[tuple[str, Message]] = field(default_factory=list)
+    steps: list[tuple[str, Step]] = field(default_factory=list)
+
+
+class Elections:
+    """The elections of the daemon at ``endpoint``, by name, each a Member behind its Driver."""
+
+    def __init__(self, endpoint: str) -> None:
+        self.endpoint = endpoint
+        self.drivers: dict[str, Driver] = {}
+        self.unknown = 0  # messages of elections we are not in, dropped (counted for status)
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.drivers
+
+    def __len__(self) -> int:
+        return len(self.drivers)
+
+    def member(self, name: str) -> Member:
+        return self.drivers[name].member
+
+    def members(self) -> Iterable[tuple[str, Member]]:
+        return ((name, driver.member) for name, driver in self.drivers.items())
+
+    @property
+    def pace(self) -> int:
+        """Ticks until the next round: the least any election wants, so that all tick together."""
+        return min([driver.member.pace for driver in self.drivers.values()], default=1)
+
+    @property
+    def claims_moved(self) -> bool:
+        return any(driver.member.claims_moved for driver in self.drivers.values())
+
+    def neighbours(self) -> set[str]:
+        """The endpoints that are a neighbour in at least one election."""
+        return set().union(*(driver.member.neighbours for driver in self.drivers.values()))
+
+    # --- inputs -----------------------------------------------------------------------
+
+    def add(self, name: str, driver: Driver, start: bool = True) -> WireStep:
+        """Take part in election ``name`` from now on (``start``: its member says HELLO to its seeds, and to
+        every neighbour of the other elections, who may be in this one too)."""
+        check_election(name)
+        if name in self.drivers:
+            raise ValueError(f"already in election {name!r}")
+        if len(self.drivers) >= MAX_ELECTIONS:
+            raise ValueError(f"at most {MAX_ELECTIONS} elections in one member")
+        others = self.neighbours()
+        self.drivers[name] = driver
+        if not start:
+            return WireStep()
+        step = driver.feed(Start())
+        member = driver.member
+        greeted = {endpoint for endpoint, _ in step.sends}
+        hello = Hello(member.member_id, member.config.endpoint, True)
+        extra = [(endpoint, hello) for endpoint in sorted(others - greeted)]
+        return self._merged([(name, step)], extra=[(name, extra)])
+
+    def remove(self, name: str) -> WireStep:
+        """Leave election ``name``: its member leaves (its claim released, BYE in it to every neighbour)."""
+        driver = self.drivers[name]
+        step = driver.feed(Leave())
+        del self.drivers[name]
+        return self._merged([(name, step)])
+
+    def each(self, value: Input) -> WireStep:
+        """An input every election takes (a tick, a lost link, a resume, new seeds, the start, the leave)."""
+        return self._merged([(name, driver.feed(value)) for name, driver in self.drivers.items()])
+
+    def one(self, name: str, value: Input) -> WireStep:
+        """An input of one election (an ID change, the end of its work)."""
+        return self._merged([(name, self.drivers[name].feed(value))])
+
+    def receive(self, message: Message, sender: bytes = b"") -> WireStep:
+        """A wire peer message: each election it speaks for that we are in hears its part (recorded by that
+        election's sink with the routing id ``sender``); the parts of elections we are not in are dropped."""
+        steps = []
+        for name, part in member_messages(message):
+            driver = self.drivers.get(name)
+            if driver is None:
+                self.unknown += 1
+                continue
+            sink = driver.sink
+            steps.append((name, driver.feed(Receive(part), lambda seq, m=part, s=sink: s.received(seq, m, sender))))
+        return self._merged(steps)
+
+    # --- the merge ------------------------------------------------------------------------
+
+    def _merged(self, steps: list[tuple[str, Step]],
+                extra: list[tuple[str, list[tuple[str, Message]]]] = ()) -> WireStep:  # type: ignore[assignment]
+        sends = [(name, step.sends) for name, step in steps if step.sends]
+        return WireStep(merge(self.endpoint, [*sends, *extra]) if sends or extra else [], steps)
+
+
+def merge(endpoint: str, sends: list[tuple[str, list[tuple[str, Message]]]]) -> list[tuple[str, Message]]:
+    """The sends of several elections (election, its member's sends) as wire messages: for each neighbour
+    one ESTIMATES with every election's estimate, one HELLO and one BYE naming each election's ID, and the
+    adverts; in that order (a leaving member's last estimate goes before its BYE). Neighbours that get the
+    same estimates share one message object, so that it is encoded once."""
+    estimates: dict[str, list[tuple[str, Estimate]]] = {}
+    hellos: dict[str, tuple[bool, dict[str, int]]] = {}
+    byes: dict[str, dict[str, int]] = {}
+    adverts: list[tuple[str, Message]] = []
+    made: dict[int, ElectionAdvert] = {}
+    for name, election_sends in sends:
+        for to, message in election_sends:
+            kind = type(message)
+            if kind is Estimate:
+                estimates.setdefault(to, []).append((name, message))  # type: ignore[arg-type]
+            elif kind is Hello:
+                reply, ids = hellos.get(to, (False, {}))
+                hellos[to] = (reply or message.reply, {**ids, name: message.id})  # type: ignore[attr-defined]
+            elif kind is Bye:
+                byes.setdefault(to, {})[name] = message.id  # type: ignore[attr-defined]
+            elif kind is Advert:
+                wire = made.get(id(message))
+                if wire is None:
+                    wire = made[id(message)] = ElectionAdvert(name, message.id, message.endpoint,  # type: ignore[attr-defined]
+                                                              message.origin, message.value)  # type: ignore[attr-defined]
+                adverts.append((to, wire))
+            else:
+                raise TypeError(f"{kind.__name__} cannot go on the wire of protocol v5")
+    wire_sends: list[tuple[str, Message]] = []
+    shared: dict[tuple, Message] = {}
+    for to, entries in estimates.items():
+        key = tuple([id(message) for _, message in entries])
+        wire = shared.get(key)
+        if wire is None:
+            wire = shared[key] = Estimates(endpoint, tuple(entries))
+        wire_sends.append((to, wire))
+    for to, (reply, ids) in hellos.items():
+        key = ("hello", reply, *ids.items())
+        wire = shared.get(key)
+        if wire is None:
+            wire = shared[key] = Greeting(endpoint, reply, ids)
+        wire_sends.append((to, wire))
+    wire_sends += adverts
+    for to, ids in byes.items():
+        key = ("bye", *ids.items())
+        wire = shared.get(key)
+        if wire is None:
+            wire = shared[key] = Farewell(endpoint, ids)
+        wire_sends.append((to, wire))
+    return wire_sends
