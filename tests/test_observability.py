@@ -33,10 +33,12 @@ def test_metrics_and_json_logs_of_a_real_member(tmp_path: Path) -> None:
         first = cluster.add(3, extra={"metrics_port": port, "log_format": '"json"'})
         cluster.add(6, [first])
         cluster.wait_for_leader(3)
-        metrics = wait_until(lambda: (m := scrape(port)).get("leader_elect_leader") == 3 and m, timeout=30,
+        one = '{election="default"}'  # every election's gauges carry its name
+        metrics = wait_until(lambda: (m := scrape(port)).get("leader_elect_leader" + one) == 3 and m, timeout=30,
                              what="the leader in the metrics")
-        assert metrics["leader_elect_member_id"] == 3 and metrics["leader_elect_is_leader"] == 1
-        assert metrics["leader_elect_stable"] == 1 and metrics["leader_elect_neighbours"] == 1
+        assert metrics["leader_elect_member_id" + one] == 3 and metrics["leader_elect_is_leader" + one] == 1
+        assert metrics["leader_elect_stable" + one] == 1 and metrics["leader_elect_neighbours" + one] == 1
+        assert metrics["leader_elect_relay" + one] == 0
         # Stable needs a full readout window of ticks behind it, so at least that many have run.
         assert metrics["leader_elect_ticks_total"] >= FAST_SETTINGS["window"]
         assert metrics["leader_elect_messages_in_total"] > 0
@@ -82,7 +84,7 @@ def test_a_settled_member_shows_its_rest_and_a_kill_is_seen_from_rest(tmp_path: 
         cluster.wait_for_leader(3)
         wait_until(lambda: first.status()["pace_ticks"] > 1 and second.status()["pace_ticks"] > 1, timeout=120,
                    what="both members at rest")
-        wait_until(lambda: scrape(port).get("leader_elect_pace_ticks", 0) > 1, timeout=60,
+        wait_until(lambda: scrape(port).get('leader_elect_pace_ticks{election="default"}', 0) > 1, timeout=60,
                    what="the rest in the metrics (published every few rounds)")
         shown = subprocess.run([sys.executable, "-m", "leader_elect", "status", "--connect", second.endpoint],
                                capture_output=True, text=True, timeout=60)

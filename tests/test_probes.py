@@ -65,7 +65,7 @@ def test_step_down_hands_leadership_to_the_next_minimum_and_takes_it_back(tmp_pa
         cluster.wait_for_leader(3, timeout=90)
         done = cli("step-down", "--connect", members[0].endpoint, "--for", "6", "--json")
         assert done.returncode == 0, done.stderr
-        assert json.loads(done.stdout) == {"id": 3, "for_s": 6.0}
+        assert json.loads(done.stdout) == {"election": "default", "id": 3, "for_s": 6.0}
         cluster.wait_for_leader(4, timeout=60)
         stepping = members[0].status()["stepping_down"]
         assert stepping["back_to"] == 3 and 0 <= stepping["s_left"] <= 6
