@@ -82,8 +82,16 @@ def all_resting(members: list) -> bool:
         return False
 
 
+def elections_of(index: int, n: int, count: int) -> dict[str, str]:
+    """Member ``index``'s extra settings for ``count`` elections in all: election j ranks it 1 + (index + j) % n."""
+    if count <= 1:
+        return {}
+    table = ", ".join(f"e{j} = {1 + (index + j) % n}" for j in range(1, count))
+    return {"elections": f"{{ {table} }}"}
+
+
 def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: str, spread: str = "dense",
-            rest_ms: float | None = None, commands: bool = False) -> dict:
+            rest_ms: float | None = None, commands: bool = False, elections: int = 1) -> dict:
     rng = np.random.default_rng(seed)
     edges = build(n, kind, rng)
     ids = member_ids(n, spread, rng)
@@ -111,7 +119,9 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
             pids.mkdir()
             cluster.settings.update({"__run__": [sys.executable, "-c", CHILD, str(pids)], "__grace_s__": 2.0})
             children = Children(pids, strict=False)
-        members = [cluster.add(v, start=False) for v in ids]
+        # K - 1 more elections over the same members and links, ranked another way (benchmarks/idle_cpu.py):
+        # the failover timed is the default election's
+        members = [cluster.add(v, start=False, extra=elections_of(i, n, elections)) for i, v in enumerate(ids)]
         for a, b in edges:
             members[int(b) - 1].peers.append(members[int(a) - 1].endpoint)
         for member in members:
@@ -187,6 +197,9 @@ def main() -> None:
     parser.add_argument("--no-etcd", action="store_true", help="leave out the etcd rows")
     parser.add_argument("--commands", action="store_true", help="`run` members: count their live commands in the "
                         "ledger (2cmd s; docs/SAFETY.md, \"Never two at once\")")
+    parser.add_argument("--elections", type=int, nargs="+", default=[1],
+                        help="elections per member, one row each: the default one and K - 1 more, ranked another "
+                             "way; the failover timed is the default election's")
     parser.add_argument("--rest-ms", nargs="+", default=[None],  # argparse does not convert a list default
                         type=lambda text: None if text == "default" else float(text),
                         help="the members' rest_ms, one row each: 'default' (theirs) or milliseconds (0: never "
@@ -201,9 +214,12 @@ def main() -> None:
     for n in args.sizes:
         for kind in args.topologies:
             for spread in args.ids:
-                for design, rest_ms in ((d, r) for d in args.designs for r in args.rest_ms):
+                for design, rest_ms, count in ((d, r, k) for d in args.designs for r in args.rest_ms
+                                               for k in args.elections):
                     row = measure(n, kind, args.trials, args.tick_ms, seed=n, design=design, spread=spread,
-                                  rest_ms=rest_ms, commands=args.commands)
+                                  rest_ms=rest_ms, commands=args.commands, elections=count)
+                    if len(args.elections) > 1:
+                        print(f"{'':>16} {count} election(s) a member", flush=True)
                     commands = f"{row['safety']['two_commands_s']:>7.2f}" if args.commands else f"{'-':>7}"
                     rest = "never" if rest_ms == 0 else f"{row['from_rest']}/{row['trials']}"
                     print(f"{row['n']:>3} {row['topology']:>8} {spread[:5]:>5} {row['diameter']:>3} {row['h']:>22} "

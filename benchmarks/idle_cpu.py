@@ -8,7 +8,11 @@ measured the same way once they have a leader; skipped with a note when ``etcd``
 the PATH (Debian package etcd-server). Every process is stopped by its PID. Prints the
 median and the largest per member; asserts nothing.
 
-    python benchmarks/idle_cpu.py [--members 4] [--neighbours 2] [--seconds 20]
+``--elections K``: every member also takes part in K - 1 named elections, each ranking the members
+another way (``elections_of``), and only the rows with recording on, resting, are measured, once for
+one election and once for K, in the same run.
+
+    python benchmarks/idle_cpu.py [--members 4] [--neighbours 2] [--seconds 20] [--elections K]
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ import time
 from pathlib import Path
 
 import etcd_cluster
-from failover import all_resting
+from failover import all_resting, elections_of
 
 from leader_elect.ops.local import LocalCluster, cpu_seconds, wait_until
 
@@ -42,14 +46,15 @@ def cpu_share(pids: list[int], seconds: float) -> list[float]:
     return [(cpu_seconds(pid) - start[pid]) / elapsed for pid in pids]
 
 
-def members_row(n: int, neighbours: int, seconds: float, record: bool, rest_ms: float | None = None) -> list[float]:
+def members_row(n: int, neighbours: int, seconds: float, record: bool, rest_ms: float | None = None,
+                elections: int = 1) -> list[float]:
     settings: dict = {"tick_ms": 10}
     if rest_ms is not None:
         settings["rest_ms"] = rest_ms
     if not record:
         settings["__no_record__"] = True
     with tempfile.TemporaryDirectory() as workdir, LocalCluster(Path(workdir), settings) as cluster:
-        members = [cluster.add(i + 1, start=False) for i in range(n)]
+        members = [cluster.add(i + 1, start=False, extra=elections_of(i, n, elections)) for i in range(n)]
         for a, b in ring_edges(n, neighbours):
             members[b].peers.append(members[a].endpoint)
         for member in members:
@@ -82,8 +87,15 @@ def main() -> None:
     parser.add_argument("--members", type=int, default=4)
     parser.add_argument("--neighbours", type=int, default=2)
     parser.add_argument("--seconds", type=float, default=20.0)
+    parser.add_argument("--elections", type=int, default=1, help="K > 1: one election against K, recording on")
     args = parser.parse_args()
     print(f"idle CPU per process over {args.seconds:g} s, one after the other on this machine")
+    if args.elections > 1:
+        for count in (1, args.elections):
+            show(f"{args.members} members, {args.neighbours} nbrs, recording on, resting, {count} election(s)",
+                 members_row(args.members, args.neighbours, args.seconds, True, None, count))
+        show("etcd, 3 members, default timing", etcd_row(args.seconds))
+        return
     for record in (True, False):
         for rest_ms in (None, 0):
             label = f"{args.members} members, {args.neighbours} nbrs, recording {'on' if record else 'off'}, " + \

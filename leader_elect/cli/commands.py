@@ -164,6 +164,8 @@ RECORDINGS = (
                 Opt("start", "--from", "str", None, "Start of the window: seconds from the run's first record, or "
                     "an ISO time."),
                 Opt("end", "--to", "str", None, "End of the window (as --from)."),
+                Opt("election", "--election", "str", None, "The election to report on (default: the default one; "
+                    "a run of several also gets every other's leader timeline)."),
                 JSON)),
 )
 

@@ -74,7 +74,7 @@ def _window_time(text: str | None, flag: str, path: Path) -> float | None:
 
 
 def analyze(path: Path, plot: Path | None, csv_out: Path | None, start: str | None, end: str | None,
-            as_json: bool) -> None:
+            as_json: bool, election: str | None = None) -> None:
     if not path.exists():
         fail(f"{path}: no such file or folder")
     from ..record.analysis import analyze as run
@@ -83,10 +83,18 @@ def analyze(path: Path, plot: Path | None, csv_out: Path | None, start: str | No
 
     try:
         window = _window_time(start, "--from", path), _window_time(end, "--to", path)
-        result = with_progress(lambda progress: run(path, start_s=window[0], end_s=window[1], progress=progress),
-                               _run_bytes(path), "reading", at_least=PROGRESS_BYTES)
+        result = with_progress(lambda progress: run(path, start_s=window[0], end_s=window[1], progress=progress,
+                                                    election=election), _run_bytes(path), "reading",
+                               at_least=PROGRESS_BYTES)
+        # without --election, the leader timeline of every other election the run holds as well
+        others = {} if election is not None else {
+            name: run(path, start_s=window[0], end_s=window[1], election=name)
+            for name in result["elections"] if name != result["election"]}
     except ValueError as error:
         fail(str(error))
+    for other in others.values():
+        other.pop("_series")
+    result["other_elections"] = {name: other["changes"] for name, other in others.items()}
     if plot is not None:
         write_plot(result, plot)
     if csv_out is not None:
@@ -96,8 +104,9 @@ def analyze(path: Path, plot: Path | None, csv_out: Path | None, start: str | No
         return
     low, high = result["window_s"]
     safety = result["safety"]
-    say(f"{result['path']}: {len(result['members'])} members, {low:.1f} to {high:.1f} s; all agreed on the "
-               f"right leader {result['agreed_fraction']:.1%} of the time")
+    where = "" if len(result["elections"]) < 2 else f", election {result['election']}"
+    say(f"{result['path']}{where}: {len(result['members'])} members, {low:.1f} to {high:.1f} s; all agreed on "
+        f"the right leader {result['agreed_fraction']:.1%} of the time")
     say(f"  safety: two members claiming the lead {safety['two_claims_s']:.3f} s, a departed leader named "
                f"stable {safety['departed_stable_s']:.3f} s, a wrong stable leader {safety['wrong_stable_s']:.3f} s, "
                f"longest without one stable leader {safety['longest_leaderless_s']:.3f} s "
@@ -113,5 +122,8 @@ def analyze(path: Path, plot: Path | None, csv_out: Path | None, start: str | No
     for member, counts in result["counts"].items():
         say(f"  {member}: {counts['ticks']} ticks, {counts['received']} received, {counts['sent']} sent, "
                    f"{counts['rejects']} rejects")
+    for name, changes in result["other_elections"].items():
+        timeline = ", ".join(f"{c['t_s']:.2f} s: {c['leader']}" for c in changes) or "no leader"
+        say(f"  election {name} (analyze --election {name} for all of it): leader at {timeline}")
     for note in result["notes"]:
         say(f"  note: {note}")

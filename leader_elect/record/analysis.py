@@ -30,6 +30,7 @@ import numpy as np
 
 from ..core import defaults
 from ..core.outputs import STABLE
+from ..core.protocol import DEFAULT_ELECTION
 from ..core.safety import SafetyLedger, components_of
 from .reader import first_log_time, member_files, read_file
 from .records import recorded_claim, recorded_readout, recorded_tick
@@ -101,6 +102,7 @@ def _file_ticks(file: Path, between: tuple[int, int] | None = None) -> dict[str,
         "heard": heard, "heard_sets": list(sets),
         "member": [e.data.get("member") for e in ticks] if any("member" in e.data for e in ticks[:1]) else None,
         "endpoint": config.get("endpoint"), "grace_s": grace,
+        "election": header.get("election", DEFAULT_ELECTION),
     }
 
 
@@ -131,10 +133,20 @@ def _read_all(files: list[Path], between: tuple[int, int] | None,
     return read(_file_ticks(file, between) for file in files)
 
 
+def chosen_election(election: str | None, elections: dict[str, list[str]]) -> str:
+    """The election a report is about: the one asked for, else the default one, else the first by name."""
+    if election is not None:
+        return election
+    return DEFAULT_ELECTION if DEFAULT_ELECTION in elections or not elections else min(elections)
+
+
 def load_tracks(path: str | Path, start_s: float | None = None, end_s: float | None = None,
-                progress: Callable[[int, int], None] | None = None) -> tuple[dict[str, MemberTrack], int]:
-    """Tracks per member; files are read in parallel (one worker per core) when there are several.
-    With a window, only the chunks that overlap it (and LOOKBACK_S before it) are read."""
+                progress: Callable[[int, int], None] | None = None,
+                election: str | None = None) -> tuple[dict[str, MemberTrack], int, dict[str, list[str]]]:
+    """Tracks per member of one election (``election``; None: the default one, or else the first by name),
+    and the chains of every election the run holds (name -> chain names); files are read in parallel (one
+    worker per core) when there are several. With a window, only the chunks that overlap it (and
+    LOOKBACK_S before it) are read."""
     jobs = [(member, file) for member, files in sorted(member_files(path).items()) for file in files]
     t0 = run_start_ns(path) or 0
     between = None
@@ -143,9 +155,19 @@ def load_tracks(path: str | Path, start_s: float | None = None, end_s: float | N
         high = t0 + int(end_s * 1e9) if end_s is not None else 2**63 - 1
         between = (low, high)
     results = _read_all([file for _, file in jobs], between, progress)
+    elections: dict[str, list[str]] = {}
+    for (member, _), result in zip(jobs, results, strict=True):
+        chains = elections.setdefault(result["election"], [])
+        if member not in chains:
+            chains.append(member)
+    chosen = chosen_election(election, elections)
+    if elections and chosen not in elections:
+        raise ValueError(f"{path}: no recording of election {chosen!r} (the run holds {sorted(elections)})")
     parts: dict[str, list[dict[str, Any]]] = {}
     tracks: dict[str, MemberTrack] = {}
     for (member, file), result in zip(jobs, results, strict=True):
+        if result["election"] != chosen:
+            continue
         track = tracks.setdefault(member, MemberTrack(member))
         track.files += 1
         track.received += result["received"]
@@ -182,7 +204,7 @@ def load_tracks(path: str | Path, start_s: float | None = None, end_s: float | N
             setattr(track, key, np.concatenate([p[key] for p in pieces])[order])
     tracks = {n: t for n, t in tracks.items() if t.t.size}
     _lived_on(tracks, t0)
-    return tracks, t0
+    return tracks, t0, elections
 
 
 def _lived_on(tracks: dict[str, MemberTrack], t0: int) -> None:
@@ -337,13 +359,13 @@ BLOCK_POINTS = 12_000
 
 def analyze(path: str | Path, grid_s: float = GRID_S, start_s: float | None = None,
             end_s: float | None = None, block_points: int = BLOCK_POINTS,
-            progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
-    """The report (see the module docstring); ``start_s``/``end_s``: a window, in seconds from the
-    run's first record; ``progress``: as files are read (``_read_all``). ``_series`` (a RunSeries)
-    is what the plot and the CSV sample from."""
+            progress: Callable[[int, int], None] | None = None, election: str | None = None) -> dict[str, Any]:
+    """The report of one election (see the module docstring; ``election``: as ``load_tracks``);
+    ``start_s``/``end_s``: a window, in seconds from the run's first record; ``progress``: as files are
+    read (``_read_all``). ``_series`` (a RunSeries) is what the plot and the CSV sample from."""
     if start_s is not None and end_s is not None and end_s <= start_s:
         raise ValueError(f"the window ends ({end_s:g} s) before it starts ({start_s:g} s)")
-    tracks, _ = load_tracks(path, start_s, end_s, progress)
+    tracks, _, elections = load_tracks(path, start_s, end_s, progress, election)
     if not tracks:
         raise ValueError(f"{path}: no tick records to analyse" + (" in that window" if start_s or end_s else ""))
     first = max(0.0, start_s or 0.0)
@@ -391,7 +413,9 @@ def analyze(path: str | Path, grid_s: float = GRID_S, start_s: float | None = No
                               "duration_s": round(float((b - a) * grid_s), 3)})
     safety = overall.to_dict()
     result = {
-        "path": str(path), "duration_s": round(float(end), 3), "members": names,
+        "path": str(path), "election": chosen_election(election, elections),
+        "elections": {name: sorted(chains) for name, chains in sorted(elections.items())},
+        "duration_s": round(float(end), 3), "members": names,
         "window_s": [round(float(grid[0]), 3), round(float(grid[-1]), 3)],
         "changes": result_changes, "disagreements": disagreements,
         "agreed_fraction": float(np.mean(agreed)),

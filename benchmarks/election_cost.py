@@ -1,0 +1,99 @@
+"""What an election costs a member: bytes per message, CPU per round, for 1, 10 and 100 elections a member.
+
+Four real daemons' state (``Elections``, core/elections.py: one ``Member`` per election) on a full mesh, in
+memory: each round every member ticks all its elections, its sends are merged into one wire message per
+neighbour, encoded, decoded by the neighbour and received, as the daemons do, without sockets. Each
+election ranks the members differently (election j: member i has ID 1 + (i + j) % 4). After every election
+has settled (and rests, as an idle cluster does), it prints the bytes of one ESTIMATES frame and the CPU
+time (process time) per member per round, awake and at rest; asserts nothing. Idle CPU of real processes:
+``python benchmarks/idle_cpu.py --elections K``.
+
+    python benchmarks/election_cost.py [--elections 1 10 100] [--rounds 300]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from leader_elect.core.config import MemberConfig
+from leader_elect.core.driver import Driver
+from leader_elect.core.elections import Elections, WireStep
+from leader_elect.core.inputs import Start, Tick
+from leader_elect.core.member import Member
+from leader_elect.core.protocol import Estimates, decode, encode_sends
+
+MEMBERS = 4
+
+
+def build(count: int) -> dict[str, Elections]:
+    endpoints = [f"tcp://10.0.0.{i + 1}:7700" for i in range(MEMBERS)]
+    nodes = {}
+    for i, endpoint in enumerate(endpoints):
+        node = nodes[endpoint] = Elections(endpoint)
+        for j in range(count):
+            config = MemberConfig(1 + (i + j) % MEMBERS, endpoint)
+            node.add("default" if j == 0 else f"election-{j}",
+                     Driver(Member(config, tuple(e for e in endpoints if e != endpoint))), start=False)
+    return nodes
+
+
+def deliver(nodes: dict[str, Elections], sender: str, step: WireStep, sizes: list[int]) -> None:
+    for endpoint, message, frames in encode_sends(step.sends):
+        if type(message) is Estimates:
+            sizes.append(len(frames[0]))
+        received = decode(frames)
+        deliver(nodes, endpoint, nodes[endpoint].receive(received, sender.encode()), sizes)
+
+
+def round_of(nodes: dict[str, Elections], sizes: list[int]) -> None:
+    for endpoint, node in nodes.items():
+        deliver(nodes, endpoint, node.each(Tick(node.pace)), sizes)
+
+
+def settled(nodes: dict[str, Elections]) -> bool:
+    return all(member.readout.state == "stable" and member.pace > 1 for node in nodes.values()
+               for _, member in node.members())
+
+
+def measure(count: int, rounds: int) -> dict[str, float]:
+    nodes = build(count)
+    sizes: list[int] = []
+    for endpoint, node in nodes.items():
+        deliver(nodes, endpoint, node.each(Start()), sizes)
+    awake_at = time.process_time()
+    awake_rounds = 0
+    while not settled(nodes) and awake_rounds < 5000:
+        round_of(nodes, sizes)
+        awake_rounds += 1
+    awake_s = time.process_time() - awake_at
+    sizes.clear()
+    began = time.process_time()
+    for _ in range(rounds):
+        round_of(nodes, sizes)
+    rest_s = time.process_time() - began
+    leaders = {name: {m.readout.leader for node in nodes.values() for n, m in node.members() if n == name}
+               for name, _ in next(iter(nodes.values())).members()}
+    assert all(len(found) == 1 for found in leaders.values()), leaders  # every election agreed
+    return {"bytes": sum(sizes) / len(sizes), "awake_us": awake_s / (awake_rounds * MEMBERS) * 1e6,
+            "awake_rounds": awake_rounds, "rest_us": rest_s / (rounds * MEMBERS) * 1e6}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--elections", type=int, nargs="+", default=[1, 10, 100])
+    parser.add_argument("--rounds", type=int, default=300)
+    args = parser.parse_args()
+    print(f"{MEMBERS} members, full mesh, in memory (encode, decode, merge included); per member per round")
+    print(f"{'elections':>9} {'bytes/ESTIMATES':>16} {'CPU awake':>12} {'rounds to rest':>15} {'CPU at rest':>12}")
+    base = None
+    for count in args.elections:
+        row = measure(count, args.rounds)
+        base = base or row
+        print(f"{count:>9} {row['bytes']:>16.0f} {row['awake_us']:>10.0f}us {row['awake_rounds']:>15} "
+              f"{row['rest_us']:>10.0f}us   ({row['rest_us'] / base['rest_us']:.1f}x one election at rest)",
+              flush=True)
+
+
+if __name__ == "__main__":
+    main()
