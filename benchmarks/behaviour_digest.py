@@ -15,10 +15,10 @@ import argparse
 import hashlib
 from typing import Any
 
+from leader_elect.core.driver import Driver
 from leader_elect.core.inputs import Input
 from leader_elect.core.outputs import Step
 from leader_elect.sim import schedules
-from leader_elect.sim.virtual import Node, VirtualNet
 
 
 def main() -> None:
@@ -27,17 +27,17 @@ def main() -> None:
     parser.add_argument("--count", type=int, default=60)
     args = parser.parse_args()
     digest = hashlib.sha256()
-    feed = VirtualNet._feed
+    feed = Driver.feed  # every input of every member of every election passes here
 
-    def hashed_feed(self: VirtualNet, node: Node, value: Input, record: Any = None) -> Step:
-        step = feed(self, node, value, record)
-        member = node.member
+    def hashed_feed(self: Driver, value: Input, record: Any = None) -> Step:
+        step = feed(self, value, record)
+        member = self.member
         # (kind, details): what the digest hashed before inputs were values, so digests compare across the change
         digest.update(repr((member.config.endpoint, value.kind, value.details(), step.sends, step.events, step.tick,
                             step.readout, member.pace, member.x)).encode())
         return step
 
-    VirtualNet._feed = hashed_feed  # type: ignore[method-assign]
+    Driver.feed = hashed_feed  # type: ignore[method-assign]
     for seed in range(args.first, args.first + args.count):
         outcome = schedules.explore(seed)
         print(f"seed {seed}: {digest.hexdigest()[:16]} ({outcome.delivered} messages delivered)", flush=True)

@@ -14,6 +14,7 @@ import pytest
 
 import leader_elect.core.member as member_module
 from leader_elect.core.config import MemberConfig
+from leader_elect.core.driver import Driver
 from leader_elect.core.inputs import elapsed_of
 from leader_elect.record.reader import inputs as record_inputs
 from leader_elect.record.reader import read_file
@@ -53,16 +54,16 @@ def test_members_handed_the_decoded_frames_do_exactly_what_they_do_when_handed_t
     claim's tick into the estimate's own kept every member awake, and only real processes showed it)."""
     def steps(decoding: bool) -> list[str]:
         seen: list[str] = []
-        feed = VirtualNet._feed
+        feed = Driver.feed
 
-        def recorded_feed(self: VirtualNet, node: Any, value: Any, record: Any = None) -> Any:
-            step = feed(self, node, value, record)
-            seen.append(repr((node.member.config.endpoint, value.kind, value.details(), step.sends, step.events,
-                              step.tick, step.readout, node.member.pace)))
+        def recorded_feed(self: Driver, value: Any, record: Any = None) -> Any:
+            step = feed(self, value, record)
+            seen.append(repr((self.member.config.endpoint, value.kind, value.details(), step.sends, step.events,
+                              step.tick, step.readout, self.member.pace)))
             return step
 
         with monkeypatch.context() as patch:
-            patch.setattr(VirtualNet, "_feed", recorded_feed)
+            patch.setattr(Driver, "feed", recorded_feed)
             patch.setattr(VirtualNet, "decode_on_delivery", decoding)
             for seed in (3, 8):
                 explore(seed)

@@ -6,7 +6,9 @@ messages reorder), and may be lost or duplicated; links can be cut (partitions),
 crash (closing their links, as a killed process does, or silently, as a dead host), stall (a
 stopped process: nothing runs, its input waits, then it resumes with its old state), restart and
 change IDs. A member with a ``work_lease_ticks`` runs virtual work (``Work``) as `leader-elect run`
-runs its command under its lease supervisor. The same seed gives the same run, event for event, which
+runs its command under its lease supervisor. Each member is a daemon's elections (core/elections.py): the
+default election's Member, and any others it is given (``add``'s ``elections``), over its one set of
+virtual links, as the daemon's are. The same seed gives the same run, event for event, which
 is what lets a failing schedule be replayed from one number. Nothing here reads a clock,
 a socket or a file: a ``sink`` given per member (the daemon's RecordingSink, for
 example) sees each input and its outputs exactly as the daemon's would.
@@ -24,10 +26,11 @@ from ..core import defaults
 from ..core.config import MemberConfig
 from ..core.driver import NO_SINK, Driver
 from ..core.driver import Sink as RecorderSink
-from ..core.inputs import Input, Leave, LinkLost, Receive, Resume, SetId, Start, Tick, WorkStopped
+from ..core.elections import Elections, WireStep
+from ..core.inputs import Leave, LinkLost, Resume, SetId, Start, Tick, WorkStopped
 from ..core.member import Member, woken_elapsed
-from ..core.outputs import Readout, Step
-from ..core.protocol import Message, decode, encode, encode_sends, member_messages
+from ..core.outputs import Readout
+from ..core.protocol import DEFAULT_ELECTION, Message, decode, encode, encode_sends
 
 
 class Sink(RecorderSink, Protocol):
@@ -89,10 +92,14 @@ class Node:
     work: Work | None = None  # its command, while one may be alive
     stalled_until_ns: int = 0  # stopped until then: its input waits
     missed_ticks: int = 0  # a stall longer than its staleness, not yet told to it (``Member.resume``)
-    driver: Driver = field(init=False)  # its one way in: numbers, records and steps its inputs
+    driver: Driver = field(init=False)  # the default election's way in: numbers, records and steps its inputs
+    #: Every election of the member, the default one (``member``) first: its one door to the wire.
+    elections: Elections = field(init=False)
 
     def __post_init__(self) -> None:
         self.driver = Driver(self.member, NO_SINK if self.sink is None else self.sink)
+        self.elections = Elections(self.member.config.endpoint)
+        self.elections.add(DEFAULT_ELECTION, self.driver, start=False)
 
 
 class VirtualNet:
@@ -123,7 +130,7 @@ class VirtualNet:
         self.work_stop_ns = int(work_stop_ms * 1e6)
         self.on_work_start = on_work_start
         self.works: list[Work] = []
-        self._recorded = count_bytes  # a member with a sink (or bytes to count): every message is encoded
+        self._recorded = count_bytes  # bytes to count: every message is encoded
 
     def clock_ns(self) -> int:
         return self.now_ns
@@ -131,23 +138,27 @@ class VirtualNet:
     # --- the cast ---------------------------------------------------------------
 
     def add(self, config: MemberConfig, seeds: tuple[str, ...] = (), tick_ms: float = 10.0,
-            sink_for: Callable[[MemberConfig], Sink] | None = None) -> Node:
+            sink_for: Callable[[MemberConfig], Sink] | None = None,
+            elections: dict[str, MemberConfig] | None = None) -> Node:
         """Start a member now (its first tick after a random phase within one period). Endpoints are
         labels (nothing is dialled) but must be valid on the wire (``tcp://``): messages are handed
         over decoded, and a recording of this run must decode them again in replay. Its ticks on the
         wire count from now, as the daemon's count from its start (``MemberConfig.tick_epoch``);
-        ``sink_for`` makes its recorder from the configuration it starts with."""
+        ``sink_for`` makes its recorder from the configuration it starts with. ``elections``: the member's
+        other elections, by name, with their configurations (their endpoint is ``config``'s; unrecorded)."""
         if not config.endpoint.startswith("tcp://"):
             raise ValueError(f"endpoint {config.endpoint!r}: the protocol takes tcp:// endpoints only")
         tick_ns = int(tick_ms * 1e6)
         config = replace(config, tick_epoch=self.now_ns // tick_ns)
         sink = None if sink_for is None else sink_for(config)
-        self._recorded = self._recorded or sink is not None
         node = Node(Member(config, seeds), tick_ns, sink, routing_id=self.rng.randbytes(5))
+        for name, other in (elections or {}).items():
+            other = replace(other, endpoint=config.endpoint, tick_epoch=config.tick_epoch)
+            node.elections.add(name, Driver(Member(other, seeds)), start=False)
         previous = self.nodes.get(config.endpoint)
         node.generation = previous.generation + 1 if previous else 0
         self.nodes[config.endpoint] = node
-        self._feed(node, Start())
+        self._carry(node, node.elections.each(Start()))
         node.last_tick_ns = self.now_ns + self.rng.randrange(1, node.tick_ns + 1) - node.tick_ns
         self._schedule_tick(node)
         return node
@@ -164,7 +175,8 @@ class VirtualNet:
         if closes_links:
             later = self.now_ns + int(self.network.delay_max_ms * 1e6)
             for other, peer in self.nodes.items():
-                if peer.alive and endpoint in peer.member.neighbours and frozenset((other, endpoint)) not in self.cut:
+                if peer.alive and endpoint in peer.elections.neighbours() and \
+                        frozenset((other, endpoint)) not in self.cut:
                     self._schedule(later, "link-lost", other, endpoint)
         node.alive = False
         node.generation += 1
@@ -177,7 +189,7 @@ class VirtualNet:
         if node.work is not None:
             node.work.stop_at_ns = min(node.work.stop_at_ns, self.now_ns)
             node.work = None
-        self._feed(node, Leave())
+        self._carry(node, node.elections.each(Leave()))
         self.crash(endpoint)
 
     def stall(self, endpoint: str, for_ms: float) -> None:
@@ -190,9 +202,9 @@ class VirtualNet:
         if missed > node.member.config.staleness_ticks:
             node.missed_ticks = max(node.missed_ticks, missed)
 
-    def set_id(self, endpoint: str, new_id: int) -> None:
+    def set_id(self, endpoint: str, new_id: int, election: str = DEFAULT_ELECTION) -> None:
         node = self.nodes[endpoint]
-        self._feed(node, SetId(new_id))
+        self._carry(node, node.elections.one(election, SetId(new_id)))
         if self.wake_on_input:
             self._wake(node)
 
@@ -222,7 +234,7 @@ class VirtualNet:
                 continue
             if node.missed_ticks:
                 missed, node.missed_ticks = node.missed_ticks, 0
-                self._feed(node, Resume(missed))
+                self._carry(node, node.elections.each(Resume(missed)))
                 self._follow_work(node)
             if kind == "tick":
                 generation, token, due = payload
@@ -230,18 +242,18 @@ class VirtualNet:
                     continue
                 elapsed = node.elapsed
                 self.rounds += 1
-                self._feed(node, Tick(elapsed))
+                self._carry(node, node.elections.each(Tick(elapsed)))
                 if node.sink is not None:
                     node.sink.maybe_flush()
                 self._follow_work(node)
                 # Far behind (after a stall): skip the ticks missed, as the daemon does, rather than burst.
                 node.last_tick_ns = due if when - due <= defaults.MAX_LAG_TICKS * node.tick_ns else when
-                node.elapsed = node.member.pace
+                node.elapsed = node.elections.pace
                 self._schedule_tick(node)
                 if observe is not None:
                     observe(when)
             elif kind == "link-lost":
-                self._feed(node, LinkLost(payload))
+                self._carry(node, node.elections.each(LinkLost(payload)))
                 self._wake(node)
             else:
                 self._deliver(node, *payload)
@@ -270,7 +282,7 @@ class VirtualNet:
             if self.on_work_start is not None:
                 self.on_work_start(work)
         if node.work is None and member.holding and not member.readout.is_leader:
-            self._feed(node, WorkStopped())
+            self._carry(node, node.elections.one(DEFAULT_ELECTION, WorkStopped()))
 
     def _schedule_tick(self, node: Node) -> None:
         """The next tick is due ``elapsed`` ticks after the last was due; one due already (after a wake)
@@ -282,37 +294,35 @@ class VirtualNet:
     def _wake(self, node: Node) -> None:
         """An input that ends the member's rest brings its tick forward: a lost link, as the daemon's;
         with ``wake_on_input``, any input."""
-        elapsed = woken_elapsed(node.member.pace, node.elapsed)
+        elapsed = woken_elapsed(node.elections.pace, node.elapsed)
         if elapsed != node.elapsed:
             node.elapsed = elapsed
             self._schedule_tick(node)
 
     def _deliver(self, node: Node, sender: bytes, message: Message, frames: list[bytes]) -> None:
+        """A wire message arrives: each of its elections the member is in hears its part, as in the daemon."""
         self.delivered += 1
-        if frames is NOT_ENCODED and (self.decode_on_delivery or node.sink is not None):
-            frames = encode(message)  # sent before anyone recorded: made now, the same bytes
-        if self.decode_on_delivery:  # one election here: the wire message's only part
-            ((_, message),) = member_messages(decode(frames))
-        sink = node.sink
-        self._feed(node, Receive(message), None if sink is None else lambda seq: sink.received(seq, message, sender))
+        if self.decode_on_delivery:
+            if frames is NOT_ENCODED:
+                frames = encode(message)  # sent before anyone decoded: made now, the same bytes
+            message = decode(frames)
+        self._carry(node, node.elections.receive(message, sender))
 
     def _schedule(self, when: int, kind: str, endpoint: str, payload: Any) -> None:
         self._order += 1
         heapq.heappush(self._queue, (when, self._order, kind, endpoint, payload))
 
-    def _feed(self, node: Node, value: Input, record: Callable[[int], None] | None = None) -> Step:
-        """As the daemon's ``_feed``: the input through the node's driver (recorded, stepped, its Step
-        recorded), then its sends on the virtual wire."""
-        step = node.driver.feed(value, record)
-        node.readout = step.readout
+    def _carry(self, node: Node, step: WireStep) -> None:
+        """As the daemon's ``_carry``: what the member's elections gave for one input (each through its driver:
+        recorded, stepped, its Step recorded), its wire messages on the virtual wire."""
+        node.readout = node.member.readout
         if step.sends:
             if self.decode_on_delivery or self._recorded:
                 for endpoint, message, frames in encode_sends(step.sends):
                     self._send(node, endpoint, message, frames)
-            else:  # nobody reads the frames (no recorder, no decoding): they are not made
+            else:  # nobody reads the frames (no decoding, no bytes counted): they are not made
                 for endpoint, message in step.sends:
                     self._send(node, endpoint, message, NOT_ENCODED)
-        return step
 
     def _send(self, sender: Node, endpoint: str, message: Message, frames: list[bytes]) -> None:
         self.sent += 1
