@@ -47,6 +47,35 @@ def _no_failing(seeds: list[int]) -> None:
     assert not failing, json.dumps(failing[:2], indent=1)
 
 
+#: Schedules of three elections a member (the default, e1 and e2, with relays), checked election by election:
+#: three short ones in CI (8 s of one core here), 40 more with ``--run-slow``.
+ELECTION_SEEDS, SLOW_ELECTION_SEEDS = (301, 303, 304), (300, 302, *range(305, 343))
+
+
+def test_no_schedule_of_several_elections_breaks_a_promise_in_any() -> None:
+    failing = [o.to_dict() for o in (explore(seed, elections=3) for seed in ELECTION_SEEDS) if not o.ok]
+    assert not failing, json.dumps(failing[:2], indent=1)
+
+
+@pytest.mark.slow
+def test_no_schedule_of_several_elections_breaks_a_promise_in_any_soak() -> None:
+    failing = [o.to_dict() for o in (explore(seed, elections=3) for seed in SLOW_ELECTION_SEEDS) if not o.ok]
+    assert not failing, json.dumps(failing[:2], indent=1)
+
+
+def test_the_checker_of_several_elections_catches_a_relay_that_stands(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Members the schedule made relays, started as candidates: the checker, which knows them as relays, sees
+    one lead (or the others stable on it), in the election where it does."""
+    import leader_elect.sim.schedules as schedules
+
+    def standing(member_id: int, endpoint: str, **options: Any) -> MemberConfig:
+        return MemberConfig(member_id, endpoint, **{**options, "relay": False})
+
+    monkeypatch.setattr(schedules, "MemberConfig", standing)
+    kinds = {v.kind for seed in ELECTION_SEEDS for v in explore(seed, elections=3, stop_after=1).violations}
+    assert kinds & {"relay-claims", "not-minimum", "departed"}, kinds
+
+
 def test_members_handed_the_decoded_frames_do_exactly_what_they_do_when_handed_the_objects(
         monkeypatch: pytest.MonkeyPatch) -> None:
     """The virtual network hands over the sender's objects; a daemon, what the frames decode to. Every step of

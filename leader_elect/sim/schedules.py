@@ -29,6 +29,12 @@ and, at every work's start (docs/SAFETY.md, "Never two at once"):
 And, for liveness, that SETTLE_MS after the last event (links healed) every component has one
 stable leader, its minimum, claimed by exactly one member (``no-leader``).
 
+With ``elections`` > 1 every member also takes part in more elections (``e1``, ``e2``...) over the same
+links, each with IDs of its own, about a quarter of the members only relaying it; ID changes happen in
+any election, and every promise above is checked in every election on its own (the work is the default
+election's), with one more: ``relay-claims``, a relay claiming ``is_leader``. A component whose members
+only relay an election must name no leader in it.
+
 The same seed replays the same schedule exactly (one ``random.Random`` drives it all), so a
 failing seed is one command away: ``leader-elect explore --seed N --verbose``.
 """
@@ -41,7 +47,8 @@ from typing import Any
 
 from ..core import defaults
 from ..core.config import MemberConfig
-from ..core.outputs import STABLE
+from ..core.outputs import STABLE, Readout
+from ..core.protocol import DEFAULT_ELECTION
 from ..core.safety import components_of
 from .virtual import Network, VirtualNet, Work
 
@@ -88,8 +95,13 @@ class Outcome:
 class _World:
     """The schedule's bookkeeping: who exists, their IDs, the seed links, the cut links."""
 
-    def __init__(self, seed: int) -> None:
+    def __init__(self, seed: int, elections: int = 1) -> None:
         self.rng = random.Random(seed)
+        #: The other elections' names, and in each: its members' IDs, its relays, the IDs used.
+        self.extra = tuple(f"e{j}" for j in range(1, elections))
+        self.extra_ids: dict[str, dict[str, int]] = {name: {} for name in self.extra}
+        self.relays: dict[str, set[str]] = {name: set() for name in self.extra}
+        self.extra_used: dict[str, set[int]] = {name: set() for name in self.extra}
         self.net = VirtualNet(self.rng.getrandbits(64), Network(
             delay_min_ms=self.rng.uniform(0.05, 1.0), delay_max_ms=self.rng.uniform(1.0, 12.0),
             loss=self.rng.choice([0.0, 0.0, 0.05, 0.2]), duplicate=self.rng.choice([0.0, 0.0, 0.05])),
@@ -103,11 +115,12 @@ class _World:
         self.joined = 0
         self.groups: tuple[set[str], ...] | None = None
 
-    def fresh_id(self) -> int:
+    def fresh_id(self, used: set[int] | None = None) -> int:
+        used = self.used_ids if used is None else used
         while True:
             candidate = self.rng.randint(1, 60)
-            if candidate not in self.used_ids:
-                self.used_ids.add(candidate)
+            if candidate not in used:
+                used.add(candidate)
                 return candidate
 
     def start(self, endpoint: str, member_id: int, seeds: tuple[str, ...]) -> None:
@@ -115,7 +128,25 @@ class _World:
         config = MemberConfig(member_id, endpoint, work_lease_ticks=lease)
         self.ids[endpoint] = member_id
         self.ticks_ms.setdefault(endpoint, self.rng.uniform(8.0, 13.0))
-        self.net.add(config, seeds, tick_ms=self.ticks_ms[endpoint])
+        others = {}
+        for name in self.extra:  # a restarted member comes back as it was in the other elections
+            ids = self.extra_ids[name]
+            if endpoint not in ids:
+                ids[endpoint] = self.fresh_id(self.extra_used[name])
+                if self.rng.random() < 0.25:
+                    self.relays[name].add(endpoint)
+            others[name] = MemberConfig(ids[endpoint], endpoint, relay=endpoint in self.relays[name])
+        self.net.add(config, seeds, tick_ms=self.ticks_ms[endpoint], elections=others)
+
+    def election_ids(self, name: str) -> dict[str, int]:
+        return self.ids if name == DEFAULT_ELECTION else self.extra_ids[name]
+
+    def readout(self, endpoint: str, name: str) -> Readout:
+        node = self.net.nodes[endpoint]
+        return node.readout if name == DEFAULT_ELECTION else node.elections.member(name).readout
+
+    def is_relay(self, endpoint: str, name: str) -> bool:
+        return name != DEFAULT_ELECTION and endpoint in self.relays[name]
 
     def join(self) -> str:
         endpoint = f"tcp://sim-{self.joined}:7000"
@@ -205,17 +236,22 @@ def _act(world: _World, kind: str) -> str | None:
         endpoint = world.join()
         return f"join {endpoint} (id {world.ids[endpoint]}, seeds {world.seeds_of(endpoint)})"
     if kind.startswith("set-id") and live:
-        who = min(live, key=world.ids.get) if rng.random() < 0.5 else rng.choice(live)
-        old = world.ids[who]
-        candidates = [i for i in range(1, 61) if i not in world.used_ids and (i < old if kind == "set-id-down"
-                                                                              else i > old)]
+        name = rng.choice((DEFAULT_ELECTION, *world.extra)) if world.extra else DEFAULT_ELECTION
+        ids = world.election_ids(name)
+        live = [e for e in live if not world.is_relay(e, name)]  # a relay has no ID to change
+        if not live:
+            return None
+        used = world.used_ids if name == DEFAULT_ELECTION else world.extra_used[name]
+        who = min(live, key=ids.get) if rng.random() < 0.5 else rng.choice(live)
+        old = ids[who]
+        candidates = [i for i in range(1, 61) if i not in used and (i < old if kind == "set-id-down" else i > old)]
         if not candidates:
             return None
         new_id = rng.choice(candidates)
-        world.used_ids.add(new_id)
-        world.ids[who] = new_id
-        net.set_id(who, new_id)
-        return f"set-id {who} {old} -> {new_id}"
+        used.add(new_id)
+        ids[who] = new_id
+        net.set_id(who, new_id, name)
+        return f"set-id {who} {old} -> {new_id}" + (f" in {name}" if name != DEFAULT_ELECTION else "")
     if kind == "partition" and len(live) >= 2:
         shuffled = live[:]
         rng.shuffle(shuffled)
@@ -238,36 +274,46 @@ def _check(world: _World, now_ms: float, since: dict[frozenset, float], outcome:
     """The promises, in every component unchanged for its grace; returns the components' first-seen times.
     Notes who is connected to whom (``note_together``) on the way."""
     fresh: dict[frozenset, float] = {}
-    live_ids = {world.ids[e] for e in world.live()}
     heard = world.components(heard=True)
     world.note_together(heard)
     now_ns = world.net.now_ns
     stalled = any(node.stalled_until_ns > now_ns for node in world.net.nodes.values() if node.alive)
     for component in (world.components(heard=True, running=True) if stalled else heard):
-        key = frozenset((e, world.ids[e]) for e in component)
+        key = frozenset((e, world.ids[e], *(world.extra_ids[n][e] for n in world.extra)) for e in component)
         fresh[key] = since.get(key, now_ms)
         slowest = max(world.ticks_ms[e] for e in component)
         grace = (defaults.STALENESS_TICKS + defaults.WINDOW) * slowest
         if now_ms - fresh[key] < grace:
             continue
         outcome.checks += 1
-        readouts = {e: world.net.nodes[e].readout for e in component}
-        stable = {e: r.leader for e, r in readouts.items() if r.state == STABLE}
-        minimum = min(world.ids[e] for e in component)
-        problems = []
-        if len(set(stable.values())) > 1:
-            problems.append(("split", f"stable on {sorted(set(stable.values()))}"))
-        claims = [e for e, r in readouts.items() if r.is_leader]
-        if len(claims) > 1:
-            problems.append(("two-claims", f"{claims}"))
-        for e, leader in sorted(stable.items()):
-            if leader not in live_ids:
-                problems.append(("departed", f"{e} stable on {leader}, no live member's ID"))
-            elif leader != minimum:
-                problems.append(("not-minimum", f"{e} stable on {leader}, component minimum {minimum}"))
-        for kind, detail in problems:
-            outcome.violations.append(Violation(now_ms, kind, f"{detail} in {sorted(component)}"))
+        for name in (DEFAULT_ELECTION, *world.extra):
+            where = f" in {sorted(component)}" + (f", election {name}" if name != DEFAULT_ELECTION else "")
+            for kind, detail in _problems(world, name, component):
+                outcome.violations.append(Violation(now_ms, kind, detail + where))
     return fresh
+
+
+def _problems(world: _World, name: str, component: set[str]) -> list[tuple[str, str]]:
+    """The broken promises of election ``name`` in one component: (kind, detail)."""
+    ids = world.election_ids(name)
+    live_ids = {ids[e] for e in world.live() if not world.is_relay(e, name)}
+    readouts = {e: world.readout(e, name) for e in component}
+    stable = {e: r.leader for e, r in readouts.items() if r.state == STABLE}
+    candidates = [ids[e] for e in component if not world.is_relay(e, name)]
+    minimum = min(candidates, default=None)
+    problems = []
+    if len(set(stable.values())) > 1:
+        problems.append(("split", f"stable on {sorted(set(stable.values()))}"))
+    claims = [e for e, r in readouts.items() if r.is_leader]
+    if len(claims) > 1:
+        problems.append(("two-claims", f"{claims}"))
+    problems += [("relay-claims", f"{e} claims, a relay") for e in claims if world.is_relay(e, name)]
+    for e, leader in sorted(stable.items()):
+        if leader not in live_ids:
+            problems.append(("departed", f"{e} stable on {leader}, no live member's ID"))
+        elif leader != minimum:
+            problems.append(("not-minimum", f"{e} stable on {leader}, component minimum {minimum}"))
+    return problems
 
 
 def _work_violations(world: _World, outcome: Outcome) -> None:
@@ -276,10 +322,11 @@ def _work_violations(world: _World, outcome: Outcome) -> None:
     world.work_problems.clear()
 
 
-def explore(seed: int, max_virtual_s: float = 12.0, stop_after: int = 50) -> Outcome:
+def explore(seed: int, max_virtual_s: float = 12.0, stop_after: int = 50, elections: int = 1) -> Outcome:
     """Generate schedule ``seed``, run it, and check it (module docstring); stop early once ``stop_after``
-    promises are broken (a checker's own test needs only the first)."""
-    world = _World(seed)
+    promises are broken (a checker's own test needs only the first). ``elections``: how many each member
+    takes part in (the default one and ``elections`` - 1 more)."""
+    world = _World(seed, elections)
     for _ in range(world.rng.randint(2, 6)):
         world.join()
     outcome = Outcome(seed, len(world.ids))
@@ -308,12 +355,19 @@ def explore(seed: int, max_virtual_s: float = 12.0, stop_after: int = 50) -> Out
         since = _check(world, now_ms, since, outcome)
         _work_violations(world, outcome)
     for component in world.components():
-        readouts = [world.net.nodes[e].readout for e in component]
-        minimum = min(world.ids[e] for e in component)
-        if not all(r.state == STABLE and r.leader == minimum for r in readouts) or \
-                sum(r.is_leader for r in readouts) != 1:
-            outcome.violations.append(Violation(now_ms, "no-leader", f"{sorted(component)} not all stable on "
-                                                f"{minimum} {SETTLE_MS / 1000:g} s after the last event"))
+        for name in (DEFAULT_ELECTION, *world.extra):
+            readouts = [world.readout(e, name) for e in component]
+            ids = world.election_ids(name)
+            minimum = min((ids[e] for e in component if not world.is_relay(e, name)), default=None)
+            where = "" if name == DEFAULT_ELECTION else f" in election {name}"
+            if minimum is None:  # relays only: nobody may lead
+                if any(r.state == STABLE or r.is_leader for r in readouts):
+                    outcome.violations.append(Violation(now_ms, "relay-claims", f"{sorted(component)} relays only, "
+                                                        f"but a leader is named{where}"))
+            elif not all(r.state == STABLE and r.leader == minimum for r in readouts) or \
+                    sum(r.is_leader for r in readouts) != 1:
+                outcome.violations.append(Violation(now_ms, "no-leader", f"{sorted(component)} not all stable on "
+                                                    f"{minimum}{where} {SETTLE_MS / 1000:g} s after the last event"))
     outcome.virtual_ms = now_ms
     outcome.delivered = world.net.delivered
     return outcome
