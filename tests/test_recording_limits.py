@@ -162,3 +162,31 @@ def test_a_full_disk_pauses_recording_the_member_keeps_leading_and_resumes_when_
     finally:
         subprocess.run(["umount", "-l", str(disk)], timeout=30)
         shutil.rmtree(disk, ignore_errors=True)
+
+
+def test_the_hand_written_tick_and_sent_records_are_the_encoder_s_bytes() -> None:
+    """The sink writes /tick and /sent without building dicts (record/records.py); the bytes are what the
+    writer's JSON encoder makes of the records replay and analysis read."""
+    import random
+
+    from leader_elect.core.outputs import Readout, TickRecord
+    from leader_elect.core.protocol import Advert, Claim, Estimate, Hello
+    from leader_elect.record.records import encoded_sent, encoded_tick, sent_records, tick_record
+    from leader_elect.record.writer import encode_record
+
+    rng = random.Random(5)
+    for _ in range(300):
+        values = [rng.choice([rng.uniform(-1e6, 1e6), rng.random() * 1e-300, 0.0, 3, -0.0]) for _ in range(6)]
+        neighbours = tuple((f"tcp://h\u00e9-{i}:{rng.randint(1, 9)}", rng.choice([rng.random(), 2])) for i in
+                           range(rng.randint(0, 4)))
+        tick = TickRecord(rng.randint(0, 2**53), *values, neighbours)
+        readout = rng.choice([Readout(None, "electing", False), Readout(7, "stable", True),
+                              Readout(2**53, "stable", False)])
+        assert encoded_tick(9, tick, readout) == encode_record(tick_record(9, tick, readout))
+        estimate = Estimate(3, "tcp://a:1", 4, rng.random(), rng.choice([None, 0.5])).fenced(
+            rng.choice([0, 4]), rng.choice([(), (Claim(3, 4, 0, 4, 9),)]))
+        if rng.random() < 0.3:
+            estimate = estimate.relayed()
+        sends = [("tcp://b:1", estimate), ("tcp://c\u00e9:1", estimate), ("tcp://b:1", Hello(3, "tcp://a:1", True)),
+                 ("tcp://b:1", Advert(3, "tcp://a:1", 3, "x\u00e9"))]
+        assert encoded_sent(2, sends) == [encode_record(record) for record in sent_records(2, sends)]

@@ -7,11 +7,12 @@ nobody else spells a record's keys.
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 from ..core.inputs import INPUT_KINDS
 from ..core.outputs import MemberEvent, Readout, TickRecord
-from ..core.protocol import Claim, Message
+from ..core.protocol import Claim, Estimate, Message, json_body
 
 #: The law's fields of a /tick record, in TickRecord's order (``tick_record``, ``recorded_tick``).
 TICK_FIELDS: tuple[str, ...] = TickRecord._fields
@@ -71,6 +72,29 @@ def tick_record(seq: int, tick: TickRecord, readout: Readout) -> dict[str, Any]:
     return record
 
 
+_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)  # the writer's (record/writer.py)
+_string = json.encoder.encode_basestring_ascii  # how it writes a string
+
+
+def _number(value: Any) -> str:
+    return float.__repr__(value) if type(value) is float else _ENCODER.encode(value)
+
+
+_TICK_JSON = ('{"input_seq":%d,"tick":%d,"x_before":%s,"x_after":%s,"M":%s,"mu":%s,"k":%s,"h":%s,'
+              '"neighbours":[%s],"leader":%s,"state":%s%s}')
+
+
+def encoded_tick(seq: int, tick: TickRecord, readout: Readout) -> bytes:
+    """``tick_record`` as the writer encodes it, the same bytes (tested), without building the dict: a
+    member writes one every round of every election."""
+    neighbours = ",".join(["[%s,%s]" % (_string(e), _number(x)) for e, x in tick.neighbours])  # noqa: UP031
+    leader = "null" if readout.leader is None else "%d" % readout.leader  # noqa: UP031
+    return (_TICK_JSON % (
+                seq, tick.tick, _number(tick.x_before), _number(tick.x_after), _number(tick.M), _number(tick.mu),
+                _number(tick.k), _number(tick.h), neighbours, leader, _string(readout.state),
+                ',"claim":true' if readout.is_leader else "")).encode()
+
+
 def recorded_tick(record: dict[str, Any]) -> TickRecord:
     """The law's fields of a /tick record, as the member computed them (floats bit for bit: JSON keeps them)."""
     return TickRecord(record["tick"], record["x_before"], record["x_after"], record["M"], record["mu"], record["k"],
@@ -103,6 +127,23 @@ def sent_records(seq: int, sends: list[tuple[str, Message]]) -> list[dict[str, A
             groups.append({"input_seq": seq, "to": [endpoint], "type": message.type.decode(), "body": message.body()})
             previous = message
     return groups
+
+
+def encoded_sent(seq: int, sends: list[tuple[str, Message]]) -> list[bytes]:
+    """``sent_records`` as the writer encodes them, the same bytes (tested); an ESTIMATE's body written as
+    ``protocol.json_body`` writes it (a member writes one every round of every election)."""
+    groups: list[tuple[Message, list[str]]] = []
+    previous = None
+    for endpoint, message in sends:
+        if groups and (message is previous or message == previous):
+            groups[-1][1].append(endpoint)
+        else:
+            groups.append((message, [endpoint]))
+            previous = message
+    return [b'{"input_seq":%d,"to":[%s],"type":"%s","body":%s}' % (
+        seq, ",".join([_string(e) for e in to]).encode(), message.type,
+        json_body(message) if type(message) is Estimate else _ENCODER.encode(message.body()).encode())
+        for message, to in groups]
 
 
 def recorded_body(record: dict[str, Any]) -> dict[str, Any]:

@@ -24,7 +24,7 @@ from typing import Any
 
 from ..core.outputs import Step
 from ..core.protocol import Message, json_body
-from .records import control_record, event_record, reject_record, sent_records, tick_record
+from .records import control_record, encoded_sent, encoded_tick, event_record, reject_record
 from .writer import MAX_RAW_BYTES, Recorder, b64, encode_record
 
 RETRY_S = 5.0
@@ -136,9 +136,10 @@ class RecordingSink:
     def step(self, seq: int, step: Step) -> None:
         """The outputs of input ``seq``: its tick record, its sends, its events."""
         if step.tick is not None:
-            self._write("/tick", tick_record(seq, step.tick, step.readout))
-        for record in sent_records(seq, step.sends):
-            self._write("/sent", record)
+            self._write_raw("/tick", encoded_tick(seq, step.tick, step.readout))
+        if step.sends:
+            for record in encoded_sent(seq, step.sends):
+                self._write_raw("/sent", record)
         for event in step.events:
             self._write("/events", event_record(seq, event))
 
