@@ -31,7 +31,7 @@ import zmq
 
 from .core.protocol import DEFAULT_ELECTION
 from .node.daemon import MemberDaemon
-from .node.settings import build_settings
+from .node.settings import SettingsError, build_settings
 from .record.writer import Recorder, recording_name
 
 log = logging.getLogger("leader_elect")
@@ -54,7 +54,10 @@ class LeaderElection:
         if election == DEFAULT_ELECTION:
             values["id"] = member_id
         else:
-            values["elections"] = {election: member_id, **dict(values.get("elections") or {})}
+            others = dict(values.get("elections") or {})
+            if election in others:
+                raise SettingsError(f"election {election!r} is given twice: as election= and in settings' elections")
+            values["elections"] = {election: member_id, **others}
         self.election = election
         self.settings = build_settings(values)  # SettingsError (a ValueError) for bad input, before any thread
         self._callbacks = (on_started_leading, on_stopped_leading, on_new_leader)
@@ -141,7 +144,7 @@ class LeaderElection:
         if view.get("election", self.election) != self.election:
             return
         with self._changed:
-            self._view = {key: view.get(key) for key in ("leader", "state", "is_leader")}
+            self._view = {key: view.get(key) for key in ("leader", "state", "is_leader", "generation")}
             self._changed.notify_all()
         self._events.put(dict(self._view))
 

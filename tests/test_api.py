@@ -66,3 +66,25 @@ def test_bad_settings_are_refused_before_anything_starts() -> None:
         leader_elect.LeaderElection(0, f"tcp://127.0.0.1:{free_port()}")
     with pytest.raises(ValueError, match="tcp://HOST:PORT"):
         leader_elect.LeaderElection(3, "localhost:1")
+
+
+def test_an_election_object_follows_its_own_election_of_a_member_in_several() -> None:
+    """``LeaderElection(ID, ..., election=NAME)``: the ID in that election, its leader and its callbacks, while the
+    same daemons hold the default election (ranked the other way) beside it."""
+    a_end, b_end = f"tcp://127.0.0.1:{free_port()}", f"tcp://127.0.0.1:{free_port()}"
+    a_calls, b_calls = Recorded(), Recorded()
+    a = leader_elect.LeaderElection(8, a_end, election="backups", settings={"id": 3}, **a_calls.callbacks()).start()
+    b = leader_elect.LeaderElection(2, b_end, peers=[a_end], election="backups", settings={"id": 6},
+                                    **b_calls.callbacks()).start()
+    try:
+        assert a.wait_for_leader(timeout=60) == 2 and b.wait_for_leader(timeout=60) == 2
+        b_calls.wait_for(("started", None))
+        a_calls.wait_for(("new", 2))
+        assert b.is_leader() and not a.is_leader() and b.generation() is not None
+        assert leader_elect.leader(a_end)["leader"] == 3  # the default election: 3 leads it
+        assert ("started", None) not in a_calls.calls and ("new", 3) not in a_calls.calls
+    finally:
+        a.stop()
+        b.stop()
+    with pytest.raises(ValueError, match="given twice"):
+        leader_elect.LeaderElection(8, a_end, election="backups", settings={"elections": {"backups": 9}})
