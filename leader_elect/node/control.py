@@ -6,8 +6,9 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
+from ..core.elections import Elections
 from ..core.protocol import (
     MAX_ID,
     JoinElectionRequest,
@@ -21,10 +22,20 @@ from ..core.protocol import (
     WatchRequest,
     encode,
 )
+from ..record.sink import RecordingSink
 from .transport import Transport
 
-if TYPE_CHECKING:
-    from .daemon import MemberDaemon
+
+class Host(Protocol):
+    """What control needs of its daemon (node/daemon.py): its elections, and its doors into them."""
+
+    elections: Elections
+
+    def sink_of(self, name: str) -> RecordingSink: ...
+    def leader_view(self, name: str) -> dict[str, Any]: ...
+    def set_id(self, name: str, new_id: int) -> None: ...
+    def join_election(self, name: str, member_id: int, relay: bool) -> None: ...
+    def leave_election(self, name: str) -> None: ...
 
 WATCH_LEASE_S = 10.0
 MAX_WATCHERS = 64
@@ -39,7 +50,7 @@ def error_reply(reason: str, detail: str) -> Reply:
 
 
 class Control:
-    def __init__(self, daemon: MemberDaemon, transport: Transport,
+    def __init__(self, daemon: Host, transport: Transport,
                  status_extras: Callable[[], dict[str, Any]]) -> None:
         self.daemon = daemon  # its elections, and the door into them (``set_id``, ``join_election``...)
         self.transport = transport
