@@ -167,3 +167,29 @@ def test_a_relay_carries_an_election_it_never_leads(tmp_path: Path) -> None:
         assert claims == []
         refused = cli("set-id", "3", "--connect", relay.endpoint, "--election", "x")
         assert refused.returncode == 1 and "only relays" in refused.stderr
+
+
+def test_run_follows_its_own_election_and_a_kill_of_another_election_s_leader_leaves_it_alone(
+        tmp_path: Path) -> None:
+    """`run --run-election backups`: the command runs on backups' leader (its LEADER_ELECT_MEMBER is the ID in
+    backups), keeps running when the default election's leader is killed, and moves when its own is."""
+    from leader_elect.ops.commands import CHILD, Children
+
+    pids = tmp_path / "pids"
+    pids.mkdir()
+    settings = {"tick_ms": 10, "__run__": [sys.executable, "-c", CHILD, str(pids)], "__grace_s__": 2.0,
+                "__no_record__": True, "run_election": '"backups"'}
+    children = Children(pids)
+    with LocalCluster(tmp_path, settings) as cluster:
+        members: list[LocalMember] = []
+        for default_id, backup_id in ((3, 9), (6, 2), (4, 7)):  # a full mesh
+            members.append(cluster.add(default_id, list(members), extra={"elections": f"{{ backups = {backup_id} }}"}))
+        wait_for(members, "default", 3)
+        children.wait_for(2)
+        ((pid, _),) = children.live()
+        members[0].signal(signal.SIGKILL)  # the default election's leader: backups' command stays
+        wait_for(members[1:], "default", 4)
+        assert children.live() == [(pid, 2)]
+        members[1].signal(signal.SIGKILL)  # backups' leader: its command dies with it, 7's starts
+        children.wait_for(7)
+        assert children.most == 1
