@@ -124,17 +124,18 @@ def test_a_hundred_thousand_bad_frames_change_nothing(tmp_path: Path, count: int
         # Decoding them all in one drain can keep the loop from its rounds for longer than the staleness (two
         # busy cores did): it then resumes (docs/SAFETY.md, "Never two at once") and is stable again a
         # staleness of rounds later. What the frames must not change is where it ends.
-        def stable_again() -> dict | None:
-            view = target.status()
-            return view if view["state"] == "stable" else None
+        # Its neighbours may have dropped it meanwhile (silent for a staleness), which moves their estimates for
+        # a while: the target is stable again before every estimate is back within 1e-9, so wait for where it
+        # ends, not for its first stable round (under two busy loops that once came before the estimates).
+        def where_it_ends() -> tuple[dict, dict] | None:
+            view, twin_view = target.status(), twin.status()
+            ends = all(view[key] == twin_view[key] for key in ("leader", "state", "is_leader")) and \
+                view["state"] == "stable" and abs(view["estimate"] - twin_view["estimate"]) < 1e-9 and \
+                abs(view["estimate"] - before["estimate"]) < 1e-9
+            return (view, twin_view) if ends else None
 
-        after = wait_until(stable_again, timeout=60, what="the target to be stable again")
-        twin_view = twin.status()
-        for key in ("leader", "state", "is_leader"):
-            assert after[key] == twin_view[key], key
+        after, twin_view = wait_until(where_it_ends, timeout=120, what="the target to end where its twin ends")
         assert after["leader"] == 3 and after["state"] == "stable"
-        assert abs(after["estimate"] - twin_view["estimate"]) < 1e-9
-        assert abs(after["estimate"] - before["estimate"]) < 1e-9
         assert sorted(n["id"] for n in after["neighbours"]) == sorted(n["id"] for n in twin_view["neighbours"])
 
 

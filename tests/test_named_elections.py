@@ -110,6 +110,17 @@ def test_two_elections_elect_their_own_minimum_and_a_kill_moves_only_the_one_its
     assert replayed.returncode == 0, replayed.stdout[-2000:] + replayed.stderr[-2000:]
     report = json.loads(replayed.stdout)
     assert report["match"] and len(report["members"]) == 8
+    # analysis per election: the default one by default, with every other election's leader timeline
+    analysed = cli("analyze", str(run), "--json", timeout=300)
+    assert analysed.returncode == 0, analysed.stderr[-2000:]
+    result = json.loads(analysed.stdout)
+    assert result["election"] == "default" and sorted(result["elections"]) == ["backups", "default"]
+    # each election's own leader first (what follows depends on how long the run went on after the kill)
+    assert [c["leader"] for c in result["changes"]][:1] == [3] and result["safety"]["two_claims_s"] == 0
+    assert [c["leader"] for c in result["other_elections"]["backups"]][:1] == [2]
+    backups = json.loads(cli("analyze", str(run), "--election", "backups", "--json", timeout=300).stdout)
+    assert backups["election"] == "backups" and len(backups["members"]) == 4 and backups["other_elections"] == {}
+    assert cli("analyze", str(run), "--election", "nope").returncode == 2
 
 
 def test_an_election_joined_and_left_at_run_time(tmp_path: Path) -> None:
