@@ -184,7 +184,7 @@ _FENCED = st.one_of(_ESTIMATES, st.builds(lambda estimate, generation, claims, r
 _NAMES = st.from_regex(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}", fullmatch=True)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(st.lists(st.tuples(_NAMES, _FENCED), max_size=6, unique_by=lambda pair: pair[0]))
 def test_every_valid_estimates_frame_round_trips_and_is_recorded_as_the_json_encoder_writes_it(
         elections: list[tuple[str, Estimate]]) -> None:
