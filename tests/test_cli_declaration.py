@@ -147,3 +147,14 @@ def test_the_shell_completes_commands_and_options_from_the_one_table() -> None:
     assert "--id-from-hostname" in complete("leader-elect member --id")
     shown = subprocess.run([str(script), "--show-completion", "bash"], capture_output=True, text=True, timeout=60)
     assert shown.returncode == 0 and "_LEADER_ELECT_COMPLETE=complete_bash" in shown.stdout
+
+
+@pytest.mark.processes  # the command itself, as a process
+def test_output_cut_short_by_its_reader_ends_quietly() -> None:
+    """`leader-elect simulate ... --out /dev/stdout | head`: no traceback when the reader goes away."""
+    import subprocess
+    import sys
+
+    shell = subprocess.run(f"{sys.executable} -m leader_elect simulate paper-scenario-2 --out /dev/stdout | head -c 1",
+                           shell=True, capture_output=True, text=True, timeout=120)
+    assert "Traceback" not in shell.stderr and "BrokenPipeError" not in shell.stderr, shell.stderr[-500:]

@@ -9,7 +9,22 @@ from __future__ import annotations
 import sys
 
 
+#: A shell's exit code for a command whose reader went away (128 + SIGPIPE).
+EXIT_BROKEN_PIPE = 141
+
+
 def main() -> None:
+    """The command; output cut short by its reader (``| head``) ends it quietly, as a shell tool does."""
+    try:
+        _main()
+    except BrokenPipeError:
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nothing more to flush at exit
+        raise SystemExit(EXIT_BROKEN_PIPE) from None
+
+
+def _main() -> None:
     import os
 
     from . import parse
