@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import sys
 
-
 #: A shell's exit code for a command whose reader went away (128 + SIGPIPE).
 EXIT_BROKEN_PIPE = 141
 
