@@ -550,6 +550,7 @@ class MemberDaemon:
             **self.counters(),
             "elections": elections,
             "watchers": len(self.control.watchers), "tick_lag_seconds": self.tick_lag_s,
-            "pace_ticks": self.elections.pace, "allowed_keys": self.guard.allowed_keys, "ticks": self.ticks,
+            "pace_ticks": self.elections.pace, "allowed_keys": self.guard.allowed_keys,
+            "ticks": self.member.ticks,  # the ticks run (a resting round runs several): its elections share them
             "injected_drops": self.faults.dropped, "recording_paused": int(self.recording_state() == "paused"),
         }
