@@ -544,13 +544,13 @@ class MemberDaemon:
                 "neighbours": len(member.neighbours), "duplicate_ids": len(member.duplicates),
                 "pace_ticks": member.pace, "generation": view["generation"] or 0,
                 "claim_waiting": len(member.waiting_for), "leader_value": view["leader_value"],
-                "relay": int(member.config.relay), "ticks": view["tick"],
+                "relay": int(member.config.relay),
             }
         return {
             **self.counters(),
             "elections": elections,
             "watchers": len(self.control.watchers), "tick_lag_seconds": self.tick_lag_s,
-            "pace_ticks": self.elections.pace, "allowed_keys": self.guard.allowed_keys,
+            "allowed_keys": self.guard.allowed_keys,
             "ticks": self.member.ticks,  # the ticks run (a resting round runs several): its elections share them
             "injected_drops": self.faults.dropped, "recording_paused": int(self.recording_state() == "paused"),
         }

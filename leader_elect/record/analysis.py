@@ -32,7 +32,7 @@ from ..core import defaults
 from ..core.outputs import STABLE
 from ..core.protocol import DEFAULT_ELECTION
 from ..core.safety import SafetyLedger, components_of
-from .reader import first_log_time, member_files, read_file
+from .reader import chain_election, first_log_time, member_files, read_file
 from .records import recorded_claim, recorded_readout, recorded_tick
 from .writer import DEFAULT_FLUSH_MS
 
@@ -102,7 +102,6 @@ def _file_ticks(file: Path, between: tuple[int, int] | None = None) -> dict[str,
         "heard": heard, "heard_sets": list(sets),
         "member": [e.data.get("member") for e in ticks] if any("member" in e.data for e in ticks[:1]) else None,
         "endpoint": config.get("endpoint"), "grace_s": grace,
-        "election": header.get("election", DEFAULT_ELECTION),
     }
 
 
@@ -147,7 +146,14 @@ def load_tracks(path: str | Path, start_s: float | None = None, end_s: float | N
     and the chains of every election the run holds (name -> chain names); files are read in parallel (one
     worker per core) when there are several. With a window, only the chunks that overlap it (and
     LOOKBACK_S before it) are read."""
-    jobs = [(member, file) for member, files in sorted(member_files(path).items()) for file in files]
+    chains = member_files(path)
+    elections: dict[str, list[str]] = {}
+    for member, files in sorted(chains.items()):  # from each chain's first chunk: only the chosen chains are read
+        elections.setdefault(chain_election(files), []).append(member)
+    chosen = chosen_election(election, elections)
+    if elections and chosen not in elections:
+        raise ValueError(f"{path}: no recording of election {chosen!r} (the run holds {sorted(elections)})")
+    jobs = [(member, file) for member in elections.get(chosen, []) for file in chains[member]]
     t0 = run_start_ns(path) or 0
     between = None
     if start_s is not None or end_s is not None:
@@ -155,19 +161,9 @@ def load_tracks(path: str | Path, start_s: float | None = None, end_s: float | N
         high = t0 + int(end_s * 1e9) if end_s is not None else 2**63 - 1
         between = (low, high)
     results = _read_all([file for _, file in jobs], between, progress)
-    elections: dict[str, list[str]] = {}
-    for (member, _), result in zip(jobs, results, strict=True):
-        chains = elections.setdefault(result["election"], [])
-        if member not in chains:
-            chains.append(member)
-    chosen = chosen_election(election, elections)
-    if elections and chosen not in elections:
-        raise ValueError(f"{path}: no recording of election {chosen!r} (the run holds {sorted(elections)})")
     parts: dict[str, list[dict[str, Any]]] = {}
     tracks: dict[str, MemberTrack] = {}
     for (member, file), result in zip(jobs, results, strict=True):
-        if result["election"] != chosen:
-            continue
         track = tracks.setdefault(member, MemberTrack(member))
         track.files += 1
         track.received += result["received"]

@@ -24,6 +24,7 @@ from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
+from ..core.protocol import DEFAULT_ELECTION
 from .writer import PROFILE
 
 #: How the recorder writes a received message's input: counting these in an /input record counts
@@ -247,6 +248,12 @@ def member_files(path: str | Path) -> dict[str, list[Path]]:
     for chain in chains.values():
         chain.sort()
     return chains
+
+
+def chain_election(files: list[Path]) -> str:
+    """The election a member's chain records: its first file's /config says (from the first chunk only)."""
+    configs = read_file(files[0], topics={"/config"}, between=(0, 0)).topic("/config")
+    return configs[0].data.get("election", DEFAULT_ELECTION) if configs else DEFAULT_ELECTION
 
 
 def recover(path: str | Path, out: str | Path) -> dict[str, Any]:

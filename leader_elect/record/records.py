@@ -72,8 +72,14 @@ def tick_record(seq: int, tick: TickRecord, readout: Readout) -> dict[str, Any]:
     return record
 
 
-_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)  # the writer's (record/writer.py)
+#: Built once (``json.dumps`` with options builds an encoder per call, on every record).
+_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
 _string = json.encoder.encode_basestring_ascii  # how it writes a string
+
+
+def encode_record(record: dict[str, Any]) -> bytes:
+    """A record as the channels hold it: compact JSON, no NaN (floats round-trip exactly)."""
+    return _ENCODER.encode(record).encode()
 
 
 def _number(value: Any) -> str:

@@ -39,7 +39,7 @@ from typing import Any
 
 from mcap.writer import CompressionType, IndexType, Writer
 
-from .records import CHANNELS, SCHEMAS
+from .records import CHANNELS, SCHEMAS, encode_record
 
 PROFILE = "leader-elect/1"
 #: Every flush closes a zstd chunk, which starts compressing from nothing: at a 10 ms tick with four
@@ -66,15 +66,6 @@ def recording_name(member: str, header: dict[str, Any]) -> str:
 
 def b64(data: bytes, limit: int | None = None) -> str:
     return base64.b64encode(bytes(data[:limit] if limit else data)).decode("ascii")
-
-
-#: Built once (``json.dumps`` with options builds an encoder per call, on every record).
-_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
-
-
-def encode_record(record: dict[str, Any]) -> bytes:
-    """A record as the channels hold it: compact JSON, no NaN (floats round-trip exactly)."""
-    return _ENCODER.encode(record).encode()
 
 
 def chain_files(directory: Path, member: str) -> list[Path]:
