@@ -20,14 +20,19 @@ from leader_elect.core.protocol import (
     ESTIMATE_HEAD,
     MAX_CLAIMS,
     MAX_ELECTIONS,
+    MAX_EXPECT,
     MAX_HOPS,
     MAX_ID,
+    MEMBER_FIELDS,
+    MEMBERSHIP_HEAD,
     NAME_LENGTH,
     SECTION_ELECTION,
     SECTION_HEAD,
+    SECTION_MEMBERSHIP,
     Advert,
     Bye,
     Claim,
+    Digest,
     ElectionAdvert,
     Estimate,
     Estimates,
@@ -104,7 +109,19 @@ def test_the_elections_merge_into_one_message_per_neighbour_and_kind() -> None:
 def test_a_section_of_a_kind_not_known_is_skipped() -> None:
     raw = frame(section(), SECTION_HEAD.pack(99, 3) + b"new", section(name=b"b"))
     assert [name for name, _ in member_messages(decode([raw]))] == ["default", "b"]
-    assert decode([frame(SECTION_HEAD.pack(2, 1) + b"x")]) == Estimates(A, ())  # kept for --expect: skipped
+
+
+def membership(expect: int = 5, *entries: tuple[int, int, int]) -> bytes:
+    payload = MEMBERSHIP_HEAD.pack(expect, len(entries)) + b"".join(MEMBER_FIELDS.pack(*e) for e in entries)
+    return SECTION_HEAD.pack(SECTION_MEMBERSHIP, len(payload)) + payload
+
+
+def test_the_membership_digest_travels_once_a_frame_and_comes_back_as_sent() -> None:
+    digest = Digest(5, ((7, 100, 0), (2**64 - 1, MAX_ID, MAX_HOPS)))
+    sent = Estimates(A, (("default", Estimate(3, A, 10, 3.0)),), digest)
+    assert decode(encode(sent)) == sent
+    assert decode([frame(section(), membership(5, (7, 100, 0)))]).members == Digest(5, ((7, 100, 0),))
+    assert decode([frame(section())]).members is None  # a member without --expect sends none
 
 
 @pytest.mark.parametrize(("raw", "reason"), [
@@ -137,6 +154,16 @@ def test_a_section_of_a_kind_not_known_is_skipped() -> None:
     (frame(section(with_field(9, MAX_ID + 1))), "ceiling_tick"),
     (frame(section(with_field(10, MAX_HOPS + 1))), "ceiling_hops"),
     (frame(section(with_field(11, 2))), "flags"),
+    (frame(SECTION_HEAD.pack(SECTION_MEMBERSHIP, 1) + b"x"), "membership"),  # shorter than its head
+    (frame(membership(5, (1, 1, 0)), membership(5, (2, 1, 0))), "membership"),  # two in one frame
+    (frame(membership(0)), "membership"),  # expect 0
+    (frame(membership(MAX_EXPECT + 1)), "membership"),
+    (frame(membership(5, (0, 1, 0))), "membership"),  # key 0
+    (frame(membership(5, (1, MAX_ID + 1, 0))), "membership"),
+    (frame(membership(5, (1, 1, MAX_HOPS + 1))), "membership"),
+    (frame(membership(5, (1, 1, 0), (1, 2, 0))), "membership"),  # one member twice
+    (frame(SECTION_HEAD.pack(SECTION_MEMBERSHIP, 21) + MEMBERSHIP_HEAD.pack(5, 1) + MEMBER_FIELDS.pack(1, 1, 0)[:-1]),
+     "membership"),  # an entry cut short
     (frame(section(with_field(13, 2), claims=CLAIM_FIELDS.pack(3, 1, 0, 1, 1))), "claims"),  # two said, one there
     (frame(section(with_field(13, MAX_CLAIMS + 1))), "claims"),
     (frame(section(with_field(12, 2**60))), "generation"),

@@ -7,7 +7,7 @@ from typing import Any
 
 from . import defaults, law
 from .excitation import DEFAULT_MOMENTUM, Excitation, excitation_from_dict
-from .protocol import MAX_HOLD_TICKS, check_advert
+from .protocol import MAX_EXPECT, MAX_HOLD_TICKS, check_advert
 from .protocol import MAX_ID as MAX_TICK
 from .rules import CURRENT_RULES, rules_of
 
@@ -57,6 +57,10 @@ class MemberConfig:
     #: RELAY_CEILING, so the news crosses it, never sits at its ID, and so never leads; ``member_id`` only
     #: names it among the election's members.
     relay: bool = False
+    #: ``--expect`` (docs/SAFETY.md, "Partition-safe when asked"): the members the cluster is meant to have;
+    #: the member names a leader and claims only while its daemon counts more than half of them from fresh
+    #: news (``Member.quorum``, core/membership.py). None: every component elects its own leader.
+    expect: int | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.member_id, bool) or not isinstance(self.member_id, int) or self.member_id < 1:
@@ -82,6 +86,9 @@ class MemberConfig:
         rules_of(self.rules)  # ValueError for a revision that does not exist
         if not isinstance(self.relay, bool):
             raise ValueError(f"relay must be true or false, got {self.relay!r}")
+        if self.expect is not None and (isinstance(self.expect, bool) or not isinstance(self.expect, int) or
+                                        not 1 <= self.expect <= MAX_EXPECT):
+            raise ValueError(f"expect must be an integer in [1, {MAX_EXPECT}], got {self.expect!r}")
         if self.initial_estimate is not None:
             law.check_estimate(str(self.member_id), self.initial_estimate)
         if isinstance(self.tick_epoch, bool) or not isinstance(self.tick_epoch, int) or \
@@ -121,6 +128,28 @@ class MemberConfig:
         lease (it dies within it once we stop renewing), our rest (we renew at every round) and a margin."""
         return (self.work_lease_ticks or 0) + self.rest + CLAIM_MARGIN_TICKS
 
+    @property
+    def membership_hop_ticks(self) -> int:
+        """``--expect``: the most ticks one hop adds to the news of a member: a rest, and a tick in flight."""
+        return self.rest + 1
+
+    @property
+    def announce_after_ticks(self) -> int:
+        """``--expect``: a daemon counts itself, and says so, only after running this long: an earlier process
+        of it (under another endpoint, another key) is then no longer counted anywhere: its last entry is
+        fresh for ``staleness_ticks`` after it crossed the whole cluster (docs/SAFETY.md)."""
+        return self.staleness_ticks + (self.expect or 1) * self.membership_hop_ticks
+
+    @property
+    def quorum_wait_ticks(self) -> int:
+        """``--expect``: ticks a stable leader must have counted a majority (its gate open) before it claims:
+        longer than a count left over from before a partition can last on the minority side (its news fresh
+        for ``staleness_ticks`` after crossing at most expect // 2 + 1 hops there), and then the minority
+        holder's lease and the supervisor's margin: by then it has stopped claiming and its work is gone."""
+        hops = (self.expect or 1) // 2 + 1
+        return self.staleness_ticks + hops * self.membership_hop_ticks + (self.work_lease_ticks or 0) + \
+            CLAIM_MARGIN_TICKS
+
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> MemberConfig:
         """Inverse of to_dict: how replay rebuilds a member from its recorded configuration."""
@@ -138,4 +167,5 @@ class MemberConfig:
             **({} if self.work_lease_ticks is None else {"work_lease_ticks": self.work_lease_ticks}),
             **({"generation_floor": self.generation_floor} if self.generation_floor else {}),
             **({"relay": True} if self.relay else {}),
+            **({} if self.expect is None else {"expect": self.expect}),
         }

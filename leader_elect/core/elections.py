@@ -7,6 +7,9 @@ messages of each election it speaks for (``protocol.member_messages``), and what
 one input is merged into one message per neighbour and kind (``merge``): one ESTIMATES frame carries every
 election's estimate, one HELLO or BYE names the sender's ID in each. All of them tick together, at the
 pace of the most awake (``pace``), so that a round of ten elections is still one frame to each neighbour.
+Under ``--expect`` the daemon's ``Membership`` (core/membership.py) counts the members of its component
+from the MEMBERSHIP section of the frames, travels in the frames it sends, and each election is given
+the count (``Quorum``, recorded in its chain) before the tick it counts for, whenever it changes.
 
 Sans-I/O like the members: the daemon (node/daemon.py) hands in wire messages and ticks, and sends what
 comes out.
@@ -18,13 +21,15 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 from .driver import Driver
-from .inputs import Input, Leave, Receive, Start
+from .inputs import Input, Leave, Quorum, Receive, Resume, Start, Tick
 from .member import Member
+from .membership import Membership
 from .outputs import Step
 from .protocol import (
     MAX_ELECTIONS,
     Advert,
     Bye,
+    Digest,
     ElectionAdvert,
     Estimate,
     Estimates,
@@ -49,10 +54,13 @@ class WireStep:
 class Elections:
     """The elections of the daemon at ``endpoint``, by name, each a Member behind its Driver."""
 
-    def __init__(self, endpoint: str) -> None:
+    def __init__(self, endpoint: str, membership: Membership | None = None) -> None:
         self.endpoint = endpoint
         self.drivers: dict[str, Driver] = {}
         self.unknown = 0  # messages of elections we are not in, dropped (counted for status)
+        self.membership = membership
+        self.counted: int | None = None  # the count the elections were last given (``Quorum``)
+        self._digest: Digest | None = None  # our membership digest of the last round, sent with every ESTIMATES
 
     def __contains__(self, name: str) -> bool:
         return name in self.drivers
@@ -89,6 +97,9 @@ class Elections:
             raise ValueError(f"already in election {name!r}")
         if len(self.drivers) >= MAX_ELECTIONS:
             raise ValueError(f"at most {MAX_ELECTIONS} elections in one member")
+        expect = driver.member.config.expect
+        if expect != (None if self.membership is None else self.membership.expect):
+            raise ValueError(f"election {name!r} expects {expect}, not what the daemon's membership does")
         others = self.neighbours()
         self.drivers[name] = driver
         if not start:
@@ -98,7 +109,10 @@ class Elections:
         greeted = {endpoint for endpoint, _ in step.sends}
         hello = Hello(member.member_id, member.config.endpoint, True)
         extra = [(endpoint, hello) for endpoint in sorted(others - greeted)]
-        return self._merged([(name, step)], extra=[(name, extra)])
+        steps = [(name, step)]
+        if self.counted is not None:  # a count the others were given already
+            steps.append((name, driver.feed(Quorum(self.counted))))
+        return self._merged(steps, extra=[(name, extra)])
 
     def remove(self, name: str) -> WireStep:
         """Leave election ``name``: its member leaves (its claim released, BYE in it to every neighbour)."""
@@ -108,8 +122,23 @@ class Elections:
         return self._merged([(name, step)])
 
     def each(self, value: Input) -> WireStep:
-        """An input every election takes (a tick, a lost link, a resume, new seeds, the start, the leave)."""
-        return self._merged([(name, driver.feed(value)) for name, driver in self.drivers.items()])
+        """An input every election takes (a tick, a lost link, a resume, new seeds, the start, the leave);
+        a tick first counts the members and gives the elections the count if it changed."""
+        membership = self.membership
+        if membership is None:
+            return self._merged([(name, driver.feed(value)) for name, driver in self.drivers.items()])
+        steps = []
+        kind = type(value)
+        if kind is Tick:
+            counted = membership.tick(value.elapsed)  # type: ignore[union-attr]
+            if counted != self.counted:
+                self.counted = counted
+                steps += [(name, driver.feed(Quorum(counted))) for name, driver in self.drivers.items()]
+            self._digest = membership.digest()
+        elif kind is Resume:
+            membership.resume(value.missed_ticks)  # type: ignore[union-attr]
+        steps += [(name, driver.feed(value)) for name, driver in self.drivers.items()]
+        return self._merged(steps)
 
     def one(self, name: str, value: Input) -> WireStep:
         """An input of one election (an ID change, the end of its work)."""
@@ -118,6 +147,13 @@ class Elections:
     def receive(self, message: Message, sender: bytes = b"") -> WireStep:
         """A wire peer message: each election it speaks for that we are in hears its part (recorded by that
         election's sink with the routing id ``sender``); the parts of elections we are not in are dropped."""
+        membership = self.membership
+        if membership is not None and type(message) is Estimates:
+            digest = message.members  # type: ignore[attr-defined]
+            if digest is None:
+                membership.refused += 1  # a member without --expect: not counted
+            else:
+                membership.hear(digest)
         steps = []
         for name, part in member_messages(message):
             driver = self.drivers.get(name)
@@ -133,14 +169,16 @@ class Elections:
     def _merged(self, steps: list[tuple[str, Step]],
                 extra: list[tuple[str, list[tuple[str, Message]]]] = ()) -> WireStep:  # type: ignore[assignment]
         sends = [(name, step.sends) for name, step in steps if step.sends]
-        return WireStep(merge(self.endpoint, [*sends, *extra]) if sends or extra else [], steps)
+        return WireStep(merge(self.endpoint, [*sends, *extra], self._digest) if sends or extra else [], steps)
 
 
-def merge(endpoint: str, sends: list[tuple[str, list[tuple[str, Message]]]]) -> list[tuple[str, Message]]:
+def merge(endpoint: str, sends: list[tuple[str, list[tuple[str, Message]]]],
+          members: Digest | None = None) -> list[tuple[str, Message]]:
     """The sends of several elections (election, its member's sends) as wire messages: for each neighbour
     one ESTIMATES with every election's estimate, one HELLO and one BYE naming each election's ID, and the
     adverts; in that order (a leaving member's last estimate goes before its BYE). Neighbours that get the
-    same estimates share one message object, so that it is encoded once."""
+    same estimates share one message object, so that it is encoded once. Every ESTIMATES carries ``members``,
+the daemon's membership digest (``--expect``)."""
     estimates: dict[str, list[tuple[str, Estimate]]] = {}
     hellos: dict[str, tuple[bool, dict[str, int]]] = {}
     byes: dict[str, dict[str, int]] = {}
@@ -170,7 +208,7 @@ def merge(endpoint: str, sends: list[tuple[str, list[tuple[str, Message]]]]) -> 
         key = tuple([id(message) for _, message in entries])
         wire = shared.get(key)
         if wire is None:
-            wire = shared[key] = Estimates(endpoint, tuple(entries))
+            wire = shared[key] = Estimates(endpoint, tuple(entries), members)
         wire_sends.append((to, wire))
     for to, (reply, ids) in hellos.items():
         key = ("hello", reply, *ids.items())

@@ -112,8 +112,20 @@ class SetSeeds:
         return {"seeds": list(self.seeds)}
 
 
-Input = Start | Tick | Receive | LinkLost | SetId | Leave | Resume | WorkStopped | SetSeeds
-INPUT_TYPES: tuple[type, ...] = (Start, Tick, Receive, LinkLost, SetId, Leave, Resume, WorkStopped, SetSeeds)
+@dataclass(frozen=True, slots=True)
+class Quorum:
+    """``--expect``: the daemon now knows of ``members`` members of its component from fresh news
+    (core/membership.py); given to each election before the tick it counts for, when it changes."""
+
+    members: int
+    kind: ClassVar[str] = "quorum"
+
+    def details(self) -> dict[str, Any] | None:
+        return {"members": self.members}
+
+
+Input = Start | Tick | Receive | LinkLost | SetId | Leave | Resume | WorkStopped | SetSeeds | Quorum
+INPUT_TYPES: tuple[type, ...] = (Start, Tick, Receive, LinkLost, SetId, Leave, Resume, WorkStopped, SetSeeds, Quorum)
 #: Every kind a recording may hold (record/writer.py's schema lists them from here).
 INPUT_KINDS: tuple[str, ...] = tuple(cls.kind for cls in INPUT_TYPES)
 
@@ -165,4 +177,6 @@ def read_input(record: dict[str, Any], legacy: bool = False) -> Input:
         return WorkStopped()
     if kind == "set-seeds":
         return SetSeeds(tuple(record["seeds"]))
+    if kind == "quorum":
+        return Quorum(record["members"])
     raise ValueError(f"unknown input kind {kind!r}")

@@ -37,7 +37,7 @@ from typing import Any
 from . import defaults, law
 from .config import MemberConfig
 from .fencing import Fencing, HeldClaim
-from .inputs import Input, Leave, LinkLost, Receive, Resume, SetId, SetSeeds, Start, Tick, WorkStopped
+from .inputs import Input, Leave, LinkLost, Quorum, Receive, Resume, SetId, SetSeeds, Start, Tick, WorkStopped
 from .news import NEWS_BELIEF_PERIODS, NOTHING_KNOWN, Known, News, NewsReadout
 from .outputs import NO_LEADER, STABLE, MemberEvent, Step, TickRecord
 from .protocol import Advert, Bye, Estimate, EstimateV1, Hello, Message
@@ -121,6 +121,10 @@ class Member(NewsReadout, Fencing):
         #: Rules 8: a claim is believed whose member is not the leader we read (a handover under way), or we
         #: wait for one: no rest, so that its release crosses each hop in a round, not a rest (``pace``).
         self._handing_over = False
+        #: ``--expect`` (docs/SAFETY.md, "Partition-safe when asked"): the members our daemon counts (``quorum``),
+        #: and our tick since which we could have claimed but for the wait of ``quorum_wait_ticks``.
+        self.members_counted = 0
+        self._quorum_from: int | None = None
         self._configure(config)
 
     def _configure(self, config: MemberConfig) -> None:
@@ -158,6 +162,8 @@ class Member(NewsReadout, Fencing):
             return self.work_stopped()
         if kind is SetSeeds:
             return self.set_seeds(value.seeds)  # type: ignore[union-attr]
+        if kind is Quorum:
+            return self.quorum(value.members)  # type: ignore[union-attr]
         raise TypeError(f"not a member input: {value!r}")
 
     def start(self) -> Step:
@@ -432,9 +438,47 @@ class Member(NewsReadout, Fencing):
             return self._done(step)
         self._history.clear()
         self._confirmations, self._last_confirmed = 0, None
+        self._quorum_from = None
         step.events.append(MemberEvent("resumed", {"missed_ticks": missed, "tick": self.ticks}))
         step.events.extend(self._update_readout())
         return self._done(step)
+
+    def quorum(self, members: int) -> Step:
+        """``--expect``: our daemon now counts ``members`` members of our component (core/membership.py). Read
+        at the next round: the readout names a leader only while they are more than half of ``expect`` and
+        at most ``expect``, and a new claim waits ``quorum_wait_ticks`` of it."""
+        if isinstance(members, bool) or not isinstance(members, int) or members < 0:
+            raise ValueError(f"members must be an integer >= 0, got {members!r}")
+        if self.config.expect is None:
+            raise ValueError("a member without expect takes no quorum")
+        before = self.quorum_reason
+        self.members_counted = members
+        step = Step()
+        if self.quorum_reason != before:
+            self._stirred = True
+            step.events.append(MemberEvent("quorum", {"members": members, "expect": self.config.expect,
+                                                      "reason": self.quorum_reason, "tick": self.ticks}))
+        return self._done(step)
+
+    @property
+    def quorum_reason(self) -> str | None:
+        """Why we name no leader under ``--expect`` (``minority: K of N``, or ``over: K of N``, more members
+        than expected: a second majority could form), or None: we may."""
+        expect = self.config.expect
+        if expect is None:
+            return None
+        counted = self.members_counted
+        if counted > expect:
+            return f"over: {counted} of {expect}"
+        return None if counted > expect // 2 else f"minority: {counted} of {expect}"
+
+    def _quorum_waited(self) -> bool:
+        """A stable leader with its gate open: has it counted a majority for ``quorum_wait_ticks``?"""
+        if self.config.expect is None:
+            return True
+        if self._quorum_from is None:
+            self._quorum_from = self.ticks
+        return self.ticks - self._quorum_from >= self.config.quorum_wait_ticks
 
     def work_stopped(self) -> Step:
         """Rules 8: the caller's work outside the process (``run``'s command) is known to be gone: release
@@ -460,9 +504,13 @@ class Member(NewsReadout, Fencing):
         return Hello(self.member_id, self.config.endpoint, reply)
 
     def leader_view(self) -> dict[str, Any]:
-        return {"member": self.member_id, "leader": self.readout.leader, "state": self.readout.state,
+        view = {"member": self.member_id, "leader": self.readout.leader, "state": self.readout.state,
                 "estimate": self.x, "is_leader": self.readout.is_leader, "tick": self.ticks,
                 "leader_value": self.leader_value(), "generation": self.leader_generation()}
+        if self.config.expect is not None:
+            view["quorum"] = {"members": self.members_counted, "expect": self.config.expect,
+                              "reason": self.quorum_reason}
+        return view
 
     def status_view(self) -> dict[str, Any]:
         """What ``status`` shows of the member besides the leader fields (changes nothing)."""
@@ -470,7 +518,14 @@ class Member(NewsReadout, Fencing):
                 "duplicate_ids": sorted(self.duplicates), "k": self._last_k, "pace_ticks": self.pace,
                 "claim": {"holding": self.holding, "generation": self.generation,
                           "generation_seen": self.generation_seen, "waiting_for": list(self.waiting_for),
-                          "hold_ticks": self.config.hold_ticks}}
+                          "hold_ticks": self.config.hold_ticks,
+                          **({} if self.config.expect is None else {"quorum_wait_ticks": self._quorum_wait_left()})}}
+
+    def _quorum_wait_left(self) -> int | None:
+        """Ticks until a new claim may be taken (``_quorum_waited``), or None: not waiting."""
+        if self._quorum_from is None:
+            return None
+        return max(0, self.config.quorum_wait_ticks - (self.ticks - self._quorum_from))
 
     def neighbour_view(self) -> list[dict[str, Any]]:
         return [{"endpoint": e, "id": n.id, "estimate": n.x, "age_ticks": self.ticks - n.last_heard}

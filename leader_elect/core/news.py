@@ -277,12 +277,22 @@ class NewsReadout:
             candidate = confirmed if self._confirmations >= CONFIRM_TICKS else None
         else:
             candidate = steady_candidate(window)
-        if candidate is None:
+        if candidate is None or self.quorum_reason is not None:  # --expect: none named in a minority
+            self._quorum_from = None
             return NO_LEADER
         is_leader = self.x == self.member_id == candidate and not self.config.relay
         if is_leader and self.rules.fencing:
-            # A rivalled holder yields, to claim again through the gate; a new claim waits at the gate.
-            is_leader = not self._rivalled if self.holding else self._claim_gate()
+            # A rivalled holder yields, to claim again through the gate; a new claim waits at the gate, and
+            # under --expect for a majority counted long enough (``_quorum_waited``).
+            if self.holding:
+                is_leader = not self._rivalled
+                self._quorum_from = None
+            elif self._claim_gate():
+                is_leader = self._quorum_waited()
+            else:
+                is_leader, self._quorum_from = False, None
+        else:
+            self._quorum_from = None
         held = self.readout
         if held.leader == candidate and held.is_leader == is_leader and held.state == STABLE:
             return held  # the same readout: no new object each round

@@ -9,7 +9,8 @@ SECTIONS is zero or more (kind u8, length u16, payload). Kind 1, ELECTION, is on
 (``ELECTION_*`` below): its name, the eleven fields of the member's ESTIMATE, whether the sender only
 relays that election, and the claims it relays (the fencing news of docs/SAFETY.md). A member skips
 the kinds it does not know, so what later features add travels as sections of their own kinds
-without a new version (kind 2 is kept for the membership digest of ``--expect``).
+without a new version. Kind 2, MEMBERSHIP, is the membership digest of ``--expect`` (once per frame:
+it is the daemon's, not an election's; core/membership.py).
 
 Every other message is three ZeroMQ frames:
 
@@ -61,8 +62,15 @@ SECTION_HEAD = struct.Struct("<BH")
 #: highest generation heard of and the number of claims; then each claim (``CLAIM_FIELDS``: origin,
 #: its tick, hops, its generation, hold ticks, 0 once released). Little-endian, no padding.
 SECTION_ELECTION = 1
-#: Section kind 2 is kept for the membership digest of ``--expect`` (a later release).
+#: Section kind 2, MEMBERSHIP (``--expect``; docs/SAFETY.md, "Partition-safe when asked"), at most one a
+#: frame: ``MEMBERSHIP_HEAD`` (the sender's expect, the number of entries), then each entry
+#: (``MEMBER_FIELDS``: a member's key, from its endpoint; its tick; hops from the sender).
 SECTION_MEMBERSHIP = 2
+MEMBERSHIP_HEAD = struct.Struct("<HH")
+MEMBER_FIELDS = struct.Struct("<QQH")
+#: The largest ``--expect``; a digest holds at most one entry more (a count above expect is seen).
+MAX_EXPECT = 1024
+MAX_MEMBER_ENTRIES = MAX_EXPECT + 1
 NAME_LENGTH = struct.Struct("<B")
 ESTIMATE_FIELDS = struct.Struct("<QQdBdQQHQQH")
 ELECTION_FIELDS = struct.Struct("<QQdBdQQHQQHBQB")
@@ -266,13 +274,23 @@ class ElectionAdvert(Message):
     peer: ClassVar[bool] = True
 
 
+class Digest(NamedTuple):
+    """A MEMBERSHIP section: the sender's ``expect`` and the members it has fresh news of, (key, tick, hops)
+    (core/membership.py)."""
+
+    expect: int
+    entries: tuple[tuple[int, int, int], ...]
+
+
 @dataclass(frozen=True)
 class Estimates(Message):
     """ESTIMATES on the wire: the sender's estimate in each of its elections, (name, ``Estimate``) in
-    order, all from ``endpoint``: one frame per neighbour per round, whatever the number of elections."""
+    order, all from ``endpoint``: one frame per neighbour per round, whatever the number of elections;
+    ``members``, its membership digest when it runs with ``--expect``."""
 
     endpoint: str
     elections: tuple[tuple[str, Estimate], ...]
+    members: Digest | None = None
     type: ClassVar[bytes] = b"ESTIMATES"
     peer: ClassVar[bool] = True
 
@@ -394,6 +412,10 @@ def encode_estimates(message: Estimates) -> bytes:
     for name, estimate in message.elections:
         payload = election_section(name, estimate)
         parts += (SECTION_HEAD.pack(SECTION_ELECTION, len(payload)), payload)
+    if message.members is not None:
+        expect, entries = message.members
+        payload = MEMBERSHIP_HEAD.pack(expect, len(entries)) + b"".join([MEMBER_FIELDS.pack(*e) for e in entries])
+        parts += (SECTION_HEAD.pack(SECTION_MEMBERSHIP, len(payload)), payload)
     return b"".join(parts)
 
 
@@ -517,9 +539,10 @@ def decode(frames: list[bytes], legacy: bool = False) -> Message:
 _ENDPOINT_AT = len(ESTIMATE_HEAD) + ENDPOINT_LENGTH.size
 _SECTION_BYTES = SECTION_HEAD.size + NAME_LENGTH.size + MAX_ELECTION_CHARS + ELECTION_FIELDS.size + \
     MAX_CLAIMS * CLAIM_FIELDS.size
-#: UTF-8: at most 4 bytes a character; then a section of each election, and as much for what a later
-#: release adds in sections of other kinds.
-_MAX_ESTIMATE_BYTES = _ENDPOINT_AT + 4 * MAX_ENDPOINT_CHARS + 2 * MAX_ELECTIONS * _SECTION_BYTES
+_MEMBERSHIP_BYTES = SECTION_HEAD.size + MEMBERSHIP_HEAD.size + MAX_MEMBER_ENTRIES * MEMBER_FIELDS.size
+#: UTF-8: at most 4 bytes a character; then a section of each election and the membership, and as much
+#: for what a later release adds in sections of other kinds.
+_MAX_ESTIMATE_BYTES = _ENDPOINT_AT + 4 * MAX_ENDPOINT_CHARS + 2 * (MAX_ELECTIONS * _SECTION_BYTES + _MEMBERSHIP_BYTES)
 _NO_LOW = bytes(8)
 _LOW_AT = struct.calcsize("<QQdB")  # in ELECTION_FIELDS
 
@@ -546,6 +569,7 @@ def decode_estimates(frame: bytes) -> Estimates:
         raise ProtocolError("endpoint", str(error)[:80]) from None
     _endpoint(endpoint)
     elections: list[tuple[str, Estimate]] = []
+    members = None
     end = len(frame)
     while at < end:
         if at + SECTION_HEAD.size > end:
@@ -558,10 +582,30 @@ def decode_estimates(frame: bytes) -> Estimates:
             if len(elections) == MAX_ELECTIONS:
                 raise ProtocolError("elections", f"more than {MAX_ELECTIONS} elections")
             elections.append(_election(frame[at:at + size], endpoint))
+        elif kind == SECTION_MEMBERSHIP:
+            if members is not None:
+                raise ProtocolError("membership", "two MEMBERSHIP sections")
+            members = _membership(frame[at:at + size])
         at += size
     if len({name for name, _ in elections}) != len(elections):
         raise ProtocolError("elections", "an election named twice")
-    return Estimates(endpoint, tuple(elections))
+    return Estimates(endpoint, tuple(elections), members)
+
+
+def _membership(payload: bytes) -> Digest:
+    """A MEMBERSHIP section -> Digest, or ProtocolError (reason ``membership``)."""
+    if len(payload) < MEMBERSHIP_HEAD.size:
+        raise ProtocolError("membership", f"a MEMBERSHIP section of {len(payload)} bytes")
+    expect, count = MEMBERSHIP_HEAD.unpack_from(payload)
+    if not 1 <= expect <= MAX_EXPECT or count > MAX_MEMBER_ENTRIES or \
+            len(payload) != MEMBERSHIP_HEAD.size + count * MEMBER_FIELDS.size:
+        raise ProtocolError("membership", f"expect {expect}, {count} entries in {len(payload)} bytes (expect 1 to "
+                                          f"{MAX_EXPECT}, at most {MAX_MEMBER_ENTRIES} entries)")
+    entries = tuple(MEMBER_FIELDS.iter_unpack(payload[MEMBERSHIP_HEAD.size:]))
+    if not all(key and tick <= MAX_ID and hops <= MAX_HOPS for key, tick, hops in entries) or \
+            len({key for key, _, _ in entries}) != count:
+        raise ProtocolError("membership", "an entry of key 0, out of range, or named twice")
+    return Digest(expect, entries)
 
 
 def _election(payload: bytes, endpoint: str) -> tuple[str, Estimate]:

@@ -29,6 +29,7 @@ from ..core.driver import Sink as RecorderSink
 from ..core.elections import Elections, WireStep
 from ..core.inputs import Leave, LinkLost, Resume, SetId, Start, Tick, WorkStopped
 from ..core.member import Member, woken_elapsed
+from ..core.membership import Membership
 from ..core.outputs import Readout
 from ..core.protocol import DEFAULT_ELECTION, Message, decode, encode, encode_sends
 
@@ -98,7 +99,8 @@ class Node:
 
     def __post_init__(self) -> None:
         self.driver = Driver(self.member, NO_SINK if self.sink is None else self.sink)
-        self.elections = Elections(self.member.config.endpoint)
+        config = self.member.config
+        self.elections = Elections(config.endpoint, None if config.expect is None else Membership.of(config))
         self.elections.add(DEFAULT_ELECTION, self.driver, start=False)
 
 
@@ -272,7 +274,8 @@ class VirtualNet:
             node.work = work = None
         leading = node.readout.is_leader
         if work is not None:
-            work.renewed_ns = now
+            if member.quorum_reason is None:  # --expect: a member in a minority renews no lease (docs/SAFETY.md)
+                work.renewed_ns = now
             if not leading and work.stop_at_ns == NEVER:
                 work.stop_at_ns = now + self.work_stop_ns
         elif leading:
