@@ -77,6 +77,10 @@ def status(endpoint: str, as_json: bool, timeout: float, keys: Path | None, key_
             + (f": {dns['error']}" if dns["error"] else ""))
     if view.get("seeds"):
         say(f"  seeds: {', '.join(view['seeds'])}")
+    membership = view.get("membership")  # --expect only
+    if membership is not None:
+        say(f"  --expect {membership['expect']}: {membership['members']} member(s) counted in this component, "
+            f"{membership['refused']} frame(s) of another expect not counted")
     for n in view["neighbours"]:
         estimate = "-" if n["estimate"] is None else f"{n['estimate']:.6g}"
         say(f"  neighbour {n['id']:>6} at {n['endpoint']}: estimate {estimate}, age {n['age_ms']:.0f} ms")

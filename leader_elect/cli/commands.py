@@ -79,6 +79,9 @@ MEMBER_OPTIONS = (
     Opt("tick_ms", "--tick-ms", "float", None, f"Tick period in milliseconds (default {defaults.TICK_MS:g})."),
     Opt("detect_ms", "--detect-ms", "float", None, "Failure detection: drop a neighbour silent this many "
         "milliseconds (default staleness_ticks x tick, 250)."),
+    Opt("expect", "--expect", "int", None, "The members the cluster is meant to have: name a leader and claim only "
+        "while this member counts more than half of them in its component (docs/SAFETY.md; default: each "
+        "connected component elects its own leader)."),
     Opt("rest_ms", "--rest-ms", "float", None, "At rest (nothing moving, leader stable) run a round only this "
         f"often (default {defaults.REST_TICKS} ticks, shorter when --detect-ms is short; 0: never rest)."),
     Opt("config", "--config", "Path", None, "Member config TOML (services/member.example.toml)."),

@@ -93,7 +93,9 @@ def leader_line(view: dict) -> str:
     election = view.get("election", "default")
     where = "" if election == "default" else f" in {election}"
     role = "relay" if view.get("relay") else "member"
-    return f"{role} {view['member']}{where}: {who}{value}, {view['state']}, estimate {view['estimate']:.6g}{me}"
+    quorum = view.get("quorum")
+    why = f" ({quorum['reason']})" if quorum and quorum.get("reason") else ""
+    return f"{role} {view['member']}{where}: {who}{value}, {view['state']}{why}, estimate {view['estimate']:.6g}{me}"
 
 
 def load_spec(spec: str) -> Scenario:

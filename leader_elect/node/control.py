@@ -168,6 +168,7 @@ class Control:
             "seeds": extras["seeds"],
             "peers_dns": extras["peers_dns"],
             "elections": elections,
+            **({"membership": extras["membership"]} if "membership" in extras else {}),
         }
 
     def push(self, name: str, reply: Reply) -> None:

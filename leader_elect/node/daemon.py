@@ -47,6 +47,7 @@ from ..core.driver import Driver
 from ..core.elections import Elections, WireStep
 from ..core.inputs import Leave, LinkLost, Resume, SetId, SetSeeds, Start, Tick, WorkStopped
 from ..core.member import Member, woken_elapsed
+from ..core.membership import Membership
 from ..core.outputs import MemberEvent
 from ..core.protocol import DEFAULT_ELECTION, Farewell, ProtocolError, Reply, decode, encode_sends
 from ..record.sink import NullSink, RecordingSink
@@ -125,7 +126,12 @@ class MemberDaemon:
                  elections: list[tuple[str, MemberConfig]] | None = None, run_election: str | None = None) -> None:
         """``config``: the default election's (``elections`` None), else what every election shares."""
         self.state_dir = None if state_dir is None else Path(state_dir)
-        self.elections = Elections(bind)
+        chosen = elections or [(DEFAULT_ELECTION, config)]
+        #: The membership's ticks count from this process's start (as each election's: ``_driver``).
+        self.tick_epoch = int(time.time() * 1000.0 / tick_ms)
+        expect = chosen[0][1].expect  # --expect: the daemon counts its component's members (core/membership.py)
+        self.elections = Elections(bind, None if expect is None else Membership.of(
+            replace(chosen[0][1], endpoint=bind, tick_epoch=self.tick_epoch)))
         self.generations: dict[str, GenerationFile] = {}  # by election (node/state.py), with a state_dir
         self.template = config
         self.tick_ms = tick_ms
@@ -138,7 +144,6 @@ class MemberDaemon:
         self.neighbours: set[str] = set()  # kept from the member's events, for the transport
         self.bind = bind
         self.tick_s = tick_ms / 1000.0
-        chosen = elections or [(DEFAULT_ELECTION, config)]
         self.events_log = EventLog(chosen[0][1].member_id, log_format, quiet)
         self.tick_lag_s = 0.0
         self.late_ticks = 0
@@ -173,8 +178,8 @@ class MemberDaemon:
 
     def _driver(self, name: str, config: MemberConfig) -> Driver:
         """The member of election ``name``, behind its driver and recording."""
-        # Ticks on the wire count from this process's start, in ticks of wall-clock time, so that they
-        # continue above those of any earlier process of this member (MemberConfig.tick_epoch).
+        # Ticks on the wire count from now, in ticks of wall-clock time, so that they continue above those of
+        # any earlier process of this member, or earlier stint in this election (MemberConfig.tick_epoch).
         config = replace(config, tick_epoch=int(time.time() * 1000.0 / self.tick_ms))
         if self.state_dir is not None:  # the highest fencing generation heard of, kept between processes
             kept = self.generations[name] = GenerationFile(
@@ -319,7 +324,7 @@ class MemberDaemon:
             self._log(f"leaving: BYE to {byes} neighbour(s)", "leaving")
             self.transport.linger_for_bye()
         finally:
-            code = self.job.stop()
+            code = self.job.stop(renew=self.elections.member(self.run_election).quorum_reason is None)
             self.close()
         return code
 
@@ -348,8 +353,9 @@ class MemberDaemon:
         member = self.elections.member(name)
         kept = self.generations.get(name)
         durable = kept is None or kept.durable >= member.generation
+        # --expect: a member in a minority renews no lease, so its command is gone within it (docs/SAFETY.md)
         self.job.follow(member.readout.is_leader and not self.stopping and durable, member.member_id,
-                        member.generation, now)
+                        member.generation, now, renew=member.quorum_reason is None)
         if member.holding and not self.job.busy and member.config.work_lease_ticks is not None and \
                 not member.readout.is_leader:
             self._carry(self.elections.one(name, WorkStopped()))
@@ -361,7 +367,7 @@ class MemberDaemon:
         self._carry(self.elections.each(Resume(missed)))
         if not isinstance(self.job, NoJob):
             member = self.elections.member(self.run_election)
-            self.job.follow(False, member.member_id, member.generation, now)
+            self.job.follow(False, member.member_id, member.generation, now, renew=member.quorum_reason is None)
 
     def _discovered(self, found: Found) -> None:
         """What a DNS lookup found: the seeds are ours (with the --peer ones), or say why there are none."""
@@ -523,7 +529,9 @@ class MemberDaemon:
 
     def _status_extras(self) -> dict[str, Any]:
         dns = self.discovery
+        membership = self.elections.membership
         return {"endpoint": self.bind, "tick_ms": self.tick_s * 1000.0, "recording": self.recording_state(),
+                **({} if membership is None else {"membership": membership.view()}),
                 "counters": {**self.counters(), "injected_drops": self.faults.dropped},
                 "uptime_s": time.monotonic() - self.started_at, "seeds": sorted(self.member.seeds),
                 "peers_dns": None if dns is None else {"name": dns.name, "every_s": dns.every_s,
@@ -546,6 +554,11 @@ class MemberDaemon:
                 "claim_waiting": len(member.waiting_for), "leader_value": view["leader_value"],
                 "relay": int(member.config.relay),
             }
+        membership = self.elections.membership
+        quorum = {} if membership is None else {
+            "quorum_members": membership.count(), "quorum_expect": membership.expect,
+            "quorum_refused": membership.refused,
+            "quorum_majority": int(self.member.quorum_reason is None)}
         return {
             **self.counters(),
             "elections": elections,
@@ -553,4 +566,5 @@ class MemberDaemon:
             "allowed_keys": self.guard.allowed_keys,
             "ticks": self.member.ticks,  # the ticks run (a resting round runs several): its elections share them
             "injected_drops": self.faults.dropped, "recording_paused": int(self.recording_state() == "paused"),
+            **quorum,
         }

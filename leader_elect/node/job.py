@@ -60,14 +60,16 @@ class LeaderJob:
         """A command may be alive: started and not yet reported gone (with its whole group)."""
         return self.supervisor is not None
 
-    def follow(self, leading: bool, member_id: int, generation: int, now: float) -> None:
-        """After every round: renew the lease, start, stop or reap as the claim says."""
+    def follow(self, leading: bool, member_id: int, generation: int, now: float, renew: bool = True) -> None:
+        """After every round: renew the lease (unless ``renew`` is False: a member in a minority under
+        ``--expect``, whose command must be gone within its lease), start, stop or reap as the claim says."""
         if self.supervisor is not None:
             self._read_reports()
             if self._ended is not None or self.supervisor.poll() is not None:
                 self._reaped(now)
         if self.supervisor is not None:
-            self._send(supervisor.RENEW)
+            if renew:
+                self._send(supervisor.RENEW)
             if not leading and not self.stopping:
                 self.stopping = True
                 self._send(supervisor.TERMINATE)
@@ -200,16 +202,18 @@ class LeaderJob:
             os.close(self._report)
         self.supervisor, self._report, self.pid, self.stopping = None, None, None, False
 
-    def stop(self) -> int:
+    def stop(self, renew: bool = True) -> int:
         """The member is leaving and its loop has ended: whatever is left is stopped now (SIGTERM, the grace
-        period, SIGKILL), renewing the lease meanwhile. 1 if SIGKILL was ever needed."""
+        period, SIGKILL), renewing the lease meanwhile (unless ``renew`` is False: ``follow``). 1 if SIGKILL
+        was ever needed."""
         if self.supervisor is not None:
             if not self.stopping:
                 self.stopping = True
                 self._send(supervisor.TERMINATE)
             deadline = time.monotonic() + self.grace_s + self.lease_s + 1.0
             while self.supervisor.poll() is None and time.monotonic() < deadline:
-                self._send(supervisor.RENEW)
+                if renew:
+                    self._send(supervisor.RENEW)
                 time.sleep(min(0.01, self.lease_s / 4))
             self._reaped(time.monotonic())
         if self._standby is not None:
@@ -224,8 +228,8 @@ class NoJob:
     busy = False
     grace_s = lease_s = 0.0
 
-    def follow(self, leading: bool, member_id: int, generation: int, now: float) -> None:
+    def follow(self, leading: bool, member_id: int, generation: int, now: float, renew: bool = True) -> None:
         pass
 
-    def stop(self) -> int:
+    def stop(self, renew: bool = True) -> int:
         return 0

@@ -44,6 +44,9 @@ GAUGES = {
     "tick_lag_seconds": "How late the last tick ran after its scheduled time.",
     "allowed_keys": "Keys on the CURVE allowlist (0 without --keys).",
     "recording_paused": "1 while recording is paused by a write error (a full disk), else 0.",
+    "quorum_members": "--expect: members of this member's component counted from fresh news (itself included).",
+    "quorum_expect": "--expect: the members the cluster is meant to have.",
+    "quorum_majority": "--expect: 1 while the count is more than half of expect (and at most expect), else 0.",
 }
 COUNTERS = {
     "ticks": "Ticks run since start.",
@@ -56,6 +59,7 @@ COUNTERS = {
     "other_elections": "Parts of messages about elections this member is not in, dropped.",
     "records_lost": "Records that could not be written (disk full, log directory unwritable).",
     "log_files_removed": "Recording files removed by --log-max-bytes / --log-max-age.",
+    "quorum_refused": "--expect: frames whose membership was not counted (another expect, or none).",
 }
 
 

@@ -38,7 +38,7 @@ CONFIG_KEYS = {
     "initial_estimate", "listen_ticks", "isolation_ticks", "drop_probability", "delay_ms", "fault_seed",
     "keys", "metrics_port", "metrics_host", "log_format", "log_max_bytes", "log_max_age", "advertise", "rest_ms",
     "state_dir", "id_from_hostname", "id_offset", "peers_dns", "peers_dns_server", "peers_dns_every_s",
-    "elections", "relays", "advertise_in", "run_election",
+    "elections", "relays", "advertise_in", "run_election", "expect",
 }
 
 #: A StatefulSet's pod names: NAME-ORDINAL (the host name's first label).
@@ -303,6 +303,7 @@ def build_settings(values: dict[str, Any]) -> DaemonSettings:
             isolation_ticks=values.get("isolation_ticks", defaults.ISOLATION_TICKS),
             advertise=values.get("advertise"),
             rest_ticks=rest_from(values, float(tick_ms)),
+            expect=values.get("expect"),
         )
     except (ParameterError, ValueError, TypeError) as error:
         raise SettingsError(str(error)) from None
