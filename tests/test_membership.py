@@ -81,11 +81,11 @@ def test_a_digest_never_holds_more_than_the_wire_takes() -> None:
     assert decode(encode(Estimates(A, (), digest))).members == digest
 
 
-def test_a_resumed_member_takes_what_it_heard_before_the_stall_for_as_old_as_it_is() -> None:
+def test_ticks_a_stalled_loop_skipped_age_what_it_heard_before() -> None:
     membership = counting(fresh=10, announce_after=0)
     membership.hear(Digest(3, ((member_key(B), 7, 0),)))
     assert membership.tick(1) == 2
-    membership.resume(20)
+    membership.lagged(20)
     assert membership.tick(1) == 1
 
 

@@ -130,8 +130,9 @@ class MemberConfig:
 
     @property
     def membership_hop_ticks(self) -> int:
-        """``--expect``: the most ticks one hop adds to the news of a member: a rest, and a tick in flight."""
-        return self.rest + 1
+        """``--expect``: the most ticks one hop adds to the news of a member: a rest until the receiver's next
+        round, and two ticks for the message in flight."""
+        return self.rest + 2
 
     @property
     def announce_after_ticks(self) -> int:
@@ -144,11 +145,12 @@ class MemberConfig:
     def quorum_wait_ticks(self) -> int:
         """``--expect``: ticks a stable leader must have counted a majority (its gate open) before it claims:
         longer than a count left over from before a partition can last on the minority side (its news fresh
-        for ``staleness_ticks`` after crossing at most expect // 2 + 1 hops there), and then the minority
-        holder's lease and the supervisor's margin: by then it has stopped claiming and its work is gone."""
+        for ``staleness_ticks`` after crossing at most expect // 2 + 1 hops there, on a clock up to
+        MAX_LAG_TICKS behind), and then the minority holder's lease and the supervisor's margin: by then it
+        has stopped claiming and its work is gone."""
         hops = (self.expect or 1) // 2 + 1
-        return self.staleness_ticks + hops * self.membership_hop_ticks + (self.work_lease_ticks or 0) + \
-            CLAIM_MARGIN_TICKS
+        return self.staleness_ticks + hops * self.membership_hop_ticks + defaults.MAX_LAG_TICKS + \
+            (self.work_lease_ticks or 0) + CLAIM_MARGIN_TICKS
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> MemberConfig:

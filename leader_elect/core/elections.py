@@ -21,7 +21,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 from .driver import Driver
-from .inputs import Input, Leave, Quorum, Receive, Resume, Start, Tick
+from .inputs import Input, Leave, Quorum, Receive, Start, Tick
 from .member import Member
 from .membership import Membership
 from .outputs import Step
@@ -135,10 +135,15 @@ class Elections:
                 self.counted = counted
                 steps += [(name, driver.feed(Quorum(counted))) for name, driver in self.drivers.items()]
             self._digest = membership.digest()
-        elif kind is Resume:
-            membership.resume(value.missed_ticks)  # type: ignore[union-attr]
         steps += [(name, driver.feed(value)) for name, driver in self.drivers.items()]
         return self._merged(steps)
+
+    def lagged(self, ticks: int) -> None:
+        """The caller skipped ``ticks`` ticks it was too late to run (a stall, an overload): none of the
+        members is told (their timers count the ticks they ran), but the membership's clock counts them,
+        so that what it heard before ages as it does in time (docs/SAFETY.md, "Partition-safe when asked")."""
+        if self.membership is not None and ticks > 0:
+            self.membership.lagged(ticks)
 
     def one(self, name: str, value: Input) -> WireStep:
         """An input of one election (an ID change, the end of its work)."""

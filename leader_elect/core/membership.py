@@ -79,9 +79,9 @@ class Membership:
             self.entries = {key: entry for key, entry in self.entries.items() if entry.heard_at >= forgotten}
         return self.count()
 
-    def resume(self, missed: int) -> None:
-        """The loop did not run for ``missed`` ticks: what we heard before is that old."""
-        self.ticks += missed
+    def lagged(self, ticks: int) -> None:
+        """The loop skipped ``ticks`` ticks (a stall, an overload): what we heard before is that much older."""
+        self.ticks += ticks
 
     def count(self) -> int:
         """The members of our component we know of from fresh news, ourselves included once announced."""

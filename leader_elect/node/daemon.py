@@ -300,6 +300,8 @@ class MemberDaemon:
                 self.transport.send_due(now)
                 if now >= next_tick:
                     self.tick_lag_s = now - next_tick
+                    if now - next_tick > defaults.MAX_LAG_TICKS * self.tick_s:  # the ticks skipped below
+                        elections.lagged(int((now - next_tick) / self.tick_s))
                     self._carry(elections.each(Tick(elapsed)))
                     self.ticks += 1
                     if self.notifier.enabled:

@@ -35,6 +35,15 @@ any election, and every promise above is checked in every election on its own (t
 election's), with one more: ``relay-claims``, a relay claiming ``is_leader``. A component whose members
 only relay an election must name no leader in it.
 
+With ``expect`` every member runs ``--expect N`` (docs/SAFETY.md, "Partition-safe when asked"), N the
+members the schedule starts with, and nobody new joins (restarts come back at their endpoint). The
+promises are then the cluster's, not a component's, and checked with no grace at all:
+``two-claims-anywhere``, two running members claiming ``is_leader`` in one election, whatever the links,
+and ``two-works-anywhere``, a work starting while another member's lives, whatever the links; in every
+component unchanged for the grace, ``minority-leads``: a member of a component of at most N/2 members
+stable on a leader; and for liveness, after the settle, only a component of more than N/2 members has
+its leader, and the others name none.
+
 The same seed replays the same schedule exactly (one ``random.Random`` drives it all), so a
 failing seed is one command away: ``leader-elect explore --seed N --verbose``.
 """
@@ -59,6 +68,7 @@ SETTLE_MS = 10_000  # after the last event, links healed: by then every componen
 #: a staleness of the slowest member's ticks, longer than claim news takes across the largest schedule.
 TOGETHER_MS = defaults.STALENESS_TICKS * 13.0
 KINDS = ("crash", "restart", "leave", "join", "set-id-down", "set-id-up", "partition", "heal", "stall")
+KINDS_EXPECTED = tuple(kind for kind in KINDS if kind != "join")  # --expect: the cluster keeps its N members
 
 
 @dataclass
@@ -97,6 +107,7 @@ class _World:
 
     def __init__(self, seed: int, elections: int = 1) -> None:
         self.rng = random.Random(seed)
+        self.expect: int | None = None  # --expect N, set once the first members are in (``explore``)
         #: The other elections' names, and in each: its members' IDs, its relays, the IDs used.
         self.extra = tuple(f"e{j}" for j in range(1, elections))
         self.extra_ids: dict[str, dict[str, int]] = {name: {} for name in self.extra}
@@ -125,7 +136,7 @@ class _World:
 
     def start(self, endpoint: str, member_id: int, seeds: tuple[str, ...]) -> None:
         lease = defaults.lease_ticks_for(defaults.STALENESS_TICKS) if self.rng.random() < 0.5 else None
-        config = MemberConfig(member_id, endpoint, work_lease_ticks=lease)
+        config = MemberConfig(member_id, endpoint, work_lease_ticks=lease, expect=self.expect)
         self.ids[endpoint] = member_id
         self.ticks_ms.setdefault(endpoint, self.rng.uniform(8.0, 13.0))
         others = {}
@@ -135,7 +146,8 @@ class _World:
                 ids[endpoint] = self.fresh_id(self.extra_used[name])
                 if self.rng.random() < 0.25:
                     self.relays[name].add(endpoint)
-            others[name] = MemberConfig(ids[endpoint], endpoint, relay=endpoint in self.relays[name])
+            others[name] = MemberConfig(ids[endpoint], endpoint, relay=endpoint in self.relays[name],
+                                        expect=self.expect)
         self.net.add(config, seeds, tick_ms=self.ticks_ms[endpoint], elections=others)
 
     def election_ids(self, name: str) -> dict[str, int]:
@@ -184,6 +196,10 @@ class _World:
         for other in self.net.works:
             if other is work or (other.endpoint == work.endpoint and other.generation == work.generation):
                 continue  # the same claim's work started again (its lease ran out in a short stall)
+            if self.expect is not None and other.endpoint != work.endpoint and other.alive(now):
+                self.work_problems.append((now, "two-works-anywhere", f"{work.endpoint} (generation "
+                                           f"{work.generation}) started while {other.endpoint}'s work lives"))
+                continue
             since = self.together.get(frozenset((work.endpoint, other.endpoint)))
             if other.endpoint != work.endpoint and (since is None or since + together_ns > min(now, other.gone_ns)):
                 continue  # apart, or not long enough while it lived: a partition's
@@ -277,6 +293,9 @@ def _check(world: _World, now_ms: float, since: dict[frozenset, float], outcome:
     heard = world.components(heard=True)
     world.note_together(heard)
     now_ns = world.net.now_ns
+    if world.expect is not None:
+        for kind, detail in _cluster_problems(world):
+            outcome.violations.append(Violation(now_ms, kind, detail))
     stalled = any(node.stalled_until_ns > now_ns for node in world.net.nodes.values() if node.alive)
     for component in (world.components(heard=True, running=True) if stalled else heard):
         key = frozenset((e, world.ids[e], *(world.extra_ids[n][e] for n in world.extra)) for e in component)
@@ -291,6 +310,19 @@ def _check(world: _World, now_ms: float, since: dict[frozenset, float], outcome:
             for kind, detail in _problems(world, name, component):
                 outcome.violations.append(Violation(now_ms, kind, detail + where))
     return fresh
+
+
+def _cluster_problems(world: _World) -> list[tuple[str, str]]:
+    """``--expect``: two running members claiming in one election, wherever they are (no grace)."""
+    now_ns = world.net.now_ns
+    running = [e for e in world.live() if world.net.nodes[e].stalled_until_ns <= now_ns]
+    problems = []
+    for name in (DEFAULT_ELECTION, *world.extra):
+        claims = [e for e in running if world.readout(e, name).is_leader]
+        if len(claims) > 1:
+            where = "" if name == DEFAULT_ELECTION else f" in election {name}"
+            problems.append(("two-claims-anywhere", f"{claims}{where}"))
+    return problems
 
 
 def _problems(world: _World, name: str, component: set[str]) -> list[tuple[str, str]]:
@@ -308,6 +340,9 @@ def _problems(world: _World, name: str, component: set[str]) -> list[tuple[str, 
     if len(claims) > 1:
         problems.append(("two-claims", f"{claims}"))
     problems += [("relay-claims", f"{e} claims, a relay") for e in claims if world.is_relay(e, name)]
+    if world.expect is not None and len(component) <= world.expect // 2 and stable:
+        problems.append(("minority-leads", f"{sorted(stable)} stable in a component of {len(component)} of "
+                                           f"{world.expect}"))
     for e, leader in sorted(stable.items()):
         if leader not in live_ids:
             problems.append(("departed", f"{e} stable on {leader}, no live member's ID"))
@@ -322,13 +357,19 @@ def _work_violations(world: _World, outcome: Outcome) -> None:
     world.work_problems.clear()
 
 
-def explore(seed: int, max_virtual_s: float = 12.0, stop_after: int = 50, elections: int = 1) -> Outcome:
+def explore(seed: int, max_virtual_s: float = 12.0, stop_after: int = 50, elections: int = 1,
+            expect: bool = False) -> Outcome:
     """Generate schedule ``seed``, run it, and check it (module docstring); stop early once ``stop_after``
     promises are broken (a checker's own test needs only the first). ``elections``: how many each member
-    takes part in (the default one and ``elections`` - 1 more)."""
+    takes part in (the default one and ``elections`` - 1 more); ``expect``: every member runs ``--expect``
+    the number it starts with."""
     world = _World(seed, elections)
-    for _ in range(world.rng.randint(2, 6)):
+    count = world.rng.randint(2, 6)
+    if expect:
+        world.expect = count
+    for _ in range(count):
         world.join()
+    kinds = KINDS_EXPECTED if expect else KINDS
     outcome = Outcome(seed, len(world.ids))
     horizon_ms = world.rng.uniform(4.0, max_virtual_s) * 1000.0
     next_event_ms = world.rng.uniform(500.0, 3000.0)
@@ -338,7 +379,7 @@ def explore(seed: int, max_virtual_s: float = 12.0, stop_after: int = 50, electi
         now_ms += CHECK_EVERY_MS
         world.net.run_until(int(now_ms * MS))
         if now_ms >= next_event_ms:
-            happened = _act(world, world.rng.choice(KINDS))
+            happened = _act(world, world.rng.choice(kinds))
             if happened:
                 outcome.events.append(f"{now_ms:.0f} ms: {happened}")
             next_event_ms = now_ms + world.rng.choice([world.rng.uniform(50, 700), world.rng.uniform(700, 4000)])
@@ -364,6 +405,10 @@ def explore(seed: int, max_virtual_s: float = 12.0, stop_after: int = 50, electi
                 if any(r.state == STABLE or r.is_leader for r in readouts):
                     outcome.violations.append(Violation(now_ms, "relay-claims", f"{sorted(component)} relays only, "
                                                         f"but a leader is named{where}"))
+            elif world.expect is not None and len(component) <= world.expect // 2:  # a minority: nobody leads
+                if any(r.state == STABLE or r.is_leader for r in readouts):
+                    outcome.violations.append(Violation(now_ms, "minority-leads", f"{sorted(component)}, a minority "
+                                                        f"of {world.expect}, names a leader{where}"))
             elif not all(r.state == STABLE and r.leader == minimum for r in readouts) or \
                     sum(r.is_leader for r in readouts) != 1:
                 outcome.violations.append(Violation(now_ms, "no-leader", f"{sorted(component)} not all stable on "

@@ -244,6 +244,8 @@ class VirtualNet:
                     continue
                 elapsed = node.elapsed
                 self.rounds += 1
+                if when - due > defaults.MAX_LAG_TICKS * node.tick_ns:  # the ticks skipped below, as the daemon
+                    node.elections.lagged((when - due) // node.tick_ns)
                 self._carry(node, node.elections.each(Tick(elapsed)))
                 if node.sink is not None:
                     node.sink.maybe_flush()
@@ -258,7 +260,10 @@ class VirtualNet:
                 self._carry(node, node.elections.each(LinkLost(payload)))
                 self._wake(node)
             else:
-                self._deliver(node, *payload)
+                generation, *message = payload
+                if generation != node.generation:  # sent to a process of it that is gone: lost with its sockets
+                    continue
+                self._deliver(node, *message)
                 if self.wake_on_input:
                     self._wake(node)
         self.now_ns = max(self.now_ns, t_ns)
@@ -335,8 +340,11 @@ class VirtualNet:
         if frozenset((sender.member.config.endpoint, endpoint)) in self.cut or self.rng.random() < network.loss:
             self.lost += 1
             return
+        target = self.nodes.get(endpoint)
+        generation = -1 if target is None else target.generation
         copies = 2 if network.duplicate and self.rng.random() < network.duplicate else 1
         self.duplicated += copies - 1
         for _ in range(copies):
             delay = self.rng.uniform(network.delay_min_ms, network.delay_max_ms)
-            self._schedule(self.now_ns + int(delay * 1e6), "deliver", endpoint, (sender.routing_id, message, frames))
+            self._schedule(self.now_ns + int(delay * 1e6), "deliver", endpoint,
+                           (generation, sender.routing_id, message, frames))
