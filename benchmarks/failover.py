@@ -16,10 +16,14 @@ installed) at its default timing (heartbeat 100 ms, election 1000 ms) and tuned 
 ms): kill -9 of its leader until a survivor reports itself leader, the same number of trials.
 Members rest when settled (docs/OPERATIONS.md, "Rest"), as an idle cluster does: each trial waits
 until every member rests before the kill (up to REST_WAIT_S; column ``rest``: trials killed from
-rest); ``--rest-ms 0`` runs members that never rest. Asserts nothing.
+rest); ``--rest-ms 0`` runs members that never rest. ``--failures stop``: the leader's host goes
+silent instead (SIGSTOP: no FIN, no RST; the survivors find it by staleness), then it is killed and
+restarted. ``--expect none all``: one row without ``--expect`` and one with every member run with
+``--expect N`` (docs/SAFETY.md, "Partition-safe when asked"). Asserts nothing.
 
     python benchmarks/failover.py [--sizes 4 16 32] [--topologies random ring] [--ids dense scattered]
         [--designs default] [--trials 10] [--tick-ms 10] [--no-etcd] [--rest-ms 0 ...] [--commands]
+        [--failures kill stop] [--expect none all]
 
 LEADER_ELECT_BENCH_KEEP=DIR keeps the members' logs and recordings in DIR (else a temporary directory).
 """
@@ -29,6 +33,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
+import signal
 import statistics
 import sys
 import tempfile
@@ -91,7 +96,8 @@ def elections_of(index: int, n: int, count: int) -> dict[str, str]:
 
 
 def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: str, spread: str = "dense",
-            rest_ms: float | None = None, commands: bool = False, elections: int = 1) -> dict:
+            rest_ms: float | None = None, commands: bool = False, elections: int = 1, failure: str = "kill",
+            expect: bool = False) -> dict:
     rng = np.random.default_rng(seed)
     edges = build(n, kind, rng)
     ids = member_ids(n, spread, rng)
@@ -107,6 +113,8 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
     settings = {"tick_ms": tick_ms, "h": excitation.to_toml(), "staleness_ticks": 25, "window": 40}
     if rest_ms is not None:
         settings["rest_ms"] = rest_ms
+    if expect:
+        settings["expect"] = n
     from_rest = 0  # trials whose kill found every member at rest
     times_ms: list[float] = []
     keep = os.environ.get("LEADER_ELECT_BENCH_KEEP")  # a directory to keep the members' logs in, for a look after
@@ -132,12 +140,12 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
         ledger = SafetyLedger((settings["staleness_ticks"] + settings["window"]) * tick_ms / 1000.0)
         links = [(members[int(a) - 1].port, members[int(b) - 1].port) for a, b in edges]
 
-        def agreed_on(leader_id: int) -> bool:
+        def agreed_on(leader_id: int, stopped: object = None) -> bool:
             """One sweep of every live member, all asked at once (``views_at_once``): fed to the ledger,
             and True if all agree on ``leader_id``. A restarted member joins the ledger's components
             once it is up (``LocalMember.up``): counted from its spawn, the grace ran out before it had
-            sockets."""
-            live = cluster.alive()
+            sockets. ``stopped``: a member stopped with SIGSTOP, which answers nothing, left out."""
+            live = [m for m in cluster.alive() if m is not stopped]
             views = views_at_once(live, asking)
             up = [m for m in live if m.up]
             counts = None if children is None else children.by_member({m.member_id: m.port for m in members})
@@ -154,9 +162,15 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
             leader = members[0]
             agreed_on(ids[0])  # the ledger's last look before the kill is now, not before the wait for rest
             killed_at = time.monotonic()
-            leader.signal(9)
-            wait_until(lambda: agreed_on(ids[1]), timeout=300, interval=0.01)
-            times_ms.append((time.monotonic() - killed_at) * 1000.0)
+            if failure == "stop":  # silent: no FIN, no RST; killed and restarted once the others agree
+                leader.process.send_signal(signal.SIGSTOP)
+                wait_until(lambda: agreed_on(ids[1], members[0]), timeout=300, interval=0.01)
+                times_ms.append((time.monotonic() - killed_at) * 1000.0)
+                leader.signal(signal.SIGKILL)
+            else:
+                leader.signal(signal.SIGKILL)
+                wait_until(lambda: agreed_on(ids[1]), timeout=300, interval=0.01)
+                times_ms.append((time.monotonic() - killed_at) * 1000.0)
             leader.start()
             wait_until(lambda: agreed_on(ids[0]), timeout=300, interval=0.01)
         elapsed = time.monotonic() - started
@@ -200,6 +214,10 @@ def main() -> None:
     parser.add_argument("--elections", type=int, nargs="+", default=[1],
                         help="elections per member, one row each: the default one and K - 1 more, ranked another "
                              "way; the failover timed is the default election's")
+    parser.add_argument("--failures", nargs="+", default=["kill"], choices=["kill", "stop"],
+                        help="how the leader fails, one row each: kill -9, or SIGSTOP (its host goes silent)")
+    parser.add_argument("--expect", nargs="+", default=["none"], choices=["none", "all"],
+                        help="one row each: without --expect, or every member with --expect N")
     parser.add_argument("--rest-ms", nargs="+", default=[None],  # argparse does not convert a list default
                         type=lambda text: None if text == "default" else float(text),
                         help="the members' rest_ms, one row each: 'default' (theirs) or milliseconds (0: never "
@@ -214,12 +232,17 @@ def main() -> None:
     for n in args.sizes:
         for kind in args.topologies:
             for spread in args.ids:
-                for design, rest_ms, count in ((d, r, k) for d in args.designs for r in args.rest_ms
-                                               for k in args.elections):
+                for design, rest_ms, count, failure, expect in (
+                        (d, r, k, f, e) for d in args.designs for r in args.rest_ms for k in args.elections
+                        for f in args.failures for e in args.expect):
                     row = measure(n, kind, args.trials, args.tick_ms, seed=n, design=design, spread=spread,
-                                  rest_ms=rest_ms, commands=args.commands, elections=count)
+                                  rest_ms=rest_ms, commands=args.commands, elections=count, failure=failure,
+                                  expect=expect == "all")
                     if len(args.elections) > 1:
                         print(f"{'':>16} {count} election(s) a member", flush=True)
+                    if len(args.failures) > 1 or len(args.expect) > 1:
+                        print(f"{'':>16} {'kill -9' if failure == 'kill' else 'SIGSTOP'}"
+                              f"{f', --expect {n}' if expect == 'all' else ''}", flush=True)
                     commands = f"{row['safety']['two_commands_s']:>7.2f}" if args.commands else f"{'-':>7}"
                     rest = "never" if rest_ms == 0 else f"{row['from_rest']}/{row['trials']}"
                     print(f"{row['n']:>3} {row['topology']:>8} {spread[:5]:>5} {row['diameter']:>3} {row['h']:>22} "

@@ -190,3 +190,40 @@ def test_a_partitioned_run_under_expect_replays_bit_for_bit(tmp_path: Path) -> N
         node.sink.close()
     result = replay(tmp_path)
     assert result["match"], result
+
+
+def _far_minority_holder(monkeypatch: pytest.MonkeyPatch, wait_ticks: int | None) -> tuple[int, int, int]:
+    """A line of eleven `run` members under --expect 11, the leader (1) at one end, cut five hops from it
+    next to 2: (ms of two works alive at once, ms to the leader's release, ms to 2's work)."""
+    if wait_ticks is not None:
+        monkeypatch.setattr(MemberConfig, "quorum_wait_ticks", property(lambda self: wait_ticks))
+    ids = [1, 6, 7, 8, 9, 2, 10, 11, 3, 4, 5]
+    net = VirtualNet(1, Network(0.1, 1.0))
+    endpoints = [f"tcp://10.0.0.{i + 1}:7700" for i in range(len(ids))]
+    for i, endpoint in enumerate(endpoints):
+        net.add(MemberConfig(ids[i], endpoint, expect=len(ids), work_lease_ticks=10), tuple(endpoints[i - 1:i]))
+    net.run_until(5_000_000_000)
+    assert [w.endpoint for w in net.works if w.alive(net.now_ns)] == [endpoints[0]]
+    net.partition(set(endpoints[:5]), set(endpoints[5:]))
+    cut_ms = net.now_ns // 1_000_000
+    two_ms, released_ms, started_ms = 0, None, None
+    for t_ms in range(cut_ms + 1, cut_ms + 3000):
+        net.run_until(t_ms * 1_000_000)
+        alive = [w.endpoint for w in net.works if w.alive(net.now_ns)]
+        two_ms += len(alive) > 1
+        if released_ms is None and not net.nodes[endpoints[0]].member.holding:
+            released_ms = t_ms - cut_ms
+        if started_ms is None and endpoints[5] in alive:
+            started_ms = t_ms - cut_ms
+    assert released_ms is not None and started_ms is not None
+    return two_ms, released_ms, started_ms
+
+
+def test_the_quorum_wait_is_what_keeps_a_far_minority_holder_and_the_next_leader_apart(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Five hops from the cut, the minority's holder counts the majority from stale news for longer than
+    the majority's next leader needs to be elected: without the wait, both works run (the check can fail)."""
+    two_ms, released_ms, started_ms = _far_minority_holder(monkeypatch, None)
+    assert two_ms == 0 and released_ms < started_ms
+    two_ms, released_ms, started_ms = _far_minority_holder(monkeypatch, 0)
+    assert two_ms > 0 and started_ms < released_ms

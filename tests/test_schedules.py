@@ -63,6 +63,37 @@ def test_no_schedule_of_several_elections_breaks_a_promise_in_any_soak() -> None
     assert not failing, json.dumps(failing[:2], indent=1)
 
 
+#: Schedules under --expect (every member with the number it starts with, no joins), checked with no grace for
+#: two claims or works anywhere and a minority leading: four with partitions in CI (about 4 s of one core
+#: here), 120 more (all passed when written, as did 40 of three elections) with ``--run-slow``.
+EXPECT_SEEDS, SLOW_EXPECT_SEEDS = (601, 603, 629, 632), range(30, 150)
+
+
+def test_no_schedule_under_expect_lets_two_claim_anywhere_or_a_minority_lead() -> None:
+    outcomes = [explore(seed, expect=True) for seed in EXPECT_SEEDS]
+    assert all(any("partition" in event for event in o.events) for o in outcomes)
+    failing = [o.to_dict() for o in outcomes if not o.ok]
+    assert not failing, json.dumps(failing[:2], indent=1)
+
+
+@pytest.mark.slow
+def test_no_schedule_under_expect_lets_two_claim_anywhere_or_a_minority_lead_soak() -> None:
+    failing = [o.to_dict() for o in (explore(seed, expect=True) for seed in SLOW_EXPECT_SEEDS) if not o.ok]
+    failing += [o.to_dict() for o in (explore(seed, elections=3, expect=True) for seed in range(500, 540))
+                if not o.ok]
+    assert not failing, json.dumps(failing[:2], indent=1)
+
+
+def test_the_checker_under_expect_catches_members_that_ignore_the_count(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Members that always believe they hold a majority: each side of a partition leads, which the checker
+    sees (a minority leading, or two claiming or working across the cut)."""
+    import leader_elect.core.member as member_module
+
+    monkeypatch.setattr(member_module.Member, "quorum_reason", property(lambda self: None))
+    kinds = {v.kind for seed in EXPECT_SEEDS for v in explore(seed, expect=True, stop_after=1).violations}
+    assert kinds & {"minority-leads", "two-claims-anywhere", "two-works-anywhere"}, kinds
+
+
 def test_the_checker_of_several_elections_catches_a_relay_that_stands(monkeypatch: pytest.MonkeyPatch) -> None:
     """Members the schedule made relays, started as candidates: the checker, which knows them as relays, sees
     one lead (or the others stable on it), in the election where it does."""
