@@ -93,3 +93,23 @@ def test_each_estimate_field_out_of_range_is_refused_under_the_reason_the_table_
     table = DOC[DOC.index("## Strict decoding"):]
     for reason in ("tick", "low_tick", "ceiling_tick", "low_hops", "ceiling_hops", "ceiling", "low_from", "x", "low"):
         assert re.search(rf"^\| [^|]*`{reason}`", table, re.M), reason
+
+
+def test_the_membership_section_is_laid_out_as_the_document_says() -> None:
+    import hashlib
+
+    from leader_elect.core.config import MemberConfig as Config
+    from leader_elect.core.membership import member_key
+    from leader_elect.core.protocol import MAX_EXPECT, MAX_MEMBER_ENTRIES, MEMBER_FIELDS, MEMBERSHIP_HEAD
+
+    assert said(r"E entries of (\d+) bytes each \(`([^`]+)`\)") == str(MEMBER_FIELDS.size)
+    assert said(r"E entries of \d+ bytes each \(`([^`]+)`\)") == MEMBER_FIELDS.format
+    assert MEMBERSHIP_HEAD.format == "<HH"
+    assert int(said(r"`expect` \(unsigned 16-bit, in \[1, (\d+)\]")) == MAX_EXPECT
+    assert int(said(r"an entry count E \(unsigned 16-bit, at most (\d+)\)")) == MAX_MEMBER_ENTRIES
+    endpoint = "tcp://10.0.0.1:7700"
+    assert "BLAKE2b with an 8-byte digest" in " ".join(DOC.split())
+    assert member_key(endpoint) == int.from_bytes(hashlib.blake2b(endpoint.encode(), digest_size=8).digest(), "little")
+    config = Config(1, endpoint, expect=5)
+    in_flight = int(said(r"once it has run `announce_after` ticks \(`staleness_ticks` \+ N x \(rest \+ (\d)\)\)"))
+    assert config.announce_after_ticks == config.staleness_ticks + 5 * (config.rest + in_flight)
