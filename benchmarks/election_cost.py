@@ -6,9 +6,10 @@ neighbour, encoded, decoded by the neighbour and received, as the daemons do, wi
 election ranks the members differently (election j: member i has ID 1 + (i + j) % 4). After every election
 has settled (and rests, as an idle cluster does), it prints the bytes of one ESTIMATES frame and the CPU
 time (process time) per member per round, awake and at rest; asserts nothing. Idle CPU of real processes:
-``python benchmarks/idle_cpu.py --elections K``.
+``python benchmarks/idle_cpu.py --elections K``. ``--expect``: each row again with every member run with
+``--expect 4`` (its membership digest in every frame, core/membership.py).
 
-    python benchmarks/election_cost.py [--elections 1 10 100] [--rounds 300]
+    python benchmarks/election_cost.py [--elections 1 10 100] [--rounds 300] [--expect]
 """
 
 from __future__ import annotations
@@ -21,18 +22,20 @@ from leader_elect.core.driver import Driver
 from leader_elect.core.elections import Elections, WireStep
 from leader_elect.core.inputs import Start, Tick
 from leader_elect.core.member import Member
+from leader_elect.core.membership import Membership
 from leader_elect.core.protocol import Estimates, decode, encode_sends
 
 MEMBERS = 4
 
 
-def build(count: int) -> dict[str, Elections]:
+def build(count: int, expect: bool = False) -> dict[str, Elections]:
     endpoints = [f"tcp://10.0.0.{i + 1}:7700" for i in range(MEMBERS)]
     nodes = {}
     for i, endpoint in enumerate(endpoints):
-        node = nodes[endpoint] = Elections(endpoint)
+        first = MemberConfig(1 + i, endpoint, expect=MEMBERS if expect else None)
+        node = nodes[endpoint] = Elections(endpoint, Membership.of(first) if expect else None)
         for j in range(count):
-            config = MemberConfig(1 + (i + j) % MEMBERS, endpoint)
+            config = MemberConfig(1 + (i + j) % MEMBERS, endpoint, expect=first.expect)
             node.add("default" if j == 0 else f"election-{j}",
                      Driver(Member(config, tuple(e for e in endpoints if e != endpoint))), start=False)
     return nodes
@@ -56,8 +59,8 @@ def settled(nodes: dict[str, Elections]) -> bool:
                for _, member in node.members())
 
 
-def measure(count: int, rounds: int) -> dict[str, float]:
-    nodes = build(count)
+def measure(count: int, rounds: int, expect: bool = False) -> dict[str, float]:
+    nodes = build(count, expect)
     sizes: list[int] = []
     for endpoint, node in nodes.items():
         deliver(nodes, endpoint, node.each(Start()), sizes)
@@ -83,14 +86,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--elections", type=int, nargs="+", default=[1, 10, 100])
     parser.add_argument("--rounds", type=int, default=300)
+    parser.add_argument("--expect", action="store_true", help="each row again with --expect 4")
     args = parser.parse_args()
     print(f"{MEMBERS} members, full mesh, in memory (encode, decode, merge included); per member per round")
     print(f"{'elections':>9} {'bytes/ESTIMATES':>16} {'CPU awake':>12} {'rounds to rest':>15} {'CPU at rest':>12}")
     base = None
-    for count in args.elections:
-        row = measure(count, args.rounds)
+    for count, expect in ((c, e) for c in args.elections for e in ((False, True) if args.expect else (False,))):
+        row = measure(count, args.rounds, expect)
         base = base or row
-        print(f"{count:>9} {row['bytes']:>16.0f} {row['awake_us']:>10.0f}us {row['awake_rounds']:>15} "
+        label = f"{count}{' +expect' if expect else ''}"
+        print(f"{label:>9} {row['bytes']:>16.0f} {row['awake_us']:>10.0f}us {row['awake_rounds']:>15} "
               f"{row['rest_us']:>10.0f}us   ({row['rest_us'] / base['rest_us']:.1f}x one election at rest)",
               flush=True)
 

@@ -12,7 +12,10 @@ median and the largest per member; asserts nothing.
 another way (``elections_of``), and only the rows with recording on, resting, are measured, once for
 one election and once for K, in the same run.
 
-    python benchmarks/idle_cpu.py [--members 4] [--neighbours 2] [--seconds 20] [--elections K]
+``--expect``: only the rows with recording on, resting, once without and once with every member run
+with ``--expect N`` (N the members), in the same run.
+
+    python benchmarks/idle_cpu.py [--members 4] [--neighbours 2] [--seconds 20] [--elections K] [--expect]
 """
 
 from __future__ import annotations
@@ -47,8 +50,10 @@ def cpu_share(pids: list[int], seconds: float) -> list[float]:
 
 
 def members_row(n: int, neighbours: int, seconds: float, record: bool, rest_ms: float | None = None,
-                elections: int = 1) -> list[float]:
+                elections: int = 1, expect: bool = False) -> list[float]:
     settings: dict = {"tick_ms": 10}
+    if expect:
+        settings["expect"] = n
     if rest_ms is not None:
         settings["rest_ms"] = rest_ms
     if not record:
@@ -88,8 +93,16 @@ def main() -> None:
     parser.add_argument("--neighbours", type=int, default=2)
     parser.add_argument("--seconds", type=float, default=20.0)
     parser.add_argument("--elections", type=int, default=1, help="K > 1: one election against K, recording on")
+    parser.add_argument("--expect", action="store_true", help="without and with --expect N, recording on")
     args = parser.parse_args()
     print(f"idle CPU per process over {args.seconds:g} s, one after the other on this machine")
+    if args.expect:
+        for expect in (False, True):
+            show(f"{args.members} members, {args.neighbours} nbrs, recording on, resting"
+                 f"{f', --expect {args.members}' if expect else ''}",
+                 members_row(args.members, args.neighbours, args.seconds, True, None, args.elections, expect))
+        show("etcd, 3 members, default timing", etcd_row(args.seconds))
+        return
     if args.elections > 1:
         for count in (1, args.elections):
             show(f"{args.members} members, {args.neighbours} nbrs, recording on, resting, {count} election(s)",
