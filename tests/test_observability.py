@@ -95,11 +95,13 @@ def test_a_settled_member_shows_its_rest_and_a_kill_is_seen_from_rest(tmp_path: 
         assert second.view()["is_leader"]
 
 
-def _documented(table_heading: str) -> list[str]:
-    """The first column's field names of one of docs/PROTOCOL.md's tables."""
+def _documented(table_heading: str, expect: bool = False) -> list[str]:
+    """The first column's field names of one of docs/PROTOCOL.md's tables; those said to be there "only with
+    `--expect`" only if ``expect``."""
     doc = (Path(__file__).resolve().parents[1] / "docs" / "PROTOCOL.md").read_text()
     table = doc[doc.index(table_heading):].split("\n\n")[1]
-    return [row.split("|")[1].strip().strip("`") for row in table.splitlines()[2:]]
+    return [row.split("|")[1].strip().strip("`") for row in table.splitlines()[2:]
+            if expect or not row.split("|")[3].strip().startswith("only with `--expect`")]
 
 
 def test_status_answers_exactly_the_documented_fields_and_its_tick_epoch_is_the_start_in_ticks(
@@ -125,3 +127,20 @@ def test_status_answers_exactly_the_documented_fields_and_its_tick_epoch_is_the_
     tick_ms = parameters["tick_ms"]
     assert math.floor(before_ms / tick_ms) <= parameters["tick_epoch"] <= math.floor(after_ms / tick_ms)
     assert status["claim"]["holding"] and status["claim"]["generation"] == status["generation"]
+
+
+def test_a_member_run_with_expect_answers_the_documented_fields_of_expect_too(tmp_path: Path) -> None:
+    port = free_port()
+    with LocalCluster(tmp_path, {**FAST_SETTINGS, "expect": 2}) as cluster:
+        first = cluster.add(3, extra={"metrics_port": port})
+        cluster.add(6, [first])
+        cluster.wait_for_leader(3)
+        status = first.status()
+        metrics = wait_until(lambda: (m := scrape(port)).get("leader_elect_quorum_members") == 2 and m, 30)
+    assert metrics["leader_elect_quorum_expect"] == 2 and metrics["leader_elect_quorum_majority"] == 1
+    assert metrics["leader_elect_quorum_refused_total"] == 0
+    assert set(status) == set(_documented("### Leader fields", expect=True)) | \
+        set(_documented("### Status fields", expect=True))
+    assert status["quorum"] == {"members": 2, "expect": 2, "reason": None}
+    assert status["membership"] == {"members": 2, "expect": 2, "refused": 0}
+    assert status["parameters"]["expect"] == 2 and status["claim"]["quorum_wait_ticks"] is None
