@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import urllib.error
 import urllib.request
 from pathlib import Path
 
@@ -129,6 +130,15 @@ def test_status_answers_exactly_the_documented_fields_and_its_tick_epoch_is_the_
     assert status["claim"]["holding"] and status["claim"]["generation"] == status["generation"]
 
 
+def _leader_http(port: int) -> dict:
+    """``/leader``'s JSON, whatever its status (503 off the leader, or until the metrics thread has the
+    latest snapshot: it is published every few ticks)."""
+    try:
+        return json.loads(urllib.request.urlopen(f"http://127.0.0.1:{port}/leader", timeout=5).read())
+    except urllib.error.HTTPError as error:
+        return json.loads(error.read())
+
+
 def test_a_member_run_with_expect_answers_the_documented_fields_of_expect_too(tmp_path: Path) -> None:
     port = free_port()
     with LocalCluster(tmp_path, {**FAST_SETTINGS, "expect": 2}) as cluster:
@@ -137,8 +147,10 @@ def test_a_member_run_with_expect_answers_the_documented_fields_of_expect_too(tm
         cluster.wait_for_leader(3)
         status = first.status()
         metrics = wait_until(lambda: (m := scrape(port)).get("leader_elect_quorum_members") == 2 and m, 30)
+        leader_http = wait_until(lambda: (view := _leader_http(port))["is_leader"] and view, 30)
     assert metrics["leader_elect_quorum_expect"] == 2 and metrics["leader_elect_quorum_majority"] == 1
     assert metrics["leader_elect_quorum_refused_total"] == 0
+    assert leader_http["quorum"] == {"members": 2, "expect": 2, "reason": None} and leader_http["is_leader"]
     assert set(status) == set(_documented("### Leader fields", expect=True)) | \
         set(_documented("### Status fields", expect=True))
     assert status["quorum"] == {"members": 2, "expect": 2, "reason": None}

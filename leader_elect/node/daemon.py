@@ -554,7 +554,7 @@ class MemberDaemon:
                 "neighbours": len(member.neighbours), "duplicate_ids": len(member.duplicates),
                 "pace_ticks": member.pace, "generation": view["generation"] or 0,
                 "claim_waiting": len(member.waiting_for), "leader_value": view["leader_value"],
-                "relay": int(member.config.relay),
+                "relay": int(member.config.relay), "quorum": view.get("quorum"),
             }
         membership = self.elections.membership
         quorum = {} if membership is None else {

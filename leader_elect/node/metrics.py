@@ -103,7 +103,8 @@ class MetricsServer:
     for STALE_S (a stuck or overloaded member). ``/leader`` (``?election=NAME``, default the member's
     first election): this member's view of that election as JSON, with status 200 only on the stable
     leader and 503 elsewhere, so that an HTTP readiness probe (a load balancer's, Kubernetes') routes
-    to the leader; 404 for an election the member is not in.
+    to the leader; 404 for an election the member is not in. With ``--expect`` the view has ``quorum`` (the
+    count, expect, and why a minority names no leader) as LEADER? has.
     """
 
     def __init__(self, port: int, host: str = "127.0.0.1") -> None:
@@ -131,7 +132,8 @@ class MetricsServer:
                 view = {"election": name, "member": values["member_id"], "leader": values["leader"] or None,
                         "state": "stable" if values["stable"] else "electing",
                         "is_leader": bool(values["is_leader"]), "estimate": values["estimate"],
-                        "generation": values["generation"] or None}
+                        "generation": values["generation"] or None,
+                        **({} if values.get("quorum") is None else {"quorum": values["quorum"]})}
                 return _json(start_response, 200 if view["is_leader"] else 503, view)
             return metrics_app(environ, start_response)
 
