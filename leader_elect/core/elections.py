@@ -183,7 +183,7 @@ def merge(endpoint: str, sends: list[tuple[str, list[tuple[str, Message]]]],
     one ESTIMATES with every election's estimate, one HELLO and one BYE naming each election's ID, and the
     adverts; in that order (a leaving member's last estimate goes before its BYE). Neighbours that get the
     same estimates share one message object, so that it is encoded once. Every ESTIMATES carries ``members``,
-the daemon's membership digest (``--expect``)."""
+    the daemon's membership digest (``--expect``)."""
     estimates: dict[str, list[tuple[str, Estimate]]] = {}
     hellos: dict[str, tuple[bool, dict[str, int]]] = {}
     byes: dict[str, dict[str, int]] = {}
