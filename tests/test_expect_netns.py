@@ -115,9 +115,11 @@ def cut_and_heal(lab: Lab, members: dict[int, LocalMember], children: Children, 
                       names_none({h: v[h] for h in minority}, len(minority)),
                       f"only the majority {majority} to lead, on {majority_leader}")
     wait_until(lambda: commands_of(children) == [majority_leader], DEADLINE_S, 0.01, f"{majority_leader}'s command")
-    started = time.monotonic() - cut_at
-    print(f"cut {minority} | {majority}: majority leads on {majority_leader} and the minority names none "
-          f"{took:.2f} s after the cut, its command running {started:.2f} s after it")
+    # The story of the commands since the cut, from the sampler's timeline: (seconds after the cut, owners).
+    since = cut_at - children.started
+    story = [(round(t - since, 2), owners) for t, owners in children.timeline if t >= since - 0.01]
+    print(f"cut {minority} | {majority}: the majority on {majority_leader} and the minority naming none "
+          f"{took:.2f} s after the cut; commands since the cut (s, whose): {story}")
     # Held cut: the minority keeps naming no leader (ZeroMQ queues, heartbeats time out meanwhile).
     deadline = time.monotonic() + 3.0
     while time.monotonic() < deadline:
