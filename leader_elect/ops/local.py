@@ -28,6 +28,9 @@ from .processes import member_command, spawn, stop_all, toml_value, write_member
 T = TypeVar("T")
 OPERATOR_KEY = "ops"
 
+#: Lines of each member's log shown when a LocalCluster's block fails (``__exit__``).
+LOG_TAIL_LINES = 40
+
 FAST_SETTINGS = {
     "tick_ms": 10,
     "h": '{ kind = "constant", amplitude = 5e-3 }',
@@ -291,5 +294,11 @@ class LocalCluster:
     def __enter__(self) -> LocalCluster:
         return self
 
-    def __exit__(self, *_: object) -> None:
+    def __exit__(self, kind: type[BaseException] | None, *_: object) -> None:
         stop_all([m.process for m in self.members if m.process is not None], graceful=False)
+        if kind is not None and kind is not KeyboardInterrupt:  # a failed test or benchmark: show what they said
+            for member in self.members:
+                log = self.workdir / f"member-{member.port}.log"
+                lines = log.read_text(errors="replace").splitlines()[-LOG_TAIL_LINES:] if log.exists() else []
+                print(f"--- member {member.member_id} ({member.endpoint}), the last {len(lines)} lines of {log}:",
+                      *lines, sep="\n", file=sys.stderr)
