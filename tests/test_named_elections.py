@@ -115,9 +115,13 @@ def test_two_elections_elect_their_own_minimum_and_a_kill_moves_only_the_one_its
     assert analysed.returncode == 0, analysed.stderr[-2000:]
     result = json.loads(analysed.stdout)
     assert result["election"] == "default" and sorted(result["elections"]) == ["backups", "default"]
-    # each election's own leader first (what follows depends on how long the run went on after the kill)
-    assert [c["leader"] for c in result["changes"]][:1] == [3] and result["safety"]["two_claims_s"] == 0
-    assert [c["leader"] for c in result["other_elections"]["backups"]][:1] == [2]
+    # each election's own leader (what follows depends on how long the run went on after the kill). The members
+    # start one by one: those up before 3's process may elect their own minimum, 4, for a moment first (seen
+    # under load, with the analysis's first change on 4 at 0.43 s and 3's at 1.15 s).
+    leaders = [c["leader"] for c in result["changes"]]
+    assert 3 in leaders[:2], leaders
+    assert result["safety"]["two_claims_s"] == 0
+    assert 2 in [c["leader"] for c in result["other_elections"]["backups"]][:2]
     backups = json.loads(cli("analyze", str(run), "--election", "backups", "--json", timeout=300).stdout)
     assert backups["election"] == "backups" and len(backups["members"]) == 4 and backups["other_elections"] == {}
     assert cli("analyze", str(run), "--election", "nope").returncode == 2
