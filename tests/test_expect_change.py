@@ -4,10 +4,12 @@ files every few milliseconds throughout: never two commands, at every step of th
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -72,51 +74,49 @@ def settled_on_one_expect(members: list[LocalMember], expect: int, children: Chi
     assert [m.status()["membership"]["refused"] for m in members] == refused
 
 
-def run_settings(pids: Path, expect: int) -> dict:
-    return {"__run__": [sys.executable, "-c", CHILD, str(pids)], "__grace_s__": 2.0, "__no_record__": True,
-            "expect": expect}
-
-
-def test_growing_from_three_to_four_one_member_at_a_time_never_runs_two_commands(tmp_path: Path) -> None:
+@contextlib.contextmanager
+def a_change(tmp_path: Path, ids: tuple[int, ...], expect: int) -> Iterator[tuple[LocalCluster, list[LocalMember]]]:
+    """`run` members ``ids`` on a full mesh with ``expect``, 1 leading and running the one command, their commands
+    counted throughout; after the block (the change), never two were alive at once."""
     pids = tmp_path / "pids"
     pids.mkdir()
     with LocalCluster(tmp_path) as cluster, Sampler(pids) as children:
-        cluster.settings.update(run_settings(pids, 3))
+        cluster.settings.update({"__run__": [sys.executable, "-c", CHILD, str(pids)], "__grace_s__": 2.0,
+                                 "__no_record__": True, "expect": expect})
         members: list[LocalMember] = []
-        for member_id in (1, 2, 3):
+        for member_id in ids:
             members.append(cluster.add(member_id, members))
         children.wait_for(1, DEADLINE_S)
-        # The new member first, with the new N: it counts only members of its own expect (itself).
-        members.append(cluster.add(4, members, extra={"expect": 4}))
-        wait_until(lambda: (quorum_of(members[3]) or {}).get("reason") == "minority: 1 of 4", DEADLINE_S,
-                   what="the new member to count itself alone")
-        assert [m for _, m in children.live()] == [1]  # the old three still hold their majority
-        for member in members[:3]:  # then each old member in turn, with the new N
-            restart_with(members, member, 4)
-        settled_on_one_expect(members, 4, children)
+        yield cluster, members
+        settled_on_one_expect(members, members[0].settings["expect"], children)
     children.live()
     assert children.most == 1, f"two commands at once: {children.timeline}"
     print(f"commands over the change: {children.timeline}")
 
 
+def commands_of(members: list[LocalMember]) -> list[int]:
+    pids = members[0].settings["__run__"][-1]
+    return sorted(member for _, member in Children(Path(pids), strict=False).live())
+
+
+def test_growing_from_three_to_four_one_member_at_a_time_never_runs_two_commands(tmp_path: Path) -> None:
+    with a_change(tmp_path, (1, 2, 3), 3) as (cluster, members):
+        # The new member first, with the new N: it counts only members of its own expect (itself).
+        members.append(cluster.add(4, members, extra={"expect": 4}))
+        wait_until(lambda: (quorum_of(members[3]) or {}).get("reason") == "minority: 1 of 4", DEADLINE_S,
+                   what="the new member to count itself alone")
+        assert commands_of(members) == [1]  # the old three still hold their majority
+        for member in members[:3]:  # then each old member in turn, with the new N
+            restart_with(members, member, 4)
+
+
 def test_shrinking_from_four_to_three_one_member_at_a_time_never_runs_two_commands(tmp_path: Path) -> None:
-    pids = tmp_path / "pids"
-    pids.mkdir()
-    with LocalCluster(tmp_path) as cluster, Sampler(pids) as children:
-        cluster.settings.update(run_settings(pids, 4))
-        members: list[LocalMember] = []
-        for member_id in (1, 2, 3, 4):
-            members.append(cluster.add(member_id, members))
-        children.wait_for(1, DEADLINE_S)
+    with a_change(tmp_path, (1, 2, 3, 4), 4) as (_, members):
         # The member that goes stops first: the other three are still a majority of four.
         gone = members.pop()
         gone.signal(signal.SIGTERM)
         wait_until(lambda: all((quorum_of(m) or {}).get("members") == 3 for m in members), DEADLINE_S,
                    what="three counting three of four")
-        assert [m for _, m in children.live()] == [1]
+        assert commands_of(members) == [1]
         for member in (members[1], members[2], members[0]):  # then the others, with the new N (the leader last)
             restart_with(members, member, 3)
-        settled_on_one_expect(members, 3, children)
-    children.live()
-    assert children.most == 1, f"two commands at once: {children.timeline}"
-    print(f"commands over the change: {children.timeline}")
