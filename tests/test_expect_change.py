@@ -75,7 +75,8 @@ def settled_on_one_expect(members: list[LocalMember], expect: int, children: Chi
 
 
 @contextlib.contextmanager
-def a_change(tmp_path: Path, ids: tuple[int, ...], expect: int) -> Iterator[tuple[LocalCluster, list[LocalMember]]]:
+def a_change(tmp_path: Path, ids: tuple[int, ...], expect: int) \
+        -> Iterator[tuple[LocalCluster, list[LocalMember], Children]]:
     """`run` members ``ids`` on a full mesh with ``expect``, 1 leading and running the one command, their commands
     counted throughout; after the block (the change), never two were alive at once."""
     pids = tmp_path / "pids"
@@ -87,36 +88,35 @@ def a_change(tmp_path: Path, ids: tuple[int, ...], expect: int) -> Iterator[tupl
         for member_id in ids:
             members.append(cluster.add(member_id, members))
         children.wait_for(1, DEADLINE_S)
-        yield cluster, members
+        yield cluster, members, children
         settled_on_one_expect(members, members[0].settings["expect"], children)
     children.live()
     assert children.most == 1, f"two commands at once: {children.timeline}"
     print(f"commands over the change: {children.timeline}")
 
 
-def commands_of(members: list[LocalMember]) -> list[int]:
-    pids = members[0].settings["__run__"][-1]
-    return sorted(member for _, member in Children(Path(pids), strict=False).live())
+def commands_of(children: Children) -> list[int]:
+    return sorted(member for _, member in children.live())
 
 
 def test_growing_from_three_to_four_one_member_at_a_time_never_runs_two_commands(tmp_path: Path) -> None:
-    with a_change(tmp_path, (1, 2, 3), 3) as (cluster, members):
+    with a_change(tmp_path, (1, 2, 3), 3) as (cluster, members, children):
         # The new member first, with the new N: it counts only members of its own expect (itself).
         members.append(cluster.add(4, members, extra={"expect": 4}))
         wait_until(lambda: (quorum_of(members[3]) or {}).get("reason") == "minority: 1 of 4", DEADLINE_S,
                    what="the new member to count itself alone")
-        assert commands_of(members) == [1]  # the old three still hold their majority
+        assert commands_of(children) == [1]  # the old three still hold their majority
         for member in members[:3]:  # then each old member in turn, with the new N
             restart_with(members, member, 4)
 
 
 def test_shrinking_from_four_to_three_one_member_at_a_time_never_runs_two_commands(tmp_path: Path) -> None:
-    with a_change(tmp_path, (1, 2, 3, 4), 4) as (_, members):
+    with a_change(tmp_path, (1, 2, 3, 4), 4) as (_, members, children):
         # The member that goes stops first: the other three are still a majority of four.
         gone = members.pop()
         gone.signal(signal.SIGTERM)
         wait_until(lambda: all((quorum_of(m) or {}).get("members") == 3 for m in members), DEADLINE_S,
                    what="three counting three of four")
-        assert commands_of(members) == [1]
+        assert commands_of(children) == [1]
         for member in (members[1], members[2], members[0]):  # then the others, with the new N (the leader last)
             restart_with(members, member, 3)

@@ -65,6 +65,16 @@ def woken_elapsed(pace: int, scheduled: int) -> int:
     return scheduled if pace >= scheduled else 1
 
 
+def _reason_of(counted: int, expect: int | None) -> str | None:
+    """``--expect``: why a member whose daemon counts ``counted`` names no leader (``minority: K of N``, or
+    ``over: K of N``, more members than expected: a second majority could form), or None: it may."""
+    if expect is None:
+        return None
+    if counted > expect:
+        return f"over: {counted} of {expect}"
+    return None if counted > expect // 2 else f"minority: {counted} of {expect}"
+
+
 class Member(NewsReadout, Fencing):
     """One member of the election: its state, its inputs (``step``) and its views. The news tables and the
     readout (core/news.py) and the claims (core/fencing.py) are parts of it kept in rooms of their own."""
@@ -126,6 +136,7 @@ class Member(NewsReadout, Fencing):
         self.members_counted = 0
         self._quorum_from: int | None = None
         self._configure(config)
+        self._quorum_reason = _reason_of(0, config.expect)  # ``quorum_reason``, kept as the count comes in
 
     def _configure(self, config: MemberConfig) -> None:
         """Take ``config`` (at the start, and again after an ID change) and what the rules derive from it,
@@ -451,10 +462,11 @@ class Member(NewsReadout, Fencing):
             raise ValueError(f"members must be an integer >= 0, got {members!r}")
         if self.config.expect is None:
             raise ValueError("a member without expect takes no quorum")
-        before = self.quorum_reason
+        before = self._quorum_reason
         self.members_counted = members
+        self._quorum_reason = _reason_of(members, self.config.expect)
         step = Step()
-        if self.quorum_reason != before:
+        if self._quorum_reason != before:
             self._stirred = True
             step.events.append(MemberEvent("quorum", {"members": members, "expect": self.config.expect,
                                                       "reason": self.quorum_reason, "tick": self.ticks}))
@@ -462,15 +474,9 @@ class Member(NewsReadout, Fencing):
 
     @property
     def quorum_reason(self) -> str | None:
-        """Why we name no leader under ``--expect`` (``minority: K of N``, or ``over: K of N``, more members
-        than expected: a second majority could form), or None: we may."""
-        expect = self.config.expect
-        if expect is None:
-            return None
-        counted = self.members_counted
-        if counted > expect:
-            return f"over: {counted} of {expect}"
-        return None if counted > expect // 2 else f"minority: {counted} of {expect}"
+        """Why we name no leader under ``--expect`` (``_reason_of``), or None: we may. Read on every round: kept
+        by ``quorum``, not made each time."""
+        return self._quorum_reason
 
     def _quorum_waited(self) -> bool:
         """A stable leader with its gate open: has it counted a majority for ``quorum_wait_ticks``?"""

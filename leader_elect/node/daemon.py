@@ -558,7 +558,7 @@ class MemberDaemon:
             }
         membership = self.elections.membership
         quorum = {} if membership is None else {
-            "quorum_members": membership.count(), "quorum_expect": membership.expect,
+            "quorum_members": self.elections.counted or 0, "quorum_expect": membership.expect,
             "quorum_refused": membership.refused,
             "quorum_majority": int(self.member.quorum_reason is None)}
         return {
