@@ -484,7 +484,10 @@ class Member(NewsReadout, Fencing):
             return True
         if self._quorum_from is None:
             self._quorum_from = self.ticks
-        return self.ticks - self._quorum_from >= self.config.quorum_wait_ticks
+        if self.ticks - self._quorum_from < self.config.quorum_wait_ticks:
+            return False
+        self._quorum_from = None  # waited: the claim is taken now, and status shows no wait left
+        return True
 
     def work_stopped(self) -> Step:
         """Rules 8: the caller's work outside the process (``run``'s command) is known to be gone: release
