@@ -32,13 +32,14 @@ while True:
 
 
 def alive(pid: int) -> bool:
+    """Running and not a zombie. A process reaped between the open and the read of its stat file gives ESRCH."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     try:
         return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except FileNotFoundError:
+    except (FileNotFoundError, ProcessLookupError):
         return False
 
 
