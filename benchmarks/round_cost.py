@@ -5,7 +5,7 @@ with ``time.thread_time``), its ``--neighbours`` are real member processes; all 
 ``--rest-ms 0`` by default (a round every tick, as while anything moves) or the default rest
 with ``--rest``. After a warm-up, the hub thread's CPU (from /proc, so the timing itself is
 included) is divided by its rounds, and each timed phase is shown in µs a round. Phases nest
-(``_feed`` holds ``tick``, ``receive``, ``step``...), so they do not add up. Asserts nothing.
+(``_carry`` sends what ``each`` or ``receive`` stepped, through ``Driver.feed``, ``Member.step``...), so they do not add up. Asserts nothing.
 
     python benchmarks/round_cost.py [--neighbours 4] [--seconds 15] [--rest] [--no-record]
 """
@@ -23,6 +23,8 @@ from pathlib import Path
 from typing import Any
 
 import leader_elect.node.daemon as daemon_module
+from leader_elect.core.driver import Driver
+from leader_elect.core.elections import Elections
 from leader_elect.core.member import Member
 from leader_elect.node.daemon import MemberDaemon
 from leader_elect.node.settings import build_settings
@@ -74,7 +76,11 @@ def instrument() -> None:
     timed_generator(Transport, "drain")
     timed(Transport, "send_peer")
     timed(MemberDaemon, "_handle")
-    timed(MemberDaemon, "_feed")
+    timed(MemberDaemon, "_carry")
+    timed(Elections, "each")
+    timed(Elections, "receive")
+    timed(Driver, "feed")
+    timed(Member, "step")
     timed(Member, "tick")
     timed(Member, "receive")
     for name in ("input", "received", "step", "maybe_flush"):
