@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -140,9 +141,32 @@ def test_a_signal_to_the_launcher_stops_every_member(tmp_path: Path, signum: int
         _kill_leftovers(log_dir)
 
 
-def test_demo_runs_and_ends_with_agreement(tmp_path: Path) -> None:
+#: The demo's events 10 s apart give a reader time to watch; the suite runs the same script with them 4 s
+#: apart (each settles within about 1 s, 2 s under two busy loops). CI's last step runs `leader-elect demo`
+#: itself, from the wheel.
+DEMO_PACE = 0.4
+
+
+def _demo_spec_at(pace: float, folder: Path) -> Path:
+    """The shipped demo spec with its horizon and every event's time scaled by ``pace``."""
+    from leader_elect.cli.cluster import DEMO_SPEC
+    from leader_elect.shipped import resolve
+
+    with resolve(DEMO_SPEC) as path:
+        text = path.read_text()
+    scaled = re.sub(r"^(horizon|t) = (\d+)$", lambda m: f"{m[1]} = {round(int(m[2]) * pace)}", text, flags=re.M)
+    assert scaled.count("\nt = ") == 4 and scaled != text, "the demo spec's layout changed"
+    spec = folder / "demo.toml"
+    spec.write_text(scaled.replace('name = "demo"', 'name = "demo-paced"', 1))
+    return spec
+
+
+def test_the_demo_script_runs_and_ends_with_agreement(tmp_path: Path) -> None:
+    """The shipped demo (a crash, a join, an ID change, a leave), at DEMO_PACE: each change is agreed on,
+    its recording replays bit for bit, and its analysis finds the changes."""
+    spec = _demo_spec_at(DEMO_PACE, tmp_path)
     try:
-        result = subprocess.run([sys.executable, "-m", "leader_elect", "demo", "--json", "--log-dir",
+        result = subprocess.run([sys.executable, "-m", "leader_elect", "cluster", str(spec), "--json", "--log-dir",
                                  str(tmp_path)], capture_output=True, text=True, timeout=300)
     finally:
         _kill_leftovers(tmp_path)
