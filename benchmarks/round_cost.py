@@ -5,7 +5,8 @@ with ``time.thread_time``), its ``--neighbours`` are real member processes; all 
 ``--rest-ms 0`` by default (a round every tick, as while anything moves) or the default rest
 with ``--rest``. After a warm-up, the hub thread's CPU (from /proc, so the timing itself is
 included) is divided by its rounds, and each timed phase is shown in µs a round. Phases nest
-(``_carry`` sends what ``each`` or ``receive`` stepped, through ``Driver.feed``, ``Member.step``...), so they do not add up. Asserts nothing.
+(``_carry`` sends what ``each`` or ``receive`` stepped, through ``Driver.feed``, ``Member.step``...),
+so they do not add up. Asserts nothing.
 
     python benchmarks/round_cost.py [--neighbours 4] [--seconds 15] [--rest] [--no-record]
 """

@@ -208,3 +208,25 @@ def test_run_follows_its_own_election_and_a_kill_of_another_election_s_leader_le
         members[1].signal(signal.SIGKILL)  # backups' leader: its command dies with it, 7's starts
         children.wait_for(7)
         assert children.most == 1
+
+
+def test_a_run_member_that_led_another_election_alone_lets_its_next_leader_claim(tmp_path: Path) -> None:
+    """`run --run-election backups`, started alone: it leads the default election too (isolation), with a claim.
+    When a lower default ID joins, that claim must be released as any claim is, without a command to end: it
+    was held under `run`'s lease, which only backups' command renews and ends, and the default election's
+    next leader waited for it for good (seen in CI as a cluster whose default election never agreed)."""
+    from leader_elect.ops.commands import CHILD, Children
+
+    pids = tmp_path / "pids"
+    pids.mkdir()
+    settings = {"tick_ms": 10, "__run__": [sys.executable, "-c", CHILD, str(pids)], "__grace_s__": 2.0,
+                "__no_record__": True, "run_election": '"backups"'}
+    children = Children(pids)
+    with LocalCluster(tmp_path, settings) as cluster:
+        alone = cluster.add(6, extra={"elections": "{ backups = 2 }"})
+        wait_until(lambda: (view(alone, "default") or {}).get("is_leader"), 60, what="6 leads the default election")
+        children.wait_for(2)  # backups' command (its pid file names its LEADER_ELECT_MEMBER, the ID in backups)
+        joiner = cluster.add(3, [alone], extra={"elections": "{ backups = 9 }"})
+        wait_for([alone, joiner], "default", 3)
+        wait_for([alone, joiner], "backups", 2)
+        assert [member for _, member in children.live()] == [2] and children.most == 1

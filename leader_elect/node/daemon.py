@@ -167,11 +167,11 @@ class MemberDaemon:
                                    self._unkeyed)
         self.process = f"{os.getpid()}-{time.time_ns()}"
         self.control_sink: RecordingSink = NullSink()  # control requests go to the first election's recording
+        self.run_election = run_election or chosen[0][0]
+        if run_election is not None and run_election not in dict(chosen):
+            raise ValueError(f"run_election {run_election!r} is not one of this member's elections")
         for name, election_config in chosen:
             self.elections.add(name, self._driver(name, election_config), start=False)
-        self.run_election = run_election or chosen[0][0]
-        if run_election is not None and run_election not in self.elections:
-            raise ValueError(f"run_election {run_election!r} is not one of this member's elections")
         self.control = Control(self, self.transport, self._status_extras)
 
     # --- elections ------------------------------------------------------------
@@ -181,6 +181,11 @@ class MemberDaemon:
         # Ticks on the wire count from now, in ticks of wall-clock time, so that they continue above those of
         # any earlier process of this member, or earlier stint in this election (MemberConfig.tick_epoch).
         config = replace(config, tick_epoch=int(time.time() * 1000.0 / self.tick_ms))
+        if name != self.run_election and config.work_lease_ticks is not None:
+            # Only `run`'s election has a command, whose end (WorkStopped) releases a claim held under a lease:
+            # in another election such a claim, taken while we led it, was never released and kept its next
+            # leader waiting for good.
+            config = replace(config, work_lease_ticks=None)
         if self.state_dir is not None:  # the highest fencing generation heard of, kept between processes
             kept = self.generations[name] = GenerationFile(
                 self.state_dir, self.bind if name == DEFAULT_ELECTION else f"{self.bind}-{name}")
