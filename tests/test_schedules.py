@@ -24,11 +24,11 @@ from leader_elect.record.writer import Recorder
 from leader_elect.sim.schedules import explore
 from leader_elect.sim.virtual import Network, VirtualNet
 
-#: The suite's seeds: 24 (about 20 s of one core here), in four blocks so the workers share them; ``--run-slow``
-#: adds seeds 24-299. The explorer itself is exercised at scale by benchmarks/schedules.py, which runs other
-#: seeds on every core for as long as it is given (about 300 a minute here; it prints how many), and is the
-#: place to look for a rare schedule.
-SEEDS, SLOW_SEEDS = range(24), range(24, 300)
+#: The suite's seeds: 12 (about 10 s of one core here), in four blocks so the workers share them; ``--run-slow``
+#: adds seeds 12-299. Fewer than the 24 of earlier releases, to keep the pure suite within its minute: the
+#: explorer is exercised at scale by benchmarks/schedules.py, which runs other seeds on every core for as long
+#: as it is given (about 100 a minute here; it prints how many), and is the place to look for a rare schedule.
+SEEDS, SLOW_SEEDS = range(12), range(12, 300)
 
 
 @pytest.mark.parametrize("block", range(4))
@@ -92,6 +92,33 @@ def test_the_checker_under_expect_catches_members_that_ignore_the_count(monkeypa
     monkeypatch.setattr(member_module.Member, "quorum_reason", property(lambda self: None))
     kinds = {v.kind for seed in EXPECT_SEEDS for v in explore(seed, expect=True, stop_after=1).violations}
     assert kinds & {"minority-leads", "two-claims-anywhere", "two-works-anywhere"}, kinds
+
+
+def test_the_checker_catches_a_work_started_past_another_member_s_claim(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Members whose claim gate is always open: a leader starts its work while a connected member's lives."""
+    import leader_elect.core.member as member_module
+
+    monkeypatch.setattr(member_module.Member, "_claim_gate", lambda self: True)
+    assert "two-works" in {v.kind for v in explore(0, stop_after=1).violations}
+
+
+def test_the_checker_catches_a_stalled_leader_s_work_that_outlives_its_lease(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Work that its lease does not end: a stalled leader's lives on while the next leader starts its own. A
+    stalled member bridges no two sides in the checker (seed 100010), but it is still connected to its own."""
+    import leader_elect.sim.virtual as virtual
+
+    monkeypatch.setattr(virtual.Work, "gone_ns", property(lambda self: self.stop_at_ns))
+    outcome = explore(2, stop_after=1)
+    assert any("stall" in event for event in outcome.events)
+    assert "two-works" in {v.kind for v in outcome.violations}
+
+
+def test_a_stalled_member_that_was_the_only_path_between_two_sides_leaves_them_apart() -> None:
+    """Seed 100010: the leader stalls; a member whose links are that leader and a member cut off leads itself
+    after the isolation time, while the other side's new leader works. Two sides, two works, as across a cut."""
+    outcome = explore(100010)
+    assert any("stall" in event for event in outcome.events)
+    assert outcome.ok, outcome.to_dict()
 
 
 def test_the_checker_of_several_elections_catches_a_relay_that_stands(monkeypatch: pytest.MonkeyPatch) -> None:

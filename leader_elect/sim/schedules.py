@@ -211,15 +211,20 @@ class _World:
                                            f"not above {other.endpoint}'s {other.generation}"))
 
     def note_together(self, heard: list[set[str]]) -> None:
-        """Which members are connected now (``heard``: the components as they hear each other), since when."""
-        now, together = self.net.now_ns, {}
-        for component in heard:
-            members = sorted(component)
-            for i, a in enumerate(members):
-                for b in members[i + 1:]:
-                    pair = frozenset((a, b))
-                    together[pair] = self.together.get(pair, now)
-        self.together = together
+        """Which members are connected now (``heard``: the components as they hear each other), since when. A
+        stalled member relays nothing: it is connected to the members of the components it is linked to, but
+        joins none of them to another (two sides whose only path is a stopped process are apart, as across a
+        cut, and each may lead; seed 100010 found the checker counting them together)."""
+        now = self.net.now_ns
+        stalled = {e for component in heard for e in component if self.net.nodes[e].stalled_until_ns > now}
+        groups = self.components(heard=True, running=True) if stalled else heard
+        pairs = {frozenset((a, b)) for group in groups for a in group for b in group if a < b}
+        for s in stalled:  # with the running members it is linked to, their groups, and the stalled it is linked to
+            linked = {e for link in self.links if s in link and link not in self.net.cut and self._heard(*link)
+                      for e in link - {s}}
+            reached = linked | {e for group in groups if group & linked for e in group}
+            pairs |= {frozenset((s, e)) for e in reached}
+        self.together = {pair: self.together.get(pair, now) for pair in pairs}
 
     def _heard(self, a: str, b: str) -> bool:
         nodes = self.net.nodes
