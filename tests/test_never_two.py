@@ -70,12 +70,17 @@ def test_a_stalled_leader_loses_its_command_before_another_starts_and_claims_not
         assert resumed, "the member did not notice its stall"
         lease_ended = [r for r in records if r["event"] == "job-ended" and r.get("reason") == "lease"]
         assert lease_ended, "the stalled member's command was not ended by its lease"
-        # After the stall it claims again only after the member that took over (if any) released.
+        # After the stall it claims again only after the member that took over (if any) released, which it does
+        # once its command has ended. The release itself is logged after its news was sent (a daemon sends a
+        # step's messages, then logs its events), so under load the claim it lets through may be logged first:
+        # the order the logs can prove is the command's end (logged before the release is even made) first.
         after = records[records.index(resumed[0]):]
         taken = [r["ts"] for r in after if r["event"] == "claim-taken"]
-        released = [r["ts"] for r in five.log_records() if r["event"] == "claim-released"]
+        fives = five.log_records()
+        released = [r["ts"] for r in fives if r["event"] == "claim-released"]
+        ended = [r["ts"] for r in fives if r["event"] == "job-ended"]
         if [m for m, _ in children.generations].count(5):
-            assert taken and released and min(taken) >= max(t for t in released if t <= min(taken))
+            assert taken and released and ended and min(taken) >= max(t for t in ended if t <= min(taken))
     print("stall", stall_s, "s: live commands over time (s, owners):", children.timeline, "gaps", children.gaps())
 
 
