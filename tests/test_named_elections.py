@@ -18,6 +18,7 @@ import pytest
 from leader_elect.core.protocol import LeaderRequest
 from leader_elect.core.safety import one_stable_leader
 from leader_elect.node import client
+from leader_elect.ops.commands import CHILD, Children
 from leader_elect.ops.local import LocalCluster, LocalMember, wait_until
 from leader_elect.ops.ports import free_port
 
@@ -184,17 +185,20 @@ def test_a_relay_carries_an_election_it_never_leads(tmp_path: Path) -> None:
         assert refused.returncode == 1 and "only relays" in refused.stderr
 
 
-def test_run_follows_its_own_election_and_a_kill_of_another_election_s_leader_leaves_it_alone(
-        tmp_path: Path) -> None:
-    """`run --run-election backups`: the command runs on backups' leader (its LEADER_ELECT_MEMBER is the ID in
-    backups), keeps running when the default election's leader is killed, and moves when its own is."""
-    from leader_elect.ops.commands import CHILD, Children
-
+def _run_in_backups(tmp_path: Path) -> tuple[dict, Children]:
+    """`run --run-election backups` members' settings, whose commands write pid files that ``Children`` counts."""
     pids = tmp_path / "pids"
     pids.mkdir()
     settings = {"tick_ms": 10, "__run__": [sys.executable, "-c", CHILD, str(pids)], "__grace_s__": 2.0,
                 "__no_record__": True, "run_election": '"backups"'}
-    children = Children(pids)
+    return settings, Children(pids)
+
+
+def test_run_follows_its_own_election_and_a_kill_of_another_election_s_leader_leaves_it_alone(
+        tmp_path: Path) -> None:
+    """`run --run-election backups`: the command runs on backups' leader (its LEADER_ELECT_MEMBER is the ID in
+    backups), keeps running when the default election's leader is killed, and moves when its own is."""
+    settings, children = _run_in_backups(tmp_path)
     with LocalCluster(tmp_path, settings) as cluster:
         members: list[LocalMember] = []
         for default_id, backup_id in ((3, 9), (6, 2), (4, 7)):  # a full mesh
@@ -215,13 +219,7 @@ def test_a_run_member_that_led_another_election_alone_lets_its_next_leader_claim
     When a lower default ID joins, that claim must be released as any claim is, without a command to end: it
     was held under `run`'s lease, which only backups' command renews and ends, and the default election's
     next leader waited for it for good (seen in CI as a cluster whose default election never agreed)."""
-    from leader_elect.ops.commands import CHILD, Children
-
-    pids = tmp_path / "pids"
-    pids.mkdir()
-    settings = {"tick_ms": 10, "__run__": [sys.executable, "-c", CHILD, str(pids)], "__grace_s__": 2.0,
-                "__no_record__": True, "run_election": '"backups"'}
-    children = Children(pids)
+    settings, children = _run_in_backups(tmp_path)
     with LocalCluster(tmp_path, settings) as cluster:
         alone = cluster.add(6, extra={"elections": "{ backups = 2 }"})
         wait_until(lambda: (view(alone, "default") or {}).get("is_leader"), 60, what="6 leads the default election")
