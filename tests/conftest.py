@@ -22,14 +22,6 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 TOGETHER = {"test_partition_netns.py": "netns"}
 
 
-def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
-    """``-n auto``: two workers a core for the whole suite, whose process tests spend most of their time
-    waiting on members (at one a core the cores were idle a third of the run); one a core for the pure suite
-    (``-m "not processes"``), which computes all the time."""
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    return cores if config.option.markexpr == "not processes" else 2 * cores
-
-
 def pytest_configure(config: pytest.Config) -> None:
     """In a parallel run (pytest-xdist), each worker picks ports from a range of its own (ops/ports.py), so
     that two tests starting members at once never choose the same port."""
