@@ -210,14 +210,12 @@ class _World:
                 self.work_problems.append((now, "token", f"{work.endpoint} started generation {work.generation}, "
                                            f"not above {other.endpoint}'s {other.generation}"))
 
-    def note_together(self, heard: list[set[str]]) -> None:
-        """Which members are connected now (``heard``: the components as they hear each other), since when. A
-        stalled member relays nothing: it is connected to the members of the components it is linked to, but
-        joins none of them to another (two sides whose only path is a stopped process are apart, as across a
-        cut, and each may lead; seed 100010 found the checker counting them together)."""
+    def note_together(self, stalled: set[str], groups: list[set[str]]) -> None:
+        """Which members are connected now, since when: ``groups``, the components of the running members as they
+        hear each other, and each of the ``stalled`` members with the members it is linked to and their groups.
+        A stalled member relays nothing: it joins no two groups (two sides whose only path is a stopped process
+        are apart, as across a cut, and each may lead; seed 100010 found the checker counting them together)."""
         now = self.net.now_ns
-        stalled = {e for component in heard for e in component if self.net.nodes[e].stalled_until_ns > now}
-        groups = self.components(heard=True, running=True) if stalled else heard
         pairs = {frozenset((a, b)) for group in groups for a in group for b in group if a < b}
         for s in stalled:  # with the running members it is linked to, their groups, and the stalled it is linked to
             linked = {e for link in self.links if s in link and link not in self.net.cut and self._heard(*link)
@@ -295,14 +293,15 @@ def _check(world: _World, now_ms: float, since: dict[frozenset, float], outcome:
     """The promises, in every component unchanged for its grace; returns the components' first-seen times.
     Notes who is connected to whom (``note_together``) on the way."""
     fresh: dict[frozenset, float] = {}
-    heard = world.components(heard=True)
-    world.note_together(heard)
     now_ns = world.net.now_ns
+    stalled = {e for e, node in world.net.nodes.items() if node.alive and node.stalled_until_ns > now_ns}
+    heard = world.components(heard=True)
+    running = world.components(heard=True, running=True) if stalled else heard  # as nobody can read a stalled one
+    world.note_together(stalled, running)
     if world.expect is not None:
         for kind, detail in _cluster_problems(world):
             outcome.violations.append(Violation(now_ms, kind, detail))
-    stalled = any(node.stalled_until_ns > now_ns for node in world.net.nodes.values() if node.alive)
-    for component in (world.components(heard=True, running=True) if stalled else heard):
+    for component in running:
         key = frozenset((e, world.ids[e], *(world.extra_ids[n][e] for n in world.extra)) for e in component)
         fresh[key] = since.get(key, now_ms)
         slowest = max(world.ticks_ms[e] for e in component)
