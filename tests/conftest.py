@@ -27,7 +27,7 @@ def pytest_configure(config: pytest.Config) -> None:
     that two tests starting members at once never choose the same port."""
     # The suite starts hundreds of Python processes (members, launchers, the command itself). Where
     # PYTHONDONTWRITEBYTECODE is set (this CI image sets it), each compiled the package anew, about 0.1 s of CPU
-    # on a suite that keeps both cores busy; without it the first writes __pycache__ and the others read it.
+    # each; without it the first writes __pycache__ and the others read it.
     os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
     worker, count = os.environ.get("PYTEST_XDIST_WORKER"), os.environ.get("PYTEST_XDIST_WORKER_COUNT")
     if worker is None or count is None or ports.PORTS_ENV in os.environ:

@@ -96,8 +96,6 @@ def test_the_checker_under_expect_catches_members_that_ignore_the_count(monkeypa
 
 def test_the_checker_catches_a_work_started_past_another_member_s_claim(monkeypatch: pytest.MonkeyPatch) -> None:
     """Members whose claim gate is always open: a leader starts its work while a connected member's lives."""
-    import leader_elect.core.member as member_module
-
     monkeypatch.setattr(member_module.Member, "_claim_gate", lambda self: True)
     assert "two-works" in {v.kind for v in explore(0, stop_after=1).violations}
 
