@@ -43,9 +43,14 @@ def test_exactly_one_command_runs_through_kill_join_id_change_and_leave(tmp_path
         client.request(joiner.endpoint, SetIdRequest(9), 5.0)
         children.wait_for(4)
         four = members[2]
-        assert four.signal(signal.SIGTERM) == 0  # graceful: BYE, and the command gets SIGTERM
+        code = four.signal(signal.SIGTERM)  # graceful: BYE, and the command gets SIGTERM
         children.wait_for(5)
         assert children.most == 1
         log = (tmp_path / f"member-{four.port}.log").read_text()
-        assert "started" in log and "SIGTERM to command" in log and "ended (exit 0, stopped)" in log
+        assert "started" in log and "SIGTERM to command" in log
+        ended = [line for line in log.splitlines() if ": command pid " in line and " ended (" in line]
+        assert ended and ended[-1].endswith("ended (exit 0, stopped)"), ended  # the last one, on leaving
+        # It exits 0, or 1 if one of its commands had to be killed (docs/OPERATIONS.md): a member starved
+        # past its lease on a loaded machine lost a command that way, and says so.
+        assert code == (1 if (", lease)" in log or ", grace)" in log) else 0), log
     print("live commands over time (s, owners):", children.timeline)
