@@ -73,12 +73,12 @@ def test_a_restarted_member_that_is_not_the_leader_leaves_the_others_stable(dead
     net, endpoints = _ring_cluster(replace(DEFAULT_MOMENTUM, deadband=deadband), rules)
     victim = endpoints[str(RING_IDS.index(16) + 1)]
     gone = net.remove(victim)
-    for _ in range(1500):  # its neighbours drop it and the profile settles without it
+    for _ in range(300):  # its neighbours drop it and the profile settles without it
         net.round()
     assert net.stable_on(1)
     net.add(Member(gone.config, gone.seeds))  # joins quietly, from what it hears
     others_unsettled = 0
-    for _ in range(1500):
+    for _ in range(600):  # without the deadband, rules 2 was unsettled from round 11 to 356
         net.round()
         others_unsettled += not net.stable_on(1, but=victim)
     assert net.stable_on(1)

@@ -48,8 +48,10 @@ def _no_failing(seeds: list[int]) -> None:
 
 
 #: Schedules of three elections a member (the default, e1 and e2, with relays), checked election by election:
-#: three short ones in CI (8 s of one core here), 40 more with ``--run-slow``.
-ELECTION_SEEDS, SLOW_ELECTION_SEEDS = (301, 303, 304), (300, 302, *range(305, 343))
+#: three short ones in CI (2.3 s of one core here; between them crashes, a join, leaves, a restart, ID changes,
+#: a partition and a stall), 40 more with ``--run-slow``.
+ELECTION_SEEDS = (307, 312, 316)
+SLOW_ELECTION_SEEDS = tuple(seed for seed in range(300, 343) if seed not in ELECTION_SEEDS)
 
 
 def test_no_schedule_of_several_elections_breaks_a_promise_in_any() -> None:
@@ -128,8 +130,13 @@ def test_the_checker_of_several_elections_catches_a_relay_that_stands(monkeypatc
         return MemberConfig(member_id, endpoint, **{**options, "relay": False})
 
     monkeypatch.setattr(schedules, "MemberConfig", standing)
-    kinds = {v.kind for seed in ELECTION_SEEDS for v in explore(seed, elections=3, stop_after=1).violations}
-    assert kinds & {"relay-claims", "not-minimum", "departed"}, kinds
+    caught = {"relay-claims", "not-minimum", "departed"}
+    seen: list[set[str]] = []
+    for seed in ELECTION_SEEDS:  # the first that catches it is enough (307, in a tenth of a second)
+        seen.append({v.kind for v in explore(seed, elections=3, stop_after=1).violations})
+        if seen[-1] & caught:
+            break
+    assert seen[-1] & caught, seen
 
 
 def test_members_handed_the_decoded_frames_do_exactly_what_they_do_when_handed_the_objects(
@@ -150,7 +157,7 @@ def test_members_handed_the_decoded_frames_do_exactly_what_they_do_when_handed_t
         with monkeypatch.context() as patch:
             patch.setattr(Driver, "feed", recorded_feed)
             patch.setattr(VirtualNet, "decode_on_delivery", decoding)
-            for seed in (3, 8):
+            for seed in (8, 9, 11):  # short, and between them every kind of event a schedule has
                 explore(seed)
         return seen
 
@@ -304,8 +311,13 @@ def test_a_leader_restarted_right_after_its_failover_is_believed_beyond_its_neig
         return all(n.readout.state == "stable" and n.readout.leader == leader and (not resting or n.member.pace > 1)
                    for n in net.live().values())
 
-    for _ in range(3):
-        run_until(lambda: all_on(14, resting=True))
+    def leader_rests() -> bool:
+        return all_on(14) and net.live()[ends[0]].member.pace > 1
+
+    # Killed from rest the first time; after that from the leader's rest: a member that saw a neighbour's
+    # steps jump stays awake for REST_AFTER_LOSS_TICKS (a minute), which a full rest would wait out.
+    for cycle in range(3):
+        run_until(lambda: all_on(14, resting=True) if cycle == 0 else leader_rests())  # noqa: B023
         net.crash(ends[0], closes_links=True)
         run_until(lambda: all_on(22))
         start(0)
