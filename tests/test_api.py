@@ -38,7 +38,9 @@ def test_two_members_in_process_elect_call_back_and_stop_cleanly() -> None:
     a_end, b_end = f"tcp://127.0.0.1:{free_port()}", f"tcp://127.0.0.1:{free_port()}"
     a_calls, b_calls = Recorded(), Recorded()
     a = leader_elect.LeaderElection(3, a_end, **a_calls.callbacks()).start()
-    b = leader_elect.LeaderElection(6, b_end, peers=[a_end], **b_calls.callbacks()).start()
+    # b, left alone below, leads itself after isolation_ticks: 70 (the least allowed) rather than 3 s of 300.
+    b = leader_elect.LeaderElection(6, b_end, peers=[a_end], settings={"isolation_ticks": 70},
+                                    **b_calls.callbacks()).start()
     try:
         assert a.wait_for_leader(timeout=60) == 3 and b.wait_for_leader(timeout=60) == 3
         a_calls.wait_for(("started", None))

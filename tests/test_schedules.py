@@ -66,9 +66,10 @@ def test_no_schedule_of_several_elections_breaks_a_promise_in_any_soak() -> None
 
 
 #: Schedules under --expect (every member with the number it starts with, no joins), checked with no grace for
-#: two claims or works anywhere and a minority leading: four with partitions in CI (about 4 s of one core
-#: here), 120 more (all passed when written, as did 40 of three elections) with ``--run-slow``.
-EXPECT_SEEDS, SLOW_EXPECT_SEEDS = (601, 603, 629, 632), range(30, 150)
+#: two claims or works anywhere and a minority leading: four with partitions in CI (about 2 s of one core
+#: here; cuts 1 | 3, 2 | 2 and 1 | 1, heals, stalls, a crash and a restart), 122 more (all passed when written,
+#: as did 40 of three elections) with ``--run-slow``.
+EXPECT_SEEDS, SLOW_EXPECT_SEEDS = (609, 612, 629, 632), (601, 603, *range(30, 150))
 
 
 def test_no_schedule_under_expect_lets_two_claim_anywhere_or_a_minority_lead() -> None:
@@ -93,7 +94,7 @@ def test_the_checker_under_expect_catches_members_that_ignore_the_count(monkeypa
 
     monkeypatch.setattr(member_module.Member, "quorum_reason", property(lambda self: None))
     kinds = {v.kind for seed in EXPECT_SEEDS for v in explore(seed, expect=True, stop_after=1).violations}
-    assert kinds & {"minority-leads", "two-claims-anywhere", "two-works-anywhere"}, kinds
+    assert kinds >= {"minority-leads", "two-claims-anywhere"}, kinds  # 609 shows the second, the others the first
 
 
 def test_the_checker_catches_a_work_started_past_another_member_s_claim(monkeypatch: pytest.MonkeyPatch) -> None:
