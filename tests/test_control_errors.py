@@ -43,7 +43,7 @@ BAD_REQUESTS = {
 @pytest.fixture(scope="module")
 def member(tmp_path_factory: pytest.TempPathFactory) -> LocalMember:
     with LocalCluster(tmp_path_factory.mktemp("control")) as cluster:
-        only = cluster.add(3)
+        only = cluster.add(3, extra={"isolation_ticks": 70})  # alone, it leads itself after 0.7 s, not 3 s
         cluster.wait_for_leader(3, timeout=90)
         yield only
 

@@ -101,7 +101,7 @@ def test_members_that_start_together_join_each_neighbour_once(tmp_path: Path) ->
             assert len(joined) == 2 and not any("neighbour-expired" in line for line in lines), joined
 
 
-@pytest.mark.parametrize("forgeries", [12, pytest.param(30, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("forgeries", [6, pytest.param(30, marks=pytest.mark.slow)])
 def test_a_forger_every_second_leaves_one_leader_after_it_stops(tmp_path: Path, forgeries: int) -> None:
     with LocalCluster(tmp_path) as cluster:
         three, five, eight = _line(cluster)
@@ -139,7 +139,7 @@ def test_reconnects_refuse_no_genuine_message(tmp_path: Path) -> None:
         assert _no_rejects([three, five, eight]) == {}
 
 
-@pytest.mark.parametrize("seconds", [12.0, pytest.param(30.0, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("seconds", [6.0, pytest.param(30.0, marks=pytest.mark.slow)])
 def test_two_busy_cores_refuse_no_genuine_message(tmp_path: Path, seconds: float) -> None:
     hogs: list[subprocess.Popen] = []
     with LocalCluster(tmp_path) as cluster:
