@@ -32,6 +32,35 @@ def _rotate(recorder: Recorder, times: int) -> None:
         recorder.maybe_flush()
 
 
+def test_at_the_defaults_a_record_is_on_disk_within_a_flush_and_a_file_spans_five_minutes(tmp_path: Path) -> None:
+    """What a kill -9 loses is what was written since the last flush: at the defaults, a record is readable from
+    the cut file once DEFAULT_FLUSH_MS has passed, flushes come exactly that far apart on a clock of whole rounds
+    (in float seconds they once slipped a round), and a file holds DEFAULT_ROTATE_S of them before the next."""
+    from leader_elect.record.writer import DEFAULT_FLUSH_MS, DEFAULT_ROTATE_S
+
+    now = [0]
+    recorder = Recorder(tmp_path, "m", "run", HEADER, clock_ns=lambda: now[0], retention=Retention(None, None))
+    step_ns = 100_000_000  # a record every 100 ms
+    flushed_at: list[int] = []
+    while now[0] < 2 * DEFAULT_ROTATE_S * 1e9 + 20 * step_ns:
+        recorder.write("/events", {"input_seq": 1, "kind": "id-changed", "data": {"old": 1, "new": 2}})
+        before = recorder.unflushed
+        recorder.maybe_flush()
+        if recorder.unflushed < before:
+            flushed_at.append(now[0])
+        if len(flushed_at) == 1 and now[0] == flushed_at[0]:  # the first flush: every record so far is readable
+            read = read_file(recorder.path)
+            assert len(read.topic("/events")) == now[0] // step_ns + 1 and not read.complete
+        now[0] += step_ns
+    gaps = {b - a for a, b in zip(flushed_at, flushed_at[1:], strict=False)}
+    assert gaps == {DEFAULT_FLUSH_MS * 1_000_000}, gaps
+    files = chain_files(tmp_path, "m")
+    recorder.close()
+    assert len(files) == 3  # two finished files of five minutes each, and the third begun
+    spans = [read_file(f).entries for f in chain_files(tmp_path, "m")[:2]]
+    assert all(abs((e[-1].log_time - e[0].log_time) / 1e9 - DEFAULT_ROTATE_S) <= 0.2 for e in spans)
+
+
 def test_retention_removes_the_oldest_of_its_own_chain_and_never_the_current_file(tmp_path: Path) -> None:
     other = tmp_path / "other.0000.mcap"
     other.write_bytes(b"x" * 100_000)  # another member's file, in the same run folder

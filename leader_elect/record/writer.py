@@ -45,10 +45,14 @@ PROFILE = "leader-elect/1"
 #: Every flush closes a zstd chunk, which starts compressing from nothing: at a 10 ms tick with four
 #: neighbours a member-hour took 30.6 MB with 200 ms chunks and 30.4 MB with 500 ms ones once
 #: protocol v2's ESTIMATE carried its confirmation news (benchmarks/recording.py), and 1 s chunks take
-#: about a tenth off that. A kill -9 loses at most this tail of the killed member's own records.
+#: about a tenth off that; at rest, far more (docs/RECORDING.md, "Crash safety and long runs"). A kill -9
+#: loses at most this tail of the killed member's own records.
 DEFAULT_FLUSH_MS = 1000
 DEFAULT_ROTATE_BYTES = 64 * 1024 * 1024
-DEFAULT_ROTATE_CHUNKS = 300  # 5 minutes a file: the in-memory chunk index stays well under 1 MB
+#: A file's span: the Writer keeps an index entry per chunk until the file is finished, so 5 minutes of
+#: chunks at the default flush keep that index well under a megabyte.
+DEFAULT_ROTATE_S = 300.0
+DEFAULT_ROTATE_CHUNKS = round(DEFAULT_ROTATE_S * 1000 / DEFAULT_FLUSH_MS)
 #: Per member: 8 GiB holds a day or so of a member with 16 neighbours (281 MB an hour, measured by
 #: benchmarks/recording.py) and about three days at 4 neighbours (98 MB an hour); 48 h of age.
 DEFAULT_MAX_BYTES = 8 * 1024**3
@@ -97,7 +101,7 @@ class Recorder:
         self.member = member
         self.run_id = run_id
         self.header = header
-        self.flush_s = flush_ms / 1000.0
+        self.flush_ns = round(flush_ms * 1e6)
         self.rotate_bytes = rotate_bytes
         self.rotate_chunks = rotate_chunks
         self.sequences = dict.fromkeys(CHANNELS, 0)
@@ -126,7 +130,7 @@ class Recorder:
         for topic, schema in SCHEMAS.items():
             schema_id = self._writer.register_schema(schema["title"], "jsonschema", json.dumps(schema).encode())
             self._channels[topic] = self._writer.register_channel(topic, "json", schema_id)
-        self._last_flush = self._seconds()
+        self._last_flush = self._cadence_ns()
         self.write("/config", {**self.header, "member": self.member, "run_id": self.run_id, "file_seq": seq})
 
     def write(self, topic: str, record: dict[str, Any], log_ns: int | None = None,
@@ -150,20 +154,21 @@ class Recorder:
             return self._clock_ns()
         return self._wall_anchor_ns + (time.monotonic_ns() - self._monotonic_anchor_ns)
 
-    def _seconds(self) -> float:
-        """The flush cadence's clock: monotonic, or the given clock (a simulation's chunks then span
+    def _cadence_ns(self) -> int:
+        """The flush cadence's clock, in whole nanoseconds (in float seconds 0.35 - 0.2 < 0.15, and a
+        simulated clock's flushes slipped a round): monotonic, or the given clock (a simulation's chunks span
         the virtual time a real member's would)."""
-        return time.monotonic() if self._clock_ns is None else self._clock_ns() / 1e9
+        return time.monotonic_ns() if self._clock_ns is None else self._clock_ns()
 
     def maybe_flush(self) -> None:
         """Flush every flush_ms (bounding what a kill -9 loses); rotate when the file is big."""
-        if self._seconds() - self._last_flush < self.flush_s:
+        if self._cadence_ns() - self._last_flush < self.flush_ns:
             return
         self._writer.flush()
         self._stream.flush()  # to the OS now: a full disk shows here, not at some later write
         self.unflushed = 0
         self._chunks += 1
-        self._last_flush = self._seconds()
+        self._last_flush = self._cadence_ns()
         if self._stream.tell() >= self.rotate_bytes or self._chunks >= self.rotate_chunks:
             self._finish()
             self._open(self.seq + 1)
