@@ -28,6 +28,9 @@ EXPECT = len(IDS)
 #: Generous: a partition is seen within the failure detection (0.25 s), the new majority's leader then
 #: waits its quorum wait (about 0.6 s here); a loaded machine may take many times that.
 DEADLINE_S = 60.0
+#: How long a cut is held once the minority names none: past the isolation time (1 s here) and the
+#: failure detection, so that a minority member that would lead itself alone had every chance to.
+HOLD_S = 1.5
 
 
 class Sampler(threading.Thread):
@@ -56,8 +59,10 @@ def cluster(tmp_path: Path) -> Iterator[tuple[Lab, dict[int, LocalMember], Child
         members: dict[int, LocalMember] = {}
         try:
             for host, member_id in IDS.items():
+                # isolation_ticks 100: a member cut off alone would lead itself after 1 s without --expect,
+                # which the held cuts below (HOLD_S) outlast.
                 settings = {**FAST_SETTINGS, "__launcher__": lab.launcher(host), "__no_record__": True,
-                            "__grace_s__": 2.0, "expect": EXPECT,
+                            "__grace_s__": 2.0, "expect": EXPECT, "isolation_ticks": 100,
                             "__run__": [sys.executable, "-c", CHILD, str(pids)]}
                 peers = [members[other].endpoint for other in members]
                 members[host] = LocalMember(member_id, 7300 + host, peers, tmp_path, settings,
@@ -121,7 +126,7 @@ def cut_and_heal(lab: Lab, members: dict[int, LocalMember], children: Children, 
     print(f"cut {minority} | {majority}: the majority on {majority_leader} and the minority naming none "
           f"{took:.2f} s after the cut; commands since the cut (s, whose): {story}")
     # Held cut: the minority keeps naming no leader (ZeroMQ queues, heartbeats time out meanwhile).
-    deadline = time.monotonic() + 3.0
+    deadline = time.monotonic() + HOLD_S
     while time.monotonic() < deadline:
         found = views(lab, members, minority)
         assert names_none(found, len(minority)), found
@@ -132,7 +137,8 @@ def cut_and_heal(lab: Lab, members: dict[int, LocalMember], children: Children, 
     print(f"healed: 2 leads everywhere {took:.2f} s after the heal")
 
 
-def test_only_a_majority_leads_through_cuts_of_two_and_one_and_a_lossy_link(cluster) -> None:  # noqa: ANN001
+@pytest.mark.parametrize("lossy_s", [4.0, pytest.param(30.0, marks=pytest.mark.slow)])
+def test_only_a_majority_leads_through_cuts_of_two_and_one_and_a_lossy_link(cluster, lossy_s: float) -> None:  # noqa: ANN001
     lab, members, children = cluster
     wait_views(lab, members, lambda v: leads(v, 2), "the five to elect 2")
     wait_until(lambda: commands_of(children) == [2], DEADLINE_S, 0.01, "2's command")
@@ -146,7 +152,7 @@ def test_only_a_majority_leads_through_cuts_of_two_and_one_and_a_lossy_link(clus
     lab.lose(2, 3, 30)
     lab.lose(3, 2, 30)
     samples, on_two = 0, 0
-    deadline = time.monotonic() + 8.0
+    deadline = time.monotonic() + lossy_s
     while time.monotonic() < deadline:
         found = views(lab, members, list(members))
         samples += 1

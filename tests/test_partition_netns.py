@@ -117,7 +117,8 @@ def test_a_host_whose_link_goes_down_leads_itself_and_rejoins(lab) -> None:  # n
     print(f"rejoined {took:.2f} s after the link came up")
 
 
-def test_thirty_percent_loss_and_delay_on_one_link_still_elect_one_leader(tmp_path: Path) -> None:
+@pytest.mark.parametrize("watch_s", [5.0, pytest.param(30.0, marks=pytest.mark.slow)])
+def test_thirty_percent_loss_and_delay_on_one_link_still_elect_one_leader(tmp_path: Path, watch_s: float) -> None:
     require_lab()
     with Lab(3) as lab:
         members: dict[int, LocalMember] = {}
@@ -133,7 +134,7 @@ def test_thirty_percent_loss_and_delay_on_one_link_still_elect_one_leader(tmp_pa
             lab.lose(3, 2, 30)  # and of what 3 sends to 9
             _wait(lab, members, lambda v: _agree(v, [1, 2, 3], 3), 90, "one leader 3 over the lossy link")
             seen: list = []
-            _watch(lab, members, 10.0, seen)
+            _watch(lab, members, watch_s, seen)
             # Members 5 and 3 (a clean link) only ever name 3. Member 9, behind the lossy link, names 3,
             # or itself only if TCP's retransmission backoff silenced 3 for longer than isolation_ticks.
             assert _stable_leaders([{h: v[h] for h in (1, 2)} for v in seen]) == {3}
