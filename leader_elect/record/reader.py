@@ -25,7 +25,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from ..core.protocol import DEFAULT_ELECTION
-from .writer import PROFILE
+from .writer import PROFILE, journal_path
 
 #: How the recorder writes a received message's input: counting these in an /input record counts
 #: its received messages without decoding it (inside a JSON string the quotes would be escaped).
@@ -79,10 +79,12 @@ def read_file(path: str | Path, topics: set[str] | None = None,
     result = FileRead(Path(path))
     size = result.path.stat().st_size
     first_chunk = True
+    chunks_end = -1  # the last log time of every chunk, read or skipped
     with open(path, "rb") as handle:
         try:
             for record in StreamReader(handle, emit_chunks=True, record_size_limit=256 * 2**20).records:
                 if isinstance(record, Chunk):
+                    chunks_end = max(chunks_end, record.message_end_time)
                     outside = between is not None and (record.message_end_time < between[0] or
                                                        record.message_start_time > between[1])
                     if outside and not first_chunk:
@@ -107,7 +109,37 @@ def read_file(path: str | Path, topics: set[str] | None = None,
                            f"{len(result.entries)} messages from the complete chunks")
     if not result.complete and not result.note:
         result.note = f"no end of data section: kept {len(result.entries)} messages"
+    if not result.complete:
+        _read_journal(result, topics, between, chunks_end)
     return result
+
+
+def _read_journal(result: FileRead, topics: set[str] | None, between: tuple[int, int] | None,
+                  chunks_end: int) -> None:
+    """The records of a cut file's journal (writer.py) that its chunks do not hold: its complete records, those
+    logged after the last chunk (a kill between a flush and the journal's emptying leaves both)."""
+    try:
+        data = journal_path(result.path).read_bytes()
+    except FileNotFoundError:
+        return
+    kept, position, end, messages, last = bytearray(), 0, len(data), 0, 0
+    while position + 9 <= end:
+        opcode, length = _RECORD_HEAD.unpack_from(data, position)
+        if position + 9 + length > end:
+            break  # a record cut by the kill
+        if opcode == Opcode.MESSAGE:
+            log_time = struct.unpack_from("<Q", data, position + 15)[0]
+            if log_time <= chunks_end or (between is not None and not between[0] <= log_time <= between[1]):
+                position += 9 + length
+                continue
+            messages, last = messages + 1, max(last, log_time)
+        kept += data[position:position + 9 + length]
+        position += 9 + length
+    _scan_chunk(bytes(kept), result, topics)
+    if messages:
+        result.last_log_time = max(result.last_log_time or 0, last)
+    result.note += f"; {messages} more from its journal ({journal_path(result.path).name})"
+
 
 
 def first_log_time(path: str | Path) -> int | None:
@@ -118,8 +150,10 @@ def first_log_time(path: str | Path) -> int | None:
                 if isinstance(record, Chunk | Message):
                     return record.message_start_time if isinstance(record, Chunk) else record.log_time
         except (McapError, struct.error, EOFError, ValueError, OSError):
-            return None
-    return None
+            pass
+    journal = FileRead(Path(path))  # killed before its first chunk: its journal knows
+    _read_journal(journal, None, None, -1)
+    return min((e.log_time for e in journal.entries), default=None)
 
 
 def _decompress(chunk: Chunk) -> bytes:

@@ -19,8 +19,11 @@ Foxglove and any MCAP reader open them. Channels:
 
 Log time is the local time of receipt or computation; publish time is the sender's
 stamp where there is one (v1 messages carry none, so it equals log time); every
-channel has its own sequence numbers. The writer is flushed every ``flush_ms`` (a
-member killed with -9 loses at most that tail) and rotated by size or by chunk count:
+channel has its own sequence numbers. The writer is flushed every ``flush_ms`` and rotated by
+size or by chunk count; between flushes, each round's records are appended uncompressed to the
+file's journal (``<file>.tail``, MCAP records as a chunk holds them), emptied at every flush and
+removed when the file is finished, so that a member killed with -9 loses at most its last round
+rather than the chunk in progress (the reader takes the journal of a cut file). Rotation:
 each flush closes a chunk, and the Writer keeps one index entry per chunk in memory
 until the file is finished, so rotating every ``rotate_chunks`` chunks (5 minutes at
 the default flush) is what keeps a long-running member's memory flat. The mcap Writer is
@@ -31,12 +34,17 @@ from __future__ import annotations
 
 import base64
 import json
+import os
+import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import Channel, Schema
 from mcap.writer import CompressionType, IndexType, Writer
 
 from .records import CHANNELS, SCHEMAS, encode_record
@@ -45,8 +53,8 @@ PROFILE = "leader-elect/1"
 #: Every flush closes a zstd chunk, which starts compressing from nothing: at a 10 ms tick with four
 #: neighbours a member-hour took 30.6 MB with 200 ms chunks and 30.4 MB with 500 ms ones once
 #: protocol v2's ESTIMATE carried its confirmation news (benchmarks/recording.py), and 1 s chunks take
-#: about a tenth off that; at rest, far more (docs/RECORDING.md, "Crash safety and long runs"). A kill -9
-#: loses at most this tail of the killed member's own records.
+#: about a tenth off that; at rest, far more (docs/RECORDING.md, "Crash safety and long runs"). What a
+#: kill -9 would lose of the chunk in progress, the journal keeps.
 DEFAULT_FLUSH_MS = 1000
 DEFAULT_ROTATE_BYTES = 64 * 1024 * 1024
 #: A file's span: the Writer keeps an index entry per chunk until the file is finished, so 5 minutes of
@@ -77,6 +85,16 @@ def chain_files(directory: Path, member: str) -> list[Path]:
     return sorted(directory.glob(f"{member}.[0-9][0-9][0-9][0-9].mcap"))
 
 
+def journal_path(path: Path) -> Path:
+    """The journal of a recording file: its records since the last flush (docstring above)."""
+    return path.with_name(path.name + JOURNAL_SUFFIX)
+
+
+#: A Message record as MCAP lays it out: opcode, length, channel id, sequence, log time, publish time.
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")
+JOURNAL_SUFFIX = ".tail"
+
+
 def chain_path(directory: Path, member: str, seq: int) -> Path:
     return directory / f"{member}.{seq:04d}.mcap"
 
@@ -92,9 +110,13 @@ class Recorder:
     def __init__(self, directory: Path, member: str, run_id: str, header: dict[str, Any],
                  flush_ms: float = DEFAULT_FLUSH_MS, rotate_bytes: int = DEFAULT_ROTATE_BYTES,
                  rotate_chunks: int = DEFAULT_ROTATE_CHUNKS, retention: Retention | None = None,
-                 clock_ns: Callable[[], int] | None = None) -> None:
+                 clock_ns: Callable[[], int] | None = None, journal: bool | None = None) -> None:
         """``clock_ns``: where log times come from when not given per write (default: the wall clock at
-        start plus monotonic time since); a simulation passes its virtual clock."""
+        start plus monotonic time since); a simulation passes its virtual clock. ``journal``: keep the
+        journal (default: with the real clock; a simulation is not killed, and a write a round would slow it)."""
+        self.journal = clock_ns is None if journal is None else journal
+        self._journal_fd: int | None = None
+        self._pending = bytearray()  # journal records not yet written
         self.directory = directory
         self._clock_ns = clock_ns
         self.retention = retention or Retention()
@@ -127,9 +149,19 @@ class Recorder:
                               index_types=IndexType.CHUNK)
         self._writer.start(profile=PROFILE, library="leader_elect")
         self._channels = {}
+        builder = RecordBuilder()
         for topic, schema in SCHEMAS.items():
-            schema_id = self._writer.register_schema(schema["title"], "jsonschema", json.dumps(schema).encode())
+            data = json.dumps(schema).encode()
+            schema_id = self._writer.register_schema(schema["title"], "jsonschema", data)
             self._channels[topic] = self._writer.register_channel(topic, "json", schema_id)
+            Schema(id=schema_id, name=schema["title"], encoding="jsonschema", data=data).write(builder)
+            Channel(id=self._channels[topic], topic=topic, message_encoding="json", schema_id=schema_id,
+                    metadata={}).write(builder)
+        if self.journal:  # it opens with the schemas and channels: it is read even before the first chunk
+            self._journal_fd = os.open(journal_path(self.path), os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND,
+                                       0o644)
+            self._journal_head = builder.end()
+            self._pending[:] = self._journal_head
         self._last_flush = self._cadence_ns()
         self.write("/config", {**self.header, "member": self.member, "run_id": self.run_id, "file_seq": seq})
 
@@ -142,10 +174,13 @@ class Recorder:
         """Write an already encoded JSON record (the caller vouches that it is valid JSON); ``count``:
         the records it holds, which a write error loses with it."""
         now = self.now_ns() if log_ns is None else log_ns
-        self.sequences[topic] += 1
-        self._writer.add_message(self._channels[topic], log_time=now, data=data,
-                                 publish_time=now if publish_ns is None else publish_ns,
-                                 sequence=self.sequences[topic])
+        sequence = self.sequences[topic] = self.sequences[topic] + 1
+        publish = now if publish_ns is None else publish_ns
+        channel = self._channels[topic]
+        self._writer.add_message(channel, log_time=now, data=data, publish_time=publish, sequence=sequence)
+        if self._journal_fd is not None:
+            self._pending += _MESSAGE_HEAD.pack(Opcode.MESSAGE, 22 + len(data), channel, sequence, now, publish)
+            self._pending += data
         self.bytes_written += len(data)
         self.unflushed += count
 
@@ -163,9 +198,13 @@ class Recorder:
     def maybe_flush(self) -> None:
         """Flush every flush_ms (bounding what a kill -9 loses); rotate when the file is big."""
         if self._cadence_ns() - self._last_flush < self.flush_ns:
+            self._write_journal()
             return
         self._writer.flush()
         self._stream.flush()  # to the OS now: a full disk shows here, not at some later write
+        if self._journal_fd is not None:  # all it held is in the chunk now: it starts again from its head
+            os.ftruncate(self._journal_fd, 0)
+            self._pending[:] = self._journal_head
         self.unflushed = 0
         self._chunks += 1
         self._last_flush = self._cadence_ns()
@@ -174,9 +213,27 @@ class Recorder:
             self._open(self.seq + 1)
             self.removed += self.retention.prune(self.directory, self.member, self.path)
 
+    def _write_journal(self) -> None:
+        """This round's records to the journal, in one write: a kill -9 then cuts it between rounds."""
+        if self._journal_fd is not None and self._pending:
+            view = memoryview(self._pending)
+            while view:
+                view = view[os.write(self._journal_fd, view):]
+            view.release()
+            self._pending.clear()
+
     def _finish(self) -> None:
         self._writer.finish()
         self._stream.close()
+        self._close_journal(remove=True)
+
+    def _close_journal(self, remove: bool) -> None:
+        """Closed; removed once the file is finished (all it held is in the file), kept beside a cut file."""
+        if self._journal_fd is not None:
+            os.close(self._journal_fd)
+            self._journal_fd = None
+            if remove:
+                journal_path(self.path).unlink(missing_ok=True)
 
     def close(self) -> None:
         self._finish()
@@ -186,6 +243,10 @@ class Recorder:
         more. What reached the disk is read up to its last complete chunk (``logs recover``)."""
         try:
             self._stream.close()
+        except OSError:
+            pass
+        try:
+            self._close_journal(remove=False)
         except OSError:
             pass
 
@@ -225,6 +286,7 @@ class Retention:
                 path.unlink()
             except FileNotFoundError:
                 pass
+            journal_path(path).unlink(missing_ok=True)  # a cut file's
             total -= size
             removed += 1
         return removed

@@ -1,0 +1,98 @@
+"""The journal beside a recording file (record/writer.py): what a kill -9 leaves of the chunk in progress.
+
+Real Recorders writing real MCAP files and journals, "killed" by being dropped unclosed (what a kill -9
+leaves on disk is what the process wrote: nothing of it is lost by the OS), read back by the reader.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from leader_elect.core.config import MemberConfig
+from leader_elect.record.reader import first_log_time, read_file, recover
+from leader_elect.record.writer import Recorder, Retention, chain_files, journal_path
+
+HEADER = {"config": MemberConfig(3, "tcp://127.0.0.1:1").to_dict(), "seeds": [], "tick_ms": 10.0,
+          "bind": "tcp://127.0.0.1:1", "process": "test"}
+NEVER_MS = 1e9  # a flush that is never due within a test
+
+
+def _event(recorder: Recorder, n: int) -> None:
+    recorder.write("/events", {"input_seq": n, "kind": "id-changed", "data": {"old": n, "new": n + 1}})
+
+
+def _seqs(path: Path) -> list[int]:
+    return [e.data["input_seq"] for e in read_file(path).topic("/events")]
+
+
+def test_a_member_killed_before_its_first_flush_leaves_every_round_it_journalled(tmp_path: Path) -> None:
+    recorder = Recorder(tmp_path, "m", "run", HEADER, flush_ms=NEVER_MS, retention=Retention(None, None))
+    for n in range(5):
+        _event(recorder, n)
+        recorder.maybe_flush()  # the end of a round: its records reach the journal
+    _event(recorder, 99)  # written in a round the kill cut short: lost, as the round was
+    read = read_file(recorder.path)
+    assert not read.complete and "6 more from its journal" in read.note, read.note  # /config and the five
+    assert [e.data["input_seq"] for e in read.topic("/events")] == [0, 1, 2, 3, 4]
+    assert read.topic("/config")[0].data["member"] == "m"  # the journal opens with the schemas and channels
+    assert first_log_time(recorder.path) == read.entries[0].log_time
+    recorder.abandon()
+
+
+def test_a_flush_empties_the_journal_and_every_record_is_read_once(tmp_path: Path) -> None:
+    recorder = Recorder(tmp_path, "m", "run", HEADER, flush_ms=NEVER_MS, retention=Retention(None, None))
+    for n in range(3):
+        _event(recorder, n)
+        recorder.maybe_flush()
+    journal = journal_path(recorder.path)
+    before = journal.read_bytes()
+    recorder.flush_ns = 0  # due: the chunk is written and the journal starts again from its head
+    _event(recorder, 3)
+    recorder.maybe_flush()
+    assert journal.stat().st_size == 0
+    recorder.flush_ns = round(NEVER_MS * 1e6)
+    for n in range(4, 6):
+        _event(recorder, n)
+        recorder.maybe_flush()
+    assert _seqs(recorder.path) == [0, 1, 2, 3, 4, 5]
+    # Killed between the flush and the journal's emptying: the chunk and the journal both hold 0-2.
+    after = journal.read_bytes()
+    journal.write_bytes(before)
+    assert _seqs(recorder.path) == [0, 1, 2, 3]
+    journal.write_bytes(after + after[-40:-20])  # and a record cut by the kill at the end: left out
+    assert _seqs(recorder.path) == [0, 1, 2, 3, 4, 5]
+    out = tmp_path / "recovered.mcap"
+    assert recover(recorder.path, out)["messages"] == len(read_file(recorder.path).entries)
+    assert [e.data["input_seq"] for e in read_file(out).topic("/events")] == [0, 1, 2, 3, 4, 5]
+    recorder.abandon()
+
+
+def test_a_finished_file_has_no_journal_and_a_simulation_keeps_none(tmp_path: Path) -> None:
+    recorder = Recorder(tmp_path, "m", "run", HEADER, flush_ms=NEVER_MS, retention=Retention(None, None))
+    _event(recorder, 0)
+    recorder.maybe_flush()
+    assert journal_path(recorder.path).exists()
+    recorder.close()
+    assert not journal_path(recorder.path).exists() and read_file(recorder.path).complete
+    assert _seqs(recorder.path) == [0]
+    simulated = Recorder(tmp_path / "sim", "m", "run", HEADER, clock_ns=lambda: 5, retention=Retention(None, None))
+    _event(simulated, 0)
+    simulated.maybe_flush()
+    assert not journal_path(simulated.path).exists()
+    simulated.close()
+
+
+def test_rotation_and_retention_take_a_file_s_journal_with_it(tmp_path: Path) -> None:
+    cut = Recorder(tmp_path, "m", "run", HEADER, flush_ms=NEVER_MS, retention=Retention(None, None))
+    _event(cut, 0)
+    cut.maybe_flush()
+    cut.abandon()  # a cut file and its journal, then a restart that keeps one file: both go
+    assert journal_path(cut.path).exists()
+    restarted = Recorder(tmp_path, "m", "run", HEADER, flush_ms=0, rotate_chunks=1, retention=Retention(1, None))
+    for n in range(3):
+        _event(restarted, n)
+        restarted.maybe_flush()  # every flush rotates: each finished file's journal is removed with it
+    assert not journal_path(cut.path).exists() and not cut.path.exists()
+    assert [p for p in tmp_path.iterdir() if p.name.endswith(".tail")] == [journal_path(restarted.path)]
+    assert chain_files(tmp_path, "m") == [restarted.path]
+    restarted.close()
