@@ -42,10 +42,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
-from mcap.records import Channel, Schema
-from mcap.writer import CompressionType, IndexType, Writer
 
 from .records import CHANNELS, SCHEMAS, encode_record
 
@@ -137,6 +134,12 @@ class Recorder:
         self.removed = self.retention.prune(directory, member, self.path)
 
     def _open(self, seq: int) -> None:
+        # mcap's writer and records, here and not at the top: importing them (importlib.metadata for its
+        # version, a dataclass a record) was half a member's start, and a member run --no-record needs neither.
+        from mcap.data_stream import RecordBuilder
+        from mcap.records import Channel, Schema
+        from mcap.writer import CompressionType, IndexType, Writer
+
         self.seq = seq
         self._chunks = 0
         #: Records accepted since the last flush reached the OS: what a write error loses with them.
