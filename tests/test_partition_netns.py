@@ -181,8 +181,10 @@ def test_a_store_fenced_by_the_token_takes_one_side_at_a_time_across_a_partition
             built.heal()
             _wait(built, members, lambda v: _agree(v, [1, 2, 3, 4], 3), HEAL_DEADLINE_S, "3 everywhere again")
             wait_until(lambda: [m for _, m in children.live()] == [3], 30, 0.01, "only 3's command")
-            first_after = _count(database, "writes", None)
-            wait_until(lambda: _count(database, "writes", None) > first_after + 5, 30, 0.05, "3 to write again")
+            # 3 yields its old claim and writes under a new token, above every one the store took before.
+            # (Counting anyone's writes here once let a starved 3's successor's writes pass for its own.)
+            highest = _highest_generation(database, None)
+            wait_until(lambda: _highest_generation(database, 3) > highest, 60, 0.05, "3 to write under a new token")
         finally:
             stop_all([m.process for m in members.values() if m.process is not None], graceful=False)
     with sqlite3.connect(database) as store:
@@ -196,7 +198,21 @@ def test_a_store_fenced_by_the_token_takes_one_side_at_a_time_across_a_partition
     # minimum, which writes under its own token until 3 supersedes it. The story starts at 3's write once
     # its command was the only one.
     by_member = list(dict.fromkeys((member, g) for g, member in writes[story_from:]))
-    assert [m for m, _ in by_member] == [3, 4, 3] and by_member[2][1] > by_member[1][1] > by_member[0][1], by_member
+    # 3, then the other side's leader 4 while cut, then 3 again, each under a higher token. On a loaded machine a
+    # member starved past the failure detection is taken for gone, and more handovers may come, each under a token
+    # higher still.
+    tokens = [g for _, g in by_member]
+    assert [m for m, _ in by_member[:2]] == [3, 4] and 3 in [m for m, _ in by_member[2:]], by_member
+    assert tokens == sorted(set(tokens)), by_member
+
+
+def _highest_generation(database: Path, member: int | None) -> int:
+    """The highest token the store took a write under (of ``member``, or of anyone); 0 before any."""
+    with sqlite3.connect(database, timeout=30) as store:
+        if member is None:
+            return store.execute("SELECT COALESCE(MAX(generation), 0) FROM writes").fetchone()[0]
+        return store.execute("SELECT COALESCE(MAX(generation), 0) FROM writes WHERE member = ?",
+                             (member,)).fetchone()[0]
 
 
 def _count(database: Path, table: str, member: int | None) -> int:

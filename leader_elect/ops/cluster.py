@@ -40,6 +40,8 @@ CLUSTER_KEYS = {"tick_ms", "staleness_ticks", "window", "hello_every", "keys"}
 OPERATOR_KEY = "operator"
 POLL_INTERVAL_S = 0.1
 POLL_TIMEOUT_S = 0.5
+#: How often a member is asked at the end, for the verdict, before no answer counts against agreement.
+FINAL_ASKS = 3
 START_TIMEOUT_S = 30.0
 
 
@@ -212,13 +214,14 @@ class ClusterRun:
         raise ClusterError(f"cannot apply {event.kind}")  # pragma: no cover - refused in __post_init__
 
     def views(self) -> dict[str, dict | None]:
-        result: dict[str, dict | None] = {}
-        for name in sorted(self.processes):
-            try:
-                result[name] = client.leader(self.endpoints[name], POLL_TIMEOUT_S, self._client_keys(name))
-            except client.Unreachable:
-                result[name] = None
-        return result
+        return {name: self.view_of(name) for name in sorted(self.processes)}
+
+    def view_of(self, name: str) -> dict | None:
+        """One member's LEADER? reply; None if it gave none within POLL_TIMEOUT_S."""
+        try:
+            return client.leader(self.endpoints[name], POLL_TIMEOUT_S, self._client_keys(name))
+        except client.Unreachable:
+            return None
 
     @staticmethod
     def describe(views: dict[str, dict | None]) -> tuple[str, int | None]:
@@ -259,8 +262,23 @@ class ClusterRun:
                 self.timeline.append(Agreement(round(elapsed, 3), view, leader))
                 self.echo(f"{elapsed:8.2f} s  {view}")
             time.sleep(POLL_INTERVAL_S)
-        final_view, final_leader = self.describe(self.views())
+        final_view, final_leader = self.final(horizon_s)
         return self._summary(marks, final_view, final_leader, horizon_s)
+
+    def final(self, horizon_s: float) -> tuple[str, int | None]:
+        """The verdict at the end: every member asked, one that gave no answer in time (a loaded machine) asked
+        again up to FINAL_ASKS times in all (no answer is not a disagreement); shown if it is not the last line."""
+        final = self.views()
+        for _ in range(FINAL_ASKS - 1):
+            missing = [name for name, v in final.items() if v is None]
+            if not missing:
+                break
+            final.update({name: self.view_of(name) for name in missing})
+        final_view, final_leader = self.describe(final)
+        if not self.timeline or self.timeline[-1].view != final_view:
+            self.timeline.append(Agreement(round(horizon_s, 3), final_view, final_leader))
+            self.echo(f"{horizon_s:8.2f} s  {final_view} (at the end)")
+        return final_view, final_leader
 
     def _summary(self, marks: list[dict[str, Any]], final_view: str, final_leader: int | None,
                  horizon_s: float) -> dict[str, Any]:
