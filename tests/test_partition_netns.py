@@ -178,13 +178,13 @@ def test_a_store_fenced_by_the_token_takes_one_side_at_a_time_across_a_partition
             built.cut(*SIDES)
             wait_until(lambda: sorted(m for _, m in children.live()) == [3, 4], 60, 0.01, "a command on each side")
             wait_until(lambda: _count(database, "refused", 3) > 0, 30, 0.05, "the store to refuse the lower token")
+            before_heal = _highest_generation(database, None)
             built.heal()
             _wait(built, members, lambda v: _agree(v, [1, 2, 3, 4], 3), HEAL_DEADLINE_S, "3 everywhere again")
             wait_until(lambda: [m for _, m in children.live()] == [3], 30, 0.01, "only 3's command")
-            # 3 yields its old claim and writes under a new token, above every one the store took before.
+            # 3 yields its old claim and writes under a new token, above every one the store took before the heal.
             # (Counting anyone's writes here once let a starved 3's successor's writes pass for its own.)
-            highest = _highest_generation(database, None)
-            wait_until(lambda: _highest_generation(database, 3) > highest, 60, 0.05, "3 to write under a new token")
+            wait_until(lambda: _highest_generation(database, 3) > before_heal, 60, 0.05, "3 to write under a new token")
         finally:
             stop_all([m.process for m in members.values() if m.process is not None], graceful=False)
     with sqlite3.connect(database) as store:
