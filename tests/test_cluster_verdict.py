@@ -6,28 +6,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from test_cluster_command import SMALL_SPEC
 
 from leader_elect.core.scenario import load_scenario
 from leader_elect.ops.cluster import FINAL_ASKS, Agreement, ClusterRun
-
-SPEC = """
-name = "two"
-horizon = 500
-[cluster]
-tick_ms = 10
-[defaults]
-mu = 0.5
-kappa = 0.9
-h = { kind = "constant", amplitude = 5e-3 }
-[[members]]
-name = "a"
-M = 4
-[[members]]
-name = "b"
-M = 7
-[topology]
-edges = [["a", "b"]]
-"""
 
 
 def _reply(leader: int | None, is_leader: bool) -> dict:
@@ -36,11 +18,11 @@ def _reply(leader: int | None, is_leader: bool) -> dict:
 
 @pytest.fixture
 def run(tmp_path: Path) -> tuple[ClusterRun, list[str]]:
-    spec = tmp_path / "two.toml"
-    spec.write_text(SPEC)
+    spec = tmp_path / "small.toml"
+    spec.write_text(SMALL_SPEC)
     lines: list[str] = []
     cluster = ClusterRun(load_scenario(spec), tmp_path / "run", lines.append)
-    cluster.processes = {"a": None, "b": None}  # type: ignore[dict-item]  # asked by name, never started here
+    cluster.processes = {"a": None, "b": None}  # type: ignore[dict-item]  # two of its members, asked by name, never started
     cluster.timeline.append(Agreement(1.0, "leader 4 (all 2 agree, a leads)", 4))
     return cluster, lines
 
