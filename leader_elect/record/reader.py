@@ -141,7 +141,6 @@ def _read_journal(result: FileRead, topics: set[str] | None, between: tuple[int,
     result.note += f"; {messages} more from its journal ({journal_path(result.path).name})"
 
 
-
 def first_log_time(path: str | Path) -> int | None:
     """The log time of a file's first message, from its first chunk's header (nothing decompressed)."""
     with open(path, "rb") as handle:
