@@ -25,7 +25,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from ..core.protocol import DEFAULT_ELECTION
-from .writer import PROFILE, journal_path
+from .writer import MESSAGE_RECORD, PROFILE, journal_path
 
 #: How the recorder writes a received message's input: counting these in an /input record counts
 #: its received messages without decoding it (inside a JSON string the quotes would be escaped).
@@ -128,7 +128,7 @@ def _read_journal(result: FileRead, topics: set[str] | None, between: tuple[int,
         if position + 9 + length > end:
             break  # a record cut by the kill
         if opcode == Opcode.MESSAGE:
-            log_time = struct.unpack_from("<Q", data, position + 15)[0]
+            log_time = MESSAGE_RECORD.unpack_from(data, position)[4]
             if log_time <= chunks_end or (between is not None and not between[0] <= log_time <= between[1]):
                 position += 9 + length
                 continue

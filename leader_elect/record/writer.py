@@ -87,8 +87,9 @@ def journal_path(path: Path) -> Path:
     return path.with_name(path.name + JOURNAL_SUFFIX)
 
 
-#: A Message record as MCAP lays it out: opcode, length, channel id, sequence, log time, publish time.
-_MESSAGE_HEAD = struct.Struct("<BQHIQQ")
+#: A Message record's head as MCAP lays it out: opcode, length, channel id, sequence, log time, publish time
+#: (the journal's records; the reader reads them back with it).
+MESSAGE_RECORD = struct.Struct("<BQHIQQ")
 JOURNAL_SUFFIX = ".tail"
 
 
@@ -182,7 +183,7 @@ class Recorder:
         channel = self._channels[topic]
         self._writer.add_message(channel, log_time=now, data=data, publish_time=publish, sequence=sequence)
         if self._journal_fd is not None:
-            self._pending += _MESSAGE_HEAD.pack(Opcode.MESSAGE, 22 + len(data), channel, sequence, now, publish)
+            self._pending += MESSAGE_RECORD.pack(Opcode.MESSAGE, 22 + len(data), channel, sequence, now, publish)
             self._pending += data
         self.bytes_written += len(data)
         self.unflushed += count
