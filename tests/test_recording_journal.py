@@ -10,7 +10,7 @@ from pathlib import Path
 
 from leader_elect.core.config import MemberConfig
 from leader_elect.record.reader import first_log_time, read_file, recover
-from leader_elect.record.writer import Recorder, Retention, chain_files, journal_path
+from leader_elect.record.writer import JOURNAL_ROUND_END, Recorder, Retention, chain_files, journal_path
 
 HEADER = {"config": MemberConfig(3, "tcp://127.0.0.1:1").to_dict(), "seeds": [], "tick_ms": 10.0,
           "bind": "tcp://127.0.0.1:1", "process": "test"}
@@ -36,6 +36,27 @@ def test_a_member_killed_before_its_first_flush_leaves_every_round_it_journalled
     assert [e.data["input_seq"] for e in read.topic("/events")] == [0, 1, 2, 3, 4]
     assert read.topic("/config")[0].data["member"] == "m"  # the journal opens with the schemas and channels
     assert first_log_time(recorder.path) == read.entries[0].log_time
+    recorder.abandon()
+
+
+def test_a_round_whose_write_was_cut_short_is_left_out_whole(tmp_path: Path) -> None:
+    """A full disk's short write (or a kill between pages) can end the journal after some whole records of
+    a round: read, that round would lack its /sent or /tick and replay would differ where the member did not."""
+    recorder = Recorder(tmp_path, "m", "run", HEADER, flush_ms=NEVER_MS, retention=Retention(None, None))
+    for n in range(3):
+        _event(recorder, n)
+        recorder.maybe_flush()
+    journal = journal_path(recorder.path)
+    whole = journal.stat().st_size
+    _event(recorder, 3)
+    _event(recorder, 4)
+    recorder.maybe_flush()
+    cut_short = journal.read_bytes()[:-len(JOURNAL_ROUND_END)]  # both records whole, the round's end not
+    assert len(cut_short) > whole
+    journal.write_bytes(cut_short)
+    assert _seqs(recorder.path) == [0, 1, 2]
+    journal.write_bytes(cut_short[:whole + 30])  # cut inside the round's first record
+    assert _seqs(recorder.path) == [0, 1, 2]
     recorder.abandon()
 
 

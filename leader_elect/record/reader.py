@@ -25,7 +25,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from ..core.protocol import DEFAULT_ELECTION
-from .writer import MESSAGE_RECORD, PROFILE, journal_path
+from .writer import JOURNAL_ROUND_END, MESSAGE_RECORD, PROFILE, journal_path
 
 #: How the recorder writes a received message's input: counting these in an /input record counts
 #: its received messages without decoding it (inside a JSON string the quotes would be escaped).
@@ -116,26 +116,32 @@ def read_file(path: str | Path, topics: set[str] | None = None,
 
 def _read_journal(result: FileRead, topics: set[str] | None, between: tuple[int, int] | None,
                   chunks_end: int) -> None:
-    """The records of a cut file's journal (writer.py) that its chunks do not hold: its complete records, those
+    """The records of a cut file's journal (writer.py) that its chunks do not hold: those of its whole rounds
     logged after the last chunk (a kill between a flush and the journal's emptying leaves both)."""
     try:
         data = journal_path(result.path).read_bytes()
     except FileNotFoundError:
         return
     kept, position, end, messages, last = bytearray(), 0, len(data), 0, 0
+    round_records, round_messages, round_last = bytearray(), 0, 0
     while position + 9 <= end:
         opcode, length = _RECORD_HEAD.unpack_from(data, position)
         if position + 9 + length > end:
             break  # a record cut by the kill
-        if opcode == Opcode.MESSAGE:
-            log_time = MESSAGE_RECORD.unpack_from(data, position)[4]
-            if log_time <= chunks_end or (between is not None and not between[0] <= log_time <= between[1]):
-                position += 9 + length
-                continue
-            messages, last = messages + 1, max(last, log_time)
-        kept += data[position:position + 9 + length]
+        record = data[position:position + 9 + length]
         position += 9 + length
-    _scan_chunk(bytes(kept), result, topics)
+        if record == JOURNAL_ROUND_END:  # the round is whole: keep it
+            kept += round_records
+            messages, last = messages + round_messages, max(last, round_last)
+            round_records, round_messages = bytearray(), 0
+            continue
+        if opcode == Opcode.MESSAGE:
+            log_time = MESSAGE_RECORD.unpack_from(record)[4]
+            if log_time <= chunks_end or (between is not None and not between[0] <= log_time <= between[1]):
+                continue
+            round_messages, round_last = round_messages + 1, max(round_last, log_time)
+        round_records += record
+    _scan_chunk(bytes(kept), result, topics)  # a round without its end was cut short: left out whole
     if messages:
         result.last_log_time = max(result.last_log_time or 0, last)
     result.note += f"; {messages} more from its journal ({journal_path(result.path).name})"

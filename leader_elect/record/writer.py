@@ -21,7 +21,8 @@ Log time is the local time of receipt or computation; publish time is the sender
 stamp where there is one (v1 messages carry none, so it equals log time); every
 channel has its own sequence numbers. The writer is flushed every ``flush_ms`` and rotated by
 size or by chunk count; between flushes, each round's records are appended uncompressed to the
-file's journal (``<file>.tail``, MCAP records as a chunk holds them), emptied at every flush and
+file's journal (``<file>.tail``, MCAP records as a chunk holds them, each round closed by a
+JOURNAL_ROUND_END record), emptied at every flush and
 removed when the file is finished, so that a member killed with -9 loses at most its last round
 rather than the chunk in progress (the reader takes the journal of a cut file). Rotation:
 each flush closes a chunk, and the Writer keeps one index entry per chunk in memory
@@ -91,6 +92,10 @@ def journal_path(path: Path) -> Path:
 #: (the journal's records; the reader reads them back with it).
 MESSAGE_RECORD = struct.Struct("<BQHIQQ")
 JOURNAL_SUFFIX = ".tail"
+#: The record that ends each round in the journal: MCAP's private opcode 0x80, empty. A write cut short (a
+#: full disk's short write, a kill between pages) leaves a round without it, and the reader drops that round
+#: whole: a round read without its /sent or /tick would not replay as it ran.
+JOURNAL_ROUND_END = struct.pack("<BQ", 0x80, 0)
 
 
 def chain_path(directory: Path, member: str, seq: int) -> Path:
@@ -218,8 +223,9 @@ class Recorder:
             self.removed += self.retention.prune(self.directory, self.member, self.path)
 
     def _write_journal(self) -> None:
-        """This round's records to the journal, in one write: a kill -9 then cuts it between rounds."""
+        """This round's records to the journal, in one write and closed by JOURNAL_ROUND_END."""
         if self._journal_fd is not None and self._pending:
+            self._pending += JOURNAL_ROUND_END
             view = memoryview(self._pending)
             while view:
                 view = view[os.write(self._journal_fd, view):]
