@@ -18,7 +18,7 @@ from leader_elect.core.protocol import (
     from_body,
     json_body,
 )
-from leader_elect.core.rules import CURRENT_RULES
+from leader_elect.core.rules import CURRENT_RULES, rules_of
 from leader_elect.node.state import GenerationFile
 from leader_elect.sim.virtual import VirtualNet
 
@@ -82,7 +82,7 @@ def test_the_leader_claims_once_under_a_generation_and_relays_it() -> None:
         member = net.nodes[endpoint].member
         assert member.generation_seen == 1 and member.leader_view()["generation"] == 1
         assert member.status_view()["claim"]["holding"] is False
-    assert CURRENT_RULES == 8
+    assert rules_of(CURRENT_RULES).fencing
 
 
 def test_the_next_leader_waits_for_the_old_work_to_stop_and_takes_a_greater_generation() -> None:

@@ -519,6 +519,37 @@ def test_news_that_stopped_advancing_is_believed_a_few_of_its_periods_from_rules
 
 
 
+@pytest.mark.parametrize("rules", [8, 9])
+def test_news_that_came_early_keeps_the_belief_it_had_from_rules_9(rules: int) -> None:
+    """Member 2 sits at its ID two hops away, and both our neighbours relay its news at rest, every 5
+    ticks: B first, C 3 ticks later. Once, two of B's messages arrive in one of our rounds (a starved
+    process bunches them), then B dies. Rules 5-8 took the ticks between those two advances, 0, for
+    the news's period and believed it NEWS_BELIEF_MIN_TICKS, less than the advance before had promised:
+    C's next advance came after that, and the readout flickered to electing with the leader alive
+    (seen in a real run with four workers on two cores). Rules 9 keeps what was promised."""
+    member = Member(config(20, A, initial_estimate=6.0, rules=rules, staleness_ticks=25), ())
+
+    def relay(endpoint: str, relay_id: int, their_tick: int, news_tick: int) -> None:
+        member.receive(Estimate(relay_id, endpoint, their_tick, 2.05, ceiling=2, ceiling_tick=news_tick,
+                                ceiling_hops=1))
+
+    states = []
+    for t in range(1, 90):
+        if t <= 60 and t % 5 == 0:
+            relay(B, 9, t, 100 + t)
+        if t == 60:
+            relay(B, 9, 65, 165)  # B's next message, in the same round
+        if t == 61:
+            member.link_lost(B)
+        if t % 5 == 3:
+            relay(C, 7, t, 100 + t - 3)
+        member.tick()
+        states.append((t, member.readout.leader, member.readout.state))
+    assert states[59] == (60, 2, STABLE)
+    after = {state for _, _, state in states[60:]}
+    assert after == ({STABLE} if rules == 9 else {STABLE, ELECTING}), states[60:]
+
+
 @pytest.mark.parametrize("rules", [6, 7])
 def test_a_relay_sends_the_rise_of_a_member_it_told_was_low_from_rules_7(rules: int) -> None:
     """Member 30, climbing after a leader left, was the lowest news we had, and we relayed it. Then 30

@@ -192,13 +192,19 @@ def test_a_partitioned_run_under_expect_replays_bit_for_bit(tmp_path: Path) -> N
     assert result["match"], result
 
 
+#: The virtual network's seed of the far-minority schedule: the holder's release after the cut takes 277 to
+#: 442 ms over seeds 1-8 (rules 9), and without the quorum wait the next leader's work starts before it in
+#: seeds 2, 4, 6 and 7; in seed 4 the two overlap longest (118 ms).
+FAR_MINORITY_SEED = 4
+
+
 def _far_minority_holder(monkeypatch: pytest.MonkeyPatch, wait_ticks: int | None) -> tuple[int, int, int]:
     """A line of eleven `run` members under --expect 11, the leader (1) at one end, cut five hops from it
     next to 2: (ms of two works alive at once, ms to the leader's release, ms to 2's work)."""
     if wait_ticks is not None:
         monkeypatch.setattr(MemberConfig, "quorum_wait_ticks", property(lambda self: wait_ticks))
     ids = [1, 6, 7, 8, 9, 2, 10, 11, 3, 4, 5]
-    net = VirtualNet(1, Network(0.1, 1.0))
+    net = VirtualNet(FAR_MINORITY_SEED, Network(0.1, 1.0))
     endpoints = [f"tcp://10.0.0.{i + 1}:7700" for i in range(len(ids))]
     for i, endpoint in enumerate(endpoints):
         net.add(MemberConfig(ids[i], endpoint, expect=len(ids), work_lease_ticks=10), tuple(endpoints[i - 1:i]))

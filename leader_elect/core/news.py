@@ -110,8 +110,10 @@ class NewsReadout:
         if held is None or tick > held.tick:
             period = self._rest if held is None else self.ticks - held.heard_at
             beliefs = self._beliefs
-            belief = beliefs[period] if period < len(beliefs) else self.config.staleness_ticks
-            table[origin] = _made(News, (value, tick, hops, self.ticks, self.ticks + belief))
+            until = self.ticks + (beliefs[period] if period < len(beliefs) else self.config.staleness_ticks)
+            if held is not None and held.believed_until > until and self.rules.belief_kept:
+                until = held.believed_until  # rules 9: news that came early says nothing of when the next comes
+            table[origin] = _made(News, (value, tick, hops, self.ticks, until))
 
     def _belief(self, period: int) -> int:
         """Rules 5: for how many ticks after it last advanced news is believed, given the ticks between

@@ -11,7 +11,9 @@ its ID and no estimate known was below it; hearsay older than a neighbour's own 
 the lowest of all news believed was relayed. Rules 4 believed news for ``staleness_ticks`` after it last
 advanced, whatever its period. Rules 3-5: a member that joined or changed its ID waited a full
 ``window`` of rounds before it could say `stable`. Rules 3-6: a ceiling was not also low news, and the
-``low`` slot carried only the lowest news that had arrived (or nothing). Rules 1-7 had no claims.
+``low`` slot carried only the lowest news that had arrived (or nothing). Rules 1-7 had no claims. Rules 5-8
+believed news from each advance for its own period only, so an advance that came early (the period was 0
+when two copies arrived in one round) cut short what the one before had promised.
 """
 
 from __future__ import annotations
@@ -19,8 +21,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 #: Every revision, oldest first; recordings made before revisions were named are rules 1.
-RULES = (1, 2, 3, 4, 5, 6, 7, 8)
-CURRENT_RULES = 8
+RULES = (1, 2, 3, 4, 5, 6, 7, 8, 9)
+CURRENT_RULES = 9
 
 #: The revision each switch came in with (it is on in that revision and every later one).
 SWITCHES: dict[str, int] = {
@@ -42,6 +44,8 @@ SWITCHES: dict[str, int] = {
     "rises": 7,
     # 8: fencing: claims, generations, the claim gate, resume and work-stopped (docs/SAFETY.md).
     "fencing": 8,
+    # 9: an advance of news never shortens its belief (two copies in one round had cut it to the least).
+    "belief_kept": 9,
 }
 
 
@@ -59,6 +63,7 @@ class Rules:
     ceiling_is_low: bool
     rises: bool
     fencing: bool
+    belief_kept: bool
 
 
 def rules_of(number: int) -> Rules:
