@@ -63,12 +63,18 @@ def check_name(value: str, option: str) -> None:
 def client_keys(endpoint: str, keys: Path | None, key_name: str | None):  # noqa: ANN202
     """Check the endpoint; with --keys, the operator's key pair and that member's server key."""
     from ..node.endpoints import SettingsError, check_endpoint
-    from ..node.keys import KeyFileError, keys_for_client
 
     try:
         check_endpoint(endpoint, "--connect")
-        return keys_for_client(keys, endpoint, key_name) if keys is not None else None
-    except (SettingsError, KeyFileError) as error:
+    except SettingsError as error:
+        fail(str(error))
+    if keys is None:
+        return None  # and the keys module (zmq.auth, datetime) stays unloaded: most requests carry no key
+    from ..node.keys import KeyFileError, keys_for_client
+
+    try:
+        return keys_for_client(keys, endpoint, key_name)
+    except KeyFileError as error:
         fail(str(error))
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterator
+from typing import TYPE_CHECKING
 
 import zmq
 
@@ -18,7 +19,9 @@ from ..core.protocol import (
     decode,
     encode,
 )
-from .keys import ClientKeys
+
+if TYPE_CHECKING:  # the keys module (zmq.auth, datetime) only for a keyed request, which loads it itself
+    from .keys import ClientKeys
 
 DEFAULT_TIMEOUT_S = 2.0
 WATCH_RENEW_S = 3.0
