@@ -60,6 +60,34 @@ def test_a_round_whose_write_was_cut_short_is_left_out_whole(tmp_path: Path) -> 
     recorder.abandon()
 
 
+def test_a_full_disk_counts_as_lost_only_what_the_journal_does_not_hold(tmp_path: Path) -> None:
+    """Rounds written to the journal reached the OS and are read back from the cut file, so when the chunk's
+    flush fails (a full disk) only the round in progress is counted lost (``records_lost``), not every
+    record since the last flush."""
+    import errno
+
+    from leader_elect.record.sink import RecordingSink
+
+    recorder = Recorder(tmp_path, "m", "run", HEADER, flush_ms=NEVER_MS, retention=Retention(None, None))
+    sink = RecordingSink(lambda extra: recorder, lambda line: None)
+    for n in range(3):
+        sink.control(b"STATUS?", {"n": n}, "ok", {})
+        sink.maybe_flush()  # the end of a round: its record is in the journal
+    assert recorder.unflushed == 0
+    sink.control(b"STATUS?", {"n": 3}, "ok", {})
+    sink.control(b"STATUS?", {"n": 4}, "ok", {})
+    assert recorder.unflushed == 2
+
+    def full(*_: object) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    recorder._writer.flush = full  # the chunk's flush fails as a full disk does
+    recorder.flush_ns = 0
+    sink.maybe_flush()
+    assert sink.state == "paused" and sink.records_lost == 2
+    assert [e.data["request"]["n"] for e in read_file(recorder.path).topic("/control")] == [0, 1, 2]
+
+
 def test_a_flush_empties_the_journal_and_every_record_is_read_once(tmp_path: Path) -> None:
     recorder = Recorder(tmp_path, "m", "run", HEADER, flush_ms=NEVER_MS, retention=Retention(None, None))
     for n in range(3):

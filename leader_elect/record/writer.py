@@ -148,7 +148,8 @@ class Recorder:
 
         self.seq = seq
         self._chunks = 0
-        #: Records accepted since the last flush reached the OS: what a write error loses with them.
+        #: Records accepted since they last reached the OS (a flush, or the journal's write of their round): what
+        #: a write error loses with them; the journal's whole rounds are read back from a cut file.
         self.unflushed = 0
         self.path = chain_path(self.directory, self.member, seq)
         self._stream = open(self.path, "wb")  # noqa: SIM115 - closed in close()
@@ -231,6 +232,7 @@ class Recorder:
                 view = view[os.write(self._journal_fd, view):]
             view.release()
             self._pending.clear()
+            self.unflushed = 0  # the round is whole in the journal
 
     def _finish(self) -> None:
         self._writer.finish()
