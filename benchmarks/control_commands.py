@@ -5,8 +5,8 @@ and how long a member process takes from its spawn until it answers.
 or a probe runs them, two commands that talk to no member, and `--help` (the one path that loads
 typer); `etcdctl version` beside them when etcd-client is installed. A restarted
 member is away for its start-up (a soak counts that time against agreement), so the last row
-starts a member beside the running two and asks it until it answers (each ask waits 30 ms: a
-joining member answers at its next tick), then stops it by its PID, N times. Prints medians in
+starts a member beside the running two and asks it until it answers (each ask waits 30 ms), then
+stops it by its PID, N times. Prints medians in
 ms; asserts nothing.
 
     python benchmarks/control_commands.py [--runs 20]

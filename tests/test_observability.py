@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from leader_elect.core.protocol import TAG
+from leader_elect.node import client
 from leader_elect.node.settings import SettingsError, build_settings, load_config_file
 from leader_elect.ops.local import FAST_SETTINGS, LocalCluster, send_and_count, wait_until
 from leader_elect.ops.ports import free_port
@@ -94,6 +95,20 @@ def test_a_settled_member_shows_its_rest_and_a_kill_is_seen_from_rest(tmp_path: 
         wait_until(lambda: (v := second.view())["leader"] == 6 and v["state"] == "stable", timeout=60,
                    what="the survivor leading itself")
         assert second.view()["is_leader"]
+
+
+def test_a_resting_member_answers_a_new_connection_at_once_not_at_its_next_round(tmp_path: Path) -> None:
+    """Every command connects anew, and the handshake ends a member's rest (node/transport.py, ACCEPT_EVENTS):
+    it answers then, not at its next round. Here rounds come 4 s apart at rest and each ask gives up after
+    2 s, so before, each of the five asks below failed more often than not (a check that can fail)."""
+    slow_rest = {"staleness_ticks": 3000, "isolation_ticks": 3100, "rest_ms": 4000}
+    with LocalCluster(tmp_path) as cluster:
+        first = cluster.add(3, extra=slow_rest)
+        second = cluster.add(6, [first], extra=slow_rest)
+        wait_until(lambda: first.status()["pace_ticks"] == 400 and second.status()["pace_ticks"] == 400,
+                   timeout=180, what="both members resting, a round every 4 s")
+        for member in (first, second, first, second, first):
+            assert client.leader(member.endpoint, 2.0)["leader"] == 3
 
 
 def _documented(table_heading: str, expect: bool = False) -> list[str]:

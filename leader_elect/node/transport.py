@@ -42,6 +42,12 @@ RECONNECT_IVL_MS = 100
 #: lost when that connection closes; a dial that fails (nobody listening yet) is neither.
 LINK_EVENTS = zmq.EVENT_HANDSHAKE_SUCCEEDED | zmq.EVENT_DISCONNECTED
 
+#: A connection to our ROUTER whose handshake just succeeded (a control client, or a neighbour dialling again)
+#: ends a rest: its request follows the handshake at once, and waiting up to ACCEPT_WAIT_MS for it answers a
+#: control request now rather than at the next round (up to a rest later). Peer messages never wake a rest.
+ACCEPT_EVENTS = zmq.EVENT_HANDSHAKE_SUCCEEDED
+ACCEPT_WAIT_MS = 5
+
 #: zmq's flags as plain ints: combined as enums (``zmq.SNDMORE | flags``, ``get(EVENTS) & POLLIN``) each
 #: costs an enum construction, several per message on a member's hottest path (profiled).
 _EVENTS, _POLLIN, _NOBLOCK = int(zmq.EVENTS), int(zmq.POLLIN), int(zmq.NOBLOCK)
@@ -94,6 +100,8 @@ class Transport:
         self.poller = zmq.Poller()
         self.poller.register(self.router, zmq.POLLIN)
         self.link_poller = zmq.Poller()  # the monitors only: what ``wait`` wakes for
+        self.router_monitor = self.router.get_monitor_socket(ACCEPT_EVENTS)
+        self.link_poller.register(self.router_monitor, zmq.POLLIN)
         for socket in guard.sockets():
             self.poller.register(socket, zmq.POLLIN)
 
@@ -106,20 +114,22 @@ class Transport:
         It does not wake for each message: the member reads its neighbours' estimates only at
         its tick, so waking once a tick and taking everything that arrived costs one poll per
         tick instead of one per message (the poll was most of an idle member's CPU, measured
-        with py-spy), and a control request waits at most one tick (one rest, while it rests).
-        It does wake for a link that comes or goes (the monitors, quiet otherwise): a lost
-        link ends a rest at once (the daemon's loop), instead of up to a rest later.
+        with py-spy). It does wake for a link that comes or goes (the monitors, quiet otherwise):
+        a lost link ends a rest at once (the daemon's loop), instead of up to a rest later; and
+        for a connection to the ROUTER, whose first message (a control request) it then waits for
+        up to ACCEPT_WAIT_MS, so that a request made on a new connection, as every command makes
+        it, is answered at once. One kept open (``watch``, a client's own socket) waits at most a
+        tick (a rest, while the member rests).
         """
         due = self.faults.next_due()
         wake = until if due is None else min(until, due)
         pause = wake - time.monotonic()
-        if pause > 0 and self.monitored:
+        if pause > 0:
             # Whole milliseconds, rounded up: a tick up to 1 ms late (the next is still due on time,
             # the loop counts from when it was due), rather than a second wake-up to sleep the rest.
-            self.link_poller.poll(math.ceil(pause * 1000))
-            pause = 0.0
-        if pause > 0:
-            time.sleep(pause)
+            if self.router_monitor in dict(self.link_poller.poll(math.ceil(pause * 1000))) and \
+                    self._accepted() and not self.router.get(_EVENTS) & _POLLIN:
+                self.router.poll(ACCEPT_WAIT_MS)
         ready = dict(self.poller.poll(0))
         for socket in ready:
             if socket in self.monitored:
@@ -127,6 +137,13 @@ class Transport:
             elif socket is not self.router:
                 self.guard.handle(socket)
         return self.router in ready
+
+    def _accepted(self) -> bool:
+        """Take the ROUTER monitor's events; True if a connection's handshake succeeded."""
+        accepted = False
+        while self.router_monitor.get(_EVENTS) & _POLLIN:
+            accepted |= recv_event(self.router_monitor).event == zmq.EVENT_HANDSHAKE_SUCCEEDED
+        return accepted
 
     def _link_events(self, monitor: zmq.Socket) -> None:
         endpoint = self.monitored[monitor]
@@ -253,5 +270,8 @@ class Transport:
             self._unmonitor(endpoint, socket)
             socket.close()
         self.peers.clear()
+        self.link_poller.unregister(self.router_monitor)
+        self.router.disable_monitor()
+        self.router_monitor.close(linger=0)
         self.router.close(linger=0)
         self.guard.close()

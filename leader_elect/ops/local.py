@@ -237,9 +237,9 @@ def watching(endpoint: str, *options: str, timeout: float = 60.0) -> Iterator[Wa
 
 
 def views_at_once(members: list[LocalMember], pool: ThreadPoolExecutor) -> dict[int, dict | None]:
-    """Every member's view by port (None: no answer), all asked at once. A member answers at its next
-    tick, so 16 members asked one after the other took a tick each and the sweep itself added about
-    0.1 s to what a benchmark measured; ``pool`` needs a worker per member."""
+    """Every member's view by port (None: no answer), all asked at once: when members answered at their next
+    tick, 16 asked one after the other took a tick each and the sweep added about 0.1 s to what a benchmark
+    measured, and asked at once a sweep still takes only the slowest answer; ``pool`` needs a worker per member."""
     return dict(zip((m.port for m in members), pool.map(LocalMember.view_or_none, members), strict=True))
 
 
