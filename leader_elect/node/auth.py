@@ -10,8 +10,9 @@ owns one ``CurveGuard`` when started with ``--keys DIR``:
   connection only if its client key is in the allowlist, and counts each refusal;
 * every message is checked against the *current* allowlist again, so a revoked key
   is refused from the next message on, even over a connection made before;
-* a socket monitor counts handshakes that fail before ZAP (a client without CURVE,
-  or one that has the wrong server key).
+* the ROUTER's socket monitor (the transport's: a socket has one) hands it the handshakes
+  that fail before ZAP (a client without CURVE, or one that has the wrong server key), which
+  it counts (``router_events``, ``router_event``).
 
 Authorisation (docs/SECURITY.md): a member key may send peer messages only for the
 endpoint its certificate names, and may ask read-only questions; a client key may ask
@@ -29,7 +30,7 @@ import zmq
 import zmq.utils.z85
 
 from .keys import CLIENT, MEMBER, KeyFileError, KeyRing, directory_signature, own_member_key
-from .monitor import recv_event
+from .monitor import MonitorEvent
 
 ZAP_ENDPOINT = "inproc://zeromq.zap.01"
 ZAP_DOMAIN = b"leader-elect"
@@ -67,17 +68,18 @@ class CurveGuard:
         self.zap = context.socket(zmq.REP)
         self.zap.setsockopt(zmq.LINGER, 0)
         self.zap.bind(ZAP_ENDPOINT)  # before any CURVE socket, so no handshake can pass unchecked
-        self.monitor: zmq.Socket | None = None
+
+    #: The ROUTER monitor's events it is handed (``router_event``).
+    router_events = HANDSHAKE_FAILURES
 
     # --- sockets ----------------------------------------------------------------
 
     def serve(self, router: zmq.Socket) -> None:
-        """Make ``router`` a CURVE server whose clients ZAP must admit; watch its failed handshakes."""
+        """Make ``router`` a CURVE server whose clients ZAP must admit."""
         router.setsockopt(zmq.ZAP_DOMAIN, ZAP_DOMAIN)
         router.setsockopt(zmq.CURVE_SECRETKEY, self.secret)
         router.setsockopt(zmq.CURVE_PUBLICKEY, self.public)
         router.setsockopt(zmq.CURVE_SERVER, 1)
-        self.monitor = router.get_monitor_socket(HANDSHAKE_FAILURES)
 
     def dial(self, socket: zmq.Socket, endpoint: str) -> bool:
         """Set CURVE client keys on a new DEALER for ``endpoint``; False if its server key is unknown."""
@@ -97,11 +99,9 @@ class CurveGuard:
         return learned if learned is not None and self.ring.by_public(learned) is not None else None
 
     def sockets(self) -> list[zmq.Socket]:
-        return [self.zap] + ([self.monitor] if self.monitor is not None else [])
+        return [self.zap]
 
     def close(self) -> None:
-        if self.monitor is not None:
-            self.monitor.close(linger=0)
         self.zap.close(linger=0)
 
     # --- the poll loop's work -----------------------------------------------------
@@ -109,8 +109,6 @@ class CurveGuard:
     def handle(self, socket: zmq.Socket) -> None:
         if socket is self.zap:
             self._answer_zap()
-        elif socket is self.monitor:
-            self._count_handshake_failure()
 
     def _answer_zap(self) -> None:
         """ZAP (RFC 27): admit a CURVE client whose public key is on the current allowlist."""
@@ -128,15 +126,11 @@ class CurveGuard:
             self.on_refusal(Refusal("auth-denied", f"connection from {address.decode(errors='replace')} "
                                                    f"with key {who} is not on the allowlist"))
 
-    def _count_handshake_failure(self) -> None:
-        assert self.monitor is not None
-        while self.monitor.get(zmq.EVENTS) & zmq.POLLIN:
-            event = recv_event(self.monitor)
-            if event.event & HANDSHAKE_FAILURES:
-                if event.event == zmq.EVENT_HANDSHAKE_FAILED_AUTH:
-                    continue  # ZAP refused it and counted it already
-                self.on_refusal(Refusal("handshake-failed", f"handshake from {event.endpoint.decode()} failed "
-                                                            f"(error {event.value}): no CURVE, or a wrong key"))
+    def router_event(self, event: MonitorEvent) -> None:
+        """A handshake that failed on the ROUTER: counted, unless ZAP refused it (and counted it already)."""
+        if event.event & HANDSHAKE_FAILURES and event.event != zmq.EVENT_HANDSHAKE_FAILED_AUTH:
+            self.on_refusal(Refusal("handshake-failed", f"handshake from {event.endpoint.decode()} failed "
+                                                        f"(error {event.value}): no CURVE, or a wrong key"))
 
     def maybe_reload(self, now: float, force: bool = False) -> bool:
         """Re-read the allowlist when the key directory changed (checked once a second) or on SIGHUP.
@@ -193,6 +187,10 @@ class OpenDoor:
 
     keyed = False
     allowed_keys = 0
+    router_events = 0  # it counts nothing of the ROUTER's handshakes
+
+    def router_event(self, event: MonitorEvent) -> None:  # pragma: no cover - it is handed none
+        pass
 
     def serve(self, router: zmq.Socket) -> None:
         pass

@@ -89,6 +89,8 @@ class Transport:
         self.router.setsockopt(zmq.MAXMSGSIZE, MAX_MESSAGE_BYTES)
         set_heartbeats(self.router)
         guard.serve(self.router)
+        # A socket has one monitor: the ROUTER's reports accepted connections to us, the rest to the guard.
+        self.router_monitor = self.router.get_monitor_socket(ACCEPT_EVENTS | guard.router_events)
         self.router.bind(bind)
         self.peers: dict[str, zmq.Socket] = {}
         self.monitors: dict[str, zmq.Socket] = {}  # endpoint -> its DEALER's monitor (PAIR)
@@ -100,7 +102,7 @@ class Transport:
         self.poller = zmq.Poller()
         self.poller.register(self.router, zmq.POLLIN)
         self.link_poller = zmq.Poller()  # the monitors only: what ``wait`` wakes for
-        self.router_monitor = self.router.get_monitor_socket(ACCEPT_EVENTS)
+        self.poller.register(self.router_monitor, zmq.POLLIN)
         self.link_poller.register(self.router_monitor, zmq.POLLIN)
         for socket in guard.sockets():
             self.poller.register(socket, zmq.POLLIN)
@@ -128,21 +130,27 @@ class Transport:
             # Whole milliseconds, rounded up: a tick up to 1 ms late (the next is still due on time,
             # the loop counts from when it was due), rather than a second wake-up to sleep the rest.
             if self.router_monitor in dict(self.link_poller.poll(math.ceil(pause * 1000))) and \
-                    self._accepted() and not self.router.get(_EVENTS) & _POLLIN:
+                    self._router_events() and not self.router.get(_EVENTS) & _POLLIN:
                 self.router.poll(ACCEPT_WAIT_MS)
         ready = dict(self.poller.poll(0))
         for socket in ready:
             if socket in self.monitored:
                 self._link_events(socket)
+            elif socket is self.router_monitor:
+                self._router_events()
             elif socket is not self.router:
                 self.guard.handle(socket)
         return self.router in ready
 
-    def _accepted(self) -> bool:
-        """Take the ROUTER monitor's events; True if a connection's handshake succeeded."""
+    def _router_events(self) -> bool:
+        """Take the ROUTER monitor's events, a failed handshake to the guard; True if a connection's succeeded."""
         accepted = False
         while self.router_monitor.get(_EVENTS) & _POLLIN:
-            accepted |= recv_event(self.router_monitor).event == zmq.EVENT_HANDSHAKE_SUCCEEDED
+            event = recv_event(self.router_monitor)
+            if event.event == zmq.EVENT_HANDSHAKE_SUCCEEDED:
+                accepted = True
+            else:
+                self.guard.router_event(event)
         return accepted
 
     def _link_events(self, monitor: zmq.Socket) -> None:
@@ -270,6 +278,7 @@ class Transport:
             self._unmonitor(endpoint, socket)
             socket.close()
         self.peers.clear()
+        self.poller.unregister(self.router_monitor)
         self.link_poller.unregister(self.router_monitor)
         self.router.disable_monitor()
         self.router_monitor.close(linger=0)
