@@ -99,13 +99,24 @@ def commands_of(children: Children) -> list[int]:
     return sorted(member for _, member in children.live())
 
 
+def still_leads(leader: LocalMember, children: Children) -> None:
+    """``leader`` kept its majority: it never released its claim (a member that finds itself in a minority
+    does), and it runs the one command. Not an instant's sample of the commands: a member starved past its
+    100 ms lease on a loaded machine has its command killed and started again under the same claim (seen in
+    CI), which is the lease doing its work, not a lost majority."""
+    wait_until(lambda: commands_of(children) == [leader.member_id], DEADLINE_S,
+               what=f"{leader.member_id} running the one command")
+    log = (leader.workdir / f"member-{leader.port}.log").read_text()
+    assert "claim-released" not in log, log[-2000:]
+
+
 def test_growing_from_three_to_four_one_member_at_a_time_never_runs_two_commands(tmp_path: Path) -> None:
     with a_change(tmp_path, (1, 2, 3), 3) as (cluster, members, children):
         # The new member first, with the new N: it counts only members of its own expect (itself).
         members.append(cluster.add(4, members, extra={"expect": 4}))
         wait_until(lambda: (quorum_of(members[3]) or {}).get("reason") == "minority: 1 of 4", DEADLINE_S,
                    what="the new member to count itself alone")
-        assert commands_of(children) == [1]  # the old three still hold their majority
+        still_leads(members[0], children)  # the old three still hold their majority
         for member in members[:3]:  # then each old member in turn, with the new N
             restart_with(members, member, 4)
 
@@ -117,6 +128,6 @@ def test_shrinking_from_four_to_three_one_member_at_a_time_never_runs_two_comman
         gone.signal(signal.SIGTERM)
         wait_until(lambda: all((quorum_of(m) or {}).get("members") == 3 for m in members), DEADLINE_S,
                    what="three counting three of four")
-        assert commands_of(children) == [1]
+        still_leads(members[0], children)
         for member in (members[1], members[2], members[0]):  # then the others, with the new N (the leader last)
             restart_with(members, member, 3)

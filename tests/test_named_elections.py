@@ -208,7 +208,9 @@ def test_run_follows_its_own_election_and_a_kill_of_another_election_s_leader_le
         ((pid, _),) = children.live()
         members[0].signal(signal.SIGKILL)  # the default election's leader: backups' command stays
         wait_for(members[1:], "default", 4)
-        assert children.live() == [(pid, 2)]
+        if children.wait_for(2) != pid:  # only its lease may have ended it: a member starved past 100 ms (CI)
+            log = (members[1].workdir / f"member-{members[1].port}.log").read_text()
+            assert f"command pid {pid} ended (signal 9, lease)" in log, log[-2000:]
         members[1].signal(signal.SIGKILL)  # backups' leader: its command dies with it, 7's starts
         children.wait_for(7)
         assert children.most == 1
@@ -227,4 +229,5 @@ def test_a_run_member_that_led_another_election_alone_lets_its_next_leader_claim
         joiner = cluster.add(3, [alone], extra={"elections": "{ backups = 9 }"})
         wait_for([alone, joiner], "default", 3)
         wait_for([alone, joiner], "backups", 2)
-        assert [member for _, member in children.live()] == [2] and children.most == 1
+        children.wait_for(2)  # a sample, not an instant's: a command its lease ended is started again
+        assert children.most == 1
