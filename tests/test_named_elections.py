@@ -93,17 +93,26 @@ def test_two_elections_elect_their_own_minimum_and_a_kill_moves_only_the_one_its
         assert {n["id"] for n in status["elections"]["backups"]["neighbours"]} == {2, 5}
         members[0].signal(signal.SIGKILL)  # led the default election, not backups
         survivors = members[1:]
-        unsettled: list[dict | None] = []
+        moved: list[dict] = []
+        unsettled = 0
 
         def default_moved() -> bool:
+            """Meanwhile backups never names another leader and nobody else claims it. A moment of `electing`
+            is not a move: a member reads it when its news of the leader is older than a few of its periods,
+            as on this loaded machine when the leader's process was starved for 130 ms (replayed from CI)."""
+            nonlocal unsettled
             views = [view(m, "backups") for m in survivors]
-            if not one_stable_leader(views) or views[0]["leader"] != 2:  # type: ignore[index]
-                unsettled.append(next((v for v in views if v is None or v["state"] != "stable"), views[0]))
+            moved.extend(v for v in views if v is not None and ((v["state"] == "stable" and v["leader"] != 2) or
+                                                                (v["is_leader"] and v["member"] != 2)))
+            unsettled += not one_stable_leader(views)
             return agreed(survivors, "default") == 4
 
         wait_until(default_moved, 60, interval=0.02, what="the default election moving to 4")
-        assert unsettled == [], f"backups left its leader while the default election moved: {unsettled[:3]}"
+        assert moved == [], f"backups moved while the default election did: {moved[:3]}"
         wait_for(survivors, "backups", 2)
+        log = (members[1].workdir / f"member-{members[1].port}.log").read_text()
+        assert "[backups] claim-released" not in log, log[-2000:]  # its leader kept its claim throughout
+        print(f"samples of backups not all stable on 2 while the default election moved: {unsettled}")
     # every election recorded on its own, and each replays bit for bit
     run = next(tmp_path.glob("run"))
     assert len(list(run.glob("*.backups.0000.mcap"))) == 4 and len(list(run.glob("m*[0-9].0000.mcap"))) == 4
