@@ -38,15 +38,6 @@ def pytest_configure(config: pytest.Config) -> None:
     os.environ[ports.PORTS_ENV] = f"{first}-{first + share - 1}"
 
 
-def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
-    """``-n auto``: one worker more than the cores. The process tests wait on real time (deadlines, members'
-    rounds) for about a third of theirs, so with a worker a core the cores sat a quarter idle: on this 2-core
-    machine the suite took 288 s with 2 workers, 227 s with 3 and 217 s with 4, at the same commit. The
-    process tests are checked under two busy loops beside these workers (the standard's check)."""
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    return cores + 1
-
-
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """The slow soak versions skipped unless asked; the network-namespace tests together (``TOGETHER``). Every
     other test, with processes or without, goes to whichever worker is free: the process tests are checked
