@@ -101,8 +101,8 @@ class Transport:
         self.unkeyed: set[str] = set()
         self.poller = zmq.Poller()
         self.poller.register(self.router, zmq.POLLIN)
-        self.link_poller = zmq.Poller()  # the monitors only: what ``wait`` wakes for
         self.poller.register(self.router_monitor, zmq.POLLIN)
+        self.link_poller = zmq.Poller()  # the monitors only: what ``wait`` wakes for
         self.link_poller.register(self.router_monitor, zmq.POLLIN)
         for socket in guard.sockets():
             self.poller.register(socket, zmq.POLLIN)

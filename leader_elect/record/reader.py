@@ -25,7 +25,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from ..core.protocol import DEFAULT_ELECTION
-from .writer import JOURNAL_ROUND_END, MESSAGE_RECORD, PROFILE, journal_path
+from .writer import JOURNAL_ROUND_END, MESSAGE_RECORD, PROFILE, RECORD_HEAD, journal_path
 
 #: How the recorder writes a received message's input: counting these in an /input record counts
 #: its received messages without decoding it (inside a JSON string the quotes would be escaped).
@@ -125,7 +125,7 @@ def _read_journal(result: FileRead, topics: set[str] | None, between: tuple[int,
     kept, position, end, messages, last = bytearray(), 0, len(data), 0, 0
     round_records, round_messages, round_last = bytearray(), 0, 0
     while position + 9 <= end:
-        opcode, length = _RECORD_HEAD.unpack_from(data, position)
+        opcode, length = RECORD_HEAD.unpack_from(data, position)
         if position + 9 + length > end:
             break  # a record cut by the kill
         record = data[position:position + 9 + length]
@@ -169,7 +169,6 @@ def _decompress(chunk: Chunk) -> bytes:
     raise ValueError(f"unsupported chunk compression {chunk.compression!r}")
 
 
-_RECORD_HEAD = struct.Struct("<BQ")
 _MESSAGE_HEAD = struct.Struct("<HIQQ")
 
 
@@ -187,7 +186,7 @@ def _scan_chunk(data: bytes, result: FileRead, topics: set[str] | None) -> None:
     wanted = _wanted(result, topics)
     input_id = next((i for i, c in result.channels.items() if c.topic == "/input"), None)
     while position + 9 <= end:
-        opcode, length = _RECORD_HEAD.unpack_from(data, position)
+        opcode, length = RECORD_HEAD.unpack_from(data, position)
         body = position + 9
         position = body + length
         if position > end:

@@ -88,6 +88,8 @@ def journal_path(path: Path) -> Path:
     return path.with_name(path.name + JOURNAL_SUFFIX)
 
 
+#: Every MCAP record's head: opcode, body length (the reader walks chunks and journals with it).
+RECORD_HEAD = struct.Struct("<BQ")
 #: A Message record's head as MCAP lays it out: opcode, length, channel id, sequence, log time, publish time
 #: (the journal's records; the reader reads them back with it).
 MESSAGE_RECORD = struct.Struct("<BQHIQQ")
@@ -95,7 +97,7 @@ JOURNAL_SUFFIX = ".tail"
 #: The record that ends each round in the journal: MCAP's private opcode 0x80, empty. A write cut short (a
 #: full disk's short write, a kill between pages) leaves a round without it, and the reader drops that round
 #: whole: a round read without its /sent or /tick would not replay as it ran.
-JOURNAL_ROUND_END = struct.pack("<BQ", 0x80, 0)
+JOURNAL_ROUND_END = RECORD_HEAD.pack(0x80, 0)
 
 
 def chain_path(directory: Path, member: str, seq: int) -> Path:
