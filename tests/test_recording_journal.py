@@ -81,7 +81,7 @@ def test_a_full_disk_counts_as_lost_only_what_the_journal_does_not_hold(tmp_path
     def full(*_: object) -> None:
         raise OSError(errno.ENOSPC, "No space left on device")
 
-    recorder._writer.flush = full  # the chunk's flush fails as a full disk does
+    recorder._file.flush = full  # the chunk's flush fails as a full disk does
     recorder.flush_ns = 0
     sink.maybe_flush()
     assert sink.state == "paused" and sink.records_lost == 2

@@ -25,10 +25,11 @@ file's journal (``<file>.tail``, MCAP records as a chunk holds them, each round 
 JOURNAL_ROUND_END record), emptied at every flush and
 removed when the file is finished, so that a member killed with -9 loses at most its last round
 rather than the chunk in progress (the reader takes the journal of a cut file). Rotation:
-each flush closes a chunk, and the Writer keeps one index entry per chunk in memory
+each flush closes a chunk, and the file (record/mcap_file.py, which writes the message records the
+journal is given, as the mcap library's Writer would) keeps one index entry per chunk in memory
 until the file is finished, so rotating every ``rotate_chunks`` chunks (5 minutes at
-the default flush) is what keeps a long-running member's memory flat. The mcap Writer is
-not thread-safe; the daemon is single-threaded and owns its Recorder.
+the default flush) is what keeps a long-running member's memory flat. Not thread-safe: the daemon
+is single-threaded and owns its Recorder.
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ from typing import Any
 
 from mcap.opcode import Opcode
 
+from .mcap_file import McapFile
 from .records import CHANNELS, SCHEMAS, encode_record
 
 PROFILE = "leader-elect/1"
@@ -54,8 +56,10 @@ PROFILE = "leader-elect/1"
 #: about a tenth off that; at rest, far more (docs/RECORDING.md, "Crash safety and long runs"). What a
 #: kill -9 would lose of the chunk in progress, the journal keeps.
 DEFAULT_FLUSH_MS = 1000
+#: A chunk is closed at this size even between flushes (a burst of records).
+CHUNK_BYTES = 256 * 1024
 DEFAULT_ROTATE_BYTES = 64 * 1024 * 1024
-#: A file's span: the Writer keeps an index entry per chunk until the file is finished, so 5 minutes of
+#: A file's span: the file keeps an index entry per chunk until the file is finished, so 5 minutes of
 #: chunks at the default flush keep that index well under a megabyte.
 DEFAULT_ROTATE_S = 300.0
 DEFAULT_ROTATE_CHUNKS = round(DEFAULT_ROTATE_S * 1000 / DEFAULT_FLUSH_MS)
@@ -142,12 +146,6 @@ class Recorder:
         self.removed = self.retention.prune(directory, member, self.path)
 
     def _open(self, seq: int) -> None:
-        # mcap's writer and records, here and not at the top: importing them (importlib.metadata for its
-        # version, a dataclass a record) was half a member's start, and a member run --no-record needs neither.
-        from mcap.data_stream import RecordBuilder
-        from mcap.records import Channel, Schema
-        from mcap.writer import CompressionType, IndexType, Writer
-
         self.seq = seq
         self._chunks = 0
         #: Records accepted since they last reached the OS (a flush, or the journal's write of their round): what
@@ -157,22 +155,16 @@ class Recorder:
         self._stream = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         # Chunk indexes only: a message index costs 16 bytes a message, uncompressed (40% of a file
         # before), and readers find messages without it (the chunk index gives every chunk's times).
-        self._writer = Writer(self._stream, compression=CompressionType.ZSTD, chunk_size=256 * 1024,
-                              index_types=IndexType.CHUNK)
-        self._writer.start(profile=PROFILE, library="leader_elect")
+        self._file = McapFile(self._stream, PROFILE, "leader_elect", CHUNK_BYTES)
         self._channels = {}
-        builder = RecordBuilder()
-        for topic, schema in SCHEMAS.items():
-            data = json.dumps(schema).encode()
-            schema_id = self._writer.register_schema(schema["title"], "jsonschema", data)
-            self._channels[topic] = self._writer.register_channel(topic, "json", schema_id)
-            Schema(id=schema_id, name=schema["title"], encoding="jsonschema", data=data).write(builder)
-            Channel(id=self._channels[topic], topic=topic, message_encoding="json", schema_id=schema_id,
-                    metadata={}).write(builder)
+        head = bytearray()
+        for number, (topic, schema) in enumerate(SCHEMAS.items(), start=1):
+            head += self._file.register(number, schema["title"], json.dumps(schema).encode(), number, topic)
+            self._channels[topic] = number
         if self.journal:  # it opens with the schemas and channels: it is read even before the first chunk
             self._journal_fd = os.open(journal_path(self.path), os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND,
                                        0o644)
-            self._journal_head = builder.end()
+            self._journal_head = bytes(head)
             self._pending[:] = self._journal_head
         self._last_flush = self._cadence_ns()
         self.write("/config", {**self.header, "member": self.member, "run_id": self.run_id, "file_seq": seq})
@@ -189,10 +181,10 @@ class Recorder:
         sequence = self.sequences[topic] = self.sequences[topic] + 1
         publish = now if publish_ns is None else publish_ns
         channel = self._channels[topic]
-        self._writer.add_message(channel, log_time=now, data=data, publish_time=publish, sequence=sequence)
+        record = MESSAGE_RECORD.pack(Opcode.MESSAGE, 22 + len(data), channel, sequence, now, publish) + data
+        self._file.add(record, channel, now)
         if self._journal_fd is not None:
-            self._pending += MESSAGE_RECORD.pack(Opcode.MESSAGE, 22 + len(data), channel, sequence, now, publish)
-            self._pending += data
+            self._pending += record
         self.bytes_written += len(data)
         self.unflushed += count
 
@@ -212,8 +204,7 @@ class Recorder:
         if self._cadence_ns() - self._last_flush < self.flush_ns:
             self._write_journal()
             return
-        self._writer.flush()
-        self._stream.flush()  # to the OS now: a full disk shows here, not at some later write
+        self._file.flush()  # to the OS now: a full disk shows here, not at some later write
         if self._journal_fd is not None:  # all it held is in the chunk now: it starts again from its head
             os.ftruncate(self._journal_fd, 0)
             self._pending[:] = self._journal_head
@@ -237,7 +228,7 @@ class Recorder:
             self.unflushed = 0  # the round is whole in the journal
 
     def _finish(self) -> None:
-        self._writer.finish()
+        self._file.finish()
         self._stream.close()
         self._close_journal(remove=True)
 
