@@ -9,7 +9,8 @@ close, its neighbours hear so) or as a dead host (``silent``: staleness finds it
 every survivor reads the next ID as stable, or after ``--limit-s`` of virtual time. Prints, per row:
 the wall time to set up and reach rest, the failover in virtual ms, the wall time of the failover,
 and per member and second of virtual time during the failover the rounds run, messages and bytes
-sent. One seeded trial per row (deterministic); asserts nothing. Real processes:
+sent. One seeded trial per row (deterministic; the kill and silent rows of a size and topology start from
+one rested network, copied); asserts nothing. Real processes:
 benchmarks/failover.py; rest variants: benchmarks/virtual_failover.py.
 
     python benchmarks/virtual_scale.py [--sizes 16 64 256 1000] [--topologies geometric ring grid]
@@ -41,46 +42,58 @@ def edges_of(n: int, topology: str, rng: np.random.Generator) -> graphs.Edges:
     return graphs.random_geometric(n, rng)
 
 
-def trial(n: int, kind: str, silent: bool, limit_s: float, seed: int = 1) -> dict:
+def rested_net(n: int, kind: str, limit_s: float, seed: int = 1) -> tuple[VirtualNet | None, dict]:
+    """A seeded network of ``n`` members run until every member rests on the leader (member 1), and its
+    row's set-up figures; None for the network if it did not rest within ``limit_s`` of virtual time."""
     rng = np.random.default_rng(seed)
     edges = edges_of(n, kind, rng)
     size = len({name for edge in edges for name in edge})
     net = VirtualNet(seed, Network(delay_min_ms=0.1, delay_max_ms=0.5), count_bytes=True)
-    endpoints = {str(i + 1): f"tcp://m{i + 1}:7000" for i in range(size)}
+    endpoints = {str(i + 1): endpoint_of(i + 1) for i in range(size)}
     seeds: dict[str, list[str]] = {name: [] for name in endpoints}
     for a, b in edges:
         seeds[b].append(endpoints[a])
     began = time.perf_counter()
     for name, endpoint in endpoints.items():  # member "i" has ID i: member 1 leads, member 2 is next
         net.add(MemberConfig(int(name), endpoint, initial_estimate=1.0), tuple(seeds[name]))
+    rested = run_until(net, lambda: all_on(net, 1, resting=True), 50, limit_s)
+    row = {"n": size, "topology": kind, "edges": len(edges), "setup_wall_s": time.perf_counter() - began,
+           "rested": rested}
+    return (net if rested else None), row
 
-    def all_on(leader: int, resting: bool) -> bool:
-        return all(node.readout.state == STABLE and node.readout.leader == leader and
-                   (not resting or node.member.pace > 1) for node in net.live().values())
 
-    def run_until(condition, step_ms: float) -> bool:  # noqa: ANN001
-        deadline = net.now_ns + int(limit_s * 1000 * MS)
-        while not condition():
-            if net.now_ns >= deadline:
-                return False
-            net.run_until(net.now_ns + int(step_ms * MS))
-        return True
+def endpoint_of(member_id: int) -> str:
+    return f"tcp://m{member_id}:7000"
 
-    rested = run_until(lambda: all_on(1, resting=True), 50)
-    setup_s = time.perf_counter() - began
-    row = {"n": size, "topology": kind, "edges": len(edges), "setup_wall_s": setup_s, "rested": rested}
-    if not rested:
-        return row
+
+def all_on(net: VirtualNet, leader: int, resting: bool) -> bool:
+    return all(node.readout.state == STABLE and node.readout.leader == leader and
+               (not resting or node.member.pace > 1) for node in net.live().values())
+
+
+def run_until(net: VirtualNet, condition, step_ms: float, limit_s: float) -> bool:  # noqa: ANN001
+    deadline = net.now_ns + int(limit_s * 1000 * MS)
+    while not condition():
+        if net.now_ns >= deadline:
+            return False
+        net.run_until(net.now_ns + int(step_ms * MS))
+    return True
+
+
+def failover(rested: VirtualNet, silent: bool, limit_s: float) -> dict:
+    """The leader of a rested network (a copy of it: each crash starts from the same rest) crashes; until
+    every survivor reads member 2 as stable, or ``limit_s``."""
+    net = rested.copy()
+    size = len(net.live())
     rounds, sent, sent_bytes, killed = net.rounds, net.sent, net.bytes_sent, net.now_ns
     began = time.perf_counter()
-    net.crash(endpoints["1"], closes_links=not silent)
-    settled = run_until(lambda: all_on(2, resting=False), 1)
+    net.crash(endpoint_of(1), closes_links=not silent)
+    settled = run_until(net, lambda: all_on(net, 2, resting=False), 1, limit_s)
     virtual_s = (net.now_ns - killed) / 1e9
     per = max(virtual_s, 1e-9) * (size - 1)
-    row.update(settled=settled, failover_ms=virtual_s * 1000, failover_wall_s=time.perf_counter() - began,
-               rounds=(net.rounds - rounds) / per, messages=(net.sent - sent) / per,
-               bytes=(net.bytes_sent - sent_bytes) / per)
-    return row
+    return {"settled": settled, "failover_ms": virtual_s * 1000, "failover_wall_s": time.perf_counter() - began,
+            "rounds": (net.rounds - rounds) / per, "messages": (net.sent - sent) / per,
+            "bytes": (net.bytes_sent - sent_bytes) / per}
 
 
 def main() -> None:
@@ -100,14 +113,15 @@ def main() -> None:
             if kind == "ring" and n > args.max_ring:
                 print(f"{n:>5} {kind:>9}  left out: a ring's diameter is N/2 (--max-ring {args.max_ring})")
                 continue
+            net, setup = rested_net(n, kind, args.limit_s)
             for crash in args.crash:
-                row = trial(n, kind, crash == "silent", args.limit_s)
-                head = f"{row['n']:>5} {kind:>9} {crash:>6} {row['edges']:>6} {row['setup_wall_s']:>12.1f}"
-                if not row["rested"]:
+                head = f"{setup['n']:>5} {kind:>9} {crash:>6} {setup['edges']:>6} {setup['setup_wall_s']:>12.1f}"
+                if net is None:
                     print(f"{head}  did not rest within {args.limit_s:g} s of virtual time", flush=True)
                     continue
-                failover = f"{row['failover_ms']:>11.0f}" if row["settled"] else f"{'>' + str(args.limit_s):>11}"
-                print(f"{head} {failover} {row['failover_wall_s']:>7.1f} {row['rounds']:>15.1f} "
+                row = failover(net, crash == "silent", args.limit_s)
+                failover_ms = f"{row['failover_ms']:>11.0f}" if row["settled"] else f"{'>' + str(args.limit_s):>11}"
+                print(f"{head} {failover_ms} {row['failover_wall_s']:>7.1f} {row['rounds']:>15.1f} "
                       f"{row['messages']:>13.0f} {row['bytes']:>14.0f}", flush=True)
 
 

@@ -147,3 +147,26 @@ def test_a_lost_link_ends_a_rest_at_once_and_the_ticks_still_step_by_one() -> No
                for node in holders)
     net.run_until(net.now_ns + 100 * tick_ns)
     assert all(node.member._awake_until == 0 for node in survivors)  # nobody read a step as lost messages
+
+
+def test_a_copy_of_a_rested_network_runs_on_as_the_original_does_and_apart_from_it() -> None:
+    """``VirtualNet.copy`` (a benchmark crashes the leader of one rested network twice, once per kind of
+    crash): the copy and the original, crashed alike, go through the same readouts at the same instants,
+    and what happens to the copy does not reach the original."""
+    net = VirtualNet(7, Network(delay_min_ms=0.1, delay_max_ms=0.5), count_bytes=True)
+    for member_id, endpoint, seeds in ((4, A, ()), (9, B, (A,)), (6, C, (B,))):
+        net.add(MemberConfig(member_id, endpoint), seeds)
+    net.run_until(20_000_000_000)
+    assert all(node.member.pace == REST for node in net.nodes.values())
+    twin = net.copy()
+    twin.crash(A, closes_links=True)
+    assert A in net.live() and A not in twin.live()
+    net.crash(A, closes_links=True)
+    for step in range(1, 200):
+        at = net.now_ns + 5_000_000
+        net.run_until(at)
+        twin.run_until(at)
+        views = [{e: (n.readout.leader, n.readout.state) for e, n in each.live().items()} for each in (net, twin)]
+        assert views[0] == views[1], step
+    assert views[0] == {B: (6, STABLE), C: (6, STABLE)}
+    assert (net.sent, net.bytes_sent, net.rounds) == (twin.sent, twin.bytes_sent, twin.rounds)

@@ -16,6 +16,7 @@ example) sees each input and its outputs exactly as the daemon's would.
 
 from __future__ import annotations
 
+import copy
 import heapq
 import random
 from collections.abc import Callable
@@ -136,6 +137,11 @@ class VirtualNet:
 
     def clock_ns(self) -> int:
         return self.now_ns
+
+    def copy(self) -> VirtualNet:
+        """An independent copy of the network, its members and its queue at this instant (a benchmark runs
+        several crashes from one rested network); the markers compared by identity stay themselves."""
+        return copy.deepcopy(self, {id(NO_SINK): NO_SINK, id(NOT_ENCODED): NOT_ENCODED})
 
     # --- the cast ---------------------------------------------------------------
 
