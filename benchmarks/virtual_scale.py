@@ -4,17 +4,18 @@ For each size (16, 64, 256, 1000 members by default) and topology (a random geom
 a grid), the members start at the daemons' defaults on links with 0.1-0.5 ms delays, with the lowest
 ID as their initial estimate (a cluster that has elected once: its members read the leader at once,
 and then creep to the law's settled profile until they rest, which is most of the wall time of a
-row), run until every member rests on the leader, and then the leader crashes: as kill -9 (its links
+row), run until every member rests on the leader (``--start stable``: until every member reads it as
+stable, awake, which is what large rows can reach in minutes), and then the leader crashes: as kill -9 (its links
 close, its neighbours hear so) or as a dead host (``silent``: staleness finds it). A trial ends when
 every survivor reads the next ID as stable, or after ``--limit-s`` of virtual time. Prints, per row:
-the wall time to set up and reach rest, the failover in virtual ms, the wall time of the failover,
+the wall time to set up and reach rest (or stable), the failover in virtual ms, the wall time of the failover,
 and per member and second of virtual time during the failover the rounds run, messages and bytes
 sent. One seeded trial per row (deterministic; the kill and silent rows of a size and topology start from
 one rested network, copied); asserts nothing. Real processes:
 benchmarks/failover.py; rest variants: benchmarks/virtual_failover.py.
 
     python benchmarks/virtual_scale.py [--sizes 16 64 256 1000] [--topologies geometric ring grid]
-        [--crash kill silent] [--limit-s 60] [--max-ring 256]
+        [--crash kill silent] [--limit-s 60] [--max-ring 256] [--start rest|stable]
 """
 
 from __future__ import annotations
@@ -42,9 +43,11 @@ def edges_of(n: int, topology: str, rng: np.random.Generator) -> graphs.Edges:
     return graphs.random_geometric(n, rng)
 
 
-def rested_net(n: int, kind: str, limit_s: float, seed: int = 1) -> tuple[VirtualNet | None, dict]:
-    """A seeded network of ``n`` members run until every member rests on the leader (member 1), and its
-    row's set-up figures; None for the network if it did not rest within ``limit_s`` of virtual time."""
+def rested_net(n: int, kind: str, limit_s: float, resting: bool = True,
+               seed: int = 1) -> tuple[VirtualNet | None, dict]:
+    """A seeded network of ``n`` members run until every member reads the leader (member 1) as stable, and
+    with ``resting`` also rests, and its row's set-up figures; None for the network if it did not within
+    ``limit_s`` of virtual time."""
     rng = np.random.default_rng(seed)
     edges = edges_of(n, kind, rng)
     size = len({name for edge in edges for name in edge})
@@ -56,7 +59,7 @@ def rested_net(n: int, kind: str, limit_s: float, seed: int = 1) -> tuple[Virtua
     began = time.perf_counter()
     for name, endpoint in endpoints.items():  # member "i" has ID i: member 1 leads, member 2 is next
         net.add(MemberConfig(int(name), endpoint, initial_estimate=1.0), tuple(seeds[name]))
-    rested = run_until(net, lambda: all_on(net, 1, resting=True), 50, limit_s)
+    rested = run_until(net, lambda: all_on(net, 1, resting), 50 if resting else 5, limit_s)
     row = {"n": size, "topology": kind, "edges": len(edges), "setup_wall_s": time.perf_counter() - began,
            "rested": rested}
     return (net if rested else None), row
@@ -103,6 +106,9 @@ def main() -> None:
                         choices=["geometric", "ring", "grid"])
     parser.add_argument("--crash", nargs="+", default=["kill", "silent"], choices=["kill", "silent"])
     parser.add_argument("--limit-s", type=float, default=60.0, help="virtual seconds a phase may take")
+    parser.add_argument("--start", choices=["rest", "stable"], default="rest",
+                        help="crash once every member rests (a settled cluster), or as soon as every member "
+                             "reads the leader as stable (awake: the set-up of large rows is the creep to rest)")
     parser.add_argument("--max-ring", type=int, default=256,
                         help="larger rings are left out: their diameter is half their size")
     args = parser.parse_args()
@@ -113,11 +119,11 @@ def main() -> None:
             if kind == "ring" and n > args.max_ring:
                 print(f"{n:>5} {kind:>9}  left out: a ring's diameter is N/2 (--max-ring {args.max_ring})")
                 continue
-            net, setup = rested_net(n, kind, args.limit_s)
+            net, setup = rested_net(n, kind, args.limit_s, resting=args.start == "rest")
             for crash in args.crash:
                 head = f"{setup['n']:>5} {kind:>9} {crash:>6} {setup['edges']:>6} {setup['setup_wall_s']:>12.1f}"
                 if net is None:
-                    print(f"{head}  did not rest within {args.limit_s:g} s of virtual time", flush=True)
+                    print(f"{head}  did not {args.start} within {args.limit_s:g} s of virtual time", flush=True)
                     continue
                 row = failover(net, crash == "silent", args.limit_s)
                 failover_ms = f"{row['failover_ms']:>11.0f}" if row["settled"] else f"{'>' + str(args.limit_s):>11}"

@@ -1,12 +1,14 @@
-"""Control client: one request to a member's endpoint, with a timeout (docs/PROTOCOL.md)."""
+"""Control client: one request to a member's endpoint, with a timeout (docs/PROTOCOL.md).
+
+Without keys a request speaks ZMTP itself over one TCP connection (node/zmtp.py), so that a command run
+as a process does not load pyzmq; with keys (CurveZMQ) it goes through a pyzmq DEALER.
+"""
 
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING
-
-import zmq
 
 from ..core.protocol import (
     DEFAULT_ELECTION,
@@ -19,8 +21,11 @@ from ..core.protocol import (
     decode,
     encode,
 )
+from .zmtp import Connection, ZmtpError
 
 if TYPE_CHECKING:  # the keys module (zmq.auth, datetime) only for a keyed request, which loads it itself
+    import zmq
+
     from .keys import ClientKeys
 
 DEFAULT_TIMEOUT_S = 2.0
@@ -31,33 +36,81 @@ class Unreachable(RuntimeError):
     """No valid reply from the member within the timeout."""
 
 
-def _socket(context: zmq.Context, endpoint: str, keys: ClientKeys | None = None) -> zmq.Socket:
-    socket = context.socket(zmq.DEALER)
+class _Link:
+    """One connection to a member: ``send`` frames, ``receive(deadline)`` the next message's frames or
+    TimeoutError (OSError if the connection broke)."""
+
+    def __init__(self, endpoint: str, keys: ClientKeys | None, deadline: float) -> None:
+        if keys is None:
+            connection = Connection(endpoint, deadline)
+            self.send: Callable[[list[bytes]], None] = connection.send
+            self.receive: Callable[[float], list[bytes]] = connection.receive
+            self.close: Callable[[], None] = connection.close
+            return
+        socket = _curve_socket(endpoint, keys)
+        self.send = socket.send_multipart
+        self.close = socket.close
+
+        def receive(deadline: float) -> list[bytes]:
+            remaining_ms = (deadline - time.monotonic()) * 1000.0
+            if remaining_ms <= 0 or not socket.poll(remaining_ms):
+                raise TimeoutError
+            return socket.recv_multipart()
+
+        self.receive = receive
+
+
+class _Closed:
+    """A link that is gone, until the next dial: every use is a broken connection."""
+
+    def send(self, frames: list[bytes]) -> None:
+        raise ConnectionResetError
+
+    def receive(self, deadline: float) -> list[bytes]:
+        raise ConnectionResetError
+
+    def close(self) -> None:
+        pass
+
+
+_CLOSED: _Link = _Closed()  # type: ignore[assignment]
+
+
+def _curve_socket(endpoint: str, keys: ClientKeys) -> zmq.Socket:
+    import zmq
+
+    socket = zmq.Context.instance().socket(zmq.DEALER)
     socket.setsockopt(zmq.LINGER, 0)
-    if keys is not None:
-        socket.setsockopt(zmq.CURVE_SECRETKEY, keys.secret)
-        socket.setsockopt(zmq.CURVE_PUBLICKEY, keys.public)
-        socket.setsockopt(zmq.CURVE_SERVERKEY, keys.server)
+    socket.setsockopt(zmq.CURVE_SECRETKEY, keys.secret)
+    socket.setsockopt(zmq.CURVE_PUBLICKEY, keys.public)
+    socket.setsockopt(zmq.CURVE_SERVERKEY, keys.server)
     socket.connect(endpoint)
     return socket
 
 
-def _unreachable(endpoint: str, timeout_s: float, keys: ClientKeys | None) -> Unreachable:
+def _unreachable(endpoint: str, timeout_s: float, keys: ClientKeys | None, why: str = "") -> Unreachable:
     hint = "is a member running there, and is our key on its allowlist?" if keys else "is a member running there?"
-    return Unreachable(f"no reply from {endpoint} within {timeout_s:g} s ({hint})")
+    return Unreachable(f"no reply from {endpoint} within {timeout_s:g} s ({why or hint})")
 
 
-def _receive(socket: zmq.Socket, deadline: float) -> Reply:
+def _receive(link: _Link, deadline: float) -> Reply:
+    """The next reply; frames that are not one are passed over."""
     while True:
-        remaining_ms = (deadline - time.monotonic()) * 1000.0
-        if remaining_ms <= 0 or not socket.poll(remaining_ms):
-            raise TimeoutError
         try:
-            reply = decode(socket.recv_multipart())
+            reply = decode(link.receive(deadline))
         except ProtocolError:
             continue
         if isinstance(reply, Reply):
             return reply
+
+
+def _broken(endpoint: str, timeout_s: float, keys: ClientKeys | None, error: OSError) -> Unreachable:
+    """A connection that could not be made or broke: said as it is when it is not a plain absence."""
+    if isinstance(error, ZmtpError):
+        return Unreachable(str(error))
+    if isinstance(error, (ConnectionRefusedError, ConnectionResetError)):
+        return _unreachable(endpoint, timeout_s, keys)
+    return _unreachable(endpoint, timeout_s, keys, str(error))
 
 
 def request(endpoint: str, message: Message, timeout_s: float = DEFAULT_TIMEOUT_S,
@@ -67,15 +120,22 @@ def request(endpoint: str, message: Message, timeout_s: float = DEFAULT_TIMEOUT_
     With ``keys`` the connection is CurveZMQ; a member that refuses our key never answers,
     which looks the same as no member at all (the member counts and logs the refusal).
     """
-    context = zmq.Context.instance()
-    socket = _socket(context, endpoint, keys)
+    deadline = time.monotonic() + timeout_s
     try:
-        socket.send_multipart(encode(message))
-        return _receive(socket, time.monotonic() + timeout_s)
+        link = _Link(endpoint, keys, deadline)
     except TimeoutError:
         raise _unreachable(endpoint, timeout_s, keys) from None
+    except OSError as error:
+        raise _broken(endpoint, timeout_s, keys, error) from None
+    try:
+        link.send(encode(message))
+        return _receive(link, deadline)
+    except TimeoutError:
+        raise _unreachable(endpoint, timeout_s, keys) from None
+    except OSError as error:
+        raise _broken(endpoint, timeout_s, keys, error) from None
     finally:
-        socket.close()
+        link.close()
 
 
 def leader(endpoint: str, timeout_s: float = DEFAULT_TIMEOUT_S, keys: ClientKeys | None = None,
@@ -91,29 +151,46 @@ def status(endpoint: str, timeout_s: float = DEFAULT_TIMEOUT_S, keys: ClientKeys
 def watch(endpoint: str, timeout_s: float = DEFAULT_TIMEOUT_S, keys: ClientKeys | None = None,
           election: str = DEFAULT_ELECTION) -> Iterator[Reply]:
     """Yield the subscription reply, then every leader change of ``election``, renewing the lease as we go."""
-    context = zmq.Context.instance()
-    socket = _socket(context, endpoint, keys)
     try:
-        socket.send_multipart(encode(WatchRequest(election)))
+        link = _Link(endpoint, keys, time.monotonic() + timeout_s)
+    except TimeoutError:
+        raise _unreachable(endpoint, timeout_s, keys) from None
+    except OSError as error:
+        raise _broken(endpoint, timeout_s, keys, error) from None
+    try:
         try:
-            first = _receive(socket, time.monotonic() + timeout_s)
+            link.send(encode(WatchRequest(election)))
+            first = _receive(link, time.monotonic() + timeout_s)
         except TimeoutError:
             raise _unreachable(endpoint, timeout_s, keys) from None
+        except OSError as error:
+            raise _broken(endpoint, timeout_s, keys, error) from None
         yield first
         renew_at = time.monotonic() + WATCH_RENEW_S
         last_heard = time.monotonic()
         while True:
             try:
-                reply = _receive(socket, min(renew_at, time.monotonic() + 0.5))
+                reply = _receive(link, min(renew_at, time.monotonic() + 0.5))
                 last_heard = time.monotonic()
                 if reply.kind in ("leader-changed", "leader-value"):  # a new leader, or its advertised value
                     yield reply
             except TimeoutError:
                 pass
+            except OSError:  # the member went (a restart, say): dial again, as a DEALER would, and subscribe
+                link.close()
+                time.sleep(0.1)
+                try:
+                    link = _Link(endpoint, keys, time.monotonic() + 0.5)
+                    renew_at = time.monotonic()
+                except OSError:  # TimeoutError too: not back yet
+                    link = _CLOSED
             if time.monotonic() >= renew_at:
-                socket.send_multipart(encode(WatchRequest(election)))
+                try:
+                    link.send(encode(WatchRequest(election)))
+                except OSError:
+                    pass  # seen as the next receive fails
                 renew_at = time.monotonic() + WATCH_RENEW_S
             if time.monotonic() - last_heard > 3 * WATCH_RENEW_S + timeout_s:
                 raise Unreachable(f"{endpoint} stopped answering")
     finally:
-        socket.close()
+        link.close()

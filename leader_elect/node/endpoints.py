@@ -11,6 +11,12 @@ class SettingsError(ValueError):
     """A setting that the daemon or a command refuses."""
 
 
+def host_port(endpoint: str) -> tuple[str, int]:
+    """A checked endpoint's host (an IPv6 address without its brackets) and port, to dial it."""
+    host, _, port = endpoint[len("tcp://"):].rpartition(":")
+    return host.removeprefix("[").removesuffix("]"), int(port)
+
+
 def check_endpoint(value: Any, what: str) -> str:
     if not isinstance(value, str) or not value.startswith("tcp://") or ":" not in value[6:] or \
             len(value.encode()) > MAX_ENDPOINT_BYTES:

@@ -1,0 +1,136 @@
+"""A ZeroMQ DEALER's side of one connection, in plain sockets: what a control command needs, without libzmq.
+
+Loading pyzmq is about 70 ms, a third of a control command run as a process, for one request and its
+reply on one connection. A member's ROUTER speaks ZMTP 3 (RFC 23 and 37, the NULL mechanism when it
+runs without keys), which is small enough to speak here: the 64-byte greeting, a READY command each way
+naming the socket types, then frames (a flags byte: MORE 1, LONG 2, COMMAND 4; a length of one byte or,
+LONG, eight; the body). The member's heartbeat PINGs are answered with PONGs, so a ``watch`` lasts.
+A keyed request (CurveZMQ) still goes through pyzmq (node/client.py).
+"""
+
+from __future__ import annotations
+
+import socket
+import struct
+import time
+
+from .endpoints import host_port
+
+#: Signature (0xFF, the 8-byte length of a ZMTP 1.0 peer's first frame, 1 as libzmq sends it, 0x7F),
+#: version 3.0, mechanism NULL (20 bytes), as-server 0, filler.
+GREETING = b"\xff" + bytes(7) + b"\x01\x7f" + b"\x03\x00" + b"NULL".ljust(20, b"\x00") + b"\x00" + bytes(31)
+MORE, LONG, COMMAND = 1, 2, 4
+#: Sent if the member does not answer the connection at all: the command fails with the caller's timeout.
+RECONNECT_S = 0.1
+#: A reply larger than this is not one of ours (a STATUS? reply is a few KB): the connection is given up.
+MAX_FRAME_BYTES = 1 << 20
+
+
+class ZmtpError(OSError):
+    """The other side is not a ZMTP 3 peer we can talk to (or said ERROR)."""
+
+
+def _command(name: bytes, data: bytes) -> bytes:
+    body = bytes([len(name)]) + name + data
+    return _frame(body, COMMAND)
+
+
+def _frame(body: bytes, flags: int) -> bytes:
+    if len(body) > 255:
+        return bytes([flags | LONG]) + struct.pack(">Q", len(body)) + body
+    return bytes([flags, len(body)]) + body
+
+
+def _property(name: bytes, value: bytes) -> bytes:
+    return bytes([len(name)]) + name + struct.pack(">I", len(value)) + value
+
+
+READY = _command(b"READY", _property(b"Socket-Type", b"DEALER") + _property(b"Identity", b""))
+
+
+class Connection:
+    """One connection to a ZMTP ROUTER at ``endpoint`` (checked: endpoints.check_endpoint), made by
+    ``deadline`` (time.monotonic) or TimeoutError;
+    a refused connection is tried again every RECONNECT_S until then, as a DEALER reconnects."""
+
+    def __init__(self, endpoint: str, deadline: float) -> None:
+        host, port = host_port(endpoint)
+        self._buffer = bytearray()
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise TimeoutError
+            try:
+                self._socket = socket.create_connection((host, port), timeout=remaining)
+                break
+            except (ConnectionRefusedError, ConnectionResetError):  # not up yet: as a DEALER, try again
+                time.sleep(min(RECONNECT_S, max(0.0, deadline - time.monotonic())))
+        try:
+            self._socket.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            self._socket.sendall(GREETING + READY)
+            greeting = self._read(64, deadline)
+            if greeting[0] != 0xFF or greeting[9] != 0x7F or greeting[10] < 3:
+                raise ZmtpError(f"{endpoint}: not a ZMTP 3 peer")
+            if greeting[12:32].rstrip(b"\x00") != b"NULL":
+                mechanism = greeting[12:32].rstrip(b"\x00").decode(errors="replace")
+                raise ZmtpError(f"{endpoint}: the member asks for {mechanism} (give --keys)")
+            flags, body = self._read_frame(deadline)
+            if not flags & COMMAND or not body.startswith(b"\x05READY"):
+                raise ZmtpError(f"{endpoint}: no READY ({_name(body)})")
+        except ConnectionResetError:  # libzmq hangs up on a mechanism it was not set up for
+            self._socket.close()
+            raise ZmtpError(f"{endpoint}: the member hung up in the handshake (one run with --keys asks for them)") \
+                from None
+        except BaseException:
+            self._socket.close()
+            raise
+
+    def send(self, frames: list[bytes]) -> None:
+        last = len(frames) - 1
+        self._socket.sendall(b"".join(_frame(bytes(f), MORE if i < last else 0) for i, f in enumerate(frames)))
+
+    def receive(self, deadline: float) -> list[bytes]:
+        """The next whole message, or TimeoutError at ``deadline``; PINGs are answered meanwhile."""
+        frames: list[bytes] = []
+        while True:
+            flags, body = self._read_frame(deadline)
+            if flags & COMMAND:
+                name = _name(body)
+                if name == "PING":  # TTL (2 bytes), then up to 16 bytes of context, which the PONG returns
+                    self._socket.sendall(_command(b"PONG", body[1 + 4 + 2:]))
+                elif name == "ERROR":
+                    raise ZmtpError(body[7:].decode(errors="replace"))
+                continue
+            frames.append(body)
+            if not flags & MORE:
+                return frames
+
+    def close(self) -> None:
+        self._socket.close()
+
+    # --- bytes in -------------------------------------------------------------------------
+
+    def _read_frame(self, deadline: float) -> tuple[int, bytes]:
+        flags = self._read(1, deadline)[0]
+        size = struct.unpack(">Q", self._read(8, deadline))[0] if flags & LONG else self._read(1, deadline)[0]
+        if size > MAX_FRAME_BYTES:
+            raise ZmtpError(f"a frame of {size} bytes")
+        return flags, self._read(size, deadline)
+
+    def _read(self, count: int, deadline: float) -> bytes:
+        while len(self._buffer) < count:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise TimeoutError
+            self._socket.settimeout(remaining)  # socket.timeout is TimeoutError
+            chunk = self._socket.recv(65536)
+            if not chunk:
+                raise ConnectionResetError("the member closed the connection")
+            self._buffer += chunk
+        data = bytes(self._buffer[:count])
+        del self._buffer[:count]
+        return data
+
+
+def _name(command: bytes) -> str:
+    return command[1:1 + command[0]].decode(errors="replace") if command else ""

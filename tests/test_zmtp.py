@@ -1,0 +1,109 @@
+"""node/zmtp.py against libzmq itself: a pyzmq ROUTER in this process, our plain-socket DEALER side."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Iterator
+
+import pytest
+import zmq
+
+from leader_elect.node.zmtp import Connection, ZmtpError
+
+
+@pytest.fixture
+def router() -> Iterator[tuple[zmq.Socket, str]]:
+    context = zmq.Context()
+    socket = context.socket(zmq.ROUTER)
+    socket.setsockopt(zmq.LINGER, 0)
+    port = socket.bind_to_random_port("tcp://127.0.0.1")
+    try:
+        yield socket, f"tcp://127.0.0.1:{port}"
+    finally:
+        socket.close()
+        context.term()
+
+
+def echo_once(socket: zmq.Socket, extra: bytes = b"") -> threading.Thread:
+    """Answer the next message with its frames reversed, and ``extra`` as one frame more."""
+    def run() -> None:
+        if socket.poll(5000):
+            routing, *frames = socket.recv_multipart()
+            socket.send_multipart([routing, *reversed(frames), extra])
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    return thread
+
+
+def test_a_message_of_short_and_long_frames_goes_and_comes_back_whole(router) -> None:  # noqa: ANN001
+    socket, endpoint = router
+    thread = echo_once(socket, b"z" * 70_000)
+    connection = Connection(endpoint, time.monotonic() + 5)
+    try:
+        connection.send([b"LE/5", b"", b"x" * 300])
+        assert connection.receive(time.monotonic() + 5) == [b"x" * 300, b"", b"LE/5", b"z" * 70_000]
+    finally:
+        connection.close()
+        thread.join(5)
+
+
+def test_heartbeats_are_answered_so_a_quiet_connection_lasts(router) -> None:  # noqa: ANN001
+    """The ROUTER pings every 50 ms and drops a connection unanswered for 150 ms; ours is quiet for 1 s."""
+    socket, endpoint = router
+    socket.setsockopt(zmq.HEARTBEAT_IVL, 50)
+    socket.setsockopt(zmq.HEARTBEAT_TIMEOUT, 150)
+    monitor = socket.get_monitor_socket(zmq.EVENT_DISCONNECTED)
+    connection = Connection(endpoint, time.monotonic() + 5)
+    try:
+        with pytest.raises(TimeoutError):
+            connection.receive(time.monotonic() + 1.0)  # PINGs came and were answered meanwhile
+        assert not monitor.poll(0), "the ROUTER dropped the connection"
+        thread = echo_once(socket)
+        connection.send([b"still", b"here"])
+        assert connection.receive(time.monotonic() + 5) == [b"here", b"still", b""]
+        thread.join(5)
+    finally:
+        connection.close()
+        socket.disable_monitor()
+        monitor.close()
+
+
+def test_nobody_listening_is_a_timeout_at_the_deadline(router) -> None:  # noqa: ANN001
+    _, endpoint = router
+    free = endpoint.rsplit(":", 1)[0] + ":1"  # port 1: nobody there, refused at once, tried until the deadline
+    began = time.monotonic()
+    with pytest.raises(TimeoutError):
+        Connection(free, began + 0.4)
+    assert time.monotonic() - began >= 0.4
+
+
+def test_a_keyed_member_is_told_apart_from_no_member(router) -> None:  # noqa: ANN001
+    socket, endpoint = router
+    public, secret = zmq.curve_keypair()
+    socket.setsockopt(zmq.CURVE_SERVER, 1)
+    socket.setsockopt(zmq.CURVE_SECRETKEY, secret)
+    port = socket.bind_to_random_port("tcp://127.0.0.1")  # the mechanism applies to what binds after it is set
+    with pytest.raises(ZmtpError, match="--keys"):  # it hangs up, or first names its mechanism
+        Connection(f"tcp://127.0.0.1:{port}", time.monotonic() + 5)
+
+
+def test_a_peer_that_is_not_zmtp_is_refused(router) -> None:  # noqa: ANN001
+    import socket as sockets
+
+    listener = sockets.create_server(("127.0.0.1", 0))
+    port = listener.getsockname()[1]
+
+    def serve() -> None:
+        peer, _ = listener.accept()
+        peer.sendall(b"HTTP/1.1 400 Bad Request\r\n\r\n" + bytes(64))
+        time.sleep(0.5)
+        peer.close()
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    try:
+        with pytest.raises(ZmtpError, match="not a ZMTP 3 peer"):
+            Connection(f"tcp://127.0.0.1:{port}", time.monotonic() + 5)
+    finally:
+        thread.join(5)
+        listener.close()
