@@ -123,7 +123,8 @@ def main() -> None:
             for crash in args.crash:
                 head = f"{setup['n']:>5} {kind:>9} {crash:>6} {setup['edges']:>6} {setup['setup_wall_s']:>12.1f}"
                 if net is None:
-                    print(f"{head}  did not {args.start} within {args.limit_s:g} s of virtual time", flush=True)
+                    reached = "rest" if args.start == "rest" else "all read the leader as stable"
+                    print(f"{head}  did not {reached} within {args.limit_s:g} s of virtual time", flush=True)
                     continue
                 row = failover(net, crash == "silent", args.limit_s)
                 failover_ms = f"{row['failover_ms']:>11.0f}" if row["settled"] else f"{'>' + str(args.limit_s):>11}"

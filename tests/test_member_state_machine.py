@@ -387,8 +387,8 @@ _ESTIMATE_FIELDS = ("id", "endpoint", "tick", "x", "low", "low_from", "low_tick"
        _FIELD_VALUES, st.booleans())
 def test_the_fast_estimate_check_accepts_only_what_the_field_checks_accept_as_the_same(body, name, value,
                                                                                       typical) -> None:
-    """protocol._plain_estimate is a shortcut: whatever it takes, _from_fields takes as the same message."""
-    from leader_elect.core import protocol
+    """protocol._plain_estimate is a shortcut: whatever it takes, wire.from_fields takes as the same message."""
+    from leader_elect.core import protocol, wire
 
     if typical:  # a well-formed body with one field drawn at random
         good = {"id": 3, "endpoint": "tcp://a:1", "tick": 9, "x": 3.5, "low": None, "low_from": 0, "low_tick": 0,
@@ -396,7 +396,7 @@ def test_the_fast_estimate_check_accepts_only_what_the_field_checks_accept_as_th
         body = {**good, name: value}
     fast = protocol._plain_estimate(body)
     if fast is not None:
-        slow = protocol._from_fields(Estimate, body)
+        slow = wire.from_fields(Estimate, body)
         assert slow == fast and all(type(getattr(fast, n)) is type(getattr(slow, n)) for n in body)
 
 

@@ -15,7 +15,8 @@ from leader_elect.core.excitation import DEFAULT_MOMENTUM
 from leader_elect.core.inputs import Receive, Tick
 from leader_elect.core.member import ADVERT_TTL, Member
 from leader_elect.core.news import NEWS_MEMORY_TICKS_PER_HOP
-from leader_elect.core.protocol import MAX_ADVERT_CHARS, MAX_BODY_BYTES, MAX_ENDPOINT_CHARS, MAX_HOPS, Estimate, Hello
+from leader_elect.core.protocol import MAX_ENDPOINT_CHARS, MAX_HOPS, Estimate, Hello
+from leader_elect.core.wire import MAX_ADVERT_CHARS, MAX_BODY_BYTES
 from leader_elect.node.control import MAX_WATCHERS, WATCH_LEASE_S
 from leader_elect.node.transport import PEER_SEND_HWM
 

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from leader_elect.core import protocol
+from leader_elect.core import protocol, wire
 from leader_elect.core.elections import merge
 from leader_elect.core.protocol import (
     CLAIM_FIELDS,
@@ -219,7 +219,7 @@ def test_every_valid_estimates_frame_round_trips_and_is_recorded_as_the_json_enc
     decoded = decode(encode(message))
     assert decoded == message
     for (_, sent), (_, received) in zip(elections, member_messages(decoded), strict=True):
-        assert json_body(sent) == protocol._ENCODER.encode(sent.body()).encode()
+        assert json_body(sent) == wire.body_json(sent)
         rebuilt = from_body(Estimate, json.loads(json_body(sent)))  # what replay builds from the recording
         assert vars(rebuilt) == vars(received) == vars(sent) == sent.body()
 
@@ -235,7 +235,7 @@ def test_a_random_section_is_refused_or_is_what_the_field_checks_accept(rest: by
         return
     ((_, estimate),) = member_messages(message)
     fields = {name: estimate.body()[name] for name in protocol.field_names(Estimate)}
-    assert protocol._from_fields(Estimate, fields) == Estimate.of(*fields.values())
+    assert wire.from_fields(Estimate, fields) == Estimate.of(*fields.values())
     assert all(math.isfinite(v) for v in (estimate.x, estimate.low) if v is not None)
 
 

@@ -20,7 +20,7 @@ EXIT_UNREACHABLE = 3
 
 def leader(endpoint: str, as_json: bool, timeout: float | None, wait: bool, keys: Path | None,
            key_name: str | None, election: str = "default") -> None:
-    from ..core.protocol import LeaderRequest
+    from ..core.wire import LeaderRequest
 
     if not wait:
         view = control_request(endpoint, LeaderRequest(election), timeout or DEFAULT_TIMEOUT_S, keys, key_name).data
@@ -41,7 +41,7 @@ def leader(endpoint: str, as_json: bool, timeout: float | None, wait: bool, keys
 
 def is_leader(endpoint: str, timeout: float, keys: Path | None, key_name: str | None, quiet: bool,
               election: str = "default") -> None:
-    from ..core.protocol import LeaderRequest
+    from ..core.wire import LeaderRequest
     from ..node.client import Unreachable, request
 
     curve = client_keys(endpoint, keys, key_name)
@@ -60,7 +60,7 @@ def is_leader(endpoint: str, timeout: float, keys: Path | None, key_name: str | 
 
 
 def status(endpoint: str, as_json: bool, timeout: float, keys: Path | None, key_name: str | None) -> None:
-    from ..core.protocol import StatusRequest
+    from ..core.wire import StatusRequest
 
     view = control_request(endpoint, StatusRequest(), timeout, keys, key_name).data
     if emit(view, as_json, indent=2):
@@ -96,7 +96,7 @@ def status(endpoint: str, as_json: bool, timeout: float, keys: Path | None, key_
 
 def step_down(endpoint: str, for_s: float, as_json: bool, timeout: float, keys: Path | None,
               key_name: str | None, election: str = "default") -> None:
-    from ..core.protocol import MAX_STEP_DOWN_S, StepDownRequest
+    from ..core.wire import MAX_STEP_DOWN_S, StepDownRequest
 
     if not 0 < for_s <= MAX_STEP_DOWN_S:
         fail(f"--for must be in (0, {MAX_STEP_DOWN_S:g}] seconds, got {for_s!r}")
@@ -109,7 +109,7 @@ def step_down(endpoint: str, for_s: float, as_json: bool, timeout: float, keys: 
 
 def set_id(new_id: str, endpoint: str, as_json: bool, timeout: float, keys: Path | None,
            key_name: str | None, election: str = "default") -> None:
-    from ..core.protocol import SetIdRequest
+    from ..core.wire import SetIdRequest
     from ..node.endpoints import SettingsError, parse_id
 
     try:
@@ -125,7 +125,7 @@ def set_id(new_id: str, endpoint: str, as_json: bool, timeout: float, keys: Path
 
 def join_election(election: str, new_id: str, relay: bool, endpoint: str, as_json: bool, timeout: float,
                   keys: Path | None, key_name: str | None) -> None:
-    from ..core.protocol import JoinElectionRequest, ProtocolError, check_election
+    from ..core.wire import JoinElectionRequest, ProtocolError, check_election
     from ..node.endpoints import SettingsError, parse_id
 
     try:
@@ -142,7 +142,7 @@ def join_election(election: str, new_id: str, relay: bool, endpoint: str, as_jso
 
 def leave_election(election: str, endpoint: str, as_json: bool, timeout: float, keys: Path | None,
                    key_name: str | None) -> None:
-    from ..core.protocol import LeaveElectionRequest, ProtocolError, check_election
+    from ..core.wire import LeaveElectionRequest, ProtocolError, check_election
 
     try:
         check_election(election)

@@ -7,9 +7,10 @@ from typing import Any
 
 from . import defaults, law
 from .excitation import DEFAULT_MOMENTUM, Excitation, excitation_from_dict
-from .protocol import MAX_EXPECT, MAX_HOLD_TICKS, check_advert
-from .protocol import MAX_ID as MAX_TICK
+from .protocol import MAX_EXPECT, MAX_HOLD_TICKS
 from .rules import CURRENT_RULES, rules_of
+from .wire import MAX_ID as MAX_TICK
+from .wire import check_advert
 
 #: A relay's M_i (``MemberConfig.relay``): above every ID, so its estimate never bounds the election's.
 RELAY_CEILING = float(MAX_TICK)

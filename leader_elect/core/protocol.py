@@ -37,20 +37,42 @@ and logs; a rejected frame never reaches the member state machine.
 
 from __future__ import annotations
 
-import functools
 import json
 import math
-import re
 import struct
-from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any, ClassVar, NamedTuple
 
-TAG = b"LE/5"
-TAG_V4 = b"LE/4"  # members of one election each (refused on the wire)
-TAG_V3 = b"LE/3"  # members before claims were fenced (refused on the wire)
-TAG_V2 = b"LE/2"  # recordings of raw frames made while ESTIMATE was JSON too
-TAG_V1 = b"LE/1"  # recordings made before the ESTIMATE carried its confirmation fields
+from .wire import (
+    DEFAULT_ELECTION,
+    MAX_ELECTION_CHARS,
+    MAX_ELECTIONS,
+    MAX_ENDPOINT_CHARS,
+    MAX_HOPS,
+    MAX_ID,
+    TAG,
+    TAG_V1,
+    TAG_V2,
+    JoinElectionRequest,
+    LeaderRequest,
+    LeaveElectionRequest,
+    Message,
+    ProtocolError,
+    Reply,
+    SetIdRequest,
+    StatusRequest,
+    StepDownRequest,
+    WatchRequest,
+    body_json,
+    check_election,
+    check_endpoint,
+    check_id,
+    check_integer,
+    field_names,
+    from_fields,
+    json_body_of,
+)
+
 #: The start of an ESTIMATES frame: the tag and the type code.
 ESTIMATE_HEAD = TAG + b"E"
 ENDPOINT_LENGTH = struct.Struct("<H")
@@ -78,40 +100,7 @@ CLAIM_FIELDS = struct.Struct("<QQHQH")
 FLAG_RELAY = 1
 #: At most this many claims in one election's section: a connected component has one holder, two in a handover.
 MAX_CLAIMS = 8
-#: At most this many elections in one daemon, and so in one ESTIMATES frame, HELLO or BYE.
-MAX_ELECTIONS = 128
-MAX_ELECTION_CHARS = 64
-#: The election of a member given only ``--id``, and of a request that names none.
-DEFAULT_ELECTION = "default"
-_ELECTION_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 MAX_HOLD_TICKS = 65535
-MAX_SECTION_BYTES = 1024
-MAX_HOPS = 4096
-MAX_BODY_BYTES = 16 * 1024
-MAX_ENDPOINT_CHARS = 256
-MAX_ID = 2**53  # IDs are exact integers in JSON doubles up to here
-MAX_STEP_DOWN_S = 86400.0
-MAX_ADVERT_CHARS = 256
-
-
-class ProtocolError(ValueError):
-    """Frames that are not a valid message; ``reason`` is a short stable key (docs/PROTOCOL.md)."""
-
-    def __init__(self, reason: str, detail: str = "") -> None:
-        self.reason = reason
-        self.detail = detail
-        super().__init__(f"{reason}: {detail}" if detail else reason)
-
-
-@dataclass(frozen=True)
-class Message:
-    type: ClassVar[bytes] = b""
-    peer: ClassVar[bool] = False
-    #: Fields a body may leave out (they take their defaults): ``election`` of a control request.
-    optional: ClassVar[tuple[str, ...]] = ()
-
-    def body(self) -> dict[str, Any]:
-        return {name: getattr(self, name) for name in field_names(type(self))}
 
 
 # --- peer messages -----------------------------------------------------------
@@ -295,78 +284,6 @@ class Estimates(Message):
     peer: ClassVar[bool] = True
 
 
-@dataclass(frozen=True)
-class LeaderRequest(Message):
-    election: str = DEFAULT_ELECTION
-    type: ClassVar[bytes] = b"LEADER?"
-    optional: ClassVar[tuple[str, ...]] = ("election",)
-
-
-@dataclass(frozen=True)
-class StatusRequest(Message):
-    type: ClassVar[bytes] = b"STATUS?"
-
-
-@dataclass(frozen=True)
-class SetIdRequest(Message):
-    id: int
-    election: str = DEFAULT_ELECTION
-    type: ClassVar[bytes] = b"SET-ID"
-    optional: ClassVar[tuple[str, ...]] = ("election",)
-
-
-@dataclass(frozen=True)
-class StepDownRequest(Message):
-    """Give up leadership for ``for_s`` seconds without leaving (docs/OPERATIONS.md, "Step down")."""
-
-    for_s: float
-    election: str = DEFAULT_ELECTION
-    type: ClassVar[bytes] = b"STEP-DOWN"
-    optional: ClassVar[tuple[str, ...]] = ("election",)
-
-
-@dataclass(frozen=True)
-class WatchRequest(Message):
-    """Subscribe (or renew) this DEALER identity to leader changes of ``election`` for ``WATCH_LEASE_S``."""
-
-    election: str = DEFAULT_ELECTION
-    type: ClassVar[bytes] = b"WATCH"
-    optional: ClassVar[tuple[str, ...]] = ("election",)
-
-
-@dataclass(frozen=True)
-class JoinElectionRequest(Message):
-    """Take part in ``election`` from now on: with ID ``id``, or as a relay (``relay``: ``id`` names it only)."""
-
-    election: str
-    id: int
-    relay: bool
-    type: ClassVar[bytes] = b"JOIN-ELECTION"
-
-
-@dataclass(frozen=True)
-class LeaveElectionRequest(Message):
-    """Leave ``election`` (its claim released, BYE in it to every neighbour) and keep the others."""
-
-    election: str
-    type: ClassVar[bytes] = b"LEAVE-ELECTION"
-
-
-@dataclass(frozen=True)
-class Reply(Message):
-    """A reply or pushed event: ``kind`` says which, ``data`` carries the fields."""
-
-    kind: str
-    data: dict[str, Any]
-    type: ClassVar[bytes] = b"REPLY"
-
-
-@functools.cache
-def field_names(cls: type[Message]) -> tuple[str, ...]:
-    """The body fields of a message class (cached: this is on every message's path)."""
-    return tuple(f.name for f in fields(cls))
-
-
 _ESTIMATE_FIELD_NAMES = field_names(Estimate)
 
 #: The messages of one election, as members speak them and recordings keep them, and the control messages.
@@ -387,11 +304,6 @@ def message_type(kind: bytes, legacy: bool = False) -> type[Message] | None:
     if legacy and kind == EstimateV1.type:
         return EstimateV1
     return MESSAGE_TYPES.get(kind)
-
-
-#: Built once: ``json.dumps`` and ``json.loads`` with options build a new encoder or decoder on every
-#: call, which was a tenth of a member's decoding on its hottest path.
-_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
 
 
 def encode(message: Message) -> list[bytes]:
@@ -486,7 +398,7 @@ def json_body(message: Message) -> bytes:
         if m.relay:
             text = text[:-1] + ',"relay":true}'
         return text.encode()
-    return _ENCODER.encode(message.body()).encode()
+    return body_json(message)
 
 
 def encode_sends(sends: list[tuple[str, Message]]) -> list[tuple[str, Message, list[bytes]]]:
@@ -500,13 +412,6 @@ def encode_sends(sends: list[tuple[str, Message]]) -> list[tuple[str, Message, l
             frames = encoded[id(message)] = encode(message)
         result.append((endpoint, message, frames))
     return result
-
-
-def _reject_constant(token: str) -> float:
-    raise ProtocolError("non-finite", token)
-
-
-_DECODER = json.JSONDecoder(parse_constant=_reject_constant)
 
 
 def decode(frames: list[bytes], legacy: bool = False) -> Message:
@@ -525,14 +430,7 @@ def decode(frames: list[bytes], legacy: bool = False) -> Message:
         if tag == TAG and bytes(kind) == b"ESTIMATE":
             raise ProtocolError("frame-count", "an ESTIMATES message of protocol v5 is one binary frame")
         raise ProtocolError("type", repr(bytes(kind[:16])))
-    if len(raw) > MAX_BODY_BYTES:
-        raise ProtocolError("size", f"{len(raw)} bytes > {MAX_BODY_BYTES}")
-    try:
-        body = _DECODER.decode(bytes(raw).decode("utf-8"))
-    except ProtocolError:
-        raise
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as error:
-        raise ProtocolError("json", str(error)[:80]) from None
+    body = json_body_of(raw)
     return from_body(cls, body)
 
 
@@ -549,7 +447,7 @@ _LOW_AT = struct.calcsize("<QQdB")  # in ELECTION_FIELDS
 
 def decode_estimates(frame: bytes) -> Estimates:
     """An ESTIMATES frame -> Estimates, or ProtocolError: each election's estimate with the same checks as
-    every other message (``_from_fields`` gives the reason of a refusal), sections of kinds this release
+    every other message (``from_fields`` gives the reason of a refusal), sections of kinds this release
     does not know skipped."""
     frame = bytes(frame)
     if not frame.startswith(ESTIMATE_HEAD):
@@ -567,7 +465,7 @@ def decode_estimates(frame: bytes) -> Estimates:
         endpoint = frame[_ENDPOINT_AT:at].decode("utf-8")
     except UnicodeDecodeError as error:
         raise ProtocolError("endpoint", str(error)[:80]) from None
-    _endpoint(endpoint)
+    check_endpoint(endpoint)
     elections: list[tuple[str, Estimate]] = []
     members = None
     end = len(frame)
@@ -641,26 +539,8 @@ def _election(payload: bytes, endpoint: str) -> tuple[str, Estimate]:
     body = {"id": id_, "endpoint": endpoint, "tick": tick, "x": x, "low": low, "low_from": low_from,
             "low_tick": low_tick, "low_hops": low_hops, "ceiling": ceiling, "ceiling_tick": ceiling_tick,
             "ceiling_hops": ceiling_hops}
-    _from_fields(Estimate, body)  # raises: the precise reason
+    from_fields(Estimate, body)  # raises: the precise reason
     raise AssertionError("unreachable")  # pragma: no cover
-
-
-def check_election(value: Any) -> str:
-    """An election's name: 1 to 64 letters, digits, '_', '.' or '-', starting with a letter or digit."""
-    if not isinstance(value, str) or not _ELECTION_NAME.fullmatch(value):
-        raise ProtocolError("election", f"{value!r}"[:70] + " is not an election name (1 to 64 letters, digits, "
-                                        "'_', '.', '-', starting with a letter or digit)")
-    return value
-
-
-def _elections(value: Any) -> dict[str, int]:
-    if not isinstance(value, dict) or not 1 <= len(value) <= MAX_ELECTIONS:
-        raise ProtocolError("elections", f"not an object of 1 to {MAX_ELECTIONS} elections")
-    for name, id_ in value.items():
-        check_election(name)
-        _id(id_)
-    return value
-
 
 
 def _claims_in_range(generation: int, claims: tuple[tuple[int, ...], ...]) -> bool:
@@ -672,7 +552,7 @@ def _claims_in_range(generation: int, claims: tuple[tuple[int, ...], ...]) -> bo
 
 def _checked_claims(generation: Any, claims: Any) -> tuple[int, tuple[Claim, ...]]:
     """The claims section's values in range (the same checks from the wire and from a recording)."""
-    _integer("generation", generation, 0, MAX_ID)
+    check_integer("generation", generation, 0, MAX_ID)
     if not isinstance(claims, (list, tuple)) or len(claims) > MAX_CLAIMS:
         raise ProtocolError("claims", f"not a list of at most {MAX_CLAIMS} claims")
     checked = []
@@ -680,9 +560,10 @@ def _checked_claims(generation: Any, claims: Any) -> tuple[int, tuple[Claim, ...
         if not isinstance(claim, (list, tuple)) or len(claim) != 5:
             raise ProtocolError("claims", repr(claim)[:40])
         origin, tick, hops, claim_generation, hold = claim
-        checked.append(Claim(_id(origin), _integer("tick", tick, 0, MAX_ID), _integer("hops", hops, 0, MAX_HOPS),
-                             _integer("generation", claim_generation, 0, MAX_ID),
-                             _integer("hold", hold, 0, MAX_HOLD_TICKS)))
+        checked.append(Claim(check_id(origin), check_integer("tick", tick, 0, MAX_ID),
+                             check_integer("hops", hops, 0, MAX_HOPS),
+                             check_integer("generation", claim_generation, 0, MAX_ID),
+                             check_integer("hold", hold, 0, MAX_HOLD_TICKS)))
     return generation, tuple(checked)
 
 
@@ -702,22 +583,7 @@ def from_body(cls: type[Message], body: Any) -> Message:
         fast = _plain_estimate(body)
         if fast is not None:
             return fast
-    return _from_fields(cls, body)
-
-
-def _from_fields(cls: type[Message], body: Any) -> Message:
-    """``from_body`` field by field: the reference the fast path for ESTIMATE is tested against."""
-    if not isinstance(body, dict):
-        raise ProtocolError("json", "body is not an object")
-    expected = field_names(cls)
-    optional = cls.optional
-    if not all(name in body for name in expected if name not in optional) or \
-            not all(name in expected for name in body):
-        raise ProtocolError("fields", f"got {sorted(body)[:8]}, expected {sorted(expected)}")
-    values = {name: _field(name, body[name]) for name in expected if name in body}
-    if cls is Reply and _depth(values["data"]) > 8:
-        raise ProtocolError("json", "reply data nested too deep")
-    return cls(**values)
+    return from_fields(cls, body)
 
 
 def _plain_estimate(body: Any) -> Estimate | None:
@@ -744,103 +610,3 @@ def _plain_estimate(body: Any) -> Estimate | None:
         made.__dict__.update(body)
         return made
     return None
-
-
-def check_advert(value: Any) -> str:
-    """An advertised value: a string of at most MAX_ADVERT_CHARS printable characters."""
-    if not isinstance(value, str) or len(value) > MAX_ADVERT_CHARS or not value.isprintable():
-        raise ProtocolError("value", f"{value!r}"[:60] + f" is not a printable string of at most {MAX_ADVERT_CHARS}")
-    return value
-
-
-def _integer(name: str, value: Any, low: int, high: int, what: str | None = None) -> int:
-    # type() rather than isinstance(): a JSON bool is not an integer here
-    if type(value) is not int or not low <= value <= high:
-        raise ProtocolError(name, f"{value!r} {what}" if what else repr(value)[:40])
-    return value
-
-
-def _number(name: str, value: Any) -> float:
-    if type(value) is float and math.isfinite(value):
-        return value
-    if type(value) is int:
-        try:
-            return float(value)
-        except OverflowError:  # an integer of hundreds of digits: too large for any estimate
-            pass
-    raise ProtocolError(name, repr(value)[:40])
-
-
-def _endpoint(value: Any) -> str:
-    if not isinstance(value, str) or not value.startswith("tcp://") or len(value) > MAX_ENDPOINT_CHARS:
-        raise ProtocolError("endpoint", repr(value)[:60])
-    return value
-
-
-def _for_s(value: Any) -> float:
-    if type(value) not in (int, float) or not 0 < value <= MAX_STEP_DOWN_S:
-        raise ProtocolError("for_s", f"{value!r}"[:40] + f" is not a number of seconds in (0, {MAX_STEP_DOWN_S}]")
-    return float(value)
-
-
-def _flag(name: str, value: Any) -> bool:
-    if not isinstance(value, bool):
-        raise ProtocolError(name, repr(value)[:40])
-    return value
-
-
-def _kind(value: Any) -> str:
-    if not isinstance(value, str) or len(value) > 64:
-        raise ProtocolError("kind", repr(value)[:40])
-    return value
-
-
-def _data(value: Any) -> dict:
-    if not isinstance(value, dict):
-        raise ProtocolError("data", "not an object")
-    return value
-
-
-def _id(value: Any) -> int:
-    return _integer("id", value, 1, MAX_ID, "is not an integer in [1, 2^53]")
-
-
-#: The check of every field of every message, by name (one lookup a field: a member decodes each
-#: message it receives, and replay every message recorded).
-_FIELDS: dict[str, Callable[[Any], Any]] = {
-    "value": check_advert,
-    "id": _id,
-    "origin": _id,
-    "tick": lambda value: _integer("tick", value, 0, MAX_ID),
-    "low_tick": lambda value: _integer("low_tick", value, 0, MAX_ID),
-    "ceiling_tick": lambda value: _integer("ceiling_tick", value, 0, MAX_ID),
-    "for_s": _for_s,
-    "x": lambda value: _number("x", value),
-    "low": lambda value: None if value is None else _number("low", value),
-    "endpoint": _endpoint,
-    "low_hops": lambda value: _integer("low_hops", value, 0, MAX_HOPS),
-    "ceiling_hops": lambda value: _integer("ceiling_hops", value, 0, MAX_HOPS),
-    "ceiling": lambda value: _integer("ceiling", value, 0, MAX_ID, "is not 0 or an ID"),
-    "low_from": lambda value: _integer("low_from", value, 0, MAX_ID, "is not 0 or an ID"),
-    "reply": lambda value: _flag("reply", value),
-    "relay": lambda value: _flag("relay", value),
-    "election": check_election,
-    "elections": _elections,
-    "kind": _kind,
-    "data": _data,
-}
-
-
-def _field(name: str, value: Any) -> Any:
-    check = _FIELDS.get(name)
-    if check is None:  # pragma: no cover - every field is listed above
-        raise ProtocolError("fields", name)
-    return check(value)
-
-
-def _depth(value: Any, level: int = 0) -> int:
-    if isinstance(value, dict):
-        return max((_depth(v, level + 1) for v in value.values()), default=level + 1)
-    if isinstance(value, list):
-        return max((_depth(v, level + 1) for v in value), default=level + 1)
-    return level

@@ -10,7 +10,7 @@ import time
 from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING
 
-from ..core.protocol import (
+from ..core.wire import (
     DEFAULT_ELECTION,
     LeaderRequest,
     Message,
@@ -18,8 +18,8 @@ from ..core.protocol import (
     Reply,
     StatusRequest,
     WatchRequest,
-    decode,
-    encode,
+    decode_reply,
+    json_frames,
 )
 from .zmtp import Connection, ZmtpError
 
@@ -97,11 +97,10 @@ def _receive(link: _Link, deadline: float) -> Reply:
     """The next reply; frames that are not one are passed over."""
     while True:
         try:
-            reply = decode(link.receive(deadline))
+            reply = decode_reply(link.receive(deadline))
         except ProtocolError:
             continue
-        if isinstance(reply, Reply):
-            return reply
+        return reply
 
 
 def _broken(endpoint: str, timeout_s: float, keys: ClientKeys | None, error: OSError) -> Unreachable:
@@ -128,7 +127,7 @@ def request(endpoint: str, message: Message, timeout_s: float = DEFAULT_TIMEOUT_
     except OSError as error:
         raise _broken(endpoint, timeout_s, keys, error) from None
     try:
-        link.send(encode(message))
+        link.send(json_frames(message))
         return _receive(link, deadline)
     except TimeoutError:
         raise _unreachable(endpoint, timeout_s, keys) from None
@@ -159,7 +158,7 @@ def watch(endpoint: str, timeout_s: float = DEFAULT_TIMEOUT_S, keys: ClientKeys 
         raise _broken(endpoint, timeout_s, keys, error) from None
     try:
         try:
-            link.send(encode(WatchRequest(election)))
+            link.send(json_frames(WatchRequest(election)))
             first = _receive(link, time.monotonic() + timeout_s)
         except TimeoutError:
             raise _unreachable(endpoint, timeout_s, keys) from None
@@ -186,7 +185,7 @@ def watch(endpoint: str, timeout_s: float = DEFAULT_TIMEOUT_S, keys: ClientKeys 
                     link = _CLOSED
             if time.monotonic() >= renew_at:
                 try:
-                    link.send(encode(WatchRequest(election)))
+                    link.send(json_frames(WatchRequest(election)))
                 except OSError:
                     pass  # seen as the next receive fails
                 renew_at = time.monotonic() + WATCH_RENEW_S

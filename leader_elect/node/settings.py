@@ -20,7 +20,7 @@ from ..core import defaults
 from ..core.config import MemberConfig
 from ..core.errors import ParameterError
 from ..core.excitation import DEFAULT_MOMENTUM, Excitation, excitation_from_dict
-from ..core.protocol import DEFAULT_ELECTION, MAX_ELECTIONS, ProtocolError, check_advert, check_election
+from ..core.wire import DEFAULT_ELECTION, MAX_ELECTIONS, ProtocolError, check_advert, check_election
 from ..record.writer import DEFAULT_MAX_AGE_S, DEFAULT_MAX_BYTES, Retention
 from .endpoints import SettingsError, check_endpoint, parse_id
 from .faults import FaultInjector
