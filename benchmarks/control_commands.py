@@ -15,6 +15,7 @@ ms; asserts nothing.
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import statistics
 import subprocess
@@ -26,14 +27,20 @@ from pathlib import Path
 from leader_elect.node import client
 from leader_elect.ops.local import LocalCluster, LocalMember
 
+#: As an installed package runs: its modules compiled once (pip compiles them; where PYTHONDONTWRITEBYTECODE
+#: is set, as in this CI image, every run would compile every module it imports, a third of its time).
+ENV = {name: value for name, value in os.environ.items() if name != "PYTHONDONTWRITEBYTECODE"}
+
 
 def timed(command: list[str], runs: int) -> float:
-    """Median ms of ``command`` (``{n}`` in a part becomes the run's number, for a fresh file each run)."""
+    """Median ms of ``command`` (``{n}`` in a part becomes the run's number, for a fresh file each run),
+    after one run that is not counted (it writes the bytecode the others read)."""
     times = []
-    for n in range(runs):
+    for n in range(-1, runs):
         began = time.perf_counter()
-        subprocess.run([part.replace("{n}", str(n)) for part in command], capture_output=True, timeout=60)
-        times.append(time.perf_counter() - began)
+        subprocess.run([part.replace("{n}", str(n)) for part in command], capture_output=True, timeout=60, env=ENV)
+        if n >= 0:
+            times.append(time.perf_counter() - began)
     return statistics.median(times) * 1000.0
 
 
