@@ -12,14 +12,17 @@ machine), ``sim``, ``record``, ``node``, ``ops``, ``cli``.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+TYPE_CHECKING = False  # typing's, without loading typing: a command's start (docs/OPERATIONS.md, "Commands")
+if TYPE_CHECKING:
+    from typing import Any
+
+    from .api import LeaderElection
+    from .node.client import Unreachable, leader, status, watch
+
 
 __version__ = "0.1.0"
 __all__ = ["LeaderElection", "Unreachable", "leader", "status", "watch"]
 
-if TYPE_CHECKING:
-    from .api import LeaderElection
-    from .node.client import Unreachable, leader, status, watch
 
 _PUBLIC = {"LeaderElection": "api", "leader": "node.client", "status": "node.client", "watch": "node.client",
            "Unreachable": "node.client"}

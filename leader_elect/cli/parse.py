@@ -10,10 +10,13 @@ from __future__ import annotations
 
 import argparse
 import os
-from typing import Any
 
 from .commands import find
 from .spec import REQUIRED, Command, Opt
+
+TYPE_CHECKING = False  # typing's, without loading typing: a command's start (docs/OPERATIONS.md, "Commands")
+if TYPE_CHECKING:
+    from typing import Any
 
 
 class _NotOurs(Exception):

@@ -5,9 +5,13 @@ and errors (``app``), so an option is written once and a command starts without 
 from __future__ import annotations
 
 import importlib
+from collections import namedtuple
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, NamedTuple
+
+TYPE_CHECKING = False  # typing's, without loading typing: a command's start (docs/OPERATIONS.md, "Commands")
+if TYPE_CHECKING:
+    from typing import Any
 
 #: The default of an option that must be given (typer's ``...``).
 REQUIRED: Any = ...
@@ -19,19 +23,23 @@ ENV_PREFIX = "LEADER_ELECT_"
 KINDS: dict[str, type] = {"str": str, "int": int, "float": float, "Path": Path, "bool": bool}
 
 
-class Opt(NamedTuple):
-    """One option (``flag`` set) or positional argument (``flag`` None) of a command."""
+class Opt(namedtuple("Opt", "name flag kind default help many minimum excludes",
+                      defaults=(None, "", False, None, ()))):
+    """One option (``flag`` set) or positional argument (``flag`` None) of a command: ``name`` the body's
+    parameter, ``kind`` a key of KINDS, ``many`` repeatable (a list, [] when absent), ``excludes`` options
+    that set the same thing another way (``--id``, ``--id-from-hostname``): given on the command line, this
+    one keeps their values out of the environment (the command line wins as a whole). A plain namedtuple:
+    typing's NamedTuple would load typing on every command's start."""
 
-    name: str  # the body's parameter
+    __slots__ = ()
+    name: str
     flag: str | None
-    kind: str  # a key of KINDS
-    default: Any = None
-    help: str = ""
-    many: bool = False  # repeatable: a list, [] when absent
-    minimum: int | None = None
-    #: Options that set the same thing another way (``--id``, ``--id-from-hostname``): given on the command
-    #: line, this one keeps their values out of the environment (the command line wins as a whole).
-    excludes: tuple[str, ...] = ()
+    kind: str
+    default: Any
+    help: str
+    many: bool
+    minimum: int | None
+    excludes: tuple[str, ...]
 
     @property
     def value_type(self) -> type:
@@ -47,16 +55,19 @@ class Opt(NamedTuple):
         return ENV_PREFIX + (self.flag or self.name).lstrip("-").upper().replace("-", "_")
 
 
-class Command(NamedTuple):
+class Command(namedtuple("Command", "words body help options after_dashes env", defaults=((), False, False))):
     """A command: its words (``("keys", "generate")``), its options, and the body that runs it,
-    named as ``module:function`` under ``leader_elect.cli`` and imported only when it runs."""
+    named as ``module:function`` under ``leader_elect.cli`` and imported only when it runs;
+    ``after_dashes`` (`run`): a command follows ``--``, handed to the body as ``command``; ``env``: its
+    options also come from the environment (ENV_PREFIX): command line > env > rest."""
 
+    __slots__ = ()
     words: tuple[str, ...]
     body: str
     help: str
-    options: tuple[Opt, ...] = ()
-    after_dashes: bool = False  # `run`: a command follows ``--``, handed to the body as ``command``
-    env: bool = False  # its options also come from the environment (ENV_PREFIX): command line > env > rest
+    options: tuple[Opt, ...]
+    after_dashes: bool
+    env: bool
 
     def function(self) -> Callable[..., None]:
         module, name = self.body.split(":")

@@ -15,7 +15,11 @@ import json
 import math
 import re
 from collections.abc import Callable
-from typing import Any, ClassVar
+
+TYPE_CHECKING = False  # typing's, without loading typing: a command's start (docs/OPERATIONS.md, "Commands")
+if TYPE_CHECKING:
+    from typing import Any, ClassVar
+
 
 TAG = b"LE/5"
 TAG_V4 = b"LE/4"  # members of one election each (refused on the wire)

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
-from typing import TYPE_CHECKING
 
 from ..core.wire import (
     DEFAULT_ELECTION,
@@ -23,10 +22,12 @@ from ..core.wire import (
 )
 from .zmtp import Connection, ZmtpError
 
+TYPE_CHECKING = False  # typing's, without loading typing: a command's start (docs/OPERATIONS.md, "Commands")
 if TYPE_CHECKING:  # the keys module (zmq.auth, datetime) only for a keyed request, which loads it itself
     import zmq
 
     from .keys import ClientKeys
+
 
 DEFAULT_TIMEOUT_S = 2.0
 WATCH_RENEW_S = 3.0

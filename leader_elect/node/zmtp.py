@@ -55,13 +55,15 @@ class Connection:
 
     def __init__(self, endpoint: str, deadline: float) -> None:
         host, port = host_port(endpoint)
+        # An ASCII host as bytes: a str is encoded with the IDNA codec, whose import is 3 ms of a command.
+        address = (host.encode() if host.isascii() else host, port)
         self._buffer = bytearray()
         while True:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 raise TimeoutError
             try:
-                self._socket = socket.create_connection((host, port), timeout=remaining)
+                self._socket = socket.create_connection(address, timeout=remaining)  # type: ignore[arg-type]
                 break
             except (ConnectionRefusedError, ConnectionResetError):  # not up yet: as a DEALER, try again
                 time.sleep(min(RECONNECT_S, max(0.0, deadline - time.monotonic())))
