@@ -232,6 +232,23 @@ def test_watch_streams_each_leader_change_until_its_count(tmp_path: Path) -> Non
             assert watcher.next_record() is None and watcher.process.wait(timeout=30) == 0
 
 
+def test_watch_goes_on_through_a_restart_of_the_member_it_watches(tmp_path: Path) -> None:
+    """The client dials again when its connection breaks (as a ZeroMQ DEALER would) and subscribes anew, so
+    the changes after the watched member's restart still reach the watcher."""
+    with LocalCluster(tmp_path) as cluster:
+        members = cluster.ring(IDS)
+        cluster.wait_for_leader(3)
+        watched = members[2]  # ID 4
+        with watching(watched.endpoint) as watcher:
+            watched.signal(signal.SIGKILL)
+            watched.start()
+            cluster.wait_for_leader(3)
+            wait_until(lambda: watched.status()["watchers"] >= 1, timeout=60, what="the watcher to subscribe again")
+            assert cli("set-id", "--connect", members[0].endpoint, "9").returncode == 0
+            changes = changes_until(watcher, 4)
+            assert changes[-1]["member"] == 4 and changes[-1]["is_leader"]
+
+
 def test_a_restarted_member_joins_quietly_from_what_it_hears(tmp_path: Path) -> None:
     """Its first estimate on the wire is the cluster's level, not its own ID.
 
