@@ -183,6 +183,14 @@ def test_a_relay_carries_an_election_it_never_leads(tmp_path: Path) -> None:
         wait_until(lambda: settled_on(7), 60, what="x: 7 leads once 5 is gone")
         right.signal(signal.SIGKILL)
         wait_until(lambda: not relay.status()["elections"]["x"]["neighbours"], 60, what="the relay alone in x")
+
+        def names_none() -> bool:
+            alone = view(relay, "x")
+            claims.extend([alone] if alone is not None and alone["is_leader"] else [])
+            return alone is not None and alone["leader"] is None
+
+        # What it last heard of 7 is believed for at most staleness_ticks after (docs/SAFETY.md): then it names none.
+        wait_until(names_none, 60, what="the relay's news of 7 to run out")
         isolation_s = 2 * relay.status()["elections"]["x"]["parameters"]["isolation_ticks"] * 0.01
         until = time.monotonic() + isolation_s
         while time.monotonic() < until:  # a bounded watch over twice the isolation time: it never leads
