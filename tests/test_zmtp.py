@@ -107,3 +107,42 @@ def test_a_peer_that_is_not_zmtp_is_refused(router) -> None:  # noqa: ANN001
     finally:
         thread.join(5)
         listener.close()
+
+
+def test_a_deadline_between_the_frames_of_a_message_loses_none_of_it() -> None:
+    """A message whose bytes come in pieces, a deadline passing after each: the next receive goes on from
+    where the last stopped, and the message comes whole."""
+    import socket as sockets
+
+    from leader_elect.node.zmtp import GREETING, READY
+
+    listener = sockets.create_server(("127.0.0.1", 0))
+    port = listener.getsockname()[1]
+    message = bytes([1, 3]) + b"abc" + bytes([2]) + (300).to_bytes(8, "big") + b"y" * 300  # MORE, then LONG
+    done = threading.Event()
+
+    def serve() -> None:
+        peer, _ = listener.accept()
+        peer.sendall(GREETING + READY)
+        for i in range(0, len(message), 7):  # a few bytes at a time, each after the client's deadline passed
+            time.sleep(0.02)
+            peer.sendall(message[i:i + 7])
+        done.wait(5)
+        peer.close()
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    connection = Connection(f"tcp://127.0.0.1:{port}", time.monotonic() + 5)
+    try:
+        got = None
+        give_up = time.monotonic() + 60
+        while got is None and time.monotonic() < give_up:
+            try:
+                got = connection.receive(time.monotonic() + 0.005)
+            except TimeoutError:
+                continue
+        assert got == [b"abc", b"y" * 300]
+    finally:
+        done.set()
+        connection.close()
+        thread.join(5)
+        listener.close()

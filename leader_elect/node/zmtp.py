@@ -20,7 +20,7 @@ from .endpoints import host_port
 #: version 3.0, mechanism NULL (20 bytes), as-server 0, filler.
 GREETING = b"\xff" + bytes(7) + b"\x01\x7f" + b"\x03\x00" + b"NULL".ljust(20, b"\x00") + b"\x00" + bytes(31)
 MORE, LONG, COMMAND = 1, 2, 4
-#: Sent if the member does not answer the connection at all: the command fails with the caller's timeout.
+#: How often a refused connection is tried again until the caller's deadline (a DEALER's reconnect interval).
 RECONNECT_S = 0.1
 #: A reply larger than this is not one of ours (a STATUS? reply is a few KB): the connection is given up.
 MAX_FRAME_BYTES = 1 << 20
@@ -50,14 +50,15 @@ READY = _command(b"READY", _property(b"Socket-Type", b"DEALER") + _property(b"Id
 
 class Connection:
     """One connection to a ZMTP ROUTER at ``endpoint`` (checked: endpoints.check_endpoint), made by
-    ``deadline`` (time.monotonic) or TimeoutError;
-    a refused connection is tried again every RECONNECT_S until then, as a DEALER reconnects."""
+    ``deadline`` (time.monotonic) or TimeoutError; a refused connection is tried again every RECONNECT_S
+    until then, as a DEALER reconnects."""
 
     def __init__(self, endpoint: str, deadline: float) -> None:
         host, port = host_port(endpoint)
         # An ASCII host as bytes: a str is encoded with the IDNA codec, whose import is 3 ms of a command.
         address = (host.encode() if host.isascii() else host, port)
         self._buffer = bytearray()
+        self._frames: list[bytes] = []  # of a message not yet whole (a deadline may fall between its frames)
         while True:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
@@ -93,7 +94,7 @@ class Connection:
 
     def receive(self, deadline: float) -> list[bytes]:
         """The next whole message, or TimeoutError at ``deadline``; PINGs are answered meanwhile."""
-        frames: list[bytes] = []
+        frames = self._frames
         while True:
             flags, body = self._read_frame(deadline)
             if flags & COMMAND:
@@ -105,6 +106,7 @@ class Connection:
                 continue
             frames.append(body)
             if not flags & MORE:
+                self._frames = []
                 return frames
 
     def close(self) -> None:
@@ -113,13 +115,28 @@ class Connection:
     # --- bytes in -------------------------------------------------------------------------
 
     def _read_frame(self, deadline: float) -> tuple[int, bytes]:
-        flags = self._read(1, deadline)[0]
-        size = struct.unpack(">Q", self._read(8, deadline))[0] if flags & LONG else self._read(1, deadline)[0]
+        """The next frame, taken from the buffer only once it is whole: a deadline that falls in the middle
+        of one leaves it to the next call."""
+        self._fill(2, deadline)  # the flags and a short frame's size (or a long one's first size byte)
+        flags = self._buffer[0]
+        head = 9 if flags & LONG else 2
+        self._fill(head, deadline)
+        size = struct.unpack_from(">Q", self._buffer, 1)[0] if flags & LONG else self._buffer[1]
         if size > MAX_FRAME_BYTES:
             raise ZmtpError(f"a frame of {size} bytes")
-        return flags, self._read(size, deadline)
+        self._fill(head + size, deadline)
+        body = bytes(self._buffer[head:head + size])
+        del self._buffer[:head + size]
+        return flags, body
 
     def _read(self, count: int, deadline: float) -> bytes:
+        self._fill(count, deadline)
+        data = bytes(self._buffer[:count])
+        del self._buffer[:count]
+        return data
+
+    def _fill(self, count: int, deadline: float) -> None:
+        """At least ``count`` bytes in the buffer, or TimeoutError at ``deadline``."""
         while len(self._buffer) < count:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
@@ -129,9 +146,6 @@ class Connection:
             if not chunk:
                 raise ConnectionResetError("the member closed the connection")
             self._buffer += chunk
-        data = bytes(self._buffer[:count])
-        del self._buffer[:count]
-        return data
 
 
 def _name(command: bytes) -> str:
