@@ -98,10 +98,9 @@ def _receive(link: _Link, deadline: float) -> Reply:
     """The next reply; frames that are not one are passed over."""
     while True:
         try:
-            reply = decode_reply(link.receive(deadline))
+            return decode_reply(link.receive(deadline))
         except ProtocolError:
             continue
-        return reply
 
 
 def _broken(endpoint: str, timeout_s: float, keys: ClientKeys | None, error: OSError) -> Unreachable:
