@@ -34,14 +34,10 @@ class McapFile:
         self._chunk_messages = 0
         self._chunk_start = 0
         self._chunk_end = 0
-        self._heads: list[bytes] = []  # the schema and channel records, for the summary
-        self._schemas = 0
-        self._channels = 0
-        self._chunk_indexes: list = []
+        self._schemas: list[bytes] = []  # their records, for the summary
+        self._channels: list[bytes] = []
+        self._chunk_indexes: list = []  # the file's times and message count are its chunks'
         self._counts: dict[int, int] = {}  # messages per channel
-        self._messages = 0
-        self._start = 0
-        self._end = 0
         stream.write(MAGIC)
         Header(profile, library).write(self._builder)
         stream.write(self._builder.end())
@@ -52,30 +48,22 @@ class McapFile:
         from mcap.records import Channel, Schema
 
         Schema(id=schema_id, name=schema_name, encoding="jsonschema", data=schema).write(self._builder)
+        self._schemas.append(self._builder.end())
         Channel(id=channel_id, topic=topic, message_encoding="json", schema_id=schema_id,
                 metadata={}).write(self._builder)
-        records = self._builder.end()
-        self._heads.append(records)
-        self._schemas += 1
-        self._channels += 1
+        self._channels.append(self._builder.end())
+        records = self._schemas[-1] + self._channels[-1]
         self._chunk += records
         return records
 
     def add(self, record: bytes, channel: int, log_time: int) -> None:
         """One whole message record of ``channel`` logged at ``log_time``."""
-        if self._messages == 0:
-            self._start = self._end = log_time
-        elif log_time < self._start:
-            self._start = log_time
-        elif log_time > self._end:
-            self._end = log_time
         if self._chunk_messages == 0:
             self._chunk_start = self._chunk_end = log_time
         elif log_time < self._chunk_start:
             self._chunk_start = log_time
         elif log_time > self._chunk_end:
             self._chunk_end = log_time
-        self._messages += 1
         self._chunk_messages += 1
         self._counts[channel] = self._counts.get(channel, 0) + 1
         self._chunk += record
@@ -119,14 +107,14 @@ class McapFile:
         DataEnd(0).write(builder)
         self._stream.write(builder.end())
         summary_start = self._stream.tell()
-        groups: list[tuple[int, bytes]] = [
-            (Opcode.SCHEMA, b"".join(head[:_schema_length(head)] for head in self._heads)),
-            (Opcode.CHANNEL, b"".join(head[_schema_length(head):] for head in self._heads)),
-        ]
-        Statistics(attachment_count=0, channel_count=self._channels, channel_message_counts=self._counts,
-                   chunk_count=len(self._chunk_indexes), message_count=self._messages, metadata_count=0,
-                   message_start_time=self._start, message_end_time=self._end,
-                   schema_count=self._schemas).write(builder)
+        groups: list[tuple[int, bytes]] = [(Opcode.SCHEMA, b"".join(self._schemas)),
+                                           (Opcode.CHANNEL, b"".join(self._channels))]
+        chunks = self._chunk_indexes
+        Statistics(attachment_count=0, channel_count=len(self._channels), channel_message_counts=self._counts,
+                   chunk_count=len(chunks), message_count=sum(self._counts.values()), metadata_count=0,
+                   message_start_time=min((c.message_start_time for c in chunks), default=0),
+                   message_end_time=max((c.message_end_time for c in chunks), default=0),
+                   schema_count=len(self._schemas)).write(builder)
         groups.append((Opcode.STATISTICS, builder.end()))
         for index in self._chunk_indexes:
             index.write(builder)
@@ -145,8 +133,3 @@ class McapFile:
         self._stream.write(builder.end())
         self._stream.write(MAGIC)
 
-
-def _schema_length(records: bytes) -> int:
-    """The length of the Schema record that opens a (schema, channel) pair of records."""
-    (length,) = struct.unpack_from("<Q", records, 1)
-    return 1 + 8 + length
