@@ -41,8 +41,9 @@ def test_metrics_and_json_logs_of_a_real_member(tmp_path: Path) -> None:
         assert metrics["leader_elect_member_id" + one] == 3 and metrics["leader_elect_is_leader" + one] == 1
         assert metrics["leader_elect_stable" + one] == 1 and metrics["leader_elect_neighbours" + one] == 1
         assert metrics["leader_elect_relay" + one] == 0
-        # Stable needs a full readout window of ticks behind it, so at least that many have run.
-        assert metrics["leader_elect_ticks_total"] >= FAST_SETTINGS["window"]
+        # Stable needs its rounds behind it (from rules 6, min(window, staleness_ticks): news is believed no longer,
+        # core/news.py ``_rounds_before_stable``), so at least that many have run.
+        assert metrics["leader_elect_ticks_total"] >= min(FAST_SETTINGS["window"], FAST_SETTINGS["staleness_ticks"])
         assert metrics["leader_elect_messages_in_total"] > 0
         assert 0 <= metrics["leader_elect_tick_lag_seconds"] < 5
         send_and_count(first, [[TAG, b"NOPE", b"{}"]] * 3)
