@@ -95,22 +95,29 @@ def test_a_slow_stopping_command_is_gone_before_the_next_leader_starts_its_own(t
         cluster.wait_for_leader(3, timeout=90)
         children.wait_for(3)
         if change == "lower-joins":
-            cluster.add(2, [seven])
-            successor = 2
+            successor = cluster.add(2, [seven])
         elif change == "step-down":
             client.request(three.endpoint, StepDownRequest(30.0), 5.0)
-            successor = 5
+            successor = five
         else:
             client.request(three.endpoint, SetIdRequest(9), 5.0)
-            successor = 5
-        children.wait_for(successor, timeout=60)
+            successor = five
+        children.wait_for(successor.member_id, timeout=60)
         children.watch(0.5)
         assert children.most == 1
         _tokens_grow(children)
         gaps = children.gaps()
         assert gaps and gaps[0] > 0
-        waited = [r for member in cluster.members for r in member.log_records() if r["event"] == "claim-waiting"]
-        assert waited, "the successor never waited for the old command"
+        # The gate is what kept them apart if the successor read itself the stable leader before the old
+        # command ended (logged before its release is made, so its claim was still believed then); under load
+        # the successor may get there only after the release, with nothing left to wait for.
+        records = successor.log_records()
+        ready = [r["ts"] for r in records if r["event"] == "leader-changed"
+                 and r["leader"] == successor.member_id and r["state"] == "stable"]
+        ended = [r["ts"] for r in three.log_records() if r["event"] == "job-ended"]
+        assert ready and ended
+        if min(ready) < min(ended):
+            assert any(r["event"] == "claim-waiting" for r in records), "the successor never waited for the old command"
     print(change, "live commands over time (s, owners):", children.timeline, "gaps", gaps)
 
 

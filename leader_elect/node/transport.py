@@ -43,10 +43,12 @@ RECONNECT_IVL_MS = 100
 LINK_EVENTS = zmq.EVENT_HANDSHAKE_SUCCEEDED | zmq.EVENT_DISCONNECTED
 
 #: A connection to our ROUTER whose handshake just succeeded (a control client, or a neighbour dialling again)
-#: ends a rest: its request follows the handshake at once, and waiting up to ACCEPT_WAIT_MS for it answers a
-#: control request now rather than at the next round (up to a rest later). Peer messages never wake a rest.
+#: ends a rest: for ACCEPT_WINDOW_S after it any message wakes the member, so a request made on a new
+#: connection is answered when it arrives rather than at the next round (up to a rest later), also from a
+#: client that the machine's load delays between its handshake and its request. Outside that window peer
+#: messages never wake a rest.
 ACCEPT_EVENTS = zmq.EVENT_HANDSHAKE_SUCCEEDED
-ACCEPT_WAIT_MS = 5
+ACCEPT_WINDOW_S = 1.0
 
 #: zmq's flags as plain ints: combined as enums (``zmq.SNDMORE | flags``, ``get(EVENTS) & POLLIN``) each
 #: costs an enum construction, several per message on a member's hottest path (profiled).
@@ -98,6 +100,7 @@ class Transport:
         self.links_up: set[str] = set()
         self.lost: list[str] = []  # links lost since take_lost
         self.dialled_at: dict[str, float] = {}
+        self.accepting_until = 0.0  # monotonic: until then any message ends a wait (ACCEPT_WINDOW_S)
         self.unkeyed: set[str] = set()
         self.poller = zmq.Poller()
         self.poller.register(self.router, zmq.POLLIN)
@@ -118,20 +121,20 @@ class Transport:
         tick instead of one per message (the poll was most of an idle member's CPU, measured
         with py-spy). It does wake for a link that comes or goes (the monitors, quiet otherwise):
         a lost link ends a rest at once (the daemon's loop), instead of up to a rest later; and
-        for a connection to the ROUTER, whose first message (a control request) it then waits for
-        up to ACCEPT_WAIT_MS, so that a request made on a new connection, as every command makes
-        it, is answered at once. One kept open (``watch``, a client's own socket) waits at most a
-        tick (a rest, while the member rests).
+        for a connection to the ROUTER, after which it wakes for any message for ACCEPT_WINDOW_S,
+        so that a request made on a new connection, as every command makes it, is answered when
+        it arrives. One kept open (``watch``, a client's own socket) waits at most a tick (a
+        rest, while the member rests).
         """
         due = self.faults.next_due()
         wake = until if due is None else min(until, due)
-        pause = wake - time.monotonic()
+        now = time.monotonic()
+        pause = wake - now
         if pause > 0:
             # Whole milliseconds, rounded up: a tick up to 1 ms late (the next is still due on time,
             # the loop counts from when it was due), rather than a second wake-up to sleep the rest.
-            if self.router_monitor in dict(self.link_poller.poll(math.ceil(pause * 1000))) and \
-                    self._router_events() and not self.router.get(_EVENTS) & _POLLIN:
-                self.router.poll(ACCEPT_WAIT_MS)
+            poller = self.poller if now < self.accepting_until else self.link_poller
+            poller.poll(math.ceil(pause * 1000))
         ready = dict(self.poller.poll(0))
         for socket in ready:
             if socket in self.monitored:
@@ -142,16 +145,15 @@ class Transport:
                 self.guard.handle(socket)
         return self.router in ready
 
-    def _router_events(self) -> bool:
-        """Take the ROUTER monitor's events, a failed handshake to the guard; True if a connection's succeeded."""
-        accepted = False
+    def _router_events(self) -> None:
+        """Take the ROUTER monitor's events: a connection accepted opens the accept window, a failed
+        handshake goes to the guard."""
         while self.router_monitor.get(_EVENTS) & _POLLIN:
             event = recv_event(self.router_monitor)
             if event.event == zmq.EVENT_HANDSHAKE_SUCCEEDED:
-                accepted = True
+                self.accepting_until = time.monotonic() + ACCEPT_WINDOW_S
             else:
                 self.guard.router_event(event)
-        return accepted
 
     def _link_events(self, monitor: zmq.Socket) -> None:
         endpoint = self.monitored[monitor]
