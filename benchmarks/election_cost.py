@@ -7,15 +7,19 @@ election ranks the members differently (election j: member i has ID 1 + (i + j) 
 has settled (and rests, as an idle cluster does), it prints the bytes of one ESTIMATES frame and the CPU
 time (process time) per member per round, awake and at rest; asserts nothing. Idle CPU of real processes:
 ``python benchmarks/idle_cpu.py --elections K``. ``--expect``: each row again with every member run with
-``--expect 4`` (its membership digest in every frame, core/membership.py).
+``--expect 4`` (its membership digest in every frame, core/membership.py). ``--record``: every election
+records as a daemon's does (a RecordingSink to MCAP files and their journals in a temporary directory,
+flushed each round), so the rows are what a resting round costs a recording member, sockets apart.
 
-    python benchmarks/election_cost.py [--elections 1 10 100] [--rounds 300] [--expect]
+    python benchmarks/election_cost.py [--elections 1 10 100] [--rounds 300] [--expect] [--record]
 """
 
 from __future__ import annotations
 
 import argparse
+import tempfile
 import time
+from pathlib import Path
 
 from leader_elect.core.config import MemberConfig
 from leader_elect.core.driver import Driver
@@ -24,21 +28,30 @@ from leader_elect.core.inputs import Start, Tick
 from leader_elect.core.member import Member
 from leader_elect.core.membership import Membership
 from leader_elect.core.protocol import Estimates, decode, encode_sends
+from leader_elect.record.sink import RecordingSink
+from leader_elect.record.writer import Recorder
 
 MEMBERS = 4
 
 
-def build(count: int, expect: bool = False) -> dict[str, Elections]:
+def build(count: int, expect: bool = False, directory: Path | None = None) -> dict[str, Elections]:
+    """``directory``: every election records there, as the daemon's do."""
     endpoints = [f"tcp://10.0.0.{i + 1}:7700" for i in range(MEMBERS)]
     nodes = {}
     for i, endpoint in enumerate(endpoints):
         first = MemberConfig(1 + i, endpoint, expect=MEMBERS if expect else None)
         node = nodes[endpoint] = Elections(endpoint, Membership.of(first) if expect else None)
         for j in range(count):
+            name = "default" if j == 0 else f"election-{j}"
             config = MemberConfig(1 + (i + j) % MEMBERS, endpoint, expect=first.expect)
-            node.add("default" if j == 0 else f"election-{j}",
-                     Driver(Member(config, tuple(e for e in endpoints if e != endpoint))), start=False)
+            member = Member(config, tuple(e for e in endpoints if e != endpoint))
+            node.add(name, Driver(member) if directory is None else Driver(member, _sink(directory, f"{i}-{name}")),
+                     start=False)
     return nodes
+
+
+def _sink(directory: Path, name: str) -> RecordingSink:
+    return RecordingSink(lambda extra: Recorder(directory, name, "bench", {"election": name, **extra}), print)
 
 
 def deliver(nodes: dict[str, Elections], sender: str, step: WireStep, sizes: list[int]) -> None:
@@ -52,6 +65,9 @@ def deliver(nodes: dict[str, Elections], sender: str, step: WireStep, sizes: lis
 def round_of(nodes: dict[str, Elections], sizes: list[int]) -> None:
     for endpoint, node in nodes.items():
         deliver(nodes, endpoint, node.each(Tick(node.pace)), sizes)
+        for _, driver in node.drivers.items():
+            if isinstance(driver.sink, RecordingSink):
+                driver.sink.maybe_flush()  # as the daemon does after each round
 
 
 def settled(nodes: dict[str, Elections]) -> bool:
@@ -59,8 +75,14 @@ def settled(nodes: dict[str, Elections]) -> bool:
                for _, member in node.members())
 
 
-def measure(count: int, rounds: int, expect: bool = False) -> dict[str, float]:
-    nodes = build(count, expect)
+def measure(count: int, rounds: int, expect: bool = False, record: bool = False) -> dict[str, float]:
+    if record:
+        with tempfile.TemporaryDirectory() as directory:
+            return _measure(build(count, expect, Path(directory)), rounds)
+    return _measure(build(count, expect), rounds)
+
+
+def _measure(nodes: dict[str, Elections], rounds: int) -> dict[str, float]:
     sizes: list[int] = []
     for endpoint, node in nodes.items():
         deliver(nodes, endpoint, node.each(Start()), sizes)
@@ -78,6 +100,10 @@ def measure(count: int, rounds: int, expect: bool = False) -> dict[str, float]:
     leaders = {name: {m.readout.leader for node in nodes.values() for n, m in node.members() if n == name}
                for name, _ in next(iter(nodes.values())).members()}
     assert all(len(found) == 1 for found in leaders.values()), leaders  # every election agreed
+    for node in nodes.values():
+        for _, driver in node.drivers.items():
+            if isinstance(driver.sink, RecordingSink):
+                driver.sink.close()
     return {"bytes": sum(sizes) / len(sizes), "awake_us": awake_s / (awake_rounds * MEMBERS) * 1e6,
             "awake_rounds": awake_rounds, "rest_us": rest_s / (rounds * MEMBERS) * 1e6}
 
@@ -87,12 +113,14 @@ def main() -> None:
     parser.add_argument("--elections", type=int, nargs="+", default=[1, 10, 100])
     parser.add_argument("--rounds", type=int, default=300)
     parser.add_argument("--expect", action="store_true", help="each row again with --expect 4")
+    parser.add_argument("--record", action="store_true", help="every election records to MCAP files, flushed a round")
     args = parser.parse_args()
-    print(f"{MEMBERS} members, full mesh, in memory (encode, decode, merge included); per member per round")
+    print(f"{MEMBERS} members, full mesh, in memory (encode, decode, merge included"
+          f"{', recording on' if args.record else ''}); per member per round")
     print(f"{'elections':>9} {'bytes/ESTIMATES':>16} {'CPU awake':>12} {'rounds to rest':>15} {'CPU at rest':>12}")
     base = None
     for count, expect in ((c, e) for c in args.elections for e in ((False, True) if args.expect else (False,))):
-        row = measure(count, args.rounds, expect)
+        row = measure(count, args.rounds, expect, args.record)
         base = base or row
         label = f"{count}{' +expect' if expect else ''}"
         print(f"{label:>9} {row['bytes']:>16.0f} {row['awake_us']:>10.0f}us {row['awake_rounds']:>15} "
