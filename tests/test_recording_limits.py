@@ -219,3 +219,15 @@ def test_the_hand_written_tick_and_sent_records_are_the_encoder_s_bytes() -> Non
         sends = [("tcp://b:1", estimate), ("tcp://c\u00e9:1", estimate), ("tcp://b:1", Hello(3, "tcp://a:1", True)),
                  ("tcp://b:1", Advert(3, "tcp://a:1", 3, "x\u00e9"))]
         assert encoded_sent(2, sends) == [encode_record(record) for record in sent_records(2, sends)]
+
+
+def test_the_hand_written_input_records_are_the_encoder_s_bytes() -> None:
+    """The sink writes an input's /input item without the encoder (record/records.py, ``encoded_input``)."""
+    from leader_elect.core.inputs import LinkLost, Quorum, SetId, Start, Tick
+    from leader_elect.record.records import encoded_input
+    from leader_elect.record.writer import encode_record
+
+    for value in (Tick(), Tick(5), Tick(2**40), Start(), SetId(7), LinkLost("tcp://h\u00e9:1"), Quorum(3)):
+        details = value.details()
+        assert encoded_input(value.kind, details) == encode_record({"kind": value.kind, **(details or {})})
+    assert encoded_input("tick", {"elapsed": True}) == encode_record({"kind": "tick", "elapsed": True})

@@ -146,14 +146,13 @@ class Estimate(Message):
     #: estimate is never news of a candidate at its ID. Set only on a relay's estimates, as the claims are.
     relay: ClassVar[bool] = False
 
-    @classmethod
-    def of(cls, *values: Any) -> Estimate:
+    @staticmethod
+    def of(*values: Any) -> Estimate:
         """An ESTIMATE of values already checked (decoded, or a member's own), all eleven, in field order.
         The same object as ``Estimate(*values)``, made without the frozen dataclass's one setattr call
-        per field, which was a third of decoding one: members make one per neighbour per round."""
-        made = object.__new__(cls)
-        made.__dict__.update(zip(_ESTIMATE_FIELD_NAMES, values, strict=True))
-        return made
+        per field, which was a third of decoding one: members make one per neighbour per round. Its body
+        is generated from the fields (``_estimate_maker``): a store per field, twice as fast as a zip."""
+        return _make_estimate(*values)
 
     def fenced(self, generation: int, claims: tuple[Claim, ...]) -> Estimate:
         """This ESTIMATE carrying the claims section (itself when there is nothing to carry)."""
@@ -286,6 +285,21 @@ class Estimates(Message):
 
 _ESTIMATE_FIELD_NAMES = field_names(Estimate)
 
+
+def _estimate_maker() -> Any:
+    """``Estimate.of``'s body: ``made = new(Estimate)``, then one store into its instance dict per field, in
+    field order (generated from the fields, as dataclasses generate ``__init__``)."""
+    names = _ESTIMATE_FIELD_NAMES
+    assert all(name.isidentifier() for name in names)
+    stores = "; ".join(f"d[{name!r}] = {name}" for name in names)
+    source = f"def make({', '.join(names)}):\n    made = new(Estimate); d = made.__dict__; {stores}\n    return made\n"
+    scope: dict[str, Any] = {"new": object.__new__, "Estimate": Estimate}
+    exec(source, scope)  # noqa: S102 - the field names of our own dataclass
+    return scope["make"]
+
+
+_make_estimate = _estimate_maker()
+
 #: The messages of one election, as members speak them and recordings keep them, and the control messages.
 MESSAGE_TYPES: dict[bytes, type[Message]] = {
     cls.type: cls for cls in (Hello, Estimate, Advert, Bye, LeaderRequest, StatusRequest, SetIdRequest, StepDownRequest,
@@ -379,8 +393,8 @@ def member_messages(message: Message) -> list[tuple[str, Message]]:
 
 #: An ESTIMATE's fields as ``_ENCODER`` writes them (the same bytes: tested), without building a dict:
 #: a member records every estimate it receives this way (docs/RECORDING.md).
-_ESTIMATE_JSON = ('{"id":%d,"endpoint":%s,"tick":%d,"x":%s,"low":%s,"low_from":%d,"low_tick":%d,"low_hops":%d,'
-                  '"ceiling":%d,"ceiling_tick":%d,"ceiling_hops":%d}')
+_ESTIMATE_JSON = ('{"id":%d,"endpoint":%s,"tick":%d,"x":%r,"low":%s,"low_from":%d,"low_tick":%d,"low_hops":%d,'
+                  '"ceiling":%d,"ceiling_tick":%d,"ceiling_hops":%d}')  # x a float: its %r is float.__repr__
 _json_string = json.encoder.encode_basestring_ascii  # what _ENCODER writes a string with (ensure_ascii)
 
 
@@ -390,7 +404,7 @@ def json_body(message: Message) -> bytes:
     if type(message) is Estimate:
         m: Estimate = message  # type: ignore[assignment]
         low = "null" if m.low is None else float.__repr__(m.low)
-        text = _ESTIMATE_JSON % (m.id, _json_string(m.endpoint), m.tick, float.__repr__(m.x), low, m.low_from,
+        text = _ESTIMATE_JSON % (m.id, _json_string(m.endpoint), m.tick, m.x, low, m.low_from,
                                  m.low_tick, m.low_hops, m.ceiling, m.ceiling_tick, m.ceiling_hops)
         if m.generation or m.claims:  # the claims section, only when there is one (``Estimate.fenced``)
             claims = ",".join(["[%d,%d,%d,%d,%d]" % claim for claim in m.claims])  # noqa: UP031 - the faster
@@ -445,6 +459,21 @@ _NO_LOW = bytes(8)
 _LOW_AT = struct.calcsize("<QQdB")  # in ELECTION_FIELDS
 
 
+#: Endpoints and election names that passed their checks, by their bytes: a member's neighbours send the
+#: same ones every round, and decoding and checking them again was a fifth of decoding an ESTIMATES.
+#: Bounded (MAX_CHECKED_KEPT): emptied when full, as names come and go.
+_checked_endpoints: dict[bytes, str] = {}
+_checked_names: dict[bytes, str] = {}
+MAX_CHECKED_KEPT = 4096
+
+
+def _checked(kept: dict[bytes, str], raw: bytes, value: str) -> str:
+    if len(kept) >= MAX_CHECKED_KEPT:
+        kept.clear()
+    kept[raw] = value
+    return value
+
+
 def decode_estimates(frame: bytes) -> Estimates:
     """An ESTIMATES frame -> Estimates, or ProtocolError: each election's estimate with the same checks as
     every other message (``from_fields`` gives the reason of a refusal), sections of kinds this release
@@ -461,11 +490,14 @@ def decode_estimates(frame: bytes) -> Estimates:
     at = _ENDPOINT_AT + length
     if at > len(frame) or length > 4 * MAX_ENDPOINT_CHARS:
         raise ProtocolError("size", f"an endpoint of {length} bytes in an ESTIMATES of {len(frame)}")
-    try:
-        endpoint = frame[_ENDPOINT_AT:at].decode("utf-8")
-    except UnicodeDecodeError as error:
-        raise ProtocolError("endpoint", str(error)[:80]) from None
-    check_endpoint(endpoint)
+    raw = frame[_ENDPOINT_AT:at]
+    endpoint = _checked_endpoints.get(raw)
+    if endpoint is None:
+        try:
+            endpoint = raw.decode("utf-8")
+        except UnicodeDecodeError as error:
+            raise ProtocolError("endpoint", str(error)[:80]) from None
+        _checked(_checked_endpoints, raw, check_endpoint(endpoint))
     elections: list[tuple[str, Estimate]] = []
     members = None
     end = len(frame)
@@ -511,10 +543,13 @@ def _election(payload: bytes, endpoint: str) -> tuple[str, Estimate]:
     if not payload or len(payload) < NAME_LENGTH.size + payload[0] + ELECTION_FIELDS.size:
         raise ProtocolError("section", f"an ELECTION section of {len(payload)} bytes")
     name_end = NAME_LENGTH.size + payload[0]
-    try:
-        name = check_election(payload[NAME_LENGTH.size:name_end].decode("utf-8"))
-    except UnicodeDecodeError as error:
-        raise ProtocolError("election", str(error)[:80]) from None
+    raw = payload[NAME_LENGTH.size:name_end]
+    name = _checked_names.get(raw)
+    if name is None:
+        try:
+            name = _checked(_checked_names, raw, check_election(raw.decode("utf-8")))
+        except UnicodeDecodeError as error:
+            raise ProtocolError("election", str(error)[:80]) from None
     id_, tick, x, has_low, low, low_from, low_tick, low_hops, ceiling, ceiling_tick, ceiling_hops, flags, \
         generation, count = ELECTION_FIELDS.unpack_from(payload, name_end)
     claims_at = name_end + ELECTION_FIELDS.size

@@ -105,16 +105,19 @@ class Transport:
         self.poller = zmq.Poller()
         self.poller.register(self.router, zmq.POLLIN)
         self.poller.register(self.router_monitor, zmq.POLLIN)
-        self.link_poller = zmq.Poller()  # the monitors only: what ``wait`` wakes for
+        # What ``wait`` sleeps on outside an accept window: the monitors and the guard's sockets (a handshake
+        # waits for its ZAP reply), all quiet unless a connection comes or goes.
+        self.link_poller = zmq.Poller()
         self.link_poller.register(self.router_monitor, zmq.POLLIN)
         for socket in guard.sockets():
             self.poller.register(socket, zmq.POLLIN)
+            self.link_poller.register(socket, zmq.POLLIN)
 
     # --- in -------------------------------------------------------------------------
 
     def wait(self, until: float) -> bool:
         """Sleep until ``until`` (monotonic), then take what arrived; serve the guard's sockets; True if
-        the ROUTER has input.
+        the ROUTER may have input (``drain`` looks).
 
         It does not wake for each message: the member reads its neighbours' estimates only at
         its tick, so waking once a tick and taking everything that arrived costs one poll per
@@ -124,18 +127,25 @@ class Transport:
         for a connection to the ROUTER, after which it wakes for any message for ACCEPT_WINDOW_S,
         so that a request made on a new connection, as every command makes it, is answered when
         it arrives. One kept open (``watch``, a client's own socket) waits at most a tick (a
-        rest, while the member rests).
+        rest, while the member rests). One poll a round: what the sleep's poll reports is what is
+        served (a second poll of every socket after it was a quarter of a resting round's syscalls).
         """
         due = self.faults.next_due()
         wake = until if due is None else min(until, due)
         now = time.monotonic()
         pause = wake - now
-        if pause > 0:
+        if pause > 0 and now >= self.accepting_until:
             # Whole milliseconds, rounded up: a tick up to 1 ms late (the next is still due on time,
             # the loop counts from when it was due), rather than a second wake-up to sleep the rest.
-            poller = self.poller if now < self.accepting_until else self.link_poller
-            poller.poll(math.ceil(pause * 1000))
-        ready = dict(self.poller.poll(0))
+            ready = dict(self.link_poller.poll(math.ceil(pause * 1000)))
+            self._serve(ready)
+            return True  # the ROUTER was not polled: drain looks
+        ready = dict(self.poller.poll(math.ceil(pause * 1000) if pause > 0 else 0))
+        self._serve(ready)
+        return self.router in ready
+
+    def _serve(self, ready: dict[zmq.Socket, int]) -> None:
+        """The monitors' and the guard's sockets that a poll found ready."""
         for socket in ready:
             if socket in self.monitored:
                 self._link_events(socket)
@@ -143,7 +153,6 @@ class Transport:
                 self._router_events()
             elif socket is not self.router:
                 self.guard.handle(socket)
-        return self.router in ready
 
     def _router_events(self) -> None:
         """Take the ROUTER monitor's events: a connection accepted opens the accept window, a failed

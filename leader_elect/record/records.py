@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from typing import Any
 
-from ..core.inputs import INPUT_KINDS
+from ..core.inputs import INPUT_KINDS, Tick
 from ..core.outputs import MemberEvent, Readout, TickRecord
 from ..core.protocol import Claim, Estimate, Message, json_body
 
@@ -60,6 +60,32 @@ SCHEMAS: dict[str, dict[str, Any]] = {
 CHANNELS = tuple(SCHEMAS)
 
 
+#: Built once (``json.dumps`` with options builds an encoder per call, on every record).
+_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
+_string = json.encoder.encode_basestring_ascii  # how it writes a string
+
+
+def encode_record(record: dict[str, Any]) -> bytes:
+    """A record as the channels hold it: compact JSON, no NaN (floats round-trip exactly)."""
+    return _ENCODER.encode(record).encode()
+
+
+# --- /input ---------------------------------------------------------------------------------
+
+_TICK_INPUT = b'{"kind":%s,"elapsed":%%d}' % _string(Tick.kind).encode()
+
+
+def encoded_input(kind: str, details: dict[str, Any] | None) -> bytes:
+    """An input other than a received message as an /input record holds it: ``{"kind": kind, **details}``
+    as the writer encodes it, the same bytes (tested); a tick's (every round of every election) written
+    by hand."""
+    if details is None:
+        return b'{"kind":%s}' % _string(kind).encode()
+    if kind == Tick.kind and len(details) == 1 and type(elapsed := details.get("elapsed")) is int:
+        return _TICK_INPUT % elapsed
+    return encode_record({"kind": kind, **details})
+
+
 # --- /tick ---------------------------------------------------------------------------------
 
 def tick_record(seq: int, tick: TickRecord, readout: Readout) -> dict[str, Any]:
@@ -72,33 +98,20 @@ def tick_record(seq: int, tick: TickRecord, readout: Readout) -> dict[str, Any]:
     return record
 
 
-#: Built once (``json.dumps`` with options builds an encoder per call, on every record).
-_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
-_string = json.encoder.encode_basestring_ascii  # how it writes a string
-
-
-def encode_record(record: dict[str, Any]) -> bytes:
-    """A record as the channels hold it: compact JSON, no NaN (floats round-trip exactly)."""
-    return _ENCODER.encode(record).encode()
-
-
-def _number(value: Any) -> str:
-    return float.__repr__(value) if type(value) is float else _ENCODER.encode(value)
-
-
-_TICK_JSON = ('{"input_seq":%d,"tick":%d,"x_before":%s,"x_after":%s,"M":%s,"mu":%s,"k":%s,"h":%s,'
+#: The law's numbers are floats and ints, whose ``%r`` is what the encoder writes (``float.__repr__``, ``int``'s
+#: digits), in one formatting call instead of a call per number.
+_TICK_JSON = ('{"input_seq":%d,"tick":%d,"x_before":%r,"x_after":%r,"M":%r,"mu":%r,"k":%r,"h":%r,'
               '"neighbours":[%s],"leader":%s,"state":%s%s}')
 
 
 def encoded_tick(seq: int, tick: TickRecord, readout: Readout) -> bytes:
     """``tick_record`` as the writer encodes it, the same bytes (tested), without building the dict: a
     member writes one every round of every election."""
-    neighbours = ",".join(["[%s,%s]" % (_string(e), _number(x)) for e, x in tick.neighbours])  # noqa: UP031
+    neighbours = ",".join(["[%s,%r]" % (_string(e), x) for e, x in tick.neighbours])  # noqa: UP031
     leader = "null" if readout.leader is None else "%d" % readout.leader  # noqa: UP031
     return (_TICK_JSON % (
-                seq, tick.tick, _number(tick.x_before), _number(tick.x_after), _number(tick.M), _number(tick.mu),
-                _number(tick.k), _number(tick.h), neighbours, leader, _string(readout.state),
-                ',"claim":true' if readout.is_leader else "")).encode()
+                seq, tick.tick, tick.x_before, tick.x_after, tick.M, tick.mu, tick.k, tick.h, neighbours, leader,
+                _string(readout.state), ',"claim":true' if readout.is_leader else "")).encode()
 
 
 def recorded_tick(record: dict[str, Any]) -> TickRecord:

@@ -24,7 +24,7 @@ from typing import Any
 
 from ..core.outputs import Step
 from ..core.protocol import Message, json_body
-from .records import control_record, encoded_sent, encoded_tick, event_record, reject_record
+from .records import control_record, encoded_input, encoded_sent, encoded_tick, event_record, reject_record
 from .writer import MAX_RAW_BYTES, Recorder, b64, encode_record
 
 RETRY_S = 5.0
@@ -102,7 +102,7 @@ class RecordingSink:
 
     def input(self, seq: int, kind: str, details: dict[str, Any] | None = None) -> None:
         """Any input but a received message: it ends the batch, which is written with it."""
-        self._add_input(seq, encode_record({"kind": kind, **(details or {})}))
+        self._add_input(seq, encoded_input(kind, details))
         self._write_batch()
 
     def received(self, seq: int, message: Message, sender: bytes) -> None:
