@@ -1,5 +1,5 @@
-"""The command line is declared once (cli/commands.py): argparse, which runs every command, and typer,
-which prints help and errors, read the same table and parse every command alike; what argparse does
+"""The command line is declared once (cli/commands.py): the reader that runs every command (cli/parse.py) and
+typer, which prints help and errors, read the same table and parse every command alike; what the reader does
 not fully understand goes to typer; no command loads typer to run."""
 
 from __future__ import annotations
@@ -55,10 +55,10 @@ def with_dashes(command: Command, argv: list[str]) -> list[str]:
 
 @pytest.mark.parametrize("command", COMMANDS, ids=lambda c: " ".join(c.words))
 @pytest.mark.parametrize("build", [required_only, every_option], ids=["defaults", "every-option"])
-def test_argparse_and_typer_parse_every_command_alike(command: Command, build) -> None:  # noqa: ANN001
+def test_the_reader_and_typer_parse_every_command_alike(command: Command, build) -> None:  # noqa: ANN001
     argv = with_dashes(command, build(command))
     ours = parse.values(command, argv)
-    assert ours is not None, f"argparse refused {argv}"
+    assert ours is not None, f"the reader refused {argv}"
     assert ours == typer_values(command, argv)
     assert set(ours) - {"command"} == {option.name for option in command.options}
 
@@ -74,10 +74,10 @@ def test_the_equals_form_and_repeated_options_parse_alike() -> None:
                                   ["leader"], ["leader", "--conn", "tcp://127.0.0.1:1"], ["tune", "--members", "3"],
                                   ["explore", "--seeds", "0"], ["run", "--id", "3", "stray", "--", "x"],
                                   ["status", "--connect", "tcp://h:1", "--json=1"], ["set-id", "--help"]])
-def test_what_argparse_does_not_fully_understand_goes_to_typer(argv: list[str],
+def test_what_the_reader_does_not_fully_understand_goes_to_typer(argv: list[str],
                                                                monkeypatch: pytest.MonkeyPatch) -> None:
     def ran(self: Command, values: dict) -> None:
-        raise AssertionError(f"argparse ran {self.words} {values}, which typer should have refused")
+        raise AssertionError(f"the reader ran {self.words} {values}, which typer should have refused")
 
     monkeypatch.setattr(Command, "call", ran)
     assert parse.run(argv) is False

@@ -1,5 +1,5 @@
 """The ``leader-elect`` command line: a thin edge over the core. Every command and option is declared
-once (``commands``); argparse runs them (``parse``) and typer, loaded only for ``--help`` and bad
+once (``commands``); a reader of its own runs them (``parse``) and typer, loaded only for ``--help`` and bad
 input, explains them (``app``); each command group's body is a module of its own that imports what it
 needs when it runs, so a control command does not load the simulator.
 """

@@ -1,5 +1,5 @@
 """The typer application, built from the one table (``commands``): it prints ``--help`` and the errors
-of bad input, which the argparse path (``parse``) leaves to it, and runs the same bodies."""
+of bad input, which the command path (``parse``) leaves to it, and runs the same bodies."""
 
 from __future__ import annotations
 
@@ -34,7 +34,7 @@ def _parameter(option: Opt, env: bool) -> inspect.Parameter:
     """``option`` as typer reads a parameter: its annotation says the type, its default the declaration."""
     kind: Any = option.value_type
     annotation = list[kind] if option.many else (kind | None if option.may_be_none else kind)
-    default = [] if option.many else option.default
+    default = [] if option.many else option.default_value
     declared = typer.Argument(default, help=option.help) if option.flag is None else \
         typer.Option(default, option.flag, help=option.help, min=option.minimum,
                      envvar=option.env_name if env else None)

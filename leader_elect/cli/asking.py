@@ -7,9 +7,12 @@ from __future__ import annotations
 import json
 import sys
 import time
-from pathlib import Path
 
 from .common import client_keys, control_request, emit, fail, leader_line, say
+
+TYPE_CHECKING = False  # typing's, without loading typing: a command's start (docs/OPERATIONS.md, "Commands")
+if TYPE_CHECKING:
+    from pathlib import Path
 
 WAIT_POLL_S = 0.1
 WAIT_TIMEOUT_S = 30.0

@@ -3,8 +3,6 @@ called, their types, defaults and help, and which typer-free function runs each.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from ..core import defaults
 from .spec import REQUIRED, Command, Opt
 
@@ -17,7 +15,7 @@ KEY_NAME = Opt("key_name", "--key-name", "str", None, "Which client key in --key
 CLIENT = (CONNECT, KEYS, KEY_NAME)
 ELECTION = Opt("election", "--election", "str", "default", "The election to ask about (a member may take part in "
                "several: `status` lists them).")
-LOG_DIR = Opt("log_dir", "--log-dir", "Path", Path("logs"), "Folder for the run's member configs and logs.")
+LOG_DIR = Opt("log_dir", "--log-dir", "Path", "logs", "Folder for the run's member configs and logs.")
 
 CONTROL = (
     Command(("leader",), "asking:leader", "Print the leader as the member at ENDPOINT sees it.", (
@@ -85,7 +83,7 @@ MEMBER_OPTIONS = (
     Opt("rest_ms", "--rest-ms", "float", None, "At rest (nothing moving, leader stable) run a round only this "
         f"often (default {defaults.REST_TICKS} ticks, shorter when --detect-ms is short; 0: never rest)."),
     Opt("config", "--config", "Path", None, "Member config TOML (services/member.example.toml)."),
-    Opt("log_dir", "--log-dir", "Path", Path("logs"), "Record to LOG_DIR/RUN_ID/NAME.NNNN.mcap."),
+    Opt("log_dir", "--log-dir", "Path", "logs", "Record to LOG_DIR/RUN_ID/NAME.NNNN.mcap."),
     Opt("state_dir", "--state-dir", "Path", None, "Keep the highest fencing generation heard of here, across "
         "restarts (default: LOG_DIR/state for `run`, none for `member`)."),
     Opt("no_record", "--no-record", "bool", False, "Do not record (recording is on by default)."),

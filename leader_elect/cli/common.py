@@ -11,12 +11,12 @@ from __future__ import annotations
 import json
 import sys
 import warnings
-from pathlib import Path
 
 from ..core.errors import ScenarioError
 
 TYPE_CHECKING = False  # typing's, without loading typing: a command's start (docs/OPERATIONS.md, "Commands")
 if TYPE_CHECKING:  # the scenario module loads numpy: only the commands that read a spec import it
+    from pathlib import Path
     from typing import Any, NoReturn
 
     from ..core.scenario import Scenario

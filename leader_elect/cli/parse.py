@@ -1,14 +1,17 @@
-"""Every command runs from here, parsed by argparse off the one table (``commands``), without loading
-typer: typer alone costs several times a control command's whole run (benchmarks/control_commands.py),
-and a restarted member is away for all of its start-up.
+"""Every command runs from here, parsed off the one table (``commands``) by a reader of its own, without
+loading typer or argparse: typer alone costs several times a control command's whole run, and argparse
+(with the gettext, locale, shutil and re it loads, and the parser it builds) was a third of what a command
+added to the interpreter's start (benchmarks/control_commands.py); a restarted member is away for all of
+its start-up.
 
-Anything this path does not fully understand (``--help``, no command, an unknown option, a missing or
-bad value) it leaves to typer (``app``), which prints its usual help or error from the same table.
+It reads what argparse would of this table (``--flag VALUE``, ``--flag=VALUE``, flags, repeated options,
+positional arguments anywhere), and anything it does not fully understand (``--help``, no command, an
+unknown or abbreviated option, a missing or bad value, a value that looks like an option, ``--`` but for
+`run`'s command) it leaves to typer (``app``), which prints its usual help or error from the same table.
 """
 
 from __future__ import annotations
 
-import argparse
 import os
 
 from .commands import find
@@ -17,15 +20,6 @@ from .spec import REQUIRED, Command, Opt
 TYPE_CHECKING = False  # typing's, without loading typing: a command's start (docs/OPERATIONS.md, "Commands")
 if TYPE_CHECKING:
     from typing import Any
-
-
-class _NotOurs(Exception):
-    """The arguments are not ones this path handles: typer will say what is wrong."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # type: ignore[override]
-        raise _NotOurs(message)  # never print or exit here
 
 
 def _converter(option: Opt):  # noqa: ANN202
@@ -45,20 +39,47 @@ def _converter(option: Opt):  # noqa: ANN202
 _UNSET: Any = object()
 
 
-def _add(parser: argparse.ArgumentParser, option: Opt, unset: bool) -> None:
-    """``option`` as argparse reads it; with ``unset``, its default is _UNSET so the environment can fill it."""
-    convert = _converter(option)
-    default = _UNSET if unset else ([] if option.many else option.default)
-    if option.flag is None:
-        parser.add_argument(option.name, type=convert)
-    elif option.kind == "bool":
-        parser.add_argument(option.flag, dest=option.name, action="store_true", default=default)
-    elif option.many:  # argparse appends to a list default: start from None and fill in after
-        parser.add_argument(option.flag, dest=option.name, type=convert, action="append", default=None)
-    elif option.default is REQUIRED:
-        parser.add_argument(option.flag, dest=option.name, type=convert, required=True)
-    else:
-        parser.add_argument(option.flag, dest=option.name, type=convert, default=default)
+def _read(command: Command, argv: list[str]) -> dict[str, Any] | None:
+    """``command``'s options and positional arguments in ``argv``, converted, as argparse reads them with no
+    abbreviations: every option's name, an option not given holding _UNSET (``env`` commands: the
+    environment may fill it), its default, or None when repeatable; None for anything not fully understood.
+    ValueError for a value that does not convert."""
+    flags = {option.flag: option for option in command.options if option.flag is not None}
+    positionals = [option for option in command.options if option.flag is None]
+    parsed = {option.name: None if option.many else _UNSET if command.env else option.default_value
+              for option in command.options}
+    given: set[str] = set()
+    texts: list[str] = []
+    at = 0
+    while at < len(argv):
+        word = argv[at]
+        at += 1
+        if not word.startswith("-") or word == "-":
+            texts.append(word)
+            continue
+        flag, equals, text = word.partition("=")
+        option = flags.get(flag)
+        if option is None:
+            return None
+        given.add(option.name)
+        if option.kind == "bool":
+            if equals:
+                return None
+            parsed[option.name] = True
+            continue
+        if not equals:
+            if at == len(argv) or argv[at].startswith("-"):
+                return None
+            text = argv[at]
+            at += 1
+        value = _converter(option)(text)
+        parsed[option.name] = [*(parsed[option.name] or ()), value] if option.many else value
+    if len(texts) != len(positionals) or any(option.default is REQUIRED and option.name not in given
+                                             for option in flags.values()):
+        return None
+    for option, text in zip(positionals, texts, strict=True):
+        parsed[option.name] = _converter(option)(text)
+    return parsed
 
 
 #: How click reads a flag from the environment (BoolParamType), so both paths read it alike.
@@ -80,15 +101,6 @@ def _from_env(option: Opt) -> Any:
     return [convert(part) for part in text.split()] if option.many else convert(text)
 
 
-def parser_for(command: Command) -> argparse.ArgumentParser:
-    """``command``'s options as argparse reads them: no abbreviations, no help, no printing."""
-    parser = _Parser(prog=f"leader-elect {' '.join(command.words)}", add_help=False, exit_on_error=False,
-                     allow_abbrev=False)
-    for option in command.options:
-        _add(parser, option, command.env)
-    return parser
-
-
 def values(command: Command, argv: list[str]) -> dict[str, Any] | None:
     """The body's arguments for ``command``'s own ``argv`` (after its words); None to leave it to typer."""
     command_line = None
@@ -96,9 +108,11 @@ def values(command: Command, argv: list[str]) -> dict[str, Any] | None:
         split = argv.index("--")
         argv, command_line = argv[:split], argv[split + 1:]
     try:
-        parsed = vars(parser_for(command).parse_args(argv))
+        parsed = _read(command, argv)
+        if parsed is None:
+            return None
         _fill_unset(command, parsed)
-    except (argparse.ArgumentError, _NotOurs, ValueError):
+    except ValueError:
         return None
     if command.after_dashes:
         parsed["command"] = command_line
@@ -114,7 +128,7 @@ def _fill_unset(command: Command, parsed: dict[str, Any]) -> None:
         value = parsed[option.name]
         if value is _UNSET or (option.many and value is None):
             from_env = _from_env(option) if command.env and option.name not in excluded else None
-            parsed[option.name] = from_env if from_env is not None else ([] if option.many else option.default)
+            parsed[option.name] = from_env if from_env is not None else ([] if option.many else option.default_value)
 
 
 def run(argv: list[str]) -> bool:

@@ -1,5 +1,5 @@
 """How a command and its options are declared, without typer: the one table (``commands``) is read
-by both the argparse path that runs every command (``parse``) and the typer app that prints help
+by both the reader that runs every command (``parse``) and the typer app that prints help
 and errors (``app``), so an option is written once and a command starts without loading typer."""
 
 from __future__ import annotations
@@ -7,7 +7,6 @@ from __future__ import annotations
 import importlib
 from collections import namedtuple
 from collections.abc import Callable
-from pathlib import Path
 
 TYPE_CHECKING = False  # typing's, without loading typing: a command's start (docs/OPERATIONS.md, "Commands")
 if TYPE_CHECKING:
@@ -19,14 +18,17 @@ REQUIRED: Any = ...
 #: Options of a command with ``env`` also come from ``LEADER_ELECT_<OPTION>`` (``--tick-ms``: LEADER_ELECT_TICK_MS).
 ENV_PREFIX = "LEADER_ELECT_"
 
-#: The value types an option may have: what argparse converts with and typer annotates with.
-KINDS: dict[str, type] = {"str": str, "int": int, "float": float, "Path": Path, "bool": bool}
+#: The value types an option may have: what ``parse`` converts with and typer annotates with. "Path" is
+#: pathlib's, imported only when an option of that kind is read (``Opt.value_type``): pathlib and the ``re``
+#: it loads were a tenth of what a control command adds to the interpreter's start.
+KINDS = ("str", "int", "float", "Path", "bool")
+_BUILT_IN = {"str": str, "int": int, "float": float, "bool": bool}
 
 
 class Opt(namedtuple("Opt", "name flag kind default help many minimum excludes",
                       defaults=(None, "", False, None, ()))):
     """One option (``flag`` set) or positional argument (``flag`` None) of a command: ``name`` the body's
-    parameter, ``kind`` a key of KINDS, ``many`` repeatable (a list, [] when absent), ``excludes`` options
+    parameter, ``kind`` one of KINDS, ``many`` repeatable (a list, [] when absent), ``excludes`` options
     that set the same thing another way (``--id``, ``--id-from-hostname``): given on the command line, this
     one keeps their values out of the environment (the command line wins as a whole). A plain namedtuple:
     typing's NamedTuple would load typing on every command's start."""
@@ -43,7 +45,18 @@ class Opt(namedtuple("Opt", "name flag kind default help many minimum excludes",
 
     @property
     def value_type(self) -> type:
-        return KINDS[self.kind]
+        if self.kind == "Path":
+            from pathlib import Path
+
+            return Path
+        return _BUILT_IN[self.kind]
+
+    @property
+    def default_value(self) -> Any:
+        """The default as the body gets it: a Path option's is declared as text (no pathlib at import)."""
+        if self.kind == "Path" and isinstance(self.default, str):
+            return self.value_type(self.default)
+        return self.default
 
     @property
     def may_be_none(self) -> bool:

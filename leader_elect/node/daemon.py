@@ -442,6 +442,7 @@ class MemberDaemon:
             self._carry(self.elections.receive(message, envelope[0]))
         else:
             self.control.answer(envelope, message)
+            self.transport.request_served()
 
     def _reject(self, reason: str, detail: str, frames: list[bytes] = ()) -> None:  # type: ignore[assignment]
         self.rejects[reason] += 1

@@ -43,10 +43,10 @@ RECONNECT_IVL_MS = 100
 LINK_EVENTS = zmq.EVENT_HANDSHAKE_SUCCEEDED | zmq.EVENT_DISCONNECTED
 
 #: A connection to our ROUTER whose handshake just succeeded (a control client, or a neighbour dialling again)
-#: ends a rest: for ACCEPT_WINDOW_S after it any message wakes the member, so a request made on a new
-#: connection is answered when it arrives rather than at the next round (up to a rest later), also from a
-#: client that the machine's load delays between its handshake and its request. Outside that window peer
-#: messages never wake a rest.
+#: ends a rest: until its request has come (``request_served``), for at most ACCEPT_WINDOW_S, any message wakes
+#: the member, so a request made on a new connection is answered when it arrives rather than at the next round
+#: (up to a rest later), also from a client that the machine's load delays between its handshake and its
+#: request. Outside that window peer messages never wake a rest.
 ACCEPT_EVENTS = zmq.EVENT_HANDSHAKE_SUCCEEDED
 ACCEPT_WINDOW_S = 1.0
 
@@ -101,6 +101,7 @@ class Transport:
         self.lost: list[str] = []  # links lost since take_lost
         self.dialled_at: dict[str, float] = {}
         self.accepting_until = 0.0  # monotonic: until then any message ends a wait (ACCEPT_WINDOW_S)
+        self.awaited = 0  # connections accepted whose request has not come yet
         self.unkeyed: set[str] = set()
         self.poller = zmq.Poller()
         self.poller.register(self.router, zmq.POLLIN)
@@ -161,8 +162,16 @@ class Transport:
             event = recv_event(self.router_monitor)
             if event.event == zmq.EVENT_HANDSHAKE_SUCCEEDED:
                 self.accepting_until = time.monotonic() + ACCEPT_WINDOW_S
+                self.awaited += 1
             else:
                 self.guard.router_event(event)
+
+    def request_served(self) -> None:
+        """A control request was answered: once every accepted connection's has come, the window closes (a
+        benchmark asking every member every 10 ms kept them all waking for every peer message)."""
+        self.awaited = max(0, self.awaited - 1)
+        if not self.awaited:
+            self.accepting_until = 0.0
 
     def _link_events(self, monitor: zmq.Socket) -> None:
         endpoint = self.monitored[monitor]

@@ -10,7 +10,7 @@ A keyed request (CurveZMQ) still goes through pyzmq (node/client.py).
 
 from __future__ import annotations
 
-import socket
+import _socket  # socket.py's wrapper is not needed for one connection, and its enum set-up is 4 ms of a command
 import struct
 import time
 
@@ -48,6 +48,22 @@ def _property(name: bytes, value: bytes) -> bytes:
 READY = _command(b"READY", _property(b"Socket-Type", b"DEALER") + _property(b"Identity", b""))
 
 
+def _connect(address: tuple[bytes | str, int], timeout: float) -> _socket.socket:
+    """``socket.create_connection``: each address the host has, in turn, until one takes the connection;
+    else the first one's error."""
+    errors: list[OSError] = []
+    for family, kind, protocol, _, where in _socket.getaddrinfo(*address, 0, _socket.SOCK_STREAM):
+        connection = _socket.socket(family, kind, protocol)
+        try:
+            connection.settimeout(timeout)
+            connection.connect(where)
+            return connection
+        except OSError as failed:
+            connection.close()
+            errors.append(failed)
+    raise errors[0] if errors else OSError(f"getaddrinfo found no address of {address[0]!r}")
+
+
 class Connection:
     """One connection to a ZMTP ROUTER at ``endpoint`` (checked: endpoints.check_endpoint), made by
     ``deadline`` (time.monotonic) or TimeoutError; a refused connection is tried again every RECONNECT_S
@@ -64,12 +80,12 @@ class Connection:
             if remaining <= 0:
                 raise TimeoutError
             try:
-                self._socket = socket.create_connection(address, timeout=remaining)  # type: ignore[arg-type]
+                self._socket = _connect(address, remaining)
                 break
             except (ConnectionRefusedError, ConnectionResetError):  # not up yet: as a DEALER, try again
                 time.sleep(min(RECONNECT_S, max(0.0, deadline - time.monotonic())))
         try:
-            self._socket.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            self._socket.setsockopt(_socket.IPPROTO_TCP, _socket.TCP_NODELAY, 1)
             self._socket.sendall(GREETING + READY)
             greeting = self._read(64, deadline)
             if greeting[0] != 0xFF or greeting[9] != 0x7F or greeting[10] < 3:
