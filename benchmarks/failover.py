@@ -138,6 +138,7 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
         started = time.monotonic()
         cpu_start = {m.port: cpu_seconds(m.process.pid) for m in members[1:]}
         ledger = SafetyLedger((settings["staleness_ticks"] + settings["window"]) * tick_ms / 1000.0)
+        double_claims: list[tuple[float, list]] = []  # samples in which two members claimed (s from the start)
         links = [(members[int(a) - 1].port, members[int(b) - 1].port) for a, b in edges]
 
         def agreed_on(leader_id: int, stopped: object = None) -> bool:
@@ -149,8 +150,12 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
             views = views_at_once(live, asking)
             up = [m for m in live if m.up]
             counts = None if children is None else children.by_member({m.member_id: m.port for m in members})
-            ledger.observe(time.monotonic(), components_of([m.port for m in up], links),
+            now = time.monotonic()
+            ledger.observe(now, components_of([m.port for m in up], links),
                            {m.port: m.member_id for m in up}, {m.port: views[m.port] for m in up}, counts)
+            claiming = [(m.member_id, views[m.port]) for m in up if (views[m.port] or {}).get("is_leader")]
+            if len(claiming) >= 2:  # the sample the ledger counted, for a look at what each said
+                double_claims.append((round(now - started, 3), claiming))
             return one_stable_leader(views.values()) and next(iter(views.values()))["leader"] == leader_id
 
         for _ in range(trials):
@@ -181,7 +186,7 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
             "p50_ms": percentile(times_ms, 50), "p95_ms": percentile(times_ms, 95),
             "p50_ticks": percentile(times_ms, 50) / tick_ms, "p95_ticks": percentile(times_ms, 95) / tick_ms,
             "cpu_per_member": statistics.mean(cpu), "trials": trials, "from_rest": from_rest,
-            "safety": ledger.to_dict()}
+            "safety": ledger.to_dict(), "double_claims": double_claims}
 
 
 def etcd_rows(trials: int) -> None:
@@ -250,6 +255,8 @@ def main() -> None:
                           f"{row['p50_ticks']:>7.0f} {row['p95_ticks']:>7.0f} {row['cpu_per_member']:>7.1%} "
                           f"{row['safety']['two_claims_s']:>8.2f} {commands} {row['safety']['wrong_stable_s']:>7.2f} "
                           f"{row['safety']['longest_leaderless_s']:>8.2f} {rest:>9}", flush=True)
+                    for at, claiming in row["double_claims"]:  # the views are sampled at once, answered apart
+                        print(f"{'':>16} two claims {at} s into the run: {claiming}", flush=True)
                     if design == "tuned-constant":
                         print(f"{'':>16} tuned constant h = {row['amplitude']}", flush=True)
 
