@@ -1,4 +1,5 @@
-"""Control client: one request to a member's endpoint, with a timeout (docs/PROTOCOL.md).
+"""Control client: one request to a member's endpoint, with a timeout (docs/PROTOCOL.md); a ``Session`` keeps
+its connection for many.
 
 Without keys a request speaks ZMTP itself over one TCP connection (node/zmtp.py), so that a command run
 as a process does not load pyzmq; with keys (CurveZMQ) it goes through a pyzmq DEALER.
@@ -112,29 +113,52 @@ def _broken(endpoint: str, timeout_s: float, keys: ClientKeys | None, error: OSE
     return _unreachable(endpoint, timeout_s, keys, str(error))
 
 
+class Session:
+    """Requests to one member over one connection kept open, for a monitor (or a benchmark) that asks often:
+    a new connection per request costs a TCP and a ZMTP handshake on both sides, and wakes a resting member.
+    It is dialled at the first request, and again after it broke or a reply did not come in time (a late
+    reply must not answer the next request). A request on it is answered at the member's next round (up to
+    a rest later while the member rests, docs/OPERATIONS.md "Rest"), where one on a new connection is
+    answered at once. One request at a time: not for several threads at once."""
+
+    def __init__(self, endpoint: str, keys: ClientKeys | None = None) -> None:
+        self.endpoint = endpoint
+        self.keys = keys
+        self._link: _Link | None = None
+
+    def request(self, message: Message, timeout_s: float = DEFAULT_TIMEOUT_S) -> Reply:
+        """Send one control request and wait for its reply; Unreachable after ``timeout_s``.
+
+        With ``keys`` the connection is CurveZMQ; a member that refuses our key never answers,
+        which looks the same as no member at all (the member counts and logs the refusal).
+        """
+        deadline = time.monotonic() + timeout_s
+        try:
+            if self._link is None:
+                self._link = _Link(self.endpoint, self.keys, deadline)
+            self._link.send(json_frames(message))
+            return _receive(self._link, deadline)
+        except TimeoutError:
+            self.close()
+            raise _unreachable(self.endpoint, timeout_s, self.keys) from None
+        except OSError as error:
+            self.close()
+            raise _broken(self.endpoint, timeout_s, self.keys, error) from None
+
+    def close(self) -> None:
+        if self._link is not None:
+            self._link.close()
+            self._link = None
+
+
 def request(endpoint: str, message: Message, timeout_s: float = DEFAULT_TIMEOUT_S,
             keys: ClientKeys | None = None) -> Reply:
-    """Send one control request and wait for its reply; Unreachable after ``timeout_s``.
-
-    With ``keys`` the connection is CurveZMQ; a member that refuses our key never answers,
-    which looks the same as no member at all (the member counts and logs the refusal).
-    """
-    deadline = time.monotonic() + timeout_s
+    """One control request on a connection of its own (``Session.request``), closed after it."""
+    session = Session(endpoint, keys)
     try:
-        link = _Link(endpoint, keys, deadline)
-    except TimeoutError:
-        raise _unreachable(endpoint, timeout_s, keys) from None
-    except OSError as error:
-        raise _broken(endpoint, timeout_s, keys, error) from None
-    try:
-        link.send(json_frames(message))
-        return _receive(link, deadline)
-    except TimeoutError:
-        raise _unreachable(endpoint, timeout_s, keys) from None
-    except OSError as error:
-        raise _broken(endpoint, timeout_s, keys, error) from None
+        return session.request(message, timeout_s)
     finally:
-        link.close()
+        session.close()
 
 
 def leader(endpoint: str, timeout_s: float = DEFAULT_TIMEOUT_S, keys: ClientKeys | None = None,

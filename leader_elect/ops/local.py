@@ -76,6 +76,9 @@ class LocalMember:
     #: Answered since its last start (``saw``): a process takes 0.4-0.7 s to come up, and until then it
     #: has no sockets, so no other member can know of it (the benchmarks' safety ledgers wait for it).
     up: bool = False
+    #: The kept connection ``view_or_none`` asks on (``client.Session``): a benchmark sweeping every member
+    #: every 10 ms over a new connection each time made about 1600 handshakes a second beside the members.
+    _session: Any = field(default=None, repr=False)
 
     @property
     def endpoint(self) -> str:
@@ -108,9 +111,14 @@ class LocalMember:
         self.up = self.up or view is not None
 
     def view_or_none(self) -> dict | None:
-        """Its leader view, or None if it does not answer within a second (noted with ``saw``)."""
+        """Its leader view, or None if it does not answer within a second (noted with ``saw``); asked on a kept
+        connection (``_session``), redialled after a restart."""
+        from leader_elect.core.wire import LeaderRequest
+
+        if self._session is None:
+            self._session = client.Session(self.endpoint, self.client_keys())
         try:
-            view: dict | None = self.view()
+            view: dict | None = self._session.request(LeaderRequest(), 1.0).data
         except client.Unreachable:
             view = None
         self.saw(view)
@@ -296,6 +304,9 @@ class LocalCluster:
 
     def __exit__(self, kind: type[BaseException] | None, *_: object) -> None:
         stop_all([m.process for m in self.members if m.process is not None], graceful=False)
+        for member in self.members:
+            if member._session is not None:
+                member._session.close()
         if kind is not None and kind is not KeyboardInterrupt:  # a failed test or benchmark: show what they said
             for member in self.members:
                 log = self.workdir / f"member-{member.port}.log"
