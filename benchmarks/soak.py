@@ -23,6 +23,9 @@ Printed (figures, no assertions):
 - memory: resident set growth of each member process that lived long enough (from 330 s
   after its start, past its first file rotation, to its end, at least 120 s), in MB per
   hour: median and largest; and the resident set of every member at the end;
+- spurious drops: neighbours a member dropped as silent (``neighbour-expired``) while they were up
+  (more than 1 s from their kill and restart; a killed member's links close, so it is lost, not
+  expired), their count and rate per hour, from the members' JSON logs;
 - MCAP loss on kill -9: wall time from the last record that made it into the killed
   member's file to the kill (bounded by the 1 s flush), median and largest, and
   whether every killed file was readable.
@@ -42,6 +45,7 @@ import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from datetime import datetime
 from pathlib import Path
 
 from leader_elect.core.config import MemberConfig
@@ -55,6 +59,8 @@ from leader_elect.record.reader import member_files, read_file
 RSS_WARMUP_S = 330.0
 RSS_MIN_SPAN_S = 120.0
 SAMPLE_S = 0.25
+#: A drop this close to the dropped member's kill or restart is not counted as spurious.
+SPURIOUS_MARGIN_S = 1.0
 
 
 def rss_mb(pid: int) -> float | None:
@@ -101,6 +107,7 @@ class Soak:
     lives: dict[int, Life] = field(default_factory=dict)
     down: LocalMember | None = None
     kills: list[tuple[LocalMember, int, Path]] = field(default_factory=list)  # member, wall ns, active file
+    down_spans: list[tuple[int, float, float]] = field(default_factory=list)  # port, wall s killed, restarted
     crashes: list[str] = field(default_factory=list)
     kill_count: int = 0
     edges: list[tuple[int, int]] = field(default_factory=list)  # by port
@@ -144,6 +151,8 @@ class Soak:
             self.down = victim
             return f"kill -9 member {victim.member_id}"
         member, self.down = self.down, None
+        killed_s = next(ns for m, ns, _ in reversed(self.kills) if m is member) / 1e9
+        self.down_spans.append((member.port, killed_s, time.time()))
         member.start()
         self.start_life(member)
         self.last_event = EVENTS[2] if member.member_id == self.expected() else EVENTS[3]
@@ -182,7 +191,7 @@ class Observed:
 def observe(args: argparse.Namespace, workdir: Path, rng: random.Random) -> Observed:
     """Start the cluster, churn it for ``args.seconds`` while sampling; every member is stopped on return."""
     ids = rng.sample(range(1, 10 * args.members + 1), args.members)
-    settings = {"tick_ms": args.tick_ms, "drop_probability": args.loss, **dict(args.setting)}
+    settings = {"tick_ms": args.tick_ms, "drop_probability": args.loss, "log_format": '"json"', **dict(args.setting)}
     pids = workdir / "pids"
     if not args.no_commands:
         pids.mkdir(parents=True, exist_ok=True)
@@ -228,9 +237,32 @@ def observe(args: argparse.Namespace, workdir: Path, rng: random.Random) -> Obse
     return Observed(soak, ended, samples, disagreement, longest, rss_now)
 
 
+def spurious_drops(soak: Soak, until_s: float) -> list[dict]:
+    """Every neighbour a member dropped as silent (``neighbour-expired``) while that neighbour was up: not
+    within SPURIOUS_MARGIN_S of its kill or its restart (a killed member's links close, so its neighbours lose
+    it, they do not expire it). Read from the members' JSON logs after the soak."""
+    down: dict[int, list[tuple[float, float]]] = {}
+    for port, killed_s, restarted_s in soak.down_spans:
+        down.setdefault(port, []).append((killed_s, restarted_s))
+    if soak.down is not None:  # still down at the end
+        killed_s = next(ns for m, ns, _ in reversed(soak.kills) if m is soak.down) / 1e9
+        down.setdefault(soak.down.port, []).append((killed_s, until_s))
+    found = []
+    for member in soak.members:
+        for record in member.log_records():
+            if record["event"] != "neighbour-expired":
+                continue
+            at = datetime.fromisoformat(record["ts"]).timestamp()
+            port = int(record["endpoint"].rsplit(":", 1)[1])
+            if not any(start - SPURIOUS_MARGIN_S <= at <= end + SPURIOUS_MARGIN_S for start, end in down.get(port, ())):
+                found.append({"at": record["ts"], "member": record["member"], "dropped": record["endpoint"]})
+    return found
+
+
 def run(args: argparse.Namespace) -> dict:
     with tempfile.TemporaryDirectory() as workdir:
         seen = observe(args, Path(workdir), random.Random(args.seed))
+        spurious = spurious_drops(seen.soak, time.time())
         # Read the killed files after the members stopped, so the reading competes with nobody.
         losses, unreadable = [], 0
         for _, killed_ns, path in seen.soak.kills:
@@ -257,6 +289,8 @@ def run(args: argparse.Namespace) -> dict:
         "mcap_loss_s_median": statistics.median(losses) if losses else None,
         "mcap_loss_s_max": max(losses) if losses else None, "mcap_unreadable_files": unreadable,
         "safety": seen.soak.ledger.to_dict() if seen.soak.ledger is not None else None,
+        "spurious_drops": len(spurious), "spurious_drops_per_hour": len(spurious) / args.seconds * 3600.0,
+        "spurious_drop_list": spurious[:20],
     }
 
 
@@ -300,6 +334,8 @@ def main() -> None:
           "stable on a departed or non-minimum "
           f"leader {safety['wrong_stable_s']:.2f} s (after {safety['grace_s']:g} s unchanged), longest without "
           f"one stable leader {safety['longest_leaderless_s']:.2f} s, {safety['samples']} samples")
+    print(f"spurious drops of live neighbours: {result['spurious_drops']} "
+          f"({result['spurious_drops_per_hour']:.1f} an hour)")
 
 
 if __name__ == "__main__":
