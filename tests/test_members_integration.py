@@ -283,3 +283,41 @@ def test_status_says_when_a_member_is_still_joining(tmp_path: Path) -> None:
         shown = cli("status", "--connect", waiting.endpoint)
         assert shown.returncode == 0 and "joining quietly" in shown.stdout, shown.stdout
         assert waiting.status()["joining"] is True and waiting.view()["state"] == "electing"
+
+
+def test_a_session_keeps_its_connection_and_a_missed_reply_never_answers_the_next_request(tmp_path: Path) -> None:
+    """``client.Session`` asks on one connection; a request that timed out (the member stopped) closes it, so
+    the late reply cannot pass for the next request's; a restart of the member is dialled again."""
+    from leader_elect.core.protocol import LeaderRequest
+
+    with LocalCluster(tmp_path) as cluster:
+        first = cluster.add(3)
+        cluster.add(6, [first])
+        cluster.wait_for_leader(3)
+        session = client.Session(first.endpoint)
+        try:
+            assert session.request(LeaderRequest(), 5.0).data["leader"] == 3
+            kept = session._link
+            assert session.request(StatusRequest(), 5.0).data["member"] == 3 and session._link is kept
+            first.process.send_signal(signal.SIGSTOP)
+            try:
+                with pytest.raises(client.Unreachable):
+                    session.request(LeaderRequest(), 0.3)
+                assert session._link is None
+            finally:
+                first.process.send_signal(signal.SIGCONT)
+            assert "neighbours" in session.request(StatusRequest(), 5.0).data  # STATUS?'s reply, not the late one
+            first.signal(signal.SIGKILL)
+            first.start()
+            wait_until(lambda: _answers(session), timeout=60, what="the session to dial the restarted member")
+        finally:
+            session.close()
+
+
+def _answers(session: client.Session) -> bool:
+    from leader_elect.core.protocol import LeaderRequest
+
+    try:
+        return session.request(LeaderRequest(), 1.0).data["member"] == 3
+    except client.Unreachable:
+        return False
