@@ -145,3 +145,21 @@ def test_rotation_and_retention_take_a_file_s_journal_with_it(tmp_path: Path) ->
     assert [p for p in tmp_path.iterdir() if p.name.endswith(".tail")] == [journal_path(restarted.path)]
     assert chain_files(tmp_path, "m") == [restarted.path]
     restarted.close()
+
+
+def test_a_file_killed_before_its_first_flush_still_says_which_election_it_records(tmp_path: Path) -> None:
+    """A named election's file cut before its first chunk holds nothing but its journal; its /config (which
+    election) is read from the journal's first round also when only the first chunk is asked for, as a run's
+    files are sorted by election (reader.chain_election; a member killed within a second of its start)."""
+    from leader_elect.record.reader import chain_election
+
+    recorder = Recorder(tmp_path, "m.backups", "run", {**HEADER, "election": "backups"}, flush_ms=NEVER_MS,
+                        retention=Retention(None, None))
+    for n in range(3):
+        _event(recorder, n)
+        recorder.maybe_flush()
+    assert recorder.path.stat().st_size == 0  # nothing but the journal
+    assert chain_election([recorder.path]) == "backups"
+    window = read_file(recorder.path, between=(0, 0))
+    assert window.topic("/config")[0].data["election"] == "backups"
+    recorder.abandon()

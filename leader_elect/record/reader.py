@@ -117,13 +117,16 @@ def read_file(path: str | Path, topics: set[str] | None = None,
 def _read_journal(result: FileRead, topics: set[str] | None, between: tuple[int, int] | None,
                   chunks_end: int) -> None:
     """The records of a cut file's journal (writer.py) that its chunks do not hold: those of its whole rounds
-    logged after the last chunk (a kill between a flush and the journal's emptying leaves both)."""
+    logged after the last chunk (a kill between a flush and the journal's emptying leaves both). Of a file
+    killed before its first chunk, the journal's first round is its first chunk: it is kept whatever
+    ``between`` says, as a first chunk is, for the /config it holds (which election the file records)."""
     try:
         data = journal_path(result.path).read_bytes()
     except FileNotFoundError:
         return
     kept, position, end, messages, last = bytearray(), 0, len(data), 0, 0
     round_records, round_messages, round_last = bytearray(), 0, 0
+    first_round = chunks_end < 0  # no chunk was written: this round holds the /config
     while position + 9 <= end:
         opcode, length = RECORD_HEAD.unpack_from(data, position)
         if position + 9 + length > end:
@@ -133,11 +136,12 @@ def _read_journal(result: FileRead, topics: set[str] | None, between: tuple[int,
         if record == JOURNAL_ROUND_END:  # the round is whole: keep it
             kept += round_records
             messages, last = messages + round_messages, max(last, round_last)
-            round_records, round_messages = bytearray(), 0
+            round_records, round_messages, first_round = bytearray(), 0, False
             continue
         if opcode == Opcode.MESSAGE:
             log_time = MESSAGE_RECORD.unpack_from(record)[4]
-            if log_time <= chunks_end or (between is not None and not between[0] <= log_time <= between[1]):
+            if log_time <= chunks_end or (between is not None and not first_round and
+                                          not between[0] <= log_time <= between[1]):
                 continue
             round_messages, round_last = round_messages + 1, max(round_last, log_time)
         round_records += record
