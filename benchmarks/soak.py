@@ -107,7 +107,7 @@ class Soak:
     lives: dict[int, Life] = field(default_factory=dict)
     down: LocalMember | None = None
     kills: list[tuple[LocalMember, int, Path]] = field(default_factory=list)  # member, wall ns, active file
-    down_spans: list[tuple[int, float, float]] = field(default_factory=list)  # port, wall s killed, restarted
+    down_spans: list[list] = field(default_factory=list)  # [port, wall s killed, wall s restarted or None]
     crashes: list[str] = field(default_factory=list)
     kill_count: int = 0
     edges: list[tuple[int, int]] = field(default_factory=list)  # by port
@@ -149,10 +149,10 @@ class Soak:
             self.last_event = EVENTS[0] if victim.member_id == self.expected() else EVENTS[1]
             victim.signal(9)
             self.down = victim
+            self.down_spans.append([victim.port, time.time(), None])
             return f"kill -9 member {victim.member_id}"
         member, self.down = self.down, None
-        killed_s = next(ns for m, ns, _ in reversed(self.kills) if m is member) / 1e9
-        self.down_spans.append((member.port, killed_s, time.time()))
+        self.down_spans[-1][2] = time.time()
         member.start()
         self.start_life(member)
         self.last_event = EVENTS[2] if member.member_id == self.expected() else EVENTS[3]
@@ -242,11 +242,8 @@ def spurious_drops(soak: Soak, until_s: float) -> list[dict]:
     within SPURIOUS_MARGIN_S of its kill or its restart (a killed member's links close, so its neighbours lose
     it, they do not expire it). Read from the members' JSON logs after the soak."""
     down: dict[int, list[tuple[float, float]]] = {}
-    for port, killed_s, restarted_s in soak.down_spans:
-        down.setdefault(port, []).append((killed_s, restarted_s))
-    if soak.down is not None:  # still down at the end
-        killed_s = next(ns for m, ns, _ in reversed(soak.kills) if m is soak.down) / 1e9
-        down.setdefault(soak.down.port, []).append((killed_s, until_s))
+    for port, killed_s, restarted_s in soak.down_spans:  # one still down at the end: until then
+        down.setdefault(port, []).append((killed_s, until_s if restarted_s is None else restarted_s))
     found = []
     for member in soak.members:
         for record in member.log_records():

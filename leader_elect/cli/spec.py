@@ -18,17 +18,16 @@ REQUIRED: Any = ...
 #: Options of a command with ``env`` also come from ``LEADER_ELECT_<OPTION>`` (``--tick-ms``: LEADER_ELECT_TICK_MS).
 ENV_PREFIX = "LEADER_ELECT_"
 
-#: The value types an option may have: what ``parse`` converts with and typer annotates with. "Path" is
-#: pathlib's, imported only when an option of that kind is read (``Opt.value_type``): pathlib and the ``re``
-#: it loads were a tenth of what a control command adds to the interpreter's start.
-KINDS = ("str", "int", "float", "Path", "bool")
-_BUILT_IN = {"str": str, "int": int, "float": float, "bool": bool}
+#: The value types an option may have, besides "Path": what ``parse`` converts with and typer annotates with.
+#: "Path" is pathlib's, imported only when an option of that kind is read (``Opt.value_type``): pathlib and
+#: the ``re`` it loads were a tenth of what a control command adds to the interpreter's start.
+KINDS: dict[str, type] = {"str": str, "int": int, "float": float, "bool": bool}
 
 
 class Opt(namedtuple("Opt", "name flag kind default help many minimum excludes",
                       defaults=(None, "", False, None, ()))):
     """One option (``flag`` set) or positional argument (``flag`` None) of a command: ``name`` the body's
-    parameter, ``kind`` one of KINDS, ``many`` repeatable (a list, [] when absent), ``excludes`` options
+    parameter, ``kind`` a key of KINDS or "Path", ``many`` repeatable (a list, [] when absent), ``excludes`` options
     that set the same thing another way (``--id``, ``--id-from-hostname``): given on the command line, this
     one keeps their values out of the environment (the command line wins as a whole). A plain namedtuple:
     typing's NamedTuple would load typing on every command's start."""
@@ -49,7 +48,7 @@ class Opt(namedtuple("Opt", "name flag kind default help many minimum excludes",
             from pathlib import Path
 
             return Path
-        return _BUILT_IN[self.kind]
+        return KINDS[self.kind]
 
     @property
     def default_value(self) -> Any:

@@ -124,6 +124,11 @@ class LocalMember:
         self.saw(view)
         return view
 
+    def close_session(self) -> None:
+        if self._session is not None:
+            self._session.close()
+            self._session = None
+
     @property
     def alive(self) -> bool:
         return self.process is not None and self.process.poll() is None
@@ -305,8 +310,7 @@ class LocalCluster:
     def __exit__(self, kind: type[BaseException] | None, *_: object) -> None:
         stop_all([m.process for m in self.members if m.process is not None], graceful=False)
         for member in self.members:
-            if member._session is not None:
-                member._session.close()
+            member.close_session()
         if kind is not None and kind is not KeyboardInterrupt:  # a failed test or benchmark: show what they said
             for member in self.members:
                 log = self.workdir / f"member-{member.port}.log"
