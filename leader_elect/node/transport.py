@@ -125,9 +125,9 @@ class Transport:
         tick instead of one per message (the poll was most of an idle member's CPU, measured
         with py-spy). It does wake for a link that comes or goes (the monitors, quiet otherwise):
         a lost link ends a rest at once (the daemon's loop), instead of up to a rest later; and
-        for a connection to the ROUTER, after which it wakes for any message for ACCEPT_WINDOW_S,
-        so that a request made on a new connection, as every command makes it, is answered when
-        it arrives. One kept open (``watch``, a client's own socket) waits at most a tick (a
+        for a connection to the ROUTER, after which it wakes for any message until the request has
+        come (at most ACCEPT_WINDOW_S), so that a request made on a new connection, as every command
+        makes it, is answered when it arrives. One kept open (``watch``, a client's own socket) waits at most a tick (a
         rest, while the member rests). One poll a round: what the sleep's poll reports is what is
         served (a second poll of every socket after it was a quarter of a resting round's syscalls).
         """
@@ -136,6 +136,7 @@ class Transport:
         now = time.monotonic()
         pause = wake - now
         if pause > 0 and now >= self.accepting_until:
+            self.awaited = 0  # the window is over: a neighbour's redial, which sends no request, is not awaited
             # Whole milliseconds, rounded up: a tick up to 1 ms late (the next is still due on time,
             # the loop counts from when it was due), rather than a second wake-up to sleep the rest.
             ready = dict(self.link_poller.poll(math.ceil(pause * 1000)))
