@@ -41,7 +41,10 @@ import json
 import math
 import struct
 from dataclasses import dataclass
-from typing import Any, ClassVar, NamedTuple
+from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
 
 from .wire import (
     DEFAULT_ELECTION,
@@ -467,10 +470,18 @@ _checked_names: dict[bytes, str] = {}
 MAX_CHECKED_KEPT = 4096
 
 
-def _checked(kept: dict[bytes, str], raw: bytes, value: str) -> str:
-    if len(kept) >= MAX_CHECKED_KEPT:
-        kept.clear()
-    kept[raw] = value
+def _checked_text(kept: dict[bytes, str], raw: bytes, reason: str, check: Callable[[str], str]) -> str:
+    """``raw`` as UTF-8 text that passed ``check`` (ProtocolError ``reason`` if it is not UTF-8), from ``kept``
+    when it was checked before."""
+    value = kept.get(raw)
+    if value is None:
+        try:
+            value = check(raw.decode("utf-8"))
+        except UnicodeDecodeError as error:
+            raise ProtocolError(reason, str(error)[:80]) from None
+        if len(kept) >= MAX_CHECKED_KEPT:
+            kept.clear()
+        kept[raw] = value
     return value
 
 
@@ -490,14 +501,7 @@ def decode_estimates(frame: bytes) -> Estimates:
     at = _ENDPOINT_AT + length
     if at > len(frame) or length > 4 * MAX_ENDPOINT_CHARS:
         raise ProtocolError("size", f"an endpoint of {length} bytes in an ESTIMATES of {len(frame)}")
-    raw = frame[_ENDPOINT_AT:at]
-    endpoint = _checked_endpoints.get(raw)
-    if endpoint is None:
-        try:
-            endpoint = raw.decode("utf-8")
-        except UnicodeDecodeError as error:
-            raise ProtocolError("endpoint", str(error)[:80]) from None
-        _checked(_checked_endpoints, raw, check_endpoint(endpoint))
+    endpoint = _checked_text(_checked_endpoints, frame[_ENDPOINT_AT:at], "endpoint", check_endpoint)
     elections: list[tuple[str, Estimate]] = []
     members = None
     end = len(frame)
@@ -543,13 +547,7 @@ def _election(payload: bytes, endpoint: str) -> tuple[str, Estimate]:
     if not payload or len(payload) < NAME_LENGTH.size + payload[0] + ELECTION_FIELDS.size:
         raise ProtocolError("section", f"an ELECTION section of {len(payload)} bytes")
     name_end = NAME_LENGTH.size + payload[0]
-    raw = payload[NAME_LENGTH.size:name_end]
-    name = _checked_names.get(raw)
-    if name is None:
-        try:
-            name = _checked(_checked_names, raw, check_election(raw.decode("utf-8")))
-        except UnicodeDecodeError as error:
-            raise ProtocolError("election", str(error)[:80]) from None
+    name = _checked_text(_checked_names, payload[NAME_LENGTH.size:name_end], "election", check_election)
     id_, tick, x, has_low, low, low_from, low_tick, low_hops, ceiling, ceiling_tick, ceiling_hops, flags, \
         generation, count = ELECTION_FIELDS.unpack_from(payload, name_end)
     claims_at = name_end + ELECTION_FIELDS.size
