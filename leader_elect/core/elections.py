@@ -5,8 +5,12 @@ Each election is the paper's law and the readout on its own: a ``Member`` (core/
 daemon of one election always was. What they share is the links: a wire message in is split into the
 messages of each election it speaks for (``protocol.member_messages``), and what the elections send after
 one input is merged into one message per neighbour and kind (``merge``): one ESTIMATES frame carries every
-election's estimate, one HELLO or BYE names the sender's ID in each. All of them tick together, at the
-pace of the most awake (``pace``), so that a round of ten elections is still one frame to each neighbour.
+election's estimate, one HELLO or BYE names the sender's ID in each. Each election ticks at its own
+member's pace (``Member.pace``: 1 awake, the rest once calm) on the rounds' one clock, and the rounds come
+as often as the most awake wants (``pace``): one election woken by a failure leaves the others resting, so a
+failover costs the elections it touches, not all of them. Resting elections rest on one grid (a round whose
+clock is a multiple of the rest: ``_wanted``), so that a round of ten resting elections is still one frame to
+each neighbour, not one per election.
 Under ``--expect`` the daemon's ``Membership`` (core/membership.py) counts the members of its component
 from the MEMBERSHIP section of the frames, travels in the frames it sends, and each election is given
 the count (``Quorum``, recorded in its chain) before the tick it counts for, whenever it changes.
@@ -61,6 +65,11 @@ class Elections:
         self.membership = membership
         self.counted: int | None = None  # the count the elections were last given (``Quorum``)
         self._digest: Digest | None = None  # our membership digest of the last round, sent with every ESTIMATES
+        #: The rounds' clock: the ticks every Tick so far has said elapsed. Each election's last tick and its
+        #: next one on it: an election is fed a Tick when its next is due, with the ticks since its last.
+        self.clock = 0
+        self._last: dict[str, int] = {}
+        self._next: dict[str, int] = {}
 
     def __contains__(self, name: str) -> bool:
         return name in self.drivers
@@ -76,8 +85,28 @@ class Elections:
 
     @property
     def pace(self) -> int:
-        """Ticks until the next round: the least any election wants, so that all tick together."""
-        return min([driver.member.pace for driver in self.drivers.values()], default=1)
+        """Ticks until the next round: until the first election whose tick is then due."""
+        return min(self._next.values(), default=self.clock + 1) - self.clock
+
+    def woken(self) -> None:
+        """An input that was not a tick came in (a lost link, claim news): an election that ticked at the last
+        round and whose member now wants its next tick sooner than scheduled (its rest ended) has it one tick
+        after the last (``member.woken_elapsed``). One resting since an earlier round keeps its rest: its
+        ticks may only step by 1 or the rest, as its neighbours read any other step as lost messages (and
+        stay awake for REST_AFTER_LOSS_TICKS), so it notices at its next round, as a resting member does."""
+        clock = self.clock
+        for name, driver in self.drivers.items():
+            pace = driver.member.pace
+            if self._last[name] == clock and clock + pace < self._next[name]:
+                self._next[name] = clock + pace
+
+    def _wanted(self, member: Member) -> int:
+        """Ticks from now to an election's next tick: its member's pace, but of several elections, one that would
+        rest from a round off the rest's grid ticks once more first, so that resting elections tick together."""
+        pace = member.pace
+        if pace > 1 and self.clock % pace and len(self.drivers) > 1:
+            return 1
+        return pace
 
     @property
     def claims_moved(self) -> bool:
@@ -102,6 +131,7 @@ class Elections:
             raise ValueError(f"election {name!r} expects {expect}, not what the daemon's membership does")
         others = self.neighbours()
         self.drivers[name] = driver
+        self._last[name], self._next[name] = self.clock, self.clock + 1
         if not start:
             return WireStep()
         step = driver.feed(Start())
@@ -118,24 +148,31 @@ class Elections:
         """Leave election ``name``: its member leaves (its claim released, BYE in it to every neighbour)."""
         driver = self.drivers[name]
         step = driver.feed(Leave())
-        del self.drivers[name]
+        del self.drivers[name], self._last[name], self._next[name]
         return self._merged([(name, step)])
 
     def each(self, value: Input) -> WireStep:
-        """An input every election takes (a tick, a lost link, a resume, new seeds, the start, the leave);
-        a tick first counts the members and gives the elections the count if it changed."""
-        membership = self.membership
-        if membership is None:
+        """An input every election takes (a lost link, a resume, new seeds, the start, the leave), or a round:
+        a Tick of the ticks since the last round, which first counts the members and gives the elections the
+        count if it changed, and is then each due election's Tick, of the ticks since its own last one."""
+        if type(value) is not Tick:
             return self._merged([(name, driver.feed(value)) for name, driver in self.drivers.items()])
         steps = []
-        kind = type(value)
-        if kind is Tick:
-            counted = membership.tick(value.elapsed)  # type: ignore[union-attr]
+        membership = self.membership
+        if membership is not None:
+            counted = membership.tick(value.elapsed)  # type: ignore[attr-defined]
             if counted != self.counted:
                 self.counted = counted
                 steps += [(name, driver.feed(Quorum(counted))) for name, driver in self.drivers.items()]
             self._digest = membership.digest()
-        steps += [(name, driver.feed(value)) for name, driver in self.drivers.items()]
+        self.clock = now = self.clock + value.elapsed  # type: ignore[attr-defined]
+        last, next_ = self._last, self._next
+        for name, driver in self.drivers.items():
+            if next_[name] <= now:
+                elapsed = now - last[name]
+                steps.append((name, driver.feed(value if elapsed == value.elapsed else Tick(elapsed))))  # type: ignore[attr-defined]
+                last[name] = now
+                next_[name] = now + self._wanted(driver.member)
         return self._merged(steps)
 
     def lagged(self, ticks: int) -> None:

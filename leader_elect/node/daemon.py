@@ -46,7 +46,7 @@ from ..core.config import MemberConfig
 from ..core.driver import Driver
 from ..core.elections import Elections, WireStep
 from ..core.inputs import Leave, LinkLost, Resume, SetId, SetSeeds, Start, Tick, WorkStopped
-from ..core.member import Member, woken_elapsed
+from ..core.member import Member
 from ..core.membership import Membership
 from ..core.outputs import MemberEvent
 from ..core.protocol import DEFAULT_ELECTION, Farewell, ProtocolError, Reply, decode, encode_sends
@@ -299,7 +299,8 @@ class MemberDaemon:
                     self._carry(elections.each(LinkLost(endpoint)))
                 now = time.monotonic()
                 if lost or elections.claims_moved:  # a handover waits for claim news at every hop
-                    elapsed = woken_elapsed(elections.pace, elapsed)
+                    elections.woken()
+                    elapsed = elections.pace
                     next_tick = last_tick + elapsed * self.tick_s
                 self._reload_keys(now)
                 self.transport.send_due(now)

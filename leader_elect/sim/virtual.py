@@ -29,7 +29,7 @@ from ..core.driver import NO_SINK, Driver
 from ..core.driver import Sink as RecorderSink
 from ..core.elections import Elections, WireStep
 from ..core.inputs import Leave, LinkLost, Resume, SetId, Start, Tick, WorkStopped
-from ..core.member import Member, woken_elapsed
+from ..core.member import Member
 from ..core.membership import Membership
 from ..core.outputs import Readout
 from ..core.protocol import DEFAULT_ELECTION, Message, decode, encode, encode_sends
@@ -308,7 +308,8 @@ class VirtualNet:
     def _wake(self, node: Node) -> None:
         """An input that ends the member's rest brings its tick forward: a lost link, as the daemon's;
         with ``wake_on_input``, any input."""
-        elapsed = woken_elapsed(node.elections.pace, node.elapsed)
+        node.elections.woken()
+        elapsed = node.elections.pace
         if elapsed != node.elapsed:
             node.elapsed = elapsed
             self._schedule_tick(node)
