@@ -23,9 +23,10 @@ Printed (figures, no assertions):
 - memory: resident set growth of each member process that lived long enough (from 330 s
   after its start, past its first file rotation, to its end, at least 120 s), in MB per
   hour: median and largest; and the resident set of every member at the end;
-- spurious drops: neighbours a member dropped as silent (``neighbour-expired``) while they were up
-  (more than 1 s from their kill and restart; a killed member's links close, so it is lost, not
-  expired), their count and rate per hour, from the members' JSON logs;
+- spurious drops: neighbours a member dropped during the soak while they were up (more than 1 s
+  from their kill and restart), as silent (``neighbour-expired``) or as a link that closed
+  (``neighbour-lost``: the peer heartbeats found it silent), their count and rate per hour, from
+  the members' JSON logs;
 - MCAP loss on kill -9: wall time from the last record that made it into the killed
   member's file to the kill (bounded by the 1 s flush), median and largest, and
   whether every killed file was readable.
@@ -43,6 +44,7 @@ import statistics
 import sys
 import tempfile
 import time
+from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from datetime import datetime
@@ -61,6 +63,8 @@ RSS_MIN_SPAN_S = 120.0
 SAMPLE_S = 0.25
 #: A drop this close to the dropped member's kill or restart is not counted as spurious.
 SPURIOUS_MARGIN_S = 1.0
+#: The events of a member dropping a neighbour (core/member.py).
+DROPS = ("neighbour-expired", "neighbour-lost")
 
 
 def rss_mb(pid: int) -> float | None:
@@ -114,6 +118,10 @@ class Soak:
     ledger: SafetyLedger | None = None
     commands: Children | None = None  # the members' `run` commands, from their pid files
     last_event: str = "start"  # what the churn did last (``EVENTS``)
+    #: Wall seconds of the soak itself: drops outside it (the start's joins, the stop's links closing as the
+    #: cluster stops) are not the soak's.
+    began_s: float = 0.0
+    ended_s: float = 0.0
 
     def start_life(self, member: LocalMember) -> None:
         self.lives.setdefault(member.port, Life(member, time.monotonic()))
@@ -217,6 +225,7 @@ def observe(args: argparse.Namespace, workdir: Path, rng: random.Random) -> Obse
         disagreement = dict.fromkeys(EVENTS, 0.0)
         longest = current = 0.0
         start = time.monotonic()
+        soak.began_s = time.time()
         next_churn = start + args.churn_s
         while (now := time.monotonic()) - start < args.seconds:
             if now >= next_churn:
@@ -232,34 +241,39 @@ def observe(args: argparse.Namespace, workdir: Path, rng: random.Random) -> Obse
             for life in soak.lives.values():
                 life.sample(now)
             time.sleep(max(0.0, SAMPLE_S - (time.monotonic() - now)))
+        soak.ended_s = time.time()
         ended.extend(soak.lives.values())
         rss_now = [v for v in (rss_mb(m.process.pid) for m in members if m.process) if v is not None]
     return Observed(soak, ended, samples, disagreement, longest, rss_now)
 
 
-def spurious_drops(soak: Soak, until_s: float) -> list[dict]:
-    """Every neighbour a member dropped as silent (``neighbour-expired``) while that neighbour was up: not
-    within SPURIOUS_MARGIN_S of its kill or its restart (a killed member's links close, so its neighbours lose
-    it, they do not expire it). Read from the members' JSON logs after the soak."""
+def spurious_drops(soak: Soak) -> list[dict]:
+    """Every neighbour a member dropped (``neighbour-expired``: silent for its staleness; ``neighbour-lost``:
+    its link closed, which the peer heartbeats do to a link whose far end stopped answering) while that
+    neighbour was up: not within SPURIOUS_MARGIN_S of its kill or its restart, during the soak. Read from the
+    members' JSON logs after the soak."""
     down: dict[int, list[tuple[float, float]]] = {}
     for port, killed_s, restarted_s in soak.down_spans:  # one still down at the end: until then
-        down.setdefault(port, []).append((killed_s, until_s if restarted_s is None else restarted_s))
+        down.setdefault(port, []).append((killed_s, soak.ended_s if restarted_s is None else restarted_s))
     found = []
     for member in soak.members:
         for record in member.log_records():
-            if record["event"] != "neighbour-expired":
+            if record["event"] not in DROPS:
                 continue
             at = datetime.fromisoformat(record["ts"]).timestamp()
+            if not soak.began_s <= at <= soak.ended_s:
+                continue
             port = int(record["endpoint"].rsplit(":", 1)[1])
             if not any(start - SPURIOUS_MARGIN_S <= at <= end + SPURIOUS_MARGIN_S for start, end in down.get(port, ())):
-                found.append({"at": record["ts"], "member": record["member"], "dropped": record["endpoint"]})
+                found.append({"at": record["ts"], "member": record["member"], "dropped": record["endpoint"],
+                              "how": record["event"]})
     return found
 
 
 def run(args: argparse.Namespace) -> dict:
     with tempfile.TemporaryDirectory() as workdir:
         seen = observe(args, Path(workdir), random.Random(args.seed))
-        spurious = spurious_drops(seen.soak, time.time())
+        spurious = spurious_drops(seen.soak)
         # Read the killed files after the members stopped, so the reading competes with nobody.
         losses, unreadable = [], 0
         for _, killed_ns, path in seen.soak.kills:
@@ -331,8 +345,10 @@ def main() -> None:
           "stable on a departed or non-minimum "
           f"leader {safety['wrong_stable_s']:.2f} s (after {safety['grace_s']:g} s unchanged), longest without "
           f"one stable leader {safety['longest_leaderless_s']:.2f} s, {safety['samples']} samples")
+    how = Counter(drop["how"] for drop in result["spurious_drop_list"])
     print(f"spurious drops of live neighbours: {result['spurious_drops']} "
-          f"({result['spurious_drops_per_hour']:.1f} an hour)")
+          f"({result['spurious_drops_per_hour']:.1f} an hour; of the first 20: "
+          f"{', '.join(f'{n} {kind}' for kind, n in how.items()) or 'none'})")
 
 
 if __name__ == "__main__":

@@ -127,7 +127,7 @@ def test_reconnects_refuse_no_genuine_message(tmp_path: Path) -> None:
         try:
             wait_until(lambda: {n["id"] for n in three.status()["neighbours"]} == set(), timeout=30,
                        what="member 3 to expire the frozen member 5")
-            time.sleep(2.0)  # the freeze itself, the condition under test (heartbeat timeout 1.5 s)
+            time.sleep(2.0)  # the freeze itself, the condition under test (heartbeats give up after 125 ms and 1.5 s)
         finally:
             five.process.send_signal(signal.SIGCONT)
         cluster.wait_for_leader(3, timeout=60)
@@ -137,6 +137,25 @@ def test_reconnects_refuse_no_genuine_message(tmp_path: Path) -> None:
         three.start()
         cluster.wait_for_leader(3, timeout=60)
         assert _no_rejects([three, five, eight]) == {}
+
+
+def test_a_stopped_neighbour_is_lost_by_the_heartbeats_before_it_goes_stale(tmp_path: Path) -> None:
+    """SIGSTOP: no FIN, no RST, and nothing more from it. The DEALER's heartbeats give up on it after half of
+    the failure detection (here 500 ms of 1 s), so its neighbour drops it as a lost link, not after the
+    whole staleness; and once it resumes the two link up again."""
+    with LocalCluster(tmp_path, {"detect_ms": 1000, "log_format": '"json"'}) as cluster:
+        three = cluster.add(3)
+        five = cluster.add(5, [three])
+        cluster.wait_for_leader(3, timeout=90)
+        assert five.process is not None
+        five.process.send_signal(signal.SIGSTOP)
+        try:
+            wait_until(lambda: not three.status()["neighbours"], timeout=30, what="member 3 to drop member 5")
+        finally:
+            five.process.send_signal(signal.SIGCONT)
+        drops = [r["event"] for r in three.log_records() if r["event"] in ("neighbour-lost", "neighbour-expired")]
+        assert drops[:1] == ["neighbour-lost"], drops
+        cluster.wait_for_leader(3, timeout=60)
 
 
 @pytest.mark.parametrize("seconds", [6.0, pytest.param(30.0, marks=pytest.mark.slow)])

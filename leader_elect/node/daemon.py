@@ -164,7 +164,7 @@ class MemberDaemon:
         self.guard: Guard = CurveGuard(keys, bind, self.context, self._refused, self._log) if keys is not None \
             else OpenDoor()
         self.transport = Transport(bind, self.context, self.guard, self.faults, self.neighbours.__contains__,
-                                   self._unkeyed)
+                                   self._unkeyed, min(c.staleness_ticks for _, c in chosen) * tick_ms / 1000.0)
         self.process = f"{os.getpid()}-{time.time_ns()}"
         self.control_sink: RecordingSink = NullSink()  # control requests go to the first election's recording
         self.run_election = run_election or chosen[0][0]

@@ -33,6 +33,17 @@ REDIAL_S = 2.0
 #: DEALER redials. Without them a half-open TCP connection is kept for many minutes.
 HEARTBEAT_IVL_MS = 500
 HEARTBEAT_TIMEOUT_MS = 1500
+#: Our links to our neighbours PING far more often: a neighbour whose host went silent (a stopped process, a
+#: dead host, a cut link: no FIN, no RST) is lost when it has not answered for PEER_HEARTBEAT_SHARE of the
+#: failure detection (``staleness_ticks``: 125 ms of the default 250 ms), within a PING interval more (a
+#: PEER_HEARTBEAT_PINGS-th of that), and dropped at once (``Member.link_lost``) instead of after the whole
+#: staleness (docs/OPERATIONS.md, "The defaults and their limits"). libzmq's I/O thread answers a PING, not the member's
+#: Python: a slow round, a pause of the collector or a loaded machine does not delay it, and a lossy link
+#: drops messages, not TCP's segments. A link whose round trip can exceed that share needs a longer
+#: detection (``--detect-ms``). The other side of the link (the neighbour's ROUTER, and control connections,
+#: whose clients answer PINGs in Python) keeps the defaults above.
+PEER_HEARTBEAT_SHARE = 0.5
+PEER_HEARTBEAT_PINGS = 4
 #: A connect that gets no answer (SYN dropped by a partition) is abandoned after this and
 #: retried RECONNECT_IVL_MS later, so a healed link is used again within about a second.
 CONNECT_TIMEOUT_MS = 1000
@@ -68,17 +79,22 @@ def send_frames(socket: zmq.Socket, frames: list[bytes]) -> None:
     socket.send(frames[last], _NOBLOCK)
 
 
-def set_heartbeats(socket: zmq.Socket) -> None:
-    """ZMTP PINGs, and closing a connection whose peer stopped answering them."""
-    socket.setsockopt(zmq.HEARTBEAT_IVL, HEARTBEAT_IVL_MS)
-    socket.setsockopt(zmq.HEARTBEAT_TIMEOUT, HEARTBEAT_TIMEOUT_MS)
+def set_heartbeats(socket: zmq.Socket, ivl_ms: int = HEARTBEAT_IVL_MS, timeout_ms: int = HEARTBEAT_TIMEOUT_MS) -> None:
+    """ZMTP PINGs every ``ivl_ms``, and closing a connection whose peer has not answered for ``timeout_ms``;
+    the peer is asked to close it after HEARTBEAT_TIMEOUT_MS without our PINGs (their TTL)."""
+    socket.setsockopt(zmq.HEARTBEAT_IVL, ivl_ms)
+    socket.setsockopt(zmq.HEARTBEAT_TIMEOUT, timeout_ms)
     socket.setsockopt(zmq.HEARTBEAT_TTL, HEARTBEAT_TIMEOUT_MS)
 
 
 class Transport:
     def __init__(self, bind: str, context: zmq.Context, guard: Guard, faults: FaultInjector,
-                 is_neighbour: Callable[[str], bool], on_unkeyed: Callable[[str], None]) -> None:
+                 is_neighbour: Callable[[str], bool], on_unkeyed: Callable[[str], None], detect_s: float) -> None:
+        """``detect_s``: the failure detection (the least staleness of the member's elections), which the
+        heartbeats of our links to our neighbours are timed from."""
         self.bind = bind
+        self.peer_heartbeat_timeout_ms = max(1, round(detect_s * 1000 * PEER_HEARTBEAT_SHARE))
+        self.peer_heartbeat_ivl_ms = max(1, self.peer_heartbeat_timeout_ms // PEER_HEARTBEAT_PINGS)
         self.is_neighbour = is_neighbour  # a silent seed is redialled under CURVE (see _transmit)
         self.context = context
         self.guard = guard
@@ -239,7 +255,7 @@ class Transport:
         socket.setsockopt(zmq.LINGER, 0)
         socket.setsockopt(zmq.CONNECT_TIMEOUT, CONNECT_TIMEOUT_MS)
         socket.setsockopt(zmq.RECONNECT_IVL, RECONNECT_IVL_MS)
-        set_heartbeats(socket)
+        set_heartbeats(socket, self.peer_heartbeat_ivl_ms, self.peer_heartbeat_timeout_ms)
         if not self.guard.dial(socket, endpoint):
             socket.close()
             if endpoint not in self.unkeyed:
