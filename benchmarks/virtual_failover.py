@@ -3,7 +3,8 @@
 The same topologies and IDs as benchmarks/failover.py (its ``build`` and ``member_ids``), the
 members at the daemons' defaults on links with 0.1-0.5 ms delays that lose nothing. Each trial
 waits until every member rests (docs/OPERATIONS.md, "Rest"), crashes the leader (as kill -9 does:
-its links close, and its neighbours hear so; ``--silent``: as a dead host, found by staleness), and measures
+its links close, and its neighbours hear so; ``--silent``: as a dead host, found by the peer heartbeats of
+its neighbours' links, as the daemons' are, ``VirtualNet.crash``), and measures
 the virtual time until every survivor reads the next ID as stable; the leader then restarts.
 Three variants in one run: members that never rest, resting members that sleep their whole rest
 (the daemon's way), and resting members woken by any input that ends their rest. Deterministic
@@ -65,7 +66,7 @@ def trials_ms(n: int, kind: str, spread: str, trials: int, rest: bool, wake: boo
         run_while(lambda: not all_on(ids[0], resting=rest), 10)
         net.run_until(net.now_ns + 1000 * MS)
         killed = net.now_ns
-        net.crash(endpoints["1"], closes_links=not silent)
+        net.crash(endpoints["1"], closes_links=not silent, heartbeats=True)
         run_while(lambda: not all_on(ids[1], resting=False), 1)
         times.append((net.now_ns - killed) / MS)
         start(0)

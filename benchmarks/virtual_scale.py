@@ -6,7 +6,8 @@ ID as their initial estimate (a cluster that has elected once: its members read 
 and then creep to the law's settled profile until they rest, which is most of the wall time of a
 row), run until every member rests on the leader (``--start stable``: until every member reads it as
 stable, awake, which is what large rows can reach in minutes), and then the leader crashes: as kill -9 (its links
-close, its neighbours hear so) or as a dead host (``silent``: staleness finds it). A trial ends when
+close, its neighbours hear so) or as a dead host (``silent``: the peer heartbeats of its neighbours' links
+find it, as the daemons' do, ``VirtualNet.crash``). A trial ends when
 every survivor reads the next ID as stable, or after ``--limit-s`` of virtual time. Prints, per row:
 the wall time to set up and reach rest (or stable), the failover in virtual ms, the wall time of the failover,
 and per member and second of virtual time during the failover the rounds run, messages and bytes
@@ -90,7 +91,7 @@ def failover(rested: VirtualNet, silent: bool, limit_s: float) -> dict:
     size = len(net.live())
     rounds, sent, sent_bytes, killed = net.rounds, net.sent, net.bytes_sent, net.now_ns
     began = time.perf_counter()
-    net.crash(endpoint_of(1), closes_links=not silent)
+    net.crash(endpoint_of(1), closes_links=not silent, heartbeats=True)
     settled = run_until(net, lambda: all_on(net, 2, resting=False), 1, limit_s)
     virtual_s = (net.now_ns - killed) / 1e9
     per = max(virtual_s, 1e-9) * (size - 1)

@@ -49,6 +49,21 @@ def rest_ticks_for(staleness_ticks: int) -> int:
     return max(1, min(REST_TICKS, staleness_ticks // REST_HEARD_PER_STALENESS))
 
 
+#: A member's links to its neighbours (the daemon's DEALERs) send ZMTP PINGs, PEER_HEARTBEAT_PINGS times in
+#: PEER_HEARTBEAT_SHARE of the failure detection, and close a link whose far end has not answered for that
+#: share: a neighbour that went silent (a stopped process, a dead host, a cut link) is dropped then, as a
+#: lost link (``Member.link_lost``), rather than after the whole staleness (node/transport.py).
+PEER_HEARTBEAT_SHARE = 0.5
+PEER_HEARTBEAT_PINGS = 4
+
+
+def peer_heartbeat_ms(detect_ms: float) -> tuple[int, int]:
+    """(the PING interval, the timeout) in whole milliseconds of the heartbeats on a member's links to its
+    neighbours, for a failure detection (``staleness_ticks`` in ms) of ``detect_ms``: 31 and 125 at 250 ms."""
+    timeout = max(1, round(detect_ms * PEER_HEARTBEAT_SHARE))
+    return max(1, timeout // PEER_HEARTBEAT_PINGS), timeout
+
+
 #: A `run` member's lease on its command (the supervisor kills it unless renewed within the lease), as a
 #: fraction of failure detection: a stalled leader's command is dead well before its neighbours even drop
 #: it, and the next leader, which waits for the old claim's hold (the lease, a rest and a margin) after

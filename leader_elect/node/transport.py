@@ -19,6 +19,7 @@ from collections.abc import Callable, Iterator
 
 import zmq
 
+from ..core import defaults
 from .auth import Guard
 from .faults import FaultInjector
 from .monitor import recv_event
@@ -33,17 +34,14 @@ REDIAL_S = 2.0
 #: DEALER redials. Without them a half-open TCP connection is kept for many minutes.
 HEARTBEAT_IVL_MS = 500
 HEARTBEAT_TIMEOUT_MS = 1500
-#: Our links to our neighbours PING far more often: a neighbour whose host went silent (a stopped process, a
-#: dead host, a cut link: no FIN, no RST) is lost when it has not answered for PEER_HEARTBEAT_SHARE of the
-#: failure detection (``staleness_ticks``: 125 ms of the default 250 ms), within a PING interval more (a
-#: PEER_HEARTBEAT_PINGS-th of that), and dropped at once (``Member.link_lost``) instead of after the whole
-#: staleness (docs/OPERATIONS.md, "The defaults and their limits"). libzmq's I/O thread answers a PING, not the member's
-#: Python: a slow round, a pause of the collector or a loaded machine does not delay it, and a lossy link
-#: drops messages, not TCP's segments. A link whose round trip can exceed that share needs a longer
-#: detection (``--detect-ms``). The other side of the link (the neighbour's ROUTER, and control connections,
-#: whose clients answer PINGs in Python) keeps the defaults above.
-PEER_HEARTBEAT_SHARE = 0.5
-PEER_HEARTBEAT_PINGS = 4
+#: Our links to our neighbours PING far more often (``defaults.peer_heartbeat_ms``: every 31 ms, given up after
+#: 125 ms at the default 250 ms of failure detection), so that a neighbour whose host went silent (a stopped
+#: process, a dead host, a cut link: no FIN, no RST) is dropped as a lost link instead of after the whole
+#: staleness (docs/OPERATIONS.md, "The defaults and their limits"). libzmq's I/O thread answers a PING, not
+#: the member's Python: a slow round, a pause of the collector or a loaded machine does not delay it, and a
+#: lossy link drops messages, not TCP's segments. A link whose round trip can exceed half the detection needs
+#: a longer one (``--detect-ms``). The other side of the link (the neighbour's ROUTER, and control
+#: connections, whose clients answer PINGs in Python) keeps the defaults above.
 #: A connect that gets no answer (SYN dropped by a partition) is abandoned after this and
 #: retried RECONNECT_IVL_MS later, so a healed link is used again within about a second.
 CONNECT_TIMEOUT_MS = 1000
@@ -93,8 +91,7 @@ class Transport:
         """``detect_s``: the failure detection (the least staleness of the member's elections), which the
         heartbeats of our links to our neighbours are timed from."""
         self.bind = bind
-        self.peer_heartbeat_timeout_ms = max(1, round(detect_s * 1000 * PEER_HEARTBEAT_SHARE))
-        self.peer_heartbeat_ivl_ms = max(1, self.peer_heartbeat_timeout_ms // PEER_HEARTBEAT_PINGS)
+        self.peer_heartbeat_ivl_ms, self.peer_heartbeat_timeout_ms = defaults.peer_heartbeat_ms(detect_s * 1000)
         self.is_neighbour = is_neighbour  # a silent seed is redialled under CURVE (see _transmit)
         self.context = context
         self.guard = guard

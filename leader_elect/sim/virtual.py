@@ -171,20 +171,27 @@ class VirtualNet:
         self._schedule_tick(node)
         return node
 
-    def crash(self, endpoint: str, closes_links: bool = False) -> None:
+    def crash(self, endpoint: str, closes_links: bool = False, heartbeats: bool = False) -> None:
         """kill -9: no BYE, nothing more from it, nothing delivered to it. ``closes_links``: a process
         that died on a host that lives on, whose kernel closes its connections: each member holding
         it as a neighbour over a link that is not cut hears of the lost link (the daemon's socket
-        monitor) a network delay later. Without (a host or its network gone), only staleness tells."""
+        monitor) a network delay later. Without (a host or its network gone), staleness tells, and with
+        ``heartbeats`` (as the daemons' links do) each of them hears of the lost link sooner, when its
+        link's PING has gone unanswered for the timeout (``defaults.peer_heartbeat_ms`` of its own
+        staleness): its first PING after the crash goes a random part of a PING interval later."""
         node = self.nodes[endpoint]
         if node.work is not None:  # its supervisor sees the end of its pipe: the command goes at once
             node.work.stop_at_ns = min(node.work.stop_at_ns, self.now_ns)
             node.work = None
-        if closes_links:
+        if closes_links or heartbeats:
             later = self.now_ns + int(self.network.delay_max_ms * 1e6)
             for other, peer in self.nodes.items():
                 if peer.alive and endpoint in peer.elections.neighbours() and \
                         frozenset((other, endpoint)) not in self.cut:
+                    if not closes_links:
+                        ivl_ms, timeout_ms = defaults.peer_heartbeat_ms(peer.member.config.staleness_ticks *
+                                                                        peer.tick_ns / 1e6)
+                        later = self.now_ns + int((timeout_ms + self.rng.random() * ivl_ms) * 1e6)
                     self._schedule(later, "link-lost", other, endpoint)
         node.alive = False
         node.generation += 1
