@@ -127,7 +127,7 @@ def test_reconnects_refuse_no_genuine_message(tmp_path: Path) -> None:
         try:
             wait_until(lambda: {n["id"] for n in three.status()["neighbours"]} == set(), timeout=30,
                        what="member 3 to expire the frozen member 5")
-            time.sleep(2.0)  # the freeze itself, the condition under test (heartbeats give up after 125 ms and 1.5 s)
+            time.sleep(2.0)  # the freeze itself, the condition under test (heartbeats give up after 100 ms and 1.5 s)
         finally:
             five.process.send_signal(signal.SIGCONT)
         cluster.wait_for_leader(3, timeout=60)
@@ -140,10 +140,10 @@ def test_reconnects_refuse_no_genuine_message(tmp_path: Path) -> None:
 
 
 def test_a_stopped_neighbour_is_lost_by_the_heartbeats_before_it_goes_stale(tmp_path: Path) -> None:
-    """SIGSTOP: no FIN, no RST, and nothing more from it. The DEALER's heartbeats give up on it after half of
-    the failure detection (here 500 ms of 1 s), so its neighbour drops it as a lost link, not after the
-    whole staleness; and once it resumes the two link up again."""
-    with LocalCluster(tmp_path, {"detect_ms": 1000, "log_format": '"json"'}) as cluster:
+    """SIGSTOP: no FIN, no RST, and nothing more from it. The DEALER's heartbeats give up on it after 0.4 of the
+    failure detection (here 480 ms of 1.2 s, within 480 ms more), so its neighbour drops it as a lost link, not
+    after the whole staleness; and once it resumes the two link up again."""
+    with LocalCluster(tmp_path, {"detect_ms": 1200, "log_format": '"json"'}) as cluster:
         three = cluster.add(3)
         five = cluster.add(5, [three])
         cluster.wait_for_leader(3, timeout=90)

@@ -51,23 +51,28 @@ def rest_ticks_for(staleness_ticks: int) -> int:
 
 #: A member's links to its neighbours (the daemon's DEALERs) send ZMTP PINGs, PEER_HEARTBEAT_PINGS times in
 #: PEER_HEARTBEAT_SHARE of the failure detection, and close a link whose far end has not answered for that
-#: share: a neighbour that went silent (a stopped process, a dead host, a cut link) is dropped then, as a
-#: lost link (``Member.link_lost``), rather than after the whole staleness (node/transport.py).
-PEER_HEARTBEAT_SHARE = 0.5
-PEER_HEARTBEAT_PINGS = 4
+#: share: a neighbour that went silent (a stopped process, a dead host, a cut link) is dropped then, within
+#: one more PING interval, as a lost link (``Member.link_lost``), rather than after the whole staleness
+#: (node/transport.py). The share is the command's lease (LEASE_OF_STALENESS): a stalled leader's command is
+#: dead by the time its neighbours can drop it. One PING a timeout: a PING wakes the I/O threads at both
+#: ends, and a resting member of three neighbours paid about 0.2% of a core for one every 100 ms, 0.4% for
+#: one every 62 ms and 0.6% for one every 31 ms (idle_cpu.members_row, one sitting; idle is 2.2-2.6%).
+PEER_HEARTBEAT_SHARE = 0.4
+PEER_HEARTBEAT_PINGS = 1
 
 
 def peer_heartbeat_ms(detect_ms: float) -> tuple[int, int]:
     """(the PING interval, the timeout) in whole milliseconds of the heartbeats on a member's links to its
-    neighbours, for a failure detection (``staleness_ticks`` in ms) of ``detect_ms``: 31 and 125 at 250 ms."""
+    neighbours, for a failure detection (``staleness_ticks`` in ms) of ``detect_ms``: 100 and 100 at 250 ms."""
     timeout = max(1, round(detect_ms * PEER_HEARTBEAT_SHARE))
     return max(1, timeout // PEER_HEARTBEAT_PINGS), timeout
 
 
 #: A `run` member's lease on its command (the supervisor kills it unless renewed within the lease), as a
-#: fraction of failure detection: a stalled leader's command is dead well before its neighbours even drop
-#: it, and the next leader, which waits for the old claim's hold (the lease, a rest and a margin) after
-#: the old leader's news stopped, is not slowed beyond a kill -9's failover (docs/SAFETY.md).
+#: fraction of failure detection: a stalled leader's command is dead by the time its neighbours can drop
+#: it (PEER_HEARTBEAT_SHARE), and the next leader, which waits for the old claim's hold (the lease, a rest
+#: and a margin) after the old leader's news stopped, is not slowed beyond a kill -9's failover
+#: (docs/SAFETY.md).
 LEASE_OF_STALENESS = 0.4
 #: The fewest rounds at rest that a lease must span: the member renews at each round, and one late
 #: round under load must not cost the leader its command.
