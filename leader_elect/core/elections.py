@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 from .driver import Driver
 from .inputs import Input, Leave, Quorum, Receive, Start, Tick
-from .member import Member
+from .member import Member, woken_elapsed
 from .membership import Membership
 from .outputs import Step
 from .protocol import (
@@ -96,9 +96,8 @@ class Elections:
         stay awake for REST_AFTER_LOSS_TICKS), so it notices at its next round, as a resting member does."""
         clock = self.clock
         for name, driver in self.drivers.items():
-            pace = driver.member.pace
-            if self._last[name] == clock and clock + pace < self._next[name]:
-                self._next[name] = clock + pace
+            if self._last[name] == clock:
+                self._next[name] = clock + woken_elapsed(driver.member.pace, self._next[name] - clock)
 
     def _wanted(self, member: Member) -> int:
         """Ticks from now to an election's next tick: its member's pace, but of several elections, one that would

@@ -34,14 +34,15 @@ REDIAL_S = 2.0
 #: DEALER redials. Without them a half-open TCP connection is kept for many minutes.
 HEARTBEAT_IVL_MS = 500
 HEARTBEAT_TIMEOUT_MS = 1500
-#: Our links to our neighbours PING far more often (``defaults.peer_heartbeat_ms``: every 100 ms, given up after
-#: 100 ms at the default 250 ms of failure detection), so that a neighbour whose host went silent (a stopped
-#: process, a dead host, a cut link: no FIN, no RST) is dropped as a lost link instead of after the whole
-#: staleness (docs/OPERATIONS.md, "The defaults and their limits"). libzmq's I/O thread answers a PING, not
-#: the member's Python: a slow round, a pause of the collector or a loaded machine does not delay it, and a
-#: lossy link drops messages, not TCP's segments. A link whose round trip can exceed 0.4 of the detection
-#: needs a longer one (``--detect-ms``). The other side of the link (the neighbour's ROUTER, and control
-#: connections, whose clients answer PINGs in Python) keeps the defaults above.
+# Our links to our neighbours PING far more often (``defaults.peer_heartbeat_ms``: every 100 ms, given up after
+# 100 ms at the default 250 ms of failure detection), so that a neighbour whose host went silent (a stopped
+# process, a dead host, a cut link: no FIN, no RST) is dropped as a lost link instead of after the whole
+# staleness (docs/OPERATIONS.md, "The defaults and their limits"). libzmq's I/O thread answers a PING, not
+# the member's Python: a slow round, a pause of the collector or a loaded machine does not delay it, and a
+# lossy link drops messages, not TCP's segments. A link whose round trip can exceed 0.4 of the detection
+# needs a longer one (``--detect-ms``). The other side of the link (the neighbour's ROUTER, and control
+# connections, whose clients answer PINGs in Python) keeps the defaults above.
+
 #: A connect that gets no answer (SYN dropped by a partition) is abandoned after this and
 #: retried RECONNECT_IVL_MS later, so a healed link is used again within about a second.
 CONNECT_TIMEOUT_MS = 1000
