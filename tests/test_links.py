@@ -148,12 +148,14 @@ def test_a_stopped_neighbour_is_lost_by_the_heartbeats_before_it_goes_stale(tmp_
         five = cluster.add(5, [three])
         cluster.wait_for_leader(3, timeout=90)
         assert five.process is not None
+        before = len(three.log_records())
         five.process.send_signal(signal.SIGSTOP)
         try:
             wait_until(lambda: not three.status()["neighbours"], timeout=30, what="member 3 to drop member 5")
         finally:
             five.process.send_signal(signal.SIGCONT)
-        drops = [r["event"] for r in three.log_records() if r["event"] in ("neighbour-lost", "neighbour-expired")]
+        drops = [r["event"] for r in three.log_records()[before:]
+                 if r["event"] in ("neighbour-lost", "neighbour-expired")]  # since the stop
         assert drops[:1] == ["neighbour-lost"], drops
         cluster.wait_for_leader(3, timeout=60)
 
