@@ -8,7 +8,6 @@ from typing import Any
 
 import pytest
 
-from leader_elect.core import defaults
 from leader_elect.core.config import MemberConfig
 from leader_elect.core.driver import Driver
 from leader_elect.core.inputs import Input, Tick
@@ -61,7 +60,7 @@ def test_resting_elections_tick_together_one_frame_a_round_at_the_rest(monkeypat
     net._carry = lambda node, step: (frames.extend(m for _, m in step.sends if type(m) is Estimates),  # type: ignore[method-assign]
                                      carry(node, step))[1]
     net.run_until(net.now_ns + 2 * SECOND)
-    rest = defaults.rest_ticks_for(MemberConfig(1, ENDS[0]).staleness_ticks)
+    rest = net.nodes[ENDS[0]].member.config.rest
     assert fed and {elapsed for _, _, elapsed in fed} == {rest}
     assert frames and all(len(frame.elections) == 1 + len(OTHERS) for frame in frames)  # every election's estimate
 
