@@ -314,6 +314,35 @@ def test_a_session_keeps_its_connection_and_a_missed_reply_never_answers_the_nex
             session.close()
 
 
+def test_a_session_left_idle_until_the_member_hung_up_dials_again_before_its_next_request(tmp_path: Path) -> None:
+    """A kept connection that nobody uses answers no heartbeat PING, so the member closes it after its heartbeat
+    timeout. The next request must not fail for it: the session finds the connection closed before it sends,
+    and dials again (a monitor that asks every few seconds got no answer to every request, each after a wait)."""
+    from leader_elect.core.protocol import LeaderRequest
+
+    with LocalCluster(tmp_path) as cluster:
+        member = cluster.add(3)
+        cluster.wait_for_leader(3)
+        session = client.Session(member.endpoint)
+        try:
+            assert session.request(LeaderRequest(), 5.0).data["leader"] == 3
+            kept = session._link
+            wait_until(lambda: _hung_up(kept), timeout=60, what="the member to close the idle connection")
+            assert session.request(LeaderRequest(), 5.0).data["leader"] == 3
+            assert session._link is not kept
+        finally:
+            session.close()
+
+
+def _hung_up(link: object) -> bool:
+    """The member closed this connection: its TCP state is CLOSE_WAIT (Linux's TCP_INFO, first byte), read
+    without taking anything from the socket (reading would answer the PINGs, which keeps it open)."""
+    import socket as sockets
+
+    connection = link.send.__self__  # type: ignore[attr-defined] # the plain ZMTP link's Connection
+    return connection._socket.getsockopt(sockets.IPPROTO_TCP, sockets.TCP_INFO, 8)[0] == 8  # TCP_CLOSE_WAIT
+
+
 def _answers(session: client.Session) -> bool:
     from leader_elect.core.protocol import LeaderRequest
 

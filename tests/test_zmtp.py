@@ -14,9 +14,22 @@ from leader_elect.node.zmtp import Connection, ZmtpError
 
 @pytest.fixture
 def router() -> Iterator[tuple[zmq.Socket, str]]:
+    yield from _router()
+
+
+@pytest.fixture
+def pinging_router() -> Iterator[tuple[zmq.Socket, str]]:
+    """A ROUTER that pings every 50 ms and drops a connection unanswered for 150 ms (set before it binds:
+    a listener's connections take the options it had when it bound)."""
+    yield from _router({zmq.HEARTBEAT_IVL: 50, zmq.HEARTBEAT_TIMEOUT: 150})
+
+
+def _router(options: dict[int, int] | None = None) -> Iterator[tuple[zmq.Socket, str]]:
     context = zmq.Context()
     socket = context.socket(zmq.ROUTER)
     socket.setsockopt(zmq.LINGER, 0)
+    for option, value in (options or {}).items():
+        socket.setsockopt(option, value)
     port = socket.bind_to_random_port("tcp://127.0.0.1")
     try:
         yield socket, f"tcp://127.0.0.1:{port}"
@@ -48,16 +61,55 @@ def test_a_message_of_short_and_long_frames_goes_and_comes_back_whole(router) ->
         thread.join(5)
 
 
-def test_heartbeats_are_answered_so_a_quiet_connection_lasts(router) -> None:  # noqa: ANN001
+def test_heartbeats_are_answered_so_a_quiet_connection_lasts(pinging_router) -> None:  # noqa: ANN001
     """The ROUTER pings every 50 ms and drops a connection unanswered for 150 ms; ours is quiet for 1 s."""
-    socket, endpoint = router
-    socket.setsockopt(zmq.HEARTBEAT_IVL, 50)
-    socket.setsockopt(zmq.HEARTBEAT_TIMEOUT, 150)
+    socket, endpoint = pinging_router
     monitor = socket.get_monitor_socket(zmq.EVENT_DISCONNECTED)
     connection = Connection(endpoint, time.monotonic() + 5)
     try:
         with pytest.raises(TimeoutError):
             connection.receive(time.monotonic() + 1.0)  # PINGs came and were answered meanwhile
+        assert not monitor.poll(0), "the ROUTER dropped the connection"
+        thread = echo_once(socket)
+        connection.send([b"still", b"here"])
+        assert connection.receive(time.monotonic() + 5) == [b"here", b"still", b""]
+        thread.join(5)
+    finally:
+        connection.close()
+        socket.disable_monitor()
+        monitor.close()
+
+
+def test_an_idle_connection_is_found_closed_once_the_router_hung_up_on_it(pinging_router) -> None:  # noqa: ANN001
+    """Nobody reads an idle connection, so its PINGs go unanswered and the ROUTER drops it after its timeout:
+    ``still_open`` says so without waiting; while the ROUTER has not, it answers the PINGs that came."""
+    socket, endpoint = pinging_router
+    monitor = socket.get_monitor_socket(zmq.EVENT_DISCONNECTED)
+    connection = Connection(endpoint, time.monotonic() + 5)
+    try:
+        assert connection.still_open()
+        assert monitor.poll(5000), "the ROUTER kept a connection that answered no PING"
+        deadline = time.monotonic() + 5  # its FIN may come a moment after the ROUTER's event
+        while connection.still_open():
+            assert time.monotonic() < deadline, "a connection the ROUTER closed was still open"
+            time.sleep(0.01)
+    finally:
+        connection.close()
+        socket.disable_monitor()
+        monitor.close()
+
+
+def test_pings_answered_between_requests_keep_an_idle_connection_open(pinging_router) -> None:  # noqa: ANN001
+    """``still_open`` called more often than the ROUTER's timeout answers each PING: the connection lasts, and
+    a request on it after 1 s is answered there (the PINGs did not pass for its reply)."""
+    socket, endpoint = pinging_router
+    monitor = socket.get_monitor_socket(zmq.EVENT_DISCONNECTED)
+    connection = Connection(endpoint, time.monotonic() + 5)
+    try:
+        until = time.monotonic() + 1.0
+        while time.monotonic() < until:
+            assert connection.still_open()
+            time.sleep(0.02)
         assert not monitor.poll(0), "the ROUTER dropped the connection"
         thread = echo_once(socket)
         connection.send([b"still", b"here"])

@@ -48,10 +48,12 @@ class _Link:
             self.send: Callable[[list[bytes]], None] = connection.send
             self.receive: Callable[[float], list[bytes]] = connection.receive
             self.close: Callable[[], None] = connection.close
+            self.still_open: Callable[[], bool] = connection.still_open
             return
         socket = _curve_socket(endpoint, keys)
         self.send = socket.send_multipart
         self.close = socket.close
+        self.still_open = lambda: True  # libzmq answers the PINGs, and redials a closed connection itself
 
         def receive(deadline: float) -> list[bytes]:
             remaining_ms = (deadline - time.monotonic()) * 1000.0
@@ -67,6 +69,9 @@ class _Closed:
 
     def send(self, frames: list[bytes]) -> None:
         raise ConnectionResetError
+
+    def still_open(self) -> bool:
+        return False
 
     def receive(self, deadline: float) -> list[bytes]:
         raise ConnectionResetError
@@ -116,10 +121,12 @@ def _broken(endpoint: str, timeout_s: float, keys: ClientKeys | None, error: OSE
 class Session:
     """Requests to one member over one connection kept open, for a monitor (or a benchmark) that asks often:
     a new connection per request costs a TCP and a ZMTP handshake on both sides, and wakes a resting member.
-    It is dialled at the first request, and again after it broke or a reply did not come in time (a late
-    reply must not answer the next request). A request on it is answered at the member's next round (up to
-    a rest later while the member rests, docs/OPERATIONS.md "Rest"), where one on a new connection is
-    answered at once. One request at a time: not for several threads at once."""
+    It is dialled at the first request, and again after it broke, after the member closed it (an idle
+    connection answers no heartbeat PING, so the member hangs up on it after its heartbeat timeout: found
+    before the next request is sent), or after a reply did not come in time (a late reply must not answer the
+    next request). A request on it is answered at the member's next round (up to a rest later while the
+    member rests, docs/OPERATIONS.md "Rest"), where one on a new connection is answered at once. One request
+    at a time: not for several threads at once."""
 
     def __init__(self, endpoint: str, keys: ClientKeys | None = None) -> None:
         self.endpoint = endpoint
@@ -133,6 +140,8 @@ class Session:
         which looks the same as no member at all (the member counts and logs the refusal).
         """
         deadline = time.monotonic() + timeout_s
+        if self._link is not None and not self._link.still_open():
+            self.close()  # the member hung up on it while it was idle (its heartbeat timeout): dial again
         try:
             if self._link is None:
                 self._link = _Link(self.endpoint, self.keys, deadline)

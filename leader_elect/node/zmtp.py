@@ -115,8 +115,8 @@ class Connection:
             flags, body = self._read_frame(deadline)
             if flags & COMMAND:
                 name = _name(body)
-                if name == "PING":  # TTL (2 bytes), then up to 16 bytes of context, which the PONG returns
-                    self._socket.sendall(_command(b"PONG", body[1 + 4 + 2:]))
+                if name == "PING":
+                    self._pong(body)
                 elif name == "ERROR":
                     raise ZmtpError(body[7:].decode(errors="replace"))
                 continue
@@ -125,10 +125,49 @@ class Connection:
                 self._frames = []
                 return frames
 
+    def still_open(self) -> bool:
+        """Between requests, without waiting: False if the member closed the connection or it broke. Nothing
+        answers the member's heartbeat PINGs while the connection is idle, so the member hangs up on it after
+        its heartbeat timeout; the PINGs that came before that are answered here, and anything else that came
+        is left for ``receive``."""
+        try:
+            self._socket.setblocking(False)
+            try:
+                while chunk := self._socket.recv(65536):
+                    self._buffer += chunk
+                return False  # the member closed it
+            except BlockingIOError:
+                pass
+            finally:
+                self._socket.setblocking(True)
+            while (whole := self._whole_frame()) is not None and whole[0] & COMMAND:
+                _, body = self._read_frame(time.monotonic() + 1.0)  # whole in the buffer: no wait
+                if _name(body) == "PING":
+                    self._pong(body)
+            return True
+        except OSError:
+            return False
+
     def close(self) -> None:
         self._socket.close()
 
+    def _pong(self, ping: bytes) -> None:
+        """The PONG to a PING command: after its TTL (2 bytes), up to 16 bytes of context, which it returns."""
+        self._socket.sendall(_command(b"PONG", ping[1 + 4 + 2:]))
+
     # --- bytes in -------------------------------------------------------------------------
+
+    def _whole_frame(self) -> tuple[int, int, int] | None:
+        """(flags, head, size) of the frame at the buffer's start if it is whole there, else None."""
+        buffer = self._buffer
+        if len(buffer) < 2:
+            return None
+        flags = buffer[0]
+        head = 9 if flags & LONG else 2
+        if len(buffer) < head:
+            return None
+        size = struct.unpack_from(">Q", buffer, 1)[0] if flags & LONG else buffer[1]
+        return (flags, head, size) if len(buffer) >= head + size else None
 
     def _read_frame(self, deadline: float) -> tuple[int, bytes]:
         """The next frame, taken from the buffer only once it is whole: a deadline that falls in the middle
