@@ -162,6 +162,7 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
             if rest_ms != 0:  # an idle cluster rests: kill its leader from there, as in production
                 deadline = time.monotonic() + REST_WAIT_S
                 while not all_resting(members) and time.monotonic() < deadline:
+                    agreed_on(ids[0])  # the ledger looks on meanwhile: what a sample sees holds back to the last
                     time.sleep(0.1)
                 from_rest += all_resting(members)
             leader = members[0]
