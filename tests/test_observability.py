@@ -92,6 +92,7 @@ def test_a_settled_member_shows_its_rest_and_a_kill_is_seen_from_rest(tmp_path: 
         shown = subprocess.run([sys.executable, "-m", "leader_elect", "status", "--connect", second.endpoint],
                                capture_output=True, text=True, timeout=60)
         assert shown.returncode == 0 and "resting: a round every" in shown.stdout, shown.stdout
+        assert second.status()["awake_for"] is None and second.status()["lost_messages_ticks_left"] == 0
         first.signal(signal.SIGKILL)
         wait_until(lambda: (v := second.view())["leader"] == 6 and v["state"] == "stable", timeout=60,
                    what="the survivor leading itself")

@@ -38,9 +38,9 @@ def test_a_settled_member_rests_and_whatever_moves_wakes_it() -> None:
     a, b = settled_pair()
     last = b.neighbours[A]
     b.receive(echo(a, last.x, last.tick + REST))  # the same estimate, one rest later: still at rest
-    assert b.pace == REST
+    assert b.pace == REST and b.awake_for is None
     b.receive(echo(a, last.x + 2 * defaults.REST_WAKE_MOVE, last.tick + REST))  # the estimate moved
-    assert b.pace == 1
+    assert b.pace == 1 and b.awake_for == "settling"
     a2, b2 = settled_pair()
     b2.receive(Hello(2, C, True))  # a new neighbour
     assert b2.pace == 1
@@ -56,9 +56,11 @@ def test_a_gap_in_a_neighbours_ticks_keeps_a_member_awake_for_long() -> None:
     for _ in range(defaults.REST_CALM_ROUNDS * 3):
         b.receive(echo(a, last.x, b.neighbours[A].tick + 1))
         b.tick()
-    assert b.pace == 1
+    assert b.pace == 1 and b.awake_for == "lost-messages"  # what status shows, with the ticks left
+    left = b.status_view()["lost_messages_ticks_left"]
+    assert defaults.REST_AFTER_LOSS_TICKS - defaults.REST_CALM_ROUNDS * 3 - 1 <= left < defaults.REST_AFTER_LOSS_TICKS
     b.ticks += defaults.REST_AFTER_LOSS_TICKS  # long after: it may rest again
-    assert b.pace == REST
+    assert b.pace == REST and b.awake_for is None and b.status_view()["lost_messages_ticks_left"] == 0
 
 
 def test_timers_count_ticks_not_rounds() -> None:

@@ -74,6 +74,11 @@ def status(endpoint: str, as_json: bool, timeout: float, keys: Path | None, key_
         say("  joining quietly: waiting for a neighbour's estimate to start from (docs/OPERATIONS.md)")
     if view.get("pace_ticks", 1) > 1:  # older members do not report it
         say(f"  resting: a round every {view['pace_ticks']} ticks until something moves (docs/OPERATIONS.md)")
+    elif view.get("awake_for") == "lost-messages":
+        say(f"  awake: messages were lost lately, no rest for {view['lost_messages_ticks_left']} more ticks "
+            "(docs/OPERATIONS.md, \"Rest\")")
+    elif view.get("awake_for"):
+        say(f"  awake: {view['awake_for']} (docs/OPERATIONS.md, \"Rest\")")
     dns = view.get("peers_dns")  # older members do not report it
     if dns is not None:
         say(f"  seeds from DNS {dns['name']} (every {dns['every_s']:g} s, {dns['lookups']} lookups)"

@@ -359,10 +359,20 @@ class Member(NewsReadout, Fencing):
         such a step is a loss. A hint to the caller, which passes what it waited as
         ``tick(elapsed)``: the rules never read it, so replay does not need it. Failure detection is
         late by at most a rest less one tick (a resting member checks expiry at its rounds)."""
-        if self._calm < defaults.REST_CALM_ROUNDS or self._stirred or self.listening or \
-                self.ticks < self._awake_until or self._handing_over:
-            return 1
-        return self.config.rest
+        return 1 if self.awake_for is not None else self.config.rest
+
+    @property
+    def awake_for(self) -> str | None:
+        """Why the member may not rest (``pace``), as ``status`` shows it; None: it rests."""
+        if self.listening:
+            return "joining"
+        if self._handing_over:
+            return "handover"
+        if self.ticks < self._awake_until:
+            return "lost-messages"
+        if self._stirred or self._calm < defaults.REST_CALM_ROUNDS:
+            return "settling"
+        return None
 
     def _start_from(self, lowest_heard: float) -> None:
         """End the quiet join: the initial state is the lowest estimate heard, within [mu, M_i]."""
@@ -525,6 +535,8 @@ class Member(NewsReadout, Fencing):
         """What ``status`` shows of the member besides the leader fields (changes nothing)."""
         return {"joining": self.listening, "neighbours": self.neighbour_view(),
                 "duplicate_ids": sorted(self.duplicates), "k": self._last_k, "pace_ticks": self.pace,
+                "awake_for": self.awake_for,
+                "lost_messages_ticks_left": max(0, self._awake_until - self.ticks),
                 "claim": {"holding": self.holding, "generation": self.generation,
                           "generation_seen": self.generation_seen, "waiting_for": list(self.waiting_for),
                           "hold_ticks": self.config.hold_ticks,

@@ -143,6 +143,8 @@ class Control:
             **self.daemon.leader_view(name),
             "joining": view["joining"],
             "pace_ticks": view["pace_ticks"],  # ticks between rounds: 1, or more while at rest
+            "awake_for": view["awake_for"],  # why not at rest (None: it rests)
+            "lost_messages_ticks_left": view["lost_messages_ticks_left"],
             "neighbours": neighbours,
             "parameters": {**member.config.to_dict(), "tick_ms": tick_ms, "k": view["k"]},
             "duplicate_ids": view["duplicate_ids"],
