@@ -128,6 +128,27 @@ def test_graceful_leave_sends_bye_and_exits_0(tmp_path: Path) -> None:
             assert not any("neighbour-expired" in line for line in lines), lines
 
 
+def test_a_member_stopped_for_longer_than_staleness_rests_again_soon_after_it_resumes(tmp_path: Path) -> None:
+    """SIGSTOP for 1 s: its neighbour drops it and sends it nothing until it hears from it again. The gap in
+    the neighbour's ticks that the resumed member then sees is not lost messages (which would keep it awake
+    for REST_AFTER_LOSS_TICKS, 60 s, and, under load, more of the same): the neighbour greets it anew first."""
+    with LocalCluster(tmp_path) as cluster:
+        first = cluster.add(3)
+        second = cluster.add(6, [first])
+        cluster.wait_for_leader(3)
+        wait_until(lambda: first.status()["pace_ticks"] > 1 and second.status()["pace_ticks"] > 1, timeout=120,
+                   what="both members at rest")
+        second.process.send_signal(signal.SIGSTOP)
+        try:
+            wait_until(lambda: not first.status()["neighbours"], timeout=60, what="the stopped member dropped")
+        finally:
+            second.process.send_signal(signal.SIGCONT)
+        wait_until(lambda: len(first.status()["neighbours"]) == 1, timeout=60, what="the member heard again")
+        wait_until(lambda: first.status()["pace_ticks"] > 1 and second.status()["pace_ticks"] > 1, timeout=45,
+                   what="both at rest again, well before REST_AFTER_LOSS_TICKS")
+        assert second.status()["lost_messages_ticks_left"] == 0 and first.status()["lost_messages_ticks_left"] == 0
+
+
 def test_a_killed_member_is_dropped_by_its_lost_links_and_the_run_replays(tmp_path: Path) -> None:
     """kill -9 closes the process's sockets: its neighbours' DEALERs see the link close and drop it at
     once (neighbour-lost), not after the staleness timeout, and, resting, run their next round one tick

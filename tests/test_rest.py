@@ -63,6 +63,29 @@ def test_a_gap_in_a_neighbours_ticks_keeps_a_member_awake_for_long() -> None:
     assert b.pace == REST and b.awake_for is None and b.status_view()["lost_messages_ticks_left"] == 0
 
 
+def test_a_neighbour_that_greets_us_anew_may_skip_ticks_without_keeping_us_awake() -> None:
+    """A neighbour that dropped us (we were silent: stalled, or too slow under load) sends us nothing until it
+    hears from us again; it greets us then, and the ticks it sent us none of are not lost messages."""
+    a, b = settled_pair()
+    last = b.neighbours[A]
+    b.receive(Hello(a.member_id, A, False))  # what a sends once it hears from b again
+    b.receive(echo(a, last.x, last.tick + 17))
+    assert b.awake_for is None and b.status_view()["lost_messages_ticks_left"] == 0
+    _, b2 = settled_pair()
+    last = b2.neighbours[A]
+    b2.receive(echo(a, last.x, last.tick + 17))  # no greeting: messages were lost
+    assert b2.awake_for == "lost-messages"
+
+
+def test_a_member_that_hears_an_estimate_from_a_stranger_greets_it() -> None:
+    """How the greeting above comes about: a neighbour added on its ESTIMATE (not on its HELLO) is sent a HELLO."""
+    a, _ = settled_pair()
+    stranger = Member(MemberConfig(7, C))
+    step = a.receive(Estimate(7, C, 40, 7.0, *stranger._news()))
+    assert [(to, type(message), message.reply) for to, message in step.sends] == [(C, Hello, False)]
+    assert a.receive(Estimate(7, C, 41, 7.0, *stranger._news())).sends == []  # once
+
+
 def test_timers_count_ticks_not_rounds() -> None:
     """Expiry after staleness ticks and HELLOs every hello_every ticks, whatever the steps."""
     member = Member(MemberConfig(5, A, hello_every=20, listen_ticks=0), (B,))

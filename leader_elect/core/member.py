@@ -52,7 +52,7 @@ class Neighbour:
     id: int
     x: float | None
     last_heard: int
-    since: int
+    since: int  # from which tick a gap in its ticks is lost messages: when it joined or last said HELLO
     tick: int = 0  # its tick as of its last ESTIMATE
 
 
@@ -197,17 +197,22 @@ class Member(NewsReadout, Fencing):
             return self._done(step)
         known = self.neighbours.get(endpoint)
         self._last_heard_anyone = self.ticks
+        kind = type(message)  # message classes are final: one lookup instead of an isinstance per branch
         if known is None:
             known = self.neighbours[endpoint] = Neighbour(message.id, None, self.ticks, self.ticks)  # type: ignore[attr-defined]
             self._stirred = True
             step.events.append(MemberEvent("neighbour-joined", {"endpoint": endpoint, "id": message.id}))  # type: ignore[attr-defined]
-            if isinstance(message, Hello) and message.reply:
+            # A HELLO back (not to a HELLO that is a reply itself): our estimates to it start (again) now, and
+            # one that had known us (we had dropped it: it was silent, or we stalled) must not take the ticks
+            # we sent it none of for lost messages (below), which keep it awake REST_AFTER_LOSS_TICKS (rules 10).
+            if kind is Hello and message.reply or kind is not Hello and self.rules.greetings:  # type: ignore[attr-defined]
                 step.sends.append((endpoint, self._hello(reply=False)))
+        elif kind is Hello and self.rules.greetings:
+            known.since = self.ticks  # it (re)started its estimates to us: what it did not send before is not lost
         known.last_heard = self.ticks
         known.id = message.id  # type: ignore[attr-defined]
         if known.id == self.member_id or self.duplicates:
             step.events.extend(self._check_duplicate(endpoint, known.id))
-        kind = type(message)  # message classes are final: one lookup instead of an isinstance per branch
         if (kind is Estimate or kind is EstimateV1) and \
                 (known.x is None or abs(message.x - known.x) > defaults.REST_WAKE_MOVE):  # type: ignore[attr-defined]
             self._stirred = True

@@ -13,7 +13,9 @@ advanced, whatever its period. Rules 3-5: a member that joined or changed its ID
 ``window`` of rounds before it could say `stable`. Rules 3-6: a ceiling was not also low news, and the
 ``low`` slot carried only the lowest news that had arrived (or nothing). Rules 1-7 had no claims. Rules 5-8
 believed news from each advance for its own period only, so an advance that came early (the period was 0
-when two copies arrived in one round) cut short what the one before had promised.
+when two copies arrived in one round) cut short what the one before had promised. Rules 1-9 greeted only
+a neighbour that had said HELLO asking for a reply, so a neighbour that dropped us and heard us again
+resumed its estimates without a word, and the ticks it had sent us none of looked like lost messages.
 """
 
 from __future__ import annotations
@@ -21,8 +23,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 #: Every revision, oldest first; recordings made before revisions were named are rules 1.
-RULES = (1, 2, 3, 4, 5, 6, 7, 8, 9)
-CURRENT_RULES = 9
+RULES = (1, 2, 3, 4, 5, 6, 7, 8, 9, 10)
+CURRENT_RULES = 10
 
 #: The revision each switch came in with (it is on in that revision and every later one).
 SWITCHES: dict[str, int] = {
@@ -46,6 +48,10 @@ SWITCHES: dict[str, int] = {
     "fencing": 8,
     # 9: an advance of news never shortens its belief (two copies in one round had cut it to the least).
     "belief_kept": 9,
+    # 10: a neighbour added on anything but its HELLO is greeted (a HELLO back), and a HELLO from a neighbour
+    #     starts its ticks as heard anew: a neighbour that had dropped us sent us nothing meanwhile, and
+    #     those ticks are not lost messages (which keep a member awake REST_AFTER_LOSS_TICKS).
+    "greetings": 10,
 }
 
 
@@ -64,6 +70,7 @@ class Rules:
     rises: bool
     fencing: bool
     belief_kept: bool
+    greetings: bool
 
 
 def rules_of(number: int) -> Rules:
