@@ -203,8 +203,7 @@ class Member(NewsReadout, Fencing):
             self._stirred = True
             step.events.append(MemberEvent("neighbour-joined", {"endpoint": endpoint, "id": message.id}))  # type: ignore[attr-defined]
             # A HELLO back (not to a HELLO that is a reply itself): our estimates to it start (again) now, and
-            # one that had known us (we had dropped it: it was silent, or we stalled) must not take the ticks
-            # we sent it none of for lost messages (below), which keep it awake REST_AFTER_LOSS_TICKS (rules 10).
+            # one we had dropped must not take the ticks we sent it none of for lost messages (rules 10).
             if kind is Hello and message.reply or kind is not Hello and self.rules.greetings:  # type: ignore[attr-defined]
                 step.sends.append((endpoint, self._hello(reply=False)))
         elif kind is Hello and self.rules.greetings:
