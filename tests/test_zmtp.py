@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 from collections.abc import Iterator
@@ -61,64 +62,60 @@ def test_a_message_of_short_and_long_frames_goes_and_comes_back_whole(router) ->
         thread.join(5)
 
 
-def test_heartbeats_are_answered_so_a_quiet_connection_lasts(pinging_router) -> None:  # noqa: ANN001
-    """The ROUTER pings every 50 ms and drops a connection unanswered for 150 ms; ours is quiet for 1 s."""
-    socket, endpoint = pinging_router
+@contextlib.contextmanager
+def watched_connection(socket: zmq.Socket, endpoint: str) -> Iterator[tuple[Connection, zmq.Socket]]:
+    """Our connection to the ROUTER, and a monitor of the ROUTER's disconnections; both closed after."""
     monitor = socket.get_monitor_socket(zmq.EVENT_DISCONNECTED)
     connection = Connection(endpoint, time.monotonic() + 5)
     try:
-        with pytest.raises(TimeoutError):
-            connection.receive(time.monotonic() + 1.0)  # PINGs came and were answered meanwhile
-        assert not monitor.poll(0), "the ROUTER dropped the connection"
-        thread = echo_once(socket)
-        connection.send([b"still", b"here"])
-        assert connection.receive(time.monotonic() + 5) == [b"here", b"still", b""]
-        thread.join(5)
+        yield connection, monitor
     finally:
         connection.close()
         socket.disable_monitor()
         monitor.close()
+
+
+def assert_still_answered(socket: zmq.Socket, connection: Connection, monitor: zmq.Socket) -> None:
+    """The ROUTER kept the connection, and a request on it gets its reply (no PING passes for it)."""
+    assert not monitor.poll(0), "the ROUTER dropped the connection"
+    thread = echo_once(socket)
+    connection.send([b"still", b"here"])
+    assert connection.receive(time.monotonic() + 5) == [b"here", b"still", b""]
+    thread.join(5)
+
+
+def test_heartbeats_are_answered_so_a_quiet_connection_lasts(pinging_router) -> None:  # noqa: ANN001
+    """The ROUTER pings every 50 ms and drops a connection unanswered for 150 ms; ours is quiet for 1 s."""
+    socket, endpoint = pinging_router
+    with watched_connection(socket, endpoint) as (connection, monitor):
+        with pytest.raises(TimeoutError):
+            connection.receive(time.monotonic() + 1.0)  # PINGs came and were answered meanwhile
+        assert_still_answered(socket, connection, monitor)
 
 
 def test_an_idle_connection_is_found_closed_once_the_router_hung_up_on_it(pinging_router) -> None:  # noqa: ANN001
     """Nobody reads an idle connection, so its PINGs go unanswered and the ROUTER drops it after its timeout:
     ``still_open`` says so without waiting; while the ROUTER has not, it answers the PINGs that came."""
     socket, endpoint = pinging_router
-    monitor = socket.get_monitor_socket(zmq.EVENT_DISCONNECTED)
-    connection = Connection(endpoint, time.monotonic() + 5)
-    try:
+    with watched_connection(socket, endpoint) as (connection, monitor):
         assert connection.still_open()
         assert monitor.poll(5000), "the ROUTER kept a connection that answered no PING"
         deadline = time.monotonic() + 5  # its FIN may come a moment after the ROUTER's event
         while connection.still_open():
             assert time.monotonic() < deadline, "a connection the ROUTER closed was still open"
             time.sleep(0.01)
-    finally:
-        connection.close()
-        socket.disable_monitor()
-        monitor.close()
 
 
 def test_pings_answered_between_requests_keep_an_idle_connection_open(pinging_router) -> None:  # noqa: ANN001
     """``still_open`` called more often than the ROUTER's timeout answers each PING: the connection lasts, and
     a request on it after 1 s is answered there (the PINGs did not pass for its reply)."""
     socket, endpoint = pinging_router
-    monitor = socket.get_monitor_socket(zmq.EVENT_DISCONNECTED)
-    connection = Connection(endpoint, time.monotonic() + 5)
-    try:
+    with watched_connection(socket, endpoint) as (connection, monitor):
         until = time.monotonic() + 1.0
         while time.monotonic() < until:
             assert connection.still_open()
             time.sleep(0.02)
-        assert not monitor.poll(0), "the ROUTER dropped the connection"
-        thread = echo_once(socket)
-        connection.send([b"still", b"here"])
-        assert connection.receive(time.monotonic() + 5) == [b"here", b"still", b""]
-        thread.join(5)
-    finally:
-        connection.close()
-        socket.disable_monitor()
-        monitor.close()
+        assert_still_answered(socket, connection, monitor)
 
 
 def test_nobody_listening_is_a_timeout_at_the_deadline(router) -> None:  # noqa: ANN001
