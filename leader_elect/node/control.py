@@ -165,7 +165,6 @@ class Control:
             "endpoint": extras["endpoint"],
             "counters": extras["counters"],
             "recording": extras["recording"],
-            "overloaded": extras["overloaded"],
             "uptime_s": extras["uptime_s"],
             "watchers": len(self.watchers),
             "seeds": extras["seeds"],
