@@ -19,7 +19,10 @@ until every member rests before the kill (up to REST_WAIT_S; column ``rest``: tr
 rest); ``--rest-ms 0`` runs members that never rest. ``--failures stop``: the leader's host goes
 silent instead (SIGSTOP: no FIN, no RST; the survivors find it by staleness), then it is killed and
 restarted. ``--expect none all``: one row without ``--expect`` and one with every member run with
-``--expect N`` (docs/SAFETY.md, "Partition-safe when asked"). Asserts nothing.
+``--expect N`` (docs/SAFETY.md, "Partition-safe when asked"). The last two columns say how fast the host was
+(benchmarks/machine.py): ``probe ms`` times a fixed piece of Python before the row, ``steal`` the CPU time
+the host took while the row ran. Rows near the CPU's limit (10 elections a member) vary with them. Asserts
+nothing.
 
     python benchmarks/failover.py [--sizes 4 16 32] [--topologies random ring] [--ids dense scattered]
         [--designs default] [--trials 10] [--tick-ms 10] [--no-etcd] [--rest-ms 0 ...] [--commands]
@@ -42,6 +45,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import etcd_cluster
+import machine
 import numpy as np
 
 from leader_elect.core import topology
@@ -231,7 +235,7 @@ def main() -> None:
     args = parser.parse_args()
     print(f"{'N':>3} {'topology':>8} {'ids':>5} {'D':>3} {'h':>22} {'err':>6} {'p50 ms':>8} {'p95 ms':>8} "
           f"{'p50 tk':>7} {'p95 tk':>7} {'CPU/mem':>8} {'2claim s':>8} {'2cmd s':>7} {'wrong s':>7} {'no-ldr s':>8} "
-          f"{'rest':>9}",
+          f"{'rest':>9} {'probe ms':>8} {'steal':>6}",
           flush=True)
     if not args.no_etcd:
         etcd_rows(args.trials)
@@ -241,6 +245,7 @@ def main() -> None:
                 for design, rest_ms, count, failure, expect in (
                         (d, r, k, f, e) for d in args.designs for r in args.rest_ms for k in args.elections
                         for f in args.failures for e in args.expect):
+                    probe, steal = machine.probe_ms(), machine.Steal()  # how fast the host is: the row's last columns
                     row = measure(n, kind, args.trials, args.tick_ms, seed=n, design=design, spread=spread,
                                   rest_ms=rest_ms, commands=args.commands, elections=count, failure=failure,
                                   expect=expect == "all")
@@ -255,7 +260,8 @@ def main() -> None:
                           f"{row['settled_error']:>6.3f} {row['p50_ms']:>8.0f} {row['p95_ms']:>8.0f} "
                           f"{row['p50_ticks']:>7.0f} {row['p95_ticks']:>7.0f} {row['cpu_per_member']:>7.1%} "
                           f"{row['safety']['two_claims_s']:>8.2f} {commands} {row['safety']['wrong_stable_s']:>7.2f} "
-                          f"{row['safety']['longest_leaderless_s']:>8.2f} {rest:>9}", flush=True)
+                          f"{row['safety']['longest_leaderless_s']:>8.2f} {rest:>9} {probe:>8.2f} "
+                          f"{steal.share():>6.1%}", flush=True)
                     for at, claiming in row["double_claims"]:  # the views are sampled at once, answered apart
                         print(f"{'':>16} two claims {at} s into the run: {claiming}", flush=True)
                     if design == "tuned-constant":

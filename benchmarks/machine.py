@@ -1,0 +1,57 @@
+"""How fast the machine is right now, printed beside a benchmark's rows so that a slow host is not read as slow code.
+
+This machine is shared: the same code's failover at 16 members of 10 elections measured 516 ms and 2067 ms on
+one day, an hour apart, while the one-election row stayed within 351-363 ms. A row near the CPU's limit slows
+far more than the host does. ``probe_ms`` times a fixed piece of pure Python (the best of a few runs): a
+larger number than usual means a slower host. ``Steal`` reads the hypervisor's steal time from /proc/stat over a
+stretch: the share of the CPUs' time the host gave to others while we were runnable.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+PROBE_RUNS = 5
+
+
+def _work() -> float:
+    """A fixed mix of what a member's round does in Python: dict lookups, float arithmetic, small tuples."""
+    table = {i: (float(i), i) for i in range(64)}
+    total = 0.0
+    for step in range(20_000):
+        value, key = table[step & 63]
+        total += value * 1.0001 + key
+        table[step & 63] = (total % 97.0, key)
+    return total
+
+
+def probe_ms() -> float:
+    """The best of PROBE_RUNS timings of ``_work``, in milliseconds."""
+    best = float("inf")
+    for _ in range(PROBE_RUNS):
+        began = time.perf_counter()
+        _work()
+        best = min(best, time.perf_counter() - began)
+    return best * 1000.0
+
+
+def _cpu_times() -> tuple[int, int]:
+    """(steal, total) jiffies of all CPUs, or (0, 0) where /proc/stat is not readable."""
+    try:
+        fields = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    except (OSError, ValueError):
+        return 0, 0
+    return (fields[7] if len(fields) > 7 else 0), sum(fields)
+
+
+class Steal:
+    """The share of CPU time stolen by the host between ``Steal()`` and ``share()``."""
+
+    def __init__(self) -> None:
+        self._start = _cpu_times()
+
+    def share(self) -> float:
+        steal, total = _cpu_times()
+        elapsed = total - self._start[1]
+        return (steal - self._start[0]) / elapsed if elapsed > 0 else 0.0
