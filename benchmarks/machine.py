@@ -2,17 +2,20 @@
 
 This machine is shared: the same code's failover at 16 members of 10 elections measured 516 ms and 2067 ms on
 one day, an hour apart, while the one-election row stayed within 351-363 ms. A row near the CPU's limit slows
-far more than the host does. ``probe_ms`` times a fixed piece of pure Python (the best of a few runs): a
-larger number than usual means a slower host. ``Steal`` reads the hypervisor's steal time from /proc/stat over a
-stretch: the share of the CPUs' time the host gave to others while we were runnable.
+far more than the host does. ``probe_ms`` times a fixed piece of pure Python (the median of a few runs,
+not the best: the host's speed moves from one moment to the next, 4.3 to 7.8 ms a run on this machine
+within a minute): a larger number than usual means a slower host. ``Steal`` reads the hypervisor's steal
+time from /proc/stat over a stretch: the share of the CPUs' time the host gave to others while we were
+runnable.
 """
 
 from __future__ import annotations
 
+import statistics
 import time
 from pathlib import Path
 
-PROBE_RUNS = 5
+PROBE_RUNS = 9
 
 
 def _work() -> float:
@@ -27,13 +30,13 @@ def _work() -> float:
 
 
 def probe_ms() -> float:
-    """The best of PROBE_RUNS timings of ``_work``, in milliseconds."""
-    best = float("inf")
+    """The median of PROBE_RUNS timings of ``_work``, in milliseconds."""
+    times = []
     for _ in range(PROBE_RUNS):
         began = time.perf_counter()
         _work()
-        best = min(best, time.perf_counter() - began)
-    return best * 1000.0
+        times.append(time.perf_counter() - began)
+    return statistics.median(times) * 1000.0
 
 
 def _cpu_times() -> tuple[int, int]:
