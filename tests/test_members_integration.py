@@ -149,6 +149,26 @@ def test_a_member_stopped_for_longer_than_staleness_rests_again_soon_after_it_re
         assert second.status()["lost_messages_ticks_left"] == 0 and first.status()["lost_messages_ticks_left"] == 0
 
 
+def test_a_member_whose_ticks_ran_late_is_overloaded_for_a_while_and_then_not(tmp_path: Path) -> None:
+    """A tick that ran late (here: the process stopped, as a CPU it waits for would hold it) makes the daemon
+    overloaded for OVERLOAD_HOLD_S (its elections only following moving estimates run at their rest meanwhile:
+    Elections.overloaded); status says so and counts the rounds; then it is not."""
+    with LocalCluster(tmp_path) as cluster:
+        first = cluster.add(3)
+        second = cluster.add(6, [first])
+        cluster.wait_for_leader(3)
+        assert second.status()["counters"]["overloaded_rounds"] == 0
+        second.process.send_signal(signal.SIGSTOP)
+        try:
+            wait_until(lambda: all(n["age_ticks"] >= 10 for n in first.status()["neighbours"]), timeout=60,
+                       what="the stopped member silent for 10 ticks")  # its next tick is at least that late
+        finally:
+            second.process.send_signal(signal.SIGCONT)
+        wait_until(lambda: second.status()["counters"]["overloaded_rounds"] > 0, timeout=60,
+                   what="rounds run while overloaded")
+        wait_until(lambda: not second.status()["overloaded"], timeout=60, what="no longer overloaded")
+
+
 def test_a_killed_member_is_dropped_by_its_lost_links_and_the_run_replays(tmp_path: Path) -> None:
     """kill -9 closes the process's sockets: its neighbours' DEALERs see the link close and drop it at
     once (neighbour-lost), not after the staleness timeout, and, resting, run their next round one tick

@@ -7,6 +7,7 @@ import pytest
 
 from leader_elect.core import defaults
 from leader_elect.core.config import MemberConfig
+from leader_elect.core.inputs import Tick
 from leader_elect.core.member import Member, woken_elapsed
 from leader_elect.core.outputs import STABLE
 from leader_elect.core.protocol import Estimate, Hello
@@ -195,3 +196,59 @@ def test_a_copy_of_a_rested_network_runs_on_as_the_original_does_and_apart_from_
         assert views[0] == views[1], step
     assert views[0] == {B: (6, STABLE), C: (6, STABLE)}
     assert (net.sent, net.bytes_sent, net.rounds) == (twin.sent, twin.bytes_sent, twin.rounds)
+
+
+def settled_line() -> VirtualNet:
+    """A (4) - B (9) - C (6) on clean links, run until every member rests: C hears its leader A through B."""
+    net = VirtualNet(11, Network(delay_min_ms=0.1, delay_max_ms=0.5))
+    for member_id, endpoint, seeds in ((4, A, ()), (9, B, (A,)), (6, C, (B,))):
+        net.add(MemberConfig(member_id, endpoint), seeds)
+    net.run_until(30_000_000_000)
+    assert all(node.member.pace == REST and node.member.readout.leader == 4 for node in net.nodes.values())
+    return net
+
+
+def moved(relay: Member, member: Member, dx: float) -> Estimate:
+    """What ``relay`` sends ``member`` one rest after its last message, its estimate moved by ``dx``, with the
+    leader's news advanced a rest (as every round of a live leader advances it)."""
+    last, leader = member.neighbours[relay.config.endpoint], member._ceilings[4]
+    return Estimate(relay.member_id, relay.config.endpoint, last.tick + REST, last.x + dx, None, 0, 0, 0,
+                    4, leader.tick + REST, leader.hops - 1)
+
+
+def test_a_member_awake_only_for_moving_estimates_is_following_while_its_leaders_news_advances() -> None:
+    """``following``: what an overloaded daemon lets rest (the elections a member's loss only moves)."""
+    net = settled_line()
+    b, c = net.nodes[B].member, net.nodes[C].member
+    assert not c.following  # at rest: nothing to follow
+    c.receive(moved(b, c, 2 * defaults.REST_WAKE_MOVE))
+    assert c.awake_for == "settling" and c.following
+    c.tick()
+    assert c.pace == 1 and c.following  # still settling, the leader's news a tick old
+    c.ticks += REST  # and then no news of the leader for more than a rest: it may have to elect again
+    assert c.awake_for == "settling" and not c.following
+    c2 = settled_line().nodes[C].member
+    c2.receive(Hello(2, "tcp://127.0.0.1:1004", True))  # something happened, not just a move
+    assert c2.awake_for == "settling" and not c2.following
+    for _ in range(defaults.REST_CALM_ROUNDS - 1):
+        c2.tick()
+    assert not c2.following  # for REST_CALM_ROUNDS ticks after it
+
+
+def test_an_overloaded_daemon_runs_the_elections_that_only_follow_at_their_rest() -> None:
+    net = settled_line()
+    node = net.nodes[C]
+    b, c = net.nodes[B].member, node.member
+    c.receive(moved(b, c, 2 * defaults.REST_WAKE_MOVE))
+    elections = node.elections
+    elections.overloaded = True
+    elections.each(Tick(elections.pace))
+    assert c.following and elections.pace == REST
+    c.receive(moved(b, c, 2 * defaults.REST_WAKE_MOVE))
+    elections.overloaded = False
+    elections.each(Tick(elections.pace))
+    assert c.following and elections.pace == 1  # not overloaded: it follows at once
+    c.receive(Hello(2, "tcp://127.0.0.1:1004", True))
+    elections.overloaded = True
+    elections.each(Tick(elections.pace))
+    assert not c.following and elections.pace == 1  # a neighbour joined: never put off

@@ -79,6 +79,9 @@ def status(endpoint: str, as_json: bool, timeout: float, keys: Path | None, key_
             "(docs/OPERATIONS.md, \"Rest\")")
     elif view.get("awake_for"):
         say(f"  awake: {view['awake_for']} (docs/OPERATIONS.md, \"Rest\")")
+    if view.get("overloaded"):  # older members do not report it
+        say("  overloaded: its ticks ran late lately; elections only following moving estimates run at their "
+            "rest (docs/OPERATIONS.md, \"Rest\")")
     dns = view.get("peers_dns")  # older members do not report it
     if dns is not None:
         say(f"  seeds from DNS {dns['name']} (every {dns['every_s']:g} s, {dns['lookups']} lookups)"

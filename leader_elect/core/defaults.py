@@ -36,6 +36,11 @@ REST_HEARD_PER_STALENESS = 5
 REST_MOVE = 1e-5
 REST_WAKE_MOVE = 1e-4
 REST_CALM_ROUNDS = 10
+#: A daemon whose tick ran this many ticks late (its process waited for a CPU) is overloaded for
+#: OVERLOAD_HOLD_S after: its elections awake only to follow moving estimates (``Member.following``) run
+#: at their rest meanwhile, so that the CPU goes to the elections that elect (``Elections.overloaded``).
+OVERLOAD_LAG_TICKS = 1
+OVERLOAD_HOLD_S = 1.0
 #: A member sends an ESTIMATE every round, so its ticks as heard advance by 1, or by its rest: any
 #: other step means messages were lost (or duplicated, or reordered). A member that sees one does not
 #: rest for this many ticks, so that a lossy link is never also a quiet one (at rest, five messages

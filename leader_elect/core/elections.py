@@ -70,6 +70,9 @@ class Elections:
         self.clock = 0
         self._last: dict[str, int] = {}
         self._next: dict[str, int] = {}
+        #: Set by the caller while it runs behind its ticks (its process waits for a CPU): an election awake
+        #: only to follow moving estimates (``Member.following``) ticks at its rest meanwhile (``_wanted``).
+        self.overloaded = False
 
     def __contains__(self, name: str) -> bool:
         return name in self.drivers
@@ -100,9 +103,13 @@ class Elections:
                 self._next[name] = clock + woken_elapsed(driver.member.pace, self._next[name] - clock)
 
     def _wanted(self, member: Member) -> int:
-        """Ticks from now to an election's next tick: its member's pace, but of several elections, one that would
+        """Ticks from now to an election's next tick: its member's pace, or its rest while we are overloaded and it
+        only follows moving estimates (a member's loss moves those of every election, and on a loaded machine
+        their rounds starved the one election whose leader it was); but of several elections, one that would
         rest from a round off the rest's grid ticks once more first, so that resting elections tick together."""
         pace = member.pace
+        if pace == 1 and self.overloaded and member.following:
+            pace = member.config.rest
         if pace > 1 and self.clock % pace and len(self.drivers) > 1:
             return 1
         return pace

@@ -67,6 +67,7 @@ class Fencing:
                 self._claims[origin] = tuple.__new__(HeldClaim, (tick, hops + 1, ticks, generation, hold))
                 if held is None or bool(held.hold) != bool(hold):  # a claim taken or released: pass it on now
                     self._stirred = self.claims_moved = True
+                    self._shaken_at = ticks
 
     def _claims_to_relay(self) -> tuple[Claim, ...]:
         """Rules 8: our own claim (held, or released lately: said for a staleness so that whoever believes

@@ -108,6 +108,7 @@ class Member(NewsReadout, Fencing):
         self._confirmations = 0  # consecutive ticks that confirmed _last_confirmed
         self._last_confirmed: int | None = None
         self._calm = 0  # consecutive calm rounds (``pace``)
+        self._shaken_at = 0  # our tick at the last step with an event, or claim news (``following``)
         self._stirred = False  # something arrived since the last tick that ends a rest
         self._awake_until = 0  # no rest before this tick: messages were lost lately (``pace``)
         #: Rules 7: the news we last put in our ``low`` slot, by the member it is about: (value, our tick).
@@ -378,6 +379,23 @@ class Member(NewsReadout, Fencing):
             return "settling"
         return None
 
+    @property
+    def following(self) -> bool:
+        """Awake only to follow estimates that move (``awake_for`` settling), with its stable leader's news
+        advanced within a rest and nothing else happened for REST_CALM_ROUNDS ticks (no event: nothing
+        joined, left or expired, no readout or claim changed): what an overloaded daemon lets run at its rest
+        (``Elections.overloaded``; docs/OPERATIONS.md, "Rest"). A leader that died stops its news, so an
+        election that must elect again is not one of these after a rest. A hint, as ``pace`` is: the rules
+        never read it."""
+        if self.awake_for != "settling" or self.readout.state != STABLE or \
+                self.ticks - self._shaken_at < defaults.REST_CALM_ROUNDS:
+            return False
+        leader = self.readout.leader
+        if leader == self.member_id:
+            return True
+        news = self._ceilings.get(leader)  # type: ignore[arg-type]
+        return news is not None and news.value == 1.0 and self.ticks - news.heard_at <= self._rest
+
     def _start_from(self, lowest_heard: float) -> None:
         """End the quiet join: the initial state is the lowest estimate heard, within [mu, M_i]."""
         self.listening = False
@@ -519,6 +537,8 @@ class Member(NewsReadout, Fencing):
 
     def _done(self, step: Step) -> Step:
         step.readout = self.readout
+        if step.events:  # a neighbour came or went, the readout or a claim changed: not mere moves (``following``)
+            self._shaken_at = self.ticks
         return step
 
     # --- views ----------------------------------------------------------------

@@ -165,6 +165,7 @@ class Control:
             "endpoint": extras["endpoint"],
             "counters": extras["counters"],
             "recording": extras["recording"],
+            "overloaded": extras["overloaded"],
             "uptime_s": extras["uptime_s"],
             "watchers": len(self.watchers),
             "seeds": extras["seeds"],

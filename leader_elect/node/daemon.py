@@ -147,6 +147,8 @@ class MemberDaemon:
         self.events_log = EventLog(chosen[0][1].member_id, log_format, quiet)
         self.tick_lag_s = 0.0
         self.late_ticks = 0
+        self._overloaded_until = 0.0  # monotonic: elections only following moves rest until then (``_note_load``)
+        self.overloaded_rounds = 0
         self.ticks = 0  # ticks fed to the member (each one adds one to its own count, listening or not)
         self.messages_in = 0
         self.rejects: Counter[str] = Counter()
@@ -306,6 +308,7 @@ class MemberDaemon:
                 self.transport.send_due(now)
                 if now >= next_tick:
                     self.tick_lag_s = now - next_tick
+                    self._note_load(now)
                     if now - next_tick > defaults.MAX_LAG_TICKS * self.tick_s:  # the ticks skipped below
                         elections.lagged(int((now - next_tick) / self.tick_s))
                     self._carry(elections.each(Tick(elapsed)))
@@ -335,6 +338,16 @@ class MemberDaemon:
             code = self.job.stop(renew=self.elections.member(self.run_election).quorum_reason is None)
             self.close()
         return code
+
+    def _note_load(self, now: float) -> None:
+        """A tick that ran OVERLOAD_LAG_TICKS late (its process waited for a CPU) makes the daemon overloaded
+        for OVERLOAD_HOLD_S: its elections that only follow moving estimates run at their rest meanwhile
+        (``Elections.overloaded``), and the CPU goes to those that elect. Held, not decided round by round:
+        the load they shed would otherwise end it at once, and bring them back to the same starvation."""
+        if self.tick_lag_s > defaults.OVERLOAD_LAG_TICKS * self.tick_s:
+            self._overloaded_until = now + defaults.OVERLOAD_HOLD_S
+        overloaded = self.elections.overloaded = now < self._overloaded_until
+        self.overloaded_rounds += overloaded
 
     def _keep_generation(self, name: str, member: Member) -> None:
         """Kept before anything acts on it: written now, durable soon after, and the job starts a command only
@@ -527,7 +540,8 @@ class MemberDaemon:
         sinks = self.sinks()
         return {"messages_in": self.messages_in, "messages_out": self.transport.messages_out,
                 "send_drops": self.transport.send_drops, "control_requests": self.control.requests,
-                "late_ticks": self.late_ticks, "rejects": dict(self.rejects),
+                "late_ticks": self.late_ticks, "overloaded_rounds": self.overloaded_rounds,
+                "rejects": dict(self.rejects),
                 "rejects_total": sum(self.rejects.values()), "records_lost": sum(s.records_lost for s in sinks),
                 "log_files_removed": sum(s.files_removed for s in sinks),
                 "other_elections": self.elections.unknown}
@@ -540,6 +554,7 @@ class MemberDaemon:
         dns = self.discovery
         membership = self.elections.membership
         return {"endpoint": self.bind, "tick_ms": self.tick_s * 1000.0, "recording": self.recording_state(),
+                "overloaded": self.elections.overloaded,
                 **({} if membership is None else {"membership": membership.view()}),
                 "counters": {**self.counters(), "injected_drops": self.faults.dropped},
                 "uptime_s": time.monotonic() - self.started_at, "seeds": sorted(self.member.seeds),

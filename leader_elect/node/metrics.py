@@ -55,6 +55,8 @@ COUNTERS = {
     "send_drops": "Messages not sent because a peer's queue was full or unreachable.",
     "injected_drops": "Outgoing messages dropped by fault injection.",
     "late_ticks": "Times the loop fell more than 5 ticks behind and skipped ahead.",
+    "overloaded_rounds": "Rounds run while overloaded (a tick ran late lately): elections only following moving "
+                         "estimates ran at their rest.",
     "control_requests": "Control requests answered.",
     "other_elections": "Parts of messages about elections this member is not in, dropped.",
     "records_lost": "Records that could not be written (disk full, log directory unwritable).",
