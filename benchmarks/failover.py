@@ -233,6 +233,7 @@ def main() -> None:
                         help="the members' rest_ms, one row each: 'default' (theirs) or milliseconds (0: never "
                              "rest); resting members are killed from rest")
     args = parser.parse_args()
+    print(f"members run {machine.member_code()}", flush=True)
     print(f"{'N':>3} {'topology':>8} {'ids':>5} {'D':>3} {'h':>22} {'err':>6} {'p50 ms':>8} {'p95 ms':>8} "
           f"{'p50 tk':>7} {'p95 tk':>7} {'CPU/mem':>8} {'2claim s':>8} {'2cmd s':>7} {'wrong s':>7} {'no-ldr s':>8} "
           f"{'rest':>9} {'probe ms':>8} {'steal':>6}",

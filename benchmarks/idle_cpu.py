@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 
 import etcd_cluster
+import machine
 from failover import all_resting, elections_of
 
 from leader_elect.ops.local import LocalCluster, cpu_seconds, wait_until
@@ -95,7 +96,8 @@ def main() -> None:
     parser.add_argument("--elections", type=int, default=1, help="K > 1: one election against K, recording on")
     parser.add_argument("--expect", action="store_true", help="without and with --expect N, recording on")
     args = parser.parse_args()
-    print(f"idle CPU per process over {args.seconds:g} s, one after the other on this machine")
+    print(f"idle CPU per process over {args.seconds:g} s, one after the other on this machine; members run "
+          f"{machine.member_code()}, probe {machine.probe_ms():.2f} ms (benchmarks/machine.py)")
     if args.expect:
         for expect in (False, True):
             show(f"{args.members} members, {args.neighbours} nbrs, recording on, resting"

@@ -11,7 +11,10 @@ runnable.
 
 from __future__ import annotations
 
+import os
 import statistics
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -58,3 +61,12 @@ class Steal:
         steal, total = _cpu_times()
         elapsed = total - self._start[1]
         return (steal - self._start[0]) / elapsed if elapsed > 0 else 0.0
+
+
+def member_code() -> str:
+    """Where the members a benchmark starts take ``leader_elect`` from: ``python -m`` puts the working directory
+    first on sys.path, ahead of PYTHONPATH, so an A/B of two checkouts must run each from its own directory
+    (one that ran both from here measured this checkout twice). Printed in the benchmark's header."""
+    found = subprocess.run([sys.executable, "-c", "import leader_elect; print(leader_elect.__file__)"],
+                           capture_output=True, text=True, env=dict(os.environ), timeout=60)
+    return str(Path(found.stdout.strip()).parent) if found.returncode == 0 else f"(not found: {found.stderr[-200:]})"
