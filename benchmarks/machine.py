@@ -1,8 +1,7 @@
 """How fast the machine is right now, printed beside a benchmark's rows so that a slow host is not read as slow code.
 
-This machine is shared: the same code's failover at 16 members of 10 elections measured 516 ms and 2067 ms on
-one day, an hour apart, while the one-election row stayed within 351-363 ms. A row near the CPU's limit slows
-far more than the host does. ``probe_ms`` times a fixed piece of pure Python (the median of a few runs,
+This machine is shared with other tenants, and rows near the CPU's limit (16 members of 10 elections on
+two cores) slow far more than the host does. ``probe_ms`` times a fixed piece of pure Python (the median of a few runs,
 not the best: the host's speed moves from one moment to the next, 4.3 to 7.8 ms a run on this machine
 within a minute): a larger number than usual means a slower host. ``Steal`` reads the hypervisor's steal
 time from /proc/stat over a stretch: the share of the CPUs' time the host gave to others while we were
