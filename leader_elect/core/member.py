@@ -393,7 +393,7 @@ class Member(NewsReadout, Fencing):
         leader = self.readout.leader
         if leader == self.member_id:
             return True
-        news = self._ceilings.get(leader)  # type: ignore[arg-type]
+        news = None if leader is None else self._ceilings.get(leader)
         return news is not None and news.value == 1.0 and self.ticks - news.heard_at <= self._rest
 
     def _start_from(self, lowest_heard: float) -> None:
