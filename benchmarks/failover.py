@@ -7,7 +7,10 @@ leader leaves), the cluster is started, and each trial kills the leader (ID 1) w
 measures the time until every surviving member reports leader 2 as stable and exactly one
 claims it (all members are asked at once, every 10 ms); the killed member is then restarted and
 the cluster returns to leader 1 before the next trial. Prints p50 and p95 in ms and in ticks,
-the CPU per member (user + system time over the run, from /proc), and the safety ledger over
+the CPU per member (user + system time over the run, from /proc), ``fo cores``: the survivors' CPU time in
+all from the failure until they agreed, divided by that time (the cores they kept busy; median of the
+trials), and
+the safety ledger over
 every trial (leader_elect/core/safety.py: seconds with two claims, seconds stable on a departed
 or non-minimum leader after staleness + window, the longest stretch without one stable leader).
 IDs are 1..N or, with ``--ids scattered``, N IDs scattered over 1..1000. Beside them, in the
@@ -121,6 +124,7 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
         settings["expect"] = n
     from_rest = 0  # trials whose kill found every member at rest
     times_ms: list[float] = []
+    failover_cores: list[float] = []  # the survivors' CPU time from the failure until they agreed, per ms of it
     keep = os.environ.get("LEADER_ELECT_BENCH_KEEP")  # a directory to keep the members' logs in, for a look after
     with (tempfile.TemporaryDirectory() if keep is None else contextlib.nullcontext(keep)) as workdir, \
             LocalCluster(Path(workdir), settings) as cluster, \
@@ -171,16 +175,21 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
                 from_rest += all_resting(members)
             leader = members[0]
             agreed_on(ids[0])  # the ledger's last look before the kill is now, not before the wait for rest
+            survivors_cpu = sum(cpu_seconds(m.process.pid) for m in members[1:])
             killed_at = time.monotonic()
             if failure == "stop":  # silent: no FIN, no RST; killed and restarted once the others agree
                 leader.process.send_signal(signal.SIGSTOP)
                 wait_until(lambda: agreed_on(ids[1], members[0]), timeout=300, interval=0.01)
                 times_ms.append((time.monotonic() - killed_at) * 1000.0)
+                failover_cores.append((sum(cpu_seconds(m.process.pid) for m in members[1:]) - survivors_cpu) * 1e3 /
+                                      times_ms[-1])
                 leader.signal(signal.SIGKILL)
             else:
                 leader.signal(signal.SIGKILL)
                 wait_until(lambda: agreed_on(ids[1]), timeout=300, interval=0.01)
                 times_ms.append((time.monotonic() - killed_at) * 1000.0)
+                failover_cores.append((sum(cpu_seconds(m.process.pid) for m in members[1:]) - survivors_cpu) * 1e3 /
+                                      times_ms[-1])
             leader.start()
             wait_until(lambda: agreed_on(ids[0]), timeout=300, interval=0.01)
         elapsed = time.monotonic() - started
@@ -190,7 +199,8 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
             "amplitude": excitation.describe(), "settled_error": error,
             "p50_ms": percentile(times_ms, 50), "p95_ms": percentile(times_ms, 95),
             "p50_ticks": percentile(times_ms, 50) / tick_ms, "p95_ticks": percentile(times_ms, 95) / tick_ms,
-            "cpu_per_member": statistics.mean(cpu), "trials": trials, "from_rest": from_rest,
+            "cpu_per_member": statistics.mean(cpu), "failover_cores": statistics.median(failover_cores),
+            "trials": trials, "from_rest": from_rest,
             "safety": ledger.to_dict(), "double_claims": double_claims}
 
 
@@ -235,8 +245,8 @@ def main() -> None:
     args = parser.parse_args()
     print(f"members run {machine.member_code()}", flush=True)
     print(f"{'N':>3} {'topology':>8} {'ids':>5} {'D':>3} {'h':>22} {'err':>6} {'p50 ms':>8} {'p95 ms':>8} "
-          f"{'p50 tk':>7} {'p95 tk':>7} {'CPU/mem':>8} {'2claim s':>8} {'2cmd s':>7} {'wrong s':>7} {'no-ldr s':>8} "
-          f"{'rest':>9} {'probe ms':>8} {'steal':>6}",
+          f"{'p50 tk':>7} {'p95 tk':>7} {'CPU/mem':>8} {'fo cores':>8} {'2claim s':>8} {'2cmd s':>7} {'wrong s':>7} "
+          f"{'no-ldr s':>8} {'rest':>9} {'probe ms':>8} {'steal':>6}",
           flush=True)
     if not args.no_etcd:
         etcd_rows(args.trials)
@@ -260,6 +270,7 @@ def main() -> None:
                     print(f"{row['n']:>3} {row['topology']:>8} {spread[:5]:>5} {row['diameter']:>3} {row['h']:>22} "
                           f"{row['settled_error']:>6.3f} {row['p50_ms']:>8.0f} {row['p95_ms']:>8.0f} "
                           f"{row['p50_ticks']:>7.0f} {row['p95_ticks']:>7.0f} {row['cpu_per_member']:>7.1%} "
+                          f"{row['failover_cores']:>8.2f} "
                           f"{row['safety']['two_claims_s']:>8.2f} {commands} {row['safety']['wrong_stable_s']:>7.2f} "
                           f"{row['safety']['longest_leaderless_s']:>8.2f} {rest:>9} {probe:>8.2f} "
                           f"{steal.share():>6.1%}", flush=True)

@@ -7,14 +7,14 @@ import pytest
 
 from leader_elect.core import defaults
 from leader_elect.core.config import MemberConfig
-from leader_elect.core.inputs import Tick
+from leader_elect.core.inputs import SetId, Tick
 from leader_elect.core.member import Member, woken_elapsed
 from leader_elect.core.outputs import STABLE
-from leader_elect.core.protocol import Estimate, Hello
+from leader_elect.core.protocol import DEFAULT_ELECTION, Estimate, Hello
 from leader_elect.node.settings import SettingsError, build_settings
 from leader_elect.sim.virtual import Network, VirtualNet
 
-A, B, C = "tcp://127.0.0.1:1001", "tcp://127.0.0.1:1002", "tcp://127.0.0.1:1003"
+A, B, C, D = "tcp://127.0.0.1:1001", "tcp://127.0.0.1:1002", "tcp://127.0.0.1:1003", "tcp://127.0.0.1:1004"
 REST = defaults.REST_TICKS
 
 
@@ -252,3 +252,50 @@ def test_an_overloaded_daemon_runs_the_elections_that_only_follow_at_their_rest(
     elections.overloaded = True
     elections.each(Tick(elections.pace))
     assert not c.following and elections.pace == 1  # a neighbour joined: never put off
+
+
+def test_while_one_election_of_a_daemon_elects_its_elections_that_only_follow_run_at_their_rest() -> None:
+    """A member's loss moves the estimates of every election it was in, and on a loaded machine the rounds of
+    those that only re-settle took the CPU from the one that elects, before any tick ran late: their members'
+    jittery rounds slowed its climb (benchmarks/failover.py, 10 elections). So while any election of a daemon
+    is not stable, one that is ``following`` ticks at its rest, loaded or not; once it is not following (its
+    leader's news stopped), it is at full pace again."""
+    net = VirtualNet(11, Network(delay_min_ms=0.1, delay_max_ms=0.5))
+    for member_id, other_id, endpoint, seeds in ((4, 7, A, ()), (9, 5, B, (A,)), (6, 8, C, (B,)), (12, 11, D, (C,))):
+        net.add(MemberConfig(member_id, endpoint), seeds, elections={"other": MemberConfig(other_id, endpoint)})
+    net.run_until(30_000_000_000)
+    elections = net.nodes[D].elections
+    default, other = elections.member("default"), elections.member("other")
+    relay = net.nodes[C].elections.member("other")
+    assert default.readout.leader == 4 and other.readout.leader == 5 and other.pace == REST
+
+    def follow() -> None:
+        """What the relay sends one rest after its last message: its estimate moved, the leader's news advanced."""
+        last, leader = other.neighbours[C], other._ceilings[5]
+        other.receive(Estimate(relay.member_id, C, last.tick + REST, last.x + 2 * defaults.REST_WAKE_MOVE, None, 0,
+                               0, 0, 5, leader.tick + REST, leader.hops - 1))
+        assert other.following and other.pace == 1
+
+    def rounds(count: int) -> list[int]:
+        """The ticks each of ``count`` rounds gave the other election (0: it did not run)."""
+        steps = []
+        for _ in range(count):
+            before = other.ticks
+            elections.each(Tick(elections.pace))
+            steps.append(other.ticks - before)
+        return steps
+
+    follow()
+    rounds(1)  # the round its rest had planned
+    follow()
+    assert rounds(2) == [1, 1]  # every election stable: it follows at once
+    elections.one(DEFAULT_ELECTION, SetId(2))  # the default election elects (our ID is now the lowest)
+    assert default.readout.state != STABLE
+    while True:  # it ticks once more until a round on the rest's grid: resting elections tick together
+        follow()
+        assert rounds(1) == [1]
+        if elections.clock % REST == 0:
+            break
+    assert rounds(REST) == [0] * (REST - 1) + [REST]  # then at its rest
+    assert default.readout.state != STABLE and not other.following  # no news of its leader for a rest now
+    assert rounds(2) == [1, 1]

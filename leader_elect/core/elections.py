@@ -28,7 +28,7 @@ from .driver import Driver
 from .inputs import Input, Leave, Quorum, Receive, Start, Tick
 from .member import Member, woken_elapsed
 from .membership import Membership
-from .outputs import Step
+from .outputs import STABLE, Step
 from .protocol import (
     MAX_ELECTIONS,
     Advert,
@@ -73,6 +73,8 @@ class Elections:
         #: Set by the caller while it runs behind its ticks (its process waits for a CPU): an election awake
         #: only to follow moving estimates (``Member.following``) ticks at its rest meanwhile (``_wanted``).
         self.overloaded = False
+        #: An election of ours was not stable at the last round: one that only follows ticks at its rest too.
+        self._electing = False
 
     def __contains__(self, name: str) -> bool:
         return name in self.drivers
@@ -103,12 +105,14 @@ class Elections:
                 self._next[name] = clock + woken_elapsed(driver.member.pace, self._next[name] - clock)
 
     def _wanted(self, member: Member) -> int:
-        """Ticks from now to an election's next tick: its member's pace, or its rest while we are overloaded and it
-        only follows moving estimates (a member's loss moves those of every election, and on a loaded machine
-        their rounds starved the one election whose leader it was); but of several elections, one that would
-        rest from a round off the rest's grid ticks once more first, so that resting elections tick together."""
+        """Ticks from now to an election's next tick: its member's pace, or its rest while it only follows moving
+        estimates and we are overloaded or another of our elections elects (a member's loss moves the estimates
+        of every election, and on a loaded machine the rounds of those that only re-settle starved the one
+        whose leader it was: late, or only jittery, its neighbours' rounds slowed its climb); but of several
+        elections, one that would rest from a round off the rest's grid ticks once more first, so that resting
+        elections tick together."""
         pace = member.pace
-        if pace == 1 and self.overloaded and member.following:
+        if pace == 1 and (self.overloaded or self._electing) and member.following:
             pace = member.config.rest
         if pace > 1 and self.clock % pace and len(self.drivers) > 1:
             return 1
@@ -173,6 +177,7 @@ class Elections:
             self._digest = membership.digest()
         self.clock = now = self.clock + value.elapsed  # type: ignore[attr-defined]
         last, next_ = self._last, self._next
+        self._electing = any(driver.member.readout.state != STABLE for driver in self.drivers.values())
         for name, driver in self.drivers.items():
             if next_[name] <= now:
                 elapsed = now - last[name]

@@ -383,10 +383,10 @@ class Member(NewsReadout, Fencing):
     def following(self) -> bool:
         """Awake only to follow estimates that move (``awake_for`` settling), with its stable leader's news
         advanced within a rest and nothing else happened for REST_CALM_ROUNDS ticks (no event: nothing
-        joined, left or expired, no readout or claim changed): what an overloaded daemon lets run at its rest
-        (``Elections.overloaded``; docs/OPERATIONS.md, "Rest"). A leader that died stops its news, so an
-        election that must elect again is not one of these after a rest. A hint, as ``pace`` is: the rules
-        never read it."""
+        joined, left or expired, no readout or claim changed): what a daemon lets run at its rest while it is
+        overloaded or another of its elections elects (``Elections._wanted``; docs/OPERATIONS.md, "Rest"). A
+        leader that died stops its news, so an election that must elect again is not one of these after a
+        rest. A hint, as ``pace`` is: the rules never read it."""
         if self.awake_for != "settling" or self.readout.state != STABLE or \
                 self.ticks - self._shaken_at < defaults.REST_CALM_ROUNDS:
             return False
