@@ -296,6 +296,7 @@ def test_while_one_election_of_a_daemon_elects_its_elections_that_only_follow_ru
         assert rounds(1) == [1]
         if elections.clock % REST == 0:
             break
-    assert rounds(REST) == [0] * (REST - 1) + [REST]  # then at its rest
+    elections.woken()  # claim news in the election that elects, as a handover brings every round
+    assert rounds(REST) == [0] * (REST - 1) + [REST]  # then at its rest, and that news does not wake it
     assert default.readout.state != STABLE and not other.following  # no news of its leader for a rest now
     assert rounds(2) == [1, 1]

@@ -102,18 +102,24 @@ class Elections:
         clock = self.clock
         for name, driver in self.drivers.items():
             if self._last[name] == clock:
-                self._next[name] = clock + woken_elapsed(driver.member.pace, self._next[name] - clock)
+                self._next[name] = clock + woken_elapsed(self._pace_of(driver.member), self._next[name] - clock)
 
-    def _wanted(self, member: Member) -> int:
-        """Ticks from now to an election's next tick: its member's pace, or its rest while it only follows moving
-        estimates and we are overloaded or another of our elections elects (a member's loss moves the estimates
-        of every election, and on a loaded machine the rounds of those that only re-settle starved the one
-        whose leader it was: late, or only jittery, its neighbours' rounds slowed its climb); but of several
-        elections, one that would rest from a round off the rest's grid ticks once more first, so that resting
-        elections tick together."""
+    def _pace_of(self, member: Member) -> int:
+        """An election's pace: its member's, or its rest while it only follows moving estimates and we are
+        overloaded or another of our elections elects (a member's loss moves the estimates of every election,
+        and on a loaded machine the rounds of those that only re-settle starved the one whose leader it was:
+        late, or only jittery, its neighbours' rounds slowed its climb). Claim news of another election does
+        not wake it either (``woken``): in a handover that came every round, and undid the rest."""
         pace = member.pace
         if pace == 1 and (self.overloaded or self._electing) and member.following:
-            pace = member.config.rest
+            return member.config.rest
+        return pace
+
+    def _wanted(self, member: Member) -> int:
+        """Ticks from now to an election's next tick: its pace (``_pace_of``); but of several elections, one
+        that would rest from a round off the rest's grid ticks once more first, so that resting elections
+        tick together."""
+        pace = self._pace_of(member)
         if pace > 1 and self.clock % pace and len(self.drivers) > 1:
             return 1
         return pace
