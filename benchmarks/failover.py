@@ -9,10 +9,9 @@ claims it (all members are asked at once, every 10 ms); the killed member is the
 the cluster returns to leader 1 before the next trial. Prints p50 and p95 in ms and in ticks,
 the CPU per member (user + system time over the run, from /proc), ``fo cores``: the survivors' CPU time in
 all from the failure until they agreed, divided by that time (the cores they kept busy; median of the
-trials), and
-the safety ledger over
-every trial (leader_elect/core/safety.py: seconds with two claims, seconds stable on a departed
-or non-minimum leader after staleness + window, the longest stretch without one stable leader).
+trials), and the safety ledger over every trial (leader_elect/core/safety.py: seconds with two claims,
+seconds stable on a departed or non-minimum leader after staleness + window, the longest stretch without
+one stable leader).
 IDs are 1..N or, with ``--ids scattered``, N IDs scattered over 1..1000. Beside them, in the
 same run, a 3-member etcd (benchmarks/etcd_cluster.py; skipped with a note when etcd is not
 installed) at its default timing (heartbeat 100 ms, election 1000 ms) and tuned (10 ms / 100
@@ -180,16 +179,14 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
             if failure == "stop":  # silent: no FIN, no RST; killed and restarted once the others agree
                 leader.process.send_signal(signal.SIGSTOP)
                 wait_until(lambda: agreed_on(ids[1], members[0]), timeout=300, interval=0.01)
-                times_ms.append((time.monotonic() - killed_at) * 1000.0)
-                failover_cores.append((sum(cpu_seconds(m.process.pid) for m in members[1:]) - survivors_cpu) * 1e3 /
-                                      times_ms[-1])
-                leader.signal(signal.SIGKILL)
             else:
                 leader.signal(signal.SIGKILL)
                 wait_until(lambda: agreed_on(ids[1]), timeout=300, interval=0.01)
-                times_ms.append((time.monotonic() - killed_at) * 1000.0)
-                failover_cores.append((sum(cpu_seconds(m.process.pid) for m in members[1:]) - survivors_cpu) * 1e3 /
-                                      times_ms[-1])
+            times_ms.append((time.monotonic() - killed_at) * 1000.0)
+            survivors_cpu = sum(cpu_seconds(m.process.pid) for m in members[1:]) - survivors_cpu
+            failover_cores.append(survivors_cpu * 1e3 / times_ms[-1])
+            if failure == "stop":
+                leader.signal(signal.SIGKILL)
             leader.start()
             wait_until(lambda: agreed_on(ids[0]), timeout=300, interval=0.01)
         elapsed = time.monotonic() - started

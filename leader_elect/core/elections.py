@@ -71,7 +71,7 @@ class Elections:
         self._last: dict[str, int] = {}
         self._next: dict[str, int] = {}
         #: Set by the caller while it runs behind its ticks (its process waits for a CPU): an election awake
-        #: only to follow moving estimates (``Member.following``) ticks at its rest meanwhile (``_wanted``).
+        #: only to follow moving estimates (``Member.following``) ticks at its rest meanwhile (``_pace_of``).
         self.overloaded = False
         #: An election of ours was not stable at the last round: one that only follows ticks at its rest too.
         self._electing = False
