@@ -183,8 +183,8 @@ def measure(n: int, kind: str, trials: int, tick_ms: float, seed: int, design: s
                 leader.signal(signal.SIGKILL)
                 wait_until(lambda: agreed_on(ids[1]), timeout=300, interval=0.01)
             times_ms.append((time.monotonic() - killed_at) * 1000.0)
-            survivors_cpu = sum(cpu_seconds(m.process.pid) for m in members[1:]) - survivors_cpu
-            failover_cores.append(survivors_cpu * 1e3 / times_ms[-1])
+            spent_s = sum(cpu_seconds(m.process.pid) for m in members[1:]) - survivors_cpu
+            failover_cores.append(spent_s * 1e3 / times_ms[-1])
             if failure == "stop":
                 leader.signal(signal.SIGKILL)
             leader.start()

@@ -10,7 +10,6 @@ runnable.
 
 from __future__ import annotations
 
-import os
 import statistics
 import subprocess
 import sys
@@ -67,5 +66,5 @@ def member_code() -> str:
     first on sys.path, ahead of PYTHONPATH, so an A/B of two checkouts must run each from its own directory
     (one that ran both from here measured this checkout twice). Printed in the benchmark's header."""
     found = subprocess.run([sys.executable, "-c", "import leader_elect; print(leader_elect.__file__)"],
-                           capture_output=True, text=True, env=dict(os.environ), timeout=60)
+                           capture_output=True, text=True, timeout=60)
     return str(Path(found.stdout.strip()).parent) if found.returncode == 0 else f"(not found: {found.stderr[-200:]})"
