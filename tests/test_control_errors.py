@@ -11,7 +11,7 @@ import json
 import pytest
 import zmq
 
-from leader_elect.core.protocol import ESTIMATE_HEAD, TAG, TAG_V2, Estimate, Hello, json_body
+from leader_elect.core.protocol import ESTIMATE_HEAD, TAG, TAG_V2, Estimate, Hello, body_json
 from leader_elect.ops.local import LocalCluster, LocalMember, send_and_count
 
 pytestmark = pytest.mark.processes  # real member, launcher or CLI processes
@@ -113,8 +113,8 @@ def test_peer_messages_and_replies_get_no_answer(member: LocalMember) -> None:
 def test_members_of_protocol_v2_are_refused_as_version_and_never_become_neighbours(member: LocalMember) -> None:
     """A v2 member's HELLO and ESTIMATE (three frames of JSON, tag LE/2) are counted, not misread."""
     other = "tcp://127.0.0.1:9"
-    v2 = [[TAG_V2, b"HELLO", json_body(Hello(1, other, True))],
-          [TAG_V2, b"ESTIMATE", json_body(Estimate(1, other, 5, 1.0))]]
+    v2 = [[TAG_V2, b"HELLO", body_json(Hello(1, other, True))],
+          [TAG_V2, b"ESTIMATE", body_json(Estimate(1, other, 5, 1.0))]]
     before, after = send_and_count(member, v2)
     assert after["counters"]["rejects"].get("version", 0) == before["counters"]["rejects"].get("version", 0) + 2
     assert other not in [n["endpoint"] for n in after["neighbours"]]

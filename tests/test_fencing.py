@@ -15,8 +15,8 @@ from leader_elect.core.protocol import (
     Claim,
     Estimate,
     ProtocolError,
+    body_json,
     from_body,
-    json_body,
 )
 from leader_elect.core.rules import CURRENT_RULES, rules_of
 from leader_elect.node.state import GenerationFile
@@ -36,14 +36,14 @@ def test_the_claims_round_trip_in_a_recording() -> None:
     """On the wire: tests/test_protocol_v5.py."""
     claims = (Claim(3, 9, 0, 7, 18), Claim(5, 2**40, 3, 6, 0))
     message = _estimate(7, claims)
-    rebuilt = from_body(Estimate, json.loads(json_body(message)))
+    rebuilt = from_body(Estimate, json.loads(body_json(message)))
     assert rebuilt == message and vars(rebuilt) == vars(message)
     plain = _estimate()
     assert "claims" not in vars(plain) and plain != message
 
 
 def test_too_many_claims_are_refused_from_a_recording_too() -> None:
-    body = json.loads(json_body(_estimate(1, (Claim(3, 9, 0, 1, 1),))))
+    body = json.loads(body_json(_estimate(1, (Claim(3, 9, 0, 1, 1),))))
     body["claims"] = [[i + 1, 1, 0, 1, 1] for i in range(MAX_CLAIMS + 1)]
     with pytest.raises(ProtocolError) as error:
         from_body(Estimate, body)

@@ -25,9 +25,9 @@ from leader_elect.core.protocol import (
     ProtocolError,
     Reply,
     SetIdRequest,
+    body_json,
     decode,
     encode,
-    json_body,
     member_messages,
 )
 from leader_elect.sim.members import MemoryNet as Net
@@ -282,7 +282,7 @@ def test_replay_of_old_recordings_still_decodes_protocol_v1() -> None:
 
 def test_replay_of_old_recordings_still_decodes_protocol_v2_and_members_refuse_it() -> None:
     estimate = Estimate(4, A, 9, 4.5, 4.25, 2, 8, 1, 3, 7, 2)
-    v2 = [TAG_V2, b"ESTIMATE", json_body(estimate)]
+    v2 = [TAG_V2, b"ESTIMATE", body_json(estimate)]
     assert decode(v2, legacy=True) == estimate
     with pytest.raises(ProtocolError) as error:
         decode(v2)
@@ -296,7 +296,7 @@ def test_decoder_never_raises_anything_but_protocol_error(frames: list[bytes]) -
         message = decode(frames)
     except ProtocolError:
         return
-    body = json.loads(json_body(message))
+    body = json.loads(body_json(message))
     assert all(not isinstance(v, float) or math.isfinite(v) for v in body.values())
 
 

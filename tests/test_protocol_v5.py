@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 from leader_elect.core import protocol, wire
 from leader_elect.core.elections import merge
+from leader_elect.core.inputs import Receive, read_input
 from leader_elect.core.protocol import (
     CLAIM_FIELDS,
     ELECTION_FIELDS,
@@ -40,12 +41,14 @@ from leader_elect.core.protocol import (
     Greeting,
     Hello,
     ProtocolError,
+    body_json,
     decode,
     encode,
     from_body,
-    json_body,
     member_messages,
 )
+from leader_elect.record.reader import decode_json
+from leader_elect.record.records import encoded_received
 
 A = "tcp://127.0.0.1:7701"
 B = "tcp://127.0.0.1:7702"
@@ -187,11 +190,11 @@ def test_an_absent_low_is_exactly_zero_and_reads_as_none() -> None:
 
 def test_a_relay_flag_is_recorded_and_read_back_only_when_set() -> None:
     relayed = Estimate(9, A, 3, 2.0).relayed()
-    assert json.loads(json_body(relayed))["relay"] is True
-    assert "relay" not in json.loads(json_body(Estimate(9, A, 3, 2.0)))
-    assert from_body(Estimate, json.loads(json_body(relayed))) == relayed
+    assert json.loads(body_json(relayed))["relay"] is True
+    assert "relay" not in json.loads(body_json(Estimate(9, A, 3, 2.0)))
+    assert from_body(Estimate, json.loads(body_json(relayed))) == relayed
     with pytest.raises(ProtocolError) as error:
-        from_body(Estimate, {**json.loads(json_body(relayed)), "relay": False})
+        from_body(Estimate, {**json.loads(body_json(relayed)), "relay": False})
     assert error.value.reason == "relay"
 
 
@@ -213,15 +216,15 @@ _NAMES = st.from_regex(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}", fullmatch=True)
 
 @settings(max_examples=150, deadline=None)
 @given(st.lists(st.tuples(_NAMES, _FENCED), max_size=6, unique_by=lambda pair: pair[0]))
-def test_every_valid_estimates_frame_round_trips_and_is_recorded_as_the_json_encoder_writes_it(
+def test_every_valid_estimates_frame_round_trips_and_is_recorded_as_replay_reads_it(
         elections: list[tuple[str, Estimate]]) -> None:
     message = Estimates(A, tuple(elections))
     decoded = decode(encode(message))
     assert decoded == message
     for (_, sent), (_, received) in zip(elections, member_messages(decoded), strict=True):
-        assert json_body(sent) == wire.body_json(sent)
-        rebuilt = from_body(Estimate, json.loads(json_body(sent)))  # what replay builds from the recording
-        assert vars(rebuilt) == vars(received) == vars(sent) == sent.body()
+        item = decode_json(encoded_received(received, b"AA=="))  # the /input item the sink writes
+        assert read_input(item) == Receive(received)  # what replay feeds again
+        assert vars(read_input(item).message) == vars(received) == vars(sent) == sent.body()
 
 
 @settings(max_examples=800, deadline=None)

@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import errno
 import json
+import math
 import os
 import shutil
+import struct
 import subprocess
 import sys
 import time
@@ -193,32 +195,65 @@ def test_a_full_disk_pauses_recording_the_member_keeps_leading_and_resumes_when_
         shutil.rmtree(disk, ignore_errors=True)
 
 
-def test_the_hand_written_tick_and_sent_records_are_the_encoder_s_bytes() -> None:
-    """The sink writes /tick and /sent without building dicts (record/records.py); the bytes are what the
-    writer's JSON encoder makes of the records replay and analysis read."""
+def _same_values(read: object, meant: object) -> bool:
+    """JSON read back is the value meant: floats bit for bit (-0.0 is not 0.0), ints as ints, tuples as arrays."""
+    if isinstance(meant, float):
+        return type(read) is float and struct.pack("<d", read) == struct.pack("<d", meant)
+    if isinstance(meant, (tuple, list)):
+        return isinstance(read, list) and len(read) == len(meant) and all(map(_same_values, read, meant))
+    if isinstance(meant, dict):
+        return isinstance(read, dict) and list(read) == list(meant) and all(
+            _same_values(read[key], meant[key]) for key in meant)
+    return type(read) is type(meant) and read == meant
+
+
+def test_the_round_records_read_back_as_the_records_they_encode() -> None:
+    """The sink writes /tick, /sent and each received message with msgspec (record/records.py,
+    ``encode_round_record``), the rest with ``json``: what the reader and the stdlib read back is the record,
+    floats bit for bit (also where the two write a float differently: 1e16 against 1e+16), and a received
+    message is the message replay feeds again."""
     import random
 
+    from leader_elect.core.inputs import Receive, read_input
     from leader_elect.core.outputs import Readout, TickRecord
     from leader_elect.core.protocol import Advert, Claim, Estimate, Hello
-    from leader_elect.record.records import encoded_sent, encoded_tick, sent_records, tick_record
-    from leader_elect.record.writer import encode_record
+    from leader_elect.record.reader import decode_json
+    from leader_elect.record.records import encoded_received, encoded_sent, encoded_tick, sent_records, tick_record
 
     rng = random.Random(5)
+    edges = [1e16, 1e-05, 1e22, 5e-324, -0.0, 0.0, 1.7976931348623157e308, 0.1, 123456789012345680.0, 2.5e-8]
+
+    def a_float() -> float:
+        while True:
+            bits = struct.unpack("<d", rng.getrandbits(64).to_bytes(8, "little"))[0]
+            if math.isfinite(bits):
+                return bits
+
     for _ in range(300):
-        values = [rng.choice([rng.uniform(-1e6, 1e6), rng.random() * 1e-300, 0.0, 3, -0.0]) for _ in range(6)]
-        neighbours = tuple((f"tcp://h\u00e9-{i}:{rng.randint(1, 9)}", rng.choice([rng.random(), 2])) for i in
-                           range(rng.randint(0, 4)))
+        values = [rng.choice([rng.uniform(-1e6, 1e6), rng.random() * 1e-300, 0.0, 3, -0.0, a_float(),
+                              rng.choice(edges)]) for _ in range(6)]
+        neighbours = tuple((f"tcp://h\u00e9-{i}:{rng.randint(1, 9)}", rng.choice([rng.random(), 2, a_float()]))
+                           for i in range(rng.randint(0, 4)))
         tick = TickRecord(rng.randint(0, 2**53), *values, neighbours)
         readout = rng.choice([Readout(None, "electing", False), Readout(7, "stable", True),
                               Readout(2**53, "stable", False)])
-        assert encoded_tick(9, tick, readout) == encode_record(tick_record(9, tick, readout))
-        estimate = Estimate(3, "tcp://a:1", 4, rng.random(), rng.choice([None, 0.5])).fenced(
+        meant = tick_record(9, tick, readout)
+        for read in (decode_json(encoded_tick(9, tick, readout)), json.loads(encoded_tick(9, tick, readout))):
+            assert _same_values(read, meant), (read, meant)
+        estimate = Estimate(3, "tcp://a:1", 4, rng.choice([rng.random(), a_float()]),
+                            rng.choice([None, 0.5, a_float()])).fenced(
             rng.choice([0, 4]), rng.choice([(), (Claim(3, 4, 0, 4, 9),)]))
         if rng.random() < 0.3:
             estimate = estimate.relayed()
         sends = [("tcp://b:1", estimate), ("tcp://c\u00e9:1", estimate), ("tcp://b:1", Hello(3, "tcp://a:1", True)),
                  ("tcp://b:1", Advert(3, "tcp://a:1", 3, "x\u00e9"))]
-        assert encoded_sent(2, sends) == [encode_record(record) for record in sent_records(2, sends)]
+        for record, meant in zip(encoded_sent(2, sends), sent_records(2, sends), strict=True):
+            assert _same_values(decode_json(record), meant)
+        for message in (estimate, Hello(3, "tcp://a:1", True), Advert(3, "tcp://a:1", 3, "x\u00e9")):
+            item = decode_json(encoded_received(message, b"AAEC"))
+            assert item["kind"] == "receive" and item["sender_b64"] == "AAEC"
+            assert _same_values(item["message"], message.body())
+            assert read_input(item) == Receive(message)
 
 
 def test_the_hand_written_input_records_are_the_encoder_s_bytes() -> None:

@@ -37,7 +37,6 @@ and logs; a rejected frame never reaches the member state machine.
 
 from __future__ import annotations
 
-import json
 import math
 import struct
 from dataclasses import dataclass
@@ -331,7 +330,7 @@ def encode(message: Message) -> list[bytes]:
         return [encode_estimates(message)]  # type: ignore[arg-type]
     if message.peer and kind not in _WIRE_PEER:
         return encode(wire_of(DEFAULT_ELECTION, message))
-    return [TAG, message.type, json_body(message)]
+    return [TAG, message.type, body_json(message)]
 
 
 def encode_estimates(message: Estimates) -> bytes:
@@ -392,30 +391,6 @@ def member_messages(message: Message) -> list[tuple[str, Message]]:
         return [(m.election, Advert(m.id, m.endpoint, m.origin, m.value))]
     raise TypeError(f"{kind.__name__} is not a wire peer message")
 
-
-
-#: An ESTIMATE's fields as ``_ENCODER`` writes them (the same bytes: tested), without building a dict:
-#: a member records every estimate it receives this way (docs/RECORDING.md).
-_ESTIMATE_JSON = ('{"id":%d,"endpoint":%s,"tick":%d,"x":%r,"low":%s,"low_from":%d,"low_tick":%d,"low_hops":%d,'
-                  '"ceiling":%d,"ceiling_tick":%d,"ceiling_hops":%d}')  # x a float: its %r is float.__repr__
-_json_string = json.encoder.encode_basestring_ascii  # what _ENCODER writes a string with (ensure_ascii)
-
-
-def json_body(message: Message) -> bytes:
-    """A message's fields as one compact JSON object: the body frame of every message but ESTIMATE, and
-    how the recording keeps every received message."""
-    if type(message) is Estimate:
-        m: Estimate = message  # type: ignore[assignment]
-        low = "null" if m.low is None else float.__repr__(m.low)
-        text = _ESTIMATE_JSON % (m.id, _json_string(m.endpoint), m.tick, m.x, low, m.low_from,
-                                 m.low_tick, m.low_hops, m.ceiling, m.ceiling_tick, m.ceiling_hops)
-        if m.generation or m.claims:  # the claims section, only when there is one (``Estimate.fenced``)
-            claims = ",".join(["[%d,%d,%d,%d,%d]" % claim for claim in m.claims])  # noqa: UP031 - the faster
-            text = '%s,"generation":%d,"claims":[%s]}' % (text[:-1], m.generation, claims)  # noqa: UP031
-        if m.relay:
-            text = text[:-1] + ',"relay":true}'
-        return text.encode()
-    return body_json(message)
 
 
 def encode_sends(sends: list[tuple[str, Message]]) -> list[tuple[str, Message, list[bytes]]]:

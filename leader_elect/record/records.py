@@ -10,9 +10,11 @@ from __future__ import annotations
 import json
 from typing import Any
 
+import msgspec
+
 from ..core.inputs import INPUT_KINDS, Tick
 from ..core.outputs import MemberEvent, Readout, TickRecord
-from ..core.protocol import Claim, Estimate, Message, json_body
+from ..core.protocol import Claim, Message
 
 #: The law's fields of a /tick record, in TickRecord's order (``tick_record``, ``recorded_tick``).
 TICK_FIELDS: tuple[str, ...] = TickRecord._fields
@@ -70,6 +72,16 @@ def encode_record(record: dict[str, Any]) -> bytes:
     return _ENCODER.encode(record).encode()
 
 
+#: The records of every round of every election (/tick, /sent, each received message) are encoded by msgspec,
+#: in C: four to five times as fast as building their text in Python, which was a fifth of what an election
+#: at rest costs a member (docs/RECORDING.md, "Why this shape"). The same JSON values, floats bit for bit (both
+#: write the shortest repr that reads back as the same double; msgspec writes 1e16 where ``json`` writes 1e+16)
+#: and non-ASCII as UTF-8 (tested). Their numbers are finite by construction (the law's, and fields
+#: ``protocol.decode`` checked), which is what ``encode_record``'s refusal of NaN guards for the rest.
+_ROUND_ENCODER = msgspec.json.Encoder()
+encode_round_record = _ROUND_ENCODER.encode
+
+
 # --- /input ---------------------------------------------------------------------------------
 
 _TICK_INPUT = b'{"kind":%s,"elapsed":%%d}' % _string(Tick.kind).encode()
@@ -91,27 +103,17 @@ def encoded_input(kind: str, details: dict[str, Any] | None) -> bytes:
 def tick_record(seq: int, tick: TickRecord, readout: Readout) -> dict[str, Any]:
     """A tick that ran the law, and the readout after it (``claim`` only while claiming: rules 8)."""
     record = {"input_seq": seq, "tick": tick.tick, "x_before": tick.x_before, "x_after": tick.x_after, "M": tick.M,
-              "mu": tick.mu, "k": tick.k, "h": tick.h, "neighbours": [list(n) for n in tick.neighbours],
+              "mu": tick.mu, "k": tick.k, "h": tick.h, "neighbours": tick.neighbours,  # pairs: JSON arrays
               "leader": readout.leader, "state": readout.state}
     if readout.is_leader:  # the claim (rules 8: a stable leader may still wait for an old one's)
         record["claim"] = True
     return record
 
 
-#: The law's numbers are floats and ints, whose ``%r`` is what the encoder writes (``float.__repr__``, ``int``'s
-#: digits), in one formatting call instead of a call per number.
-_TICK_JSON = ('{"input_seq":%d,"tick":%d,"x_before":%r,"x_after":%r,"M":%r,"mu":%r,"k":%r,"h":%r,'
-              '"neighbours":[%s],"leader":%s,"state":%s%s}')
-
-
 def encoded_tick(seq: int, tick: TickRecord, readout: Readout) -> bytes:
-    """``tick_record`` as the writer encodes it, the same bytes (tested), without building the dict: a
-    member writes one every round of every election."""
-    neighbours = ",".join(["[%s,%r]" % (_string(e), x) for e, x in tick.neighbours])  # noqa: UP031
-    leader = "null" if readout.leader is None else "%d" % readout.leader  # noqa: UP031
-    return (_TICK_JSON % (
-                seq, tick.tick, tick.x_before, tick.x_after, tick.M, tick.mu, tick.k, tick.h, neighbours, leader,
-                _string(readout.state), ',"claim":true' if readout.is_leader else "")).encode()
+    """``tick_record`` as the channel holds it (``encode_round_record``): a member writes one every round of every
+    election."""
+    return encode_round_record(tick_record(seq, tick, readout))
 
 
 def recorded_tick(record: dict[str, Any]) -> TickRecord:
@@ -149,20 +151,17 @@ def sent_records(seq: int, sends: list[tuple[str, Message]]) -> list[dict[str, A
 
 
 def encoded_sent(seq: int, sends: list[tuple[str, Message]]) -> list[bytes]:
-    """``sent_records`` as the writer encodes them, the same bytes (tested); an ESTIMATE's body written as
-    ``protocol.json_body`` writes it (a member writes one every round of every election)."""
-    groups: list[tuple[Message, list[str]]] = []
-    previous = None
-    for endpoint, message in sends:
-        if groups and (message is previous or message == previous):
-            groups[-1][1].append(endpoint)
-        else:
-            groups.append((message, [endpoint]))
-            previous = message
-    return [b'{"input_seq":%d,"to":[%s],"type":"%s","body":%s}' % (
-        seq, ",".join([_string(e) for e in to]).encode(), message.type,
-        json_body(message) if type(message) is Estimate else _ENCODER.encode(message.body()).encode())
-        for message, to in groups]
+    """``sent_records`` as the channel holds them (``encode_round_record``): a member writes one every round of every
+    election."""
+    return [encode_round_record(record) for record in sent_records(seq, sends)]
+
+
+def encoded_received(message: Message, sender_b64: bytes) -> bytes:
+    """A received peer message as an /input item holds it: its fields (``Message.body``, the claims section with
+    them) and the connection's routing id in base64 (``sender_b64``, ASCII), encoded by ``encode_round_record``."""
+    return b'{"kind":"receive","type":"%s","message":%s,"sender_b64":"%s"}' % (
+        message.type, encode_round_record(message.body()),
+        sender_b64)
 
 
 def recorded_body(record: dict[str, Any]) -> dict[str, Any]:

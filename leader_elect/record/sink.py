@@ -23,8 +23,16 @@ from collections.abc import Callable
 from typing import Any
 
 from ..core.outputs import Step
-from ..core.protocol import Message, json_body
-from .records import control_record, encoded_input, encoded_sent, encoded_tick, event_record, reject_record
+from ..core.protocol import Message
+from .records import (
+    control_record,
+    encoded_input,
+    encoded_received,
+    encoded_sent,
+    encoded_tick,
+    event_record,
+    reject_record,
+)
 from .writer import MAX_RAW_BYTES, Recorder, b64, encode_record
 
 RETRY_S = 5.0
@@ -108,14 +116,12 @@ class RecordingSink:
     def received(self, seq: int, message: Message, sender: bytes) -> None:
         """A peer message's input (one election's part of a wire message), held for the batch that the next
         tick writes, as the message's fields in JSON: all replay needs (docs/RECORDING.md)."""
-        body = json_body(message)
         encoded = self._senders.get(sender)
         if encoded is None:
             if len(self._senders) >= MAX_SENDERS_KEPT:  # connections come and go: keep only the recent
                 self._senders.clear()
             encoded = self._senders[sender] = b64(sender).encode()
-        self._add_input(seq, b'{"kind":"receive","type":"' + message.type + b'","message":' + body +
-                        b',"sender_b64":"' + encoded + b'"}')
+        self._add_input(seq, encoded_received(message, encoded))
 
     def _add_input(self, seq: int, item: bytes) -> None:
         if not self._batch:
