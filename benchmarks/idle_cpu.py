@@ -10,12 +10,13 @@ median and the largest per member; asserts nothing.
 
 ``--elections K``: every member also takes part in K - 1 named elections, each ranking the members
 another way (``elections_of``), and only the rows with recording on, resting, are measured, once for
-one election and once for K, in the same run.
+one election and once for K, in the same run; with ``--no-record`` as well, the same two rows with
+recording off after them (what the elections cost without the recording of their rounds).
 
 ``--expect``: only the rows with recording on, resting, once without and once with every member run
 with ``--expect N`` (N the members), in the same run.
 
-    python benchmarks/idle_cpu.py [--members 4] [--neighbours 2] [--seconds 20] [--elections K] [--expect]
+    python benchmarks/idle_cpu.py [--members 4] [--neighbours 2] [--seconds 20] [--elections K [--no-record]] [--expect]
 """
 
 from __future__ import annotations
@@ -95,6 +96,7 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=20.0)
     parser.add_argument("--elections", type=int, default=1, help="K > 1: one election against K, recording on")
     parser.add_argument("--expect", action="store_true", help="without and with --expect N, recording on")
+    parser.add_argument("--no-record", action="store_true", help="with --elections: the two rows again, recording off")
     args = parser.parse_args()
     print(f"idle CPU per process over {args.seconds:g} s, one after the other on this machine; members run "
           f"{machine.member_code()}, probe {machine.probe_ms():.2f} ms (benchmarks/machine.py)")
@@ -106,11 +108,18 @@ def main() -> None:
         show("etcd, 3 members, default timing", etcd_row(args.seconds))
         return
     if args.elections > 1:
-        for count in (1, args.elections):
-            show(f"{args.members} members, {args.neighbours} nbrs, recording on, resting, {count} election(s)",
-                 members_row(args.members, args.neighbours, args.seconds, True, None, count))
+        for record in (True, False) if args.no_record else (True,):
+            medians = []
+            for count in (1, args.elections):
+                shares = members_row(args.members, args.neighbours, args.seconds, record, None, count)
+                medians.append(statistics.median(shares))
+                show(f"{args.members} members, {args.neighbours} nbrs, recording {'on' if record else 'off'}, resting, "
+                     f"{count} election(s)", shares)
+            print(f"{'':<60} {args.elections} elections / one: {medians[1] / medians[0]:.2f}x", flush=True)
         show("etcd, 3 members, default timing", etcd_row(args.seconds))
         return
+    if args.no_record:
+        parser.error("--no-record goes with --elections K")
     for record in (True, False):
         for rest_ms in (None, 0):
             label = f"{args.members} members, {args.neighbours} nbrs, recording {'on' if record else 'off'}, " + \
