@@ -73,11 +73,12 @@ def encode_record(record: dict[str, Any]) -> bytes:
 
 
 #: The records of every round of every election (/tick, /sent, each received message) are encoded by msgspec,
-#: in C: four to five times as fast as building their text in Python, which was a fifth of what an election
-#: at rest costs a member (docs/RECORDING.md, "Why this shape"). The same JSON values, floats bit for bit (both
-#: write the shortest repr that reads back as the same double; msgspec writes 1e16 where ``json`` writes 1e+16)
-#: and non-ASCII as UTF-8 (tested). Their numbers are finite by construction (the law's, and fields
-#: ``protocol.decode`` checked), which is what ``encode_record``'s refusal of NaN guards for the rest.
+#: in C: an ESTIMATE's fields in 0.65 µs against 3.5 µs for their text built in Python, a /tick in 1.3 against
+#: 4.7, which took 15% off what each election adds to a resting round in memory (docs/OPERATIONS.md,
+#: "Elections"). The same JSON values, floats bit for bit (both write the shortest text that reads back as the
+#: same double; msgspec writes 1e16 where ``json`` writes 1e+16) and non-ASCII as UTF-8 (tested). Their numbers
+#: are finite by construction (the law's, and fields ``protocol.decode`` checked), which is what
+#: ``encode_record``'s refusal of NaN guards for the rest.
 _ROUND_ENCODER = msgspec.json.Encoder()
 encode_round_record = _ROUND_ENCODER.encode
 
