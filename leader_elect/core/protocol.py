@@ -392,7 +392,6 @@ def member_messages(message: Message) -> list[tuple[str, Message]]:
     raise TypeError(f"{kind.__name__} is not a wire peer message")
 
 
-
 def encode_sends(sends: list[tuple[str, Message]]) -> list[tuple[str, Message, list[bytes]]]:
     """A step's sends with their frames; a message sent to several endpoints (a tick's estimate goes
     to every neighbour) is encoded once."""

@@ -161,8 +161,7 @@ def encoded_received(message: Message, sender_b64: bytes) -> bytes:
     """A received peer message as an /input item holds it: its fields (``Message.body``, the claims section with
     them) and the connection's routing id in base64 (``sender_b64``, ASCII), encoded by ``encode_round_record``."""
     return b'{"kind":"receive","type":"%s","message":%s,"sender_b64":"%s"}' % (
-        message.type, encode_round_record(message.body()),
-        sender_b64)
+        message.type, encode_round_record(message.body()), sender_b64)
 
 
 def recorded_body(record: dict[str, Any]) -> dict[str, Any]:
