@@ -17,6 +17,7 @@ import pytest
 
 from leader_elect.core.protocol import LeaderRequest
 from leader_elect.core.safety import one_stable_leader
+from leader_elect.core.wire import MAX_BODY_BYTES
 from leader_elect.node import client
 from leader_elect.ops.commands import CHILD, Children
 from leader_elect.ops.local import LocalCluster, LocalMember, wait_until
@@ -248,3 +249,21 @@ def test_a_run_member_that_led_another_election_alone_lets_its_next_leader_claim
         wait_for([alone, joiner], "backups", 2)
         children.wait_for(2)  # a sample, not an instant's: a command its lease ended is started again
         assert children.most == 1
+
+
+def test_status_of_a_member_of_many_elections_is_one_reply_the_cli_reads(tmp_path: Path) -> None:
+    """A member's status grows with its elections and their neighbours, past the 16 KiB a request's body may
+    take: it is still one reply, which the CLI reads whole (it was refused as over that bound, and `status`
+    said no member was running there)."""
+    names = [f"shard-{j}" for j in range(1, 40)]
+    table = ", ".join(f'"{name}" = {j}' for j, name in enumerate(names, start=2))
+    with LocalCluster(tmp_path) as cluster:
+        first = cluster.add(1, extra={"elections": f"{{ {table} }}"})
+        cluster.add(50, [first], extra={"elections": f"{{ {table} }}"})
+        wait_until(lambda: (view(first, names[-1]) or {}).get("state") == "stable", 60, what="the last election")
+        shown = cli("status", "--connect", first.endpoint, "--json")
+        assert shown.returncode == 0, shown.stderr
+        status = json.loads(shown.stdout)
+        assert sorted(status["elections"]) == sorted(["default", *names])
+        assert all(len(election["neighbours"]) == 1 for election in status["elections"].values())
+        assert len(shown.stdout.encode()) > MAX_BODY_BYTES  # the case this is about

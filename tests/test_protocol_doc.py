@@ -16,7 +16,7 @@ from leader_elect.core.inputs import Receive, Tick
 from leader_elect.core.member import ADVERT_TTL, Member
 from leader_elect.core.news import NEWS_MEMORY_TICKS_PER_HOP
 from leader_elect.core.protocol import MAX_ENDPOINT_CHARS, MAX_HOPS, Estimate, Hello
-from leader_elect.core.wire import MAX_ADVERT_CHARS, MAX_BODY_BYTES
+from leader_elect.core.wire import MAX_ADVERT_CHARS, MAX_BODY_BYTES, MAX_REPLY_BODY_BYTES
 from leader_elect.node.control import MAX_WATCHERS, WATCH_LEASE_S
 from leader_elect.node.transport import PEER_SEND_HWM
 
@@ -53,6 +53,8 @@ def test_the_momentum_formula_s_numbers_are_the_default_excitation_s() -> None:
 
 def test_the_limits_are_the_code_s() -> None:
     assert int(said(r"a UTF-8 JSON object, at most (\d+) KiB")) * 1024 == MAX_BODY_BYTES
+    assert int(said(r"a `REPLY`'s at most (\d+) KiB")) * 1024 == MAX_REPLY_BODY_BYTES
+    assert int(said(r"a reply that would be over (\d+) KiB")) * 1024 == MAX_REPLY_BODY_BYTES
     assert int(said(r"`tcp://`, at most (\d+) characters")) == MAX_ENDPOINT_CHARS
     assert int(said(r"at most (\d+) printable characters")) == MAX_ADVERT_CHARS
     assert int(said(r"`low_hops` \| unsigned 16-bit, in \[0, (\d+)\]")) == MAX_HOPS

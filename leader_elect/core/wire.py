@@ -34,6 +34,9 @@ DEFAULT_ELECTION = "default"
 _ELECTION_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 MAX_HOPS = 4096
 MAX_BODY_BYTES = 16 * 1024
+#: A REPLY's body may be larger: a client reads it from the member it asked, and ``status`` of a member of many
+#: elections with many neighbours each is tens of KiB (about 2.4 KiB an election at 7 neighbours).
+MAX_REPLY_BODY_BYTES = 1024 * 1024
 MAX_ENDPOINT_CHARS = 256
 MAX_ID = 2**53  # IDs are exact integers in JSON doubles up to here
 MAX_STEP_DOWN_S = 86400.0
@@ -212,10 +215,11 @@ def json_frames(message: Message) -> list[bytes]:
     return [TAG, message.type, body_json(message)]
 
 
-def json_body_of(raw: bytes) -> Any:
-    """A BODY frame -> its JSON value, or ProtocolError (``size``, ``json``; NaN and infinities refused)."""
-    if len(raw) > MAX_BODY_BYTES:
-        raise ProtocolError("size", f"{len(raw)} bytes > {MAX_BODY_BYTES}")
+def json_body_of(raw: bytes, limit: int = MAX_BODY_BYTES) -> Any:
+    """A BODY frame -> its JSON value, or ProtocolError (``size`` over ``limit`` bytes, ``json``; NaN and
+    infinities refused)."""
+    if len(raw) > limit:
+        raise ProtocolError("size", f"{len(raw)} bytes > {limit}")
     try:
         return _DECODER.decode(bytes(raw).decode("utf-8"))
     except ProtocolError:
@@ -234,7 +238,7 @@ def decode_reply(frames: list[bytes]) -> Reply:
         raise ProtocolError("version", repr(bytes(tag[:16])))
     if bytes(kind) != Reply.type:
         raise ProtocolError("type", repr(bytes(kind[:16])))
-    return from_fields(Reply, json_body_of(raw))  # type: ignore[return-value]
+    return from_fields(Reply, json_body_of(raw, MAX_REPLY_BODY_BYTES))  # type: ignore[return-value]
 
 
 def check_election(value: Any) -> str:

@@ -22,6 +22,7 @@ from ..core.protocol import (
     WatchRequest,
     encode,
 )
+from ..core.wire import MAX_REPLY_BODY_BYTES
 from ..record.sink import RecordingSink
 from .transport import Transport
 
@@ -63,9 +64,14 @@ class Control:
     def answer(self, envelope: list[bytes], message: Message) -> None:
         self.requests += 1
         reply = self._reply_to(envelope, message)
+        frames = encode(reply)
+        if len(frames[-1]) > MAX_REPLY_BODY_BYTES:  # a client would refuse it: say so instead
+            reply = error_reply("size", f"the {reply.kind} reply is {len(frames[-1])} bytes, over the "
+                                        f"{MAX_REPLY_BODY_BYTES} a client takes; ask about one election at a time")
+            frames = encode(reply)
         self.daemon.sink_of(getattr(message, "election", "")).control(message.type, message.body(), reply.kind,
                                                                       reply.data)
-        self.transport.reply(envelope, encode(reply))
+        self.transport.reply(envelope, frames)
 
     def refuse(self, envelope: list[bytes], reason: str, detail: str) -> None:
         """A request that is not valid, or not allowed, still gets its one reply, saying why."""

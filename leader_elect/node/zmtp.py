@@ -14,6 +14,7 @@ import _socket  # socket.py's wrapper is not needed for one connection, and its 
 import struct
 import time
 
+from ..core.wire import MAX_REPLY_BODY_BYTES
 from .endpoints import host_port
 
 #: Signature (0xFF, the 8-byte length of a ZMTP 1.0 peer's first frame, 1 as libzmq sends it, 0x7F),
@@ -22,8 +23,8 @@ GREETING = b"\xff" + bytes(7) + b"\x01\x7f" + b"\x03\x00" + b"NULL".ljust(20, b"
 MORE, LONG, COMMAND = 1, 2, 4
 #: How often a refused connection is tried again until the caller's deadline (a DEALER's reconnect interval).
 RECONNECT_S = 0.1
-#: A reply larger than this is not one of ours (a STATUS? reply is a few KB): the connection is given up.
-MAX_FRAME_BYTES = 1 << 20
+#: A frame larger than the largest reply is not one of ours: the connection is given up.
+MAX_FRAME_BYTES = MAX_REPLY_BODY_BYTES
 
 
 class ZmtpError(OSError):
