@@ -87,8 +87,9 @@ REST_WAIT_S = 120.0  # the longest a trial waits for every member to rest before
 
 
 def all_resting(members: list) -> bool:
+    """Every election of every member at rest (``status`` shows each election's pace)."""
     try:
-        return all(m.status()["pace_ticks"] > 1 for m in members)
+        return all(election["pace_ticks"] > 1 for m in members for election in m.status()["elections"].values())
     except client.Unreachable:
         return False
 
