@@ -289,14 +289,18 @@ def test_while_one_election_of_a_daemon_elects_its_elections_that_only_follow_ru
     rounds(1)  # the round its rest had planned
     follow()
     assert rounds(2) == [1, 1]  # every election stable: it follows at once
-    elections.one(DEFAULT_ELECTION, SetId(2))  # the default election elects (our ID is now the lowest)
-    assert default.readout.state != STABLE
-    while True:  # it ticks once more until a round on the rest's grid: resting elections tick together
+    while (elections.clock + 1) % REST == 0:  # so that it comes to rest off the rest's grid below
         follow()
         assert rounds(1) == [1]
-        if elections.clock % REST == 0:
-            break
+    elections.one(DEFAULT_ELECTION, SetId(2))  # the default election elects (our ID is now the lowest)
+    assert default.readout.state != STABLE
+    follow()
+    assert rounds(1) == [1]  # the round it had planned
+    assert elections.clock % REST  # off the grid: while the daemon's rounds come every tick, it rests from here
     elections.woken()  # claim news in the election that elects, as a handover brings every round
-    assert rounds(REST) == [0] * (REST - 1) + [REST]  # then at its rest, and that news does not wake it
+    start, steps = elections.clock, []
+    while elections.clock < start + REST:  # the rounds of its rest (the default election's next is on its grid)
+        steps += rounds(1)
+    assert [step for step in steps if step] == [REST]  # once, at its rest: that news does not wake it
     assert default.readout.state != STABLE and not other.following  # no news of its leader for a rest now
     assert rounds(2) == [1, 1]

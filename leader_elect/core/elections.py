@@ -9,7 +9,7 @@ election's estimate, one HELLO or BYE names the sender's ID in each. Each electi
 member's pace (``Member.pace``: 1 awake, the rest once calm) on the rounds' one clock, and the rounds come
 as often as the most awake wants (``pace``): one election woken by a failure leaves the others resting, so a
 failover costs the elections it touches, not all of them. Resting elections rest on one grid (a round whose
-clock is a multiple of the rest: ``_wanted``), so that a round of ten resting elections is still one frame to
+clock is a multiple of the rest: ``_align``), so that a round of ten resting elections is still one frame to
 each neighbour, not one per election.
 Under ``--expect`` the daemon's ``Membership`` (core/membership.py) counts the members of its component
 from the MEMBERSHIP section of the frames, travels in the frames it sends, and each election is given
@@ -115,14 +115,18 @@ class Elections:
             return member.config.rest
         return pace
 
-    def _wanted(self, member: Member) -> int:
-        """Ticks from now to an election's next tick: its pace (``_pace_of``); but of several elections, one
-        that would rest from a round off the rest's grid ticks once more first, so that resting elections
-        tick together."""
-        pace = self._pace_of(member)
-        if pace > 1 and self.clock % pace and len(self.drivers) > 1:
-            return 1
-        return pace
+    def _align(self, rested: list[str]) -> None:
+        """Of several elections, those resting from this round off the rest's grid (``rested``) tick once more
+        first (their ticks may only step by 1 or the rest), so that resting elections tick together: one
+        frame to each neighbour a rest, not one per election. Only while every election rests: while one is
+        awake (the rounds come every tick anyway), a stirred election that only follows rests at once from
+        wherever it is, and comes onto the grid once they all rest (in a failover each stir cost up to a
+        rest of rounds, not one)."""
+        if rested and len(self.drivers) > 1 and \
+                all(self._pace_of(driver.member) > 1 for driver in self.drivers.values()):
+            now, next_ = self.clock, self._next
+            for name in rested:
+                next_[name] = now + 1
 
     @property
     def claims_moved(self) -> bool:
@@ -184,12 +188,17 @@ class Elections:
         self.clock = now = self.clock + value.elapsed  # type: ignore[attr-defined]
         last, next_ = self._last, self._next
         self._electing = any(driver.member.readout.state != STABLE for driver in self.drivers.values())
+        off_grid = []  # elections that rest from this round, off the rest's grid (``_align``)
         for name, driver in self.drivers.items():
             if next_[name] <= now:
                 elapsed = now - last[name]
                 steps.append((name, driver.feed(value if elapsed == value.elapsed else Tick(elapsed))))  # type: ignore[attr-defined]
                 last[name] = now
-                next_[name] = now + self._wanted(driver.member)
+                pace = self._pace_of(driver.member)
+                next_[name] = now + pace
+                if pace > 1 and now % pace:
+                    off_grid.append(name)
+        self._align(off_grid)
         return self._merged(steps)
 
     def lagged(self, ticks: int) -> None:
