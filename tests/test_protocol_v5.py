@@ -258,3 +258,37 @@ def test_what_claims_to_be_a_peer_message_is_never_answered_and_nothing_else_is_
     assert _unanswered([b"LE/5", b"ADVERT", b"{"])
     assert not _unanswered([b"hello"]) and not _unanswered([b"LE/5", b"LEADER?", b"{"])
     assert not _unanswered([])  # a REQ envelope with nothing after it: answered (frame-count)
+
+
+def test_the_largest_frame_a_member_sends_passes_its_neighbour_s_socket() -> None:
+    """128 elections of 64-character names, each relaying 8 claims, a full membership digest, from the longest
+    endpoint (4-byte characters): one frame that a member's ROUTER takes (ZMQ_MAXMSGSIZE, node/transport.py)
+    and decodes as sent. At the socket's former 64 KiB it was dropped unseen, and the neighbour lost us."""
+    import zmq
+
+    from leader_elect.core.protocol import MAX_ELECTION_CHARS, MAX_ENDPOINT_CHARS, MAX_HOLD_TICKS
+    from leader_elect.node.transport import MAX_MESSAGE_BYTES
+
+    endpoint = "tcp://" + "\U0001f600" * (MAX_ENDPOINT_CHARS - len("tcp://:7700")) + ":7700"
+    claims = tuple(Claim(origin, MAX_ID, MAX_HOPS - 1, MAX_ID, MAX_HOLD_TICKS) for origin in range(1, MAX_CLAIMS + 1))
+    fields = (MAX_ID, endpoint, MAX_ID, 1.5, 1.25, MAX_ID, MAX_ID, MAX_HOPS, MAX_ID, MAX_ID, MAX_HOPS)
+    elections = tuple((f"{j}".ljust(MAX_ELECTION_CHARS, "x"), Estimate(*fields).fenced(MAX_ID, claims))
+                      for j in range(MAX_ELECTIONS))
+    sent = Estimates(endpoint, elections, Digest(MAX_EXPECT, tuple((key, MAX_ID, MAX_HOPS)
+                                                                   for key in range(1, MAX_EXPECT + 2))))
+    [frame_sent] = encode(sent)
+    assert len(frame_sent) > 64 * 1024
+    context = zmq.Context()
+    router, dealer = context.socket(zmq.ROUTER), context.socket(zmq.DEALER)
+    try:
+        router.setsockopt(zmq.MAXMSGSIZE, MAX_MESSAGE_BYTES)
+        port = router.bind_to_random_port("tcp://127.0.0.1")
+        dealer.connect(f"tcp://127.0.0.1:{port}")
+        dealer.send(frame_sent)
+        assert router.poll(10_000), "the frame never arrived"
+        _, frame_heard = router.recv_multipart()
+        assert decode([frame_heard]) == sent
+    finally:
+        dealer.close(linger=0)
+        router.close(linger=0)
+        context.term()

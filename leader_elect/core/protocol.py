@@ -430,8 +430,9 @@ _SECTION_BYTES = SECTION_HEAD.size + NAME_LENGTH.size + MAX_ELECTION_CHARS + ELE
     MAX_CLAIMS * CLAIM_FIELDS.size
 _MEMBERSHIP_BYTES = SECTION_HEAD.size + MEMBERSHIP_HEAD.size + MAX_MEMBER_ENTRIES * MEMBER_FIELDS.size
 #: UTF-8: at most 4 bytes a character; then a section of each election and the membership, and as much
-#: for what a later release adds in sections of other kinds.
-_MAX_ESTIMATE_BYTES = _ENDPOINT_AT + 4 * MAX_ENDPOINT_CHARS + 2 * (MAX_ELECTIONS * _SECTION_BYTES + _MEMBERSHIP_BYTES)
+#: for what a later release adds in sections of other kinds. A member's socket takes messages this large
+#: (node/transport.py): the largest frame a member of this release sends is about half of it.
+MAX_ESTIMATES_BYTES = _ENDPOINT_AT + 4 * MAX_ENDPOINT_CHARS + 2 * (MAX_ELECTIONS * _SECTION_BYTES + _MEMBERSHIP_BYTES)
 _NO_LOW = bytes(8)
 _LOW_AT = struct.calcsize("<QQdB")  # in ELECTION_FIELDS
 
@@ -468,9 +469,9 @@ def decode_estimates(frame: bytes) -> Estimates:
         if frame[:3] == b"LE/" and frame[:4] != TAG:
             raise ProtocolError("version", repr(frame[:16]))
         raise ProtocolError("frame-count", f"1 frame that is not an ESTIMATES: {frame[:16]!r}")
-    if not _ENDPOINT_AT <= len(frame) <= _MAX_ESTIMATE_BYTES:
+    if not _ENDPOINT_AT <= len(frame) <= MAX_ESTIMATES_BYTES:
         raise ProtocolError("size", f"an ESTIMATES of {len(frame)} bytes, expected {_ENDPOINT_AT} to "
-                                    f"{_MAX_ESTIMATE_BYTES}")
+                                    f"{MAX_ESTIMATES_BYTES}")
     (length,) = ENDPOINT_LENGTH.unpack_from(frame, len(ESTIMATE_HEAD))
     at = _ENDPOINT_AT + length
     if at > len(frame) or length > 4 * MAX_ENDPOINT_CHARS:

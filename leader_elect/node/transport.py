@@ -20,12 +20,14 @@ from collections.abc import Callable, Iterator
 import zmq
 
 from ..core import defaults
+from ..core.protocol import MAX_ESTIMATES_BYTES
 from .auth import Guard
 from .faults import FaultInjector
 from .monitor import recv_event
 
 PEER_SEND_HWM = 64
-MAX_MESSAGE_BYTES = 64 * 1024
+#: What the ROUTER takes (ZMQ_MAXMSGSIZE): the largest ESTIMATES frame decoding takes, above every JSON message.
+MAX_MESSAGE_BYTES = MAX_ESTIMATES_BYTES
 MAX_DRAIN = 1000  # messages handled between two tick checks, so ticks are never starved
 BYE_LINGER_MS = 300
 REDIAL_S = 2.0
