@@ -38,7 +38,7 @@ def _answered(data: dict) -> Reply:
 def test_a_reply_too_large_for_a_client_is_an_error_saying_so() -> None:
     reply = _answered({"padding": "x" * MAX_REPLY_BODY_BYTES})
     assert reply.kind == "error" and reply.data["reason"] == "size"
-    assert "one election at a time" in reply.data["error"]
+    assert "leader --election NAME" in reply.data["error"]
 
 
 def test_a_large_reply_within_the_bound_goes_as_it_is() -> None:

@@ -67,7 +67,8 @@ class Control:
         frames = encode(reply)
         if len(frames[-1]) > MAX_REPLY_BODY_BYTES:  # a client would refuse it: say so instead
             reply = error_reply("size", f"the {reply.kind} reply is {len(frames[-1])} bytes, over the "
-                                        f"{MAX_REPLY_BODY_BYTES} a client takes; ask about one election at a time")
+                                        f"{MAX_REPLY_BODY_BYTES} a client takes (`leader --election NAME` "
+                                        "asks of one election)")
             frames = encode(reply)
         self.daemon.sink_of(getattr(message, "election", "")).control(message.type, message.body(), reply.kind,
                                                                       reply.data)
