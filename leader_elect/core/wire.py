@@ -35,7 +35,7 @@ _ELECTION_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 MAX_HOPS = 4096
 MAX_BODY_BYTES = 16 * 1024
 #: A REPLY's body may be larger: a client reads it from the member it asked, and ``status`` of a member of many
-#: elections with many neighbours each is tens of KiB (18.7 KiB for 10 elections at 7 neighbours, measured).
+#: elections with many neighbours each is tens of KiB (18,690 bytes for 10 elections at 7 neighbours).
 MAX_REPLY_BODY_BYTES = 1024 * 1024
 MAX_ENDPOINT_CHARS = 256
 MAX_ID = 2**53  # IDs are exact integers in JSON doubles up to here
