@@ -4,8 +4,10 @@ Four real daemons' state (``Elections``, core/elections.py: one ``Member`` per e
 memory: each round every member ticks all its elections, its sends are merged into one wire message per
 neighbour, encoded, decoded by the neighbour and received, as the daemons do, without sockets. Each
 election ranks the members differently (election j: member i has ID 1 + (i + j) % 4). After every election
-has settled (and rests, as an idle cluster does), it prints the bytes of one ESTIMATES frame and the CPU
-time (process time) per member per round, awake and at rest; asserts nothing. Idle CPU of real processes:
+has settled, it prints the bytes of one ESTIMATES frame and the CPU time (process time) per member per
+round: awake (members that never rest, once every election is stable: what a round costs while an election
+elects) and at rest (once every election rests, as an idle cluster does; a round then covers a rest of
+ticks); asserts nothing. Idle CPU of real processes:
 ``python benchmarks/idle_cpu.py --elections K``. ``--expect``: each row again with every member run with
 ``--expect 4`` (its membership digest in every frame, core/membership.py). ``--record``: every election
 records as a daemon's does (a RecordingSink to MCAP files and their journals in a temporary directory,
@@ -19,6 +21,7 @@ from __future__ import annotations
 import argparse
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from leader_elect.core.config import MemberConfig
@@ -34,16 +37,17 @@ from leader_elect.record.writer import Recorder
 MEMBERS = 4
 
 
-def build(count: int, expect: bool = False, directory: Path | None = None) -> dict[str, Elections]:
-    """``directory``: every election records there, as the daemon's do."""
+def build(count: int, expect: bool = False, directory: Path | None = None,
+          rest_ticks: int | None = None) -> dict[str, Elections]:
+    """``directory``: every election records there, as the daemon's do; ``rest_ticks`` 1: members never rest."""
     endpoints = [f"tcp://10.0.0.{i + 1}:7700" for i in range(MEMBERS)]
     nodes = {}
     for i, endpoint in enumerate(endpoints):
-        first = MemberConfig(1 + i, endpoint, expect=MEMBERS if expect else None)
+        first = MemberConfig(1 + i, endpoint, expect=MEMBERS if expect else None, rest_ticks=rest_ticks)
         node = nodes[endpoint] = Elections(endpoint, Membership.of(first) if expect else None)
         for j in range(count):
             name = "default" if j == 0 else f"election-{j}"
-            config = MemberConfig(1 + (i + j) % MEMBERS, endpoint, expect=first.expect)
+            config = MemberConfig(1 + (i + j) % MEMBERS, endpoint, expect=first.expect, rest_ticks=rest_ticks)
             member = Member(config, tuple(e for e in endpoints if e != endpoint))
             node.add(name, Driver(member) if directory is None else Driver(member, _sink(directory, f"{i}-{name}")),
                      start=False)
@@ -70,33 +74,41 @@ def round_of(nodes: dict[str, Elections], sizes: list[int]) -> None:
                 driver.sink.maybe_flush()  # as the daemon does after each round
 
 
+def stable(nodes: dict[str, Elections]) -> bool:
+    return all(member.readout.state == "stable" for node in nodes.values() for _, member in node.members())
+
+
 def settled(nodes: dict[str, Elections]) -> bool:
-    return all(member.readout.state == "stable" and member.pace > 1 for node in nodes.values()
-               for _, member in node.members())
+    return stable(nodes) and all(member.pace > 1 for node in nodes.values() for _, member in node.members())
 
 
 def measure(count: int, rounds: int, expect: bool = False, record: bool = False) -> dict[str, float]:
-    if record:
-        with tempfile.TemporaryDirectory() as directory:
-            return _measure(build(count, expect, Path(directory)), rounds)
-    return _measure(build(count, expect), rounds)
+    """CPU per member per round of members that never rest (awake), once every election is stable, and of
+    members at rest, once every election rests (``rounds_to_rest``: how many rounds that took)."""
+    with tempfile.TemporaryDirectory() as awake_dir, tempfile.TemporaryDirectory() as rest_dir:
+        awake_us, _, _ = _measure(build(count, expect, Path(awake_dir) if record else None, rest_ticks=1),
+                                  rounds, stable)
+        rest_us, rounds_to_rest, size = _measure(build(count, expect, Path(rest_dir) if record else None),
+                                                 rounds, settled)
+    return {"bytes": size, "awake_us": awake_us, "awake_rounds": rounds_to_rest, "rest_us": rest_us}
 
 
-def _measure(nodes: dict[str, Elections], rounds: int) -> dict[str, float]:
+def _measure(nodes: dict[str, Elections], rounds: int, ready: Callable[[dict[str, Elections]], bool]) \
+        -> tuple[float, int, float]:
+    """(CPU µs per member per round over ``rounds`` rounds once ``ready``, the rounds until then, the mean bytes
+    of an ESTIMATES frame meanwhile)."""
     sizes: list[int] = []
     for endpoint, node in nodes.items():
         deliver(nodes, endpoint, node.each(Start()), sizes)
-    awake_at = time.process_time()
-    awake_rounds = 0
-    while not settled(nodes) and awake_rounds < 5000:
+    before = 0
+    while not ready(nodes) and before < 5000:
         round_of(nodes, sizes)
-        awake_rounds += 1
-    awake_s = time.process_time() - awake_at
+        before += 1
     sizes.clear()
     began = time.process_time()
     for _ in range(rounds):
         round_of(nodes, sizes)
-    rest_s = time.process_time() - began
+    spent_s = time.process_time() - began
     leaders = {name: {m.readout.leader for node in nodes.values() for n, m in node.members() if n == name}
                for name, _ in next(iter(nodes.values())).members()}
     assert all(len(found) == 1 for found in leaders.values()), leaders  # every election agreed
@@ -104,8 +116,7 @@ def _measure(nodes: dict[str, Elections], rounds: int) -> dict[str, float]:
         for _, driver in node.drivers.items():
             if isinstance(driver.sink, RecordingSink):
                 driver.sink.close()
-    return {"bytes": sum(sizes) / len(sizes), "awake_us": awake_s / (awake_rounds * MEMBERS) * 1e6,
-            "awake_rounds": awake_rounds, "rest_us": rest_s / (rounds * MEMBERS) * 1e6}
+    return spent_s / (rounds * MEMBERS) * 1e6, before, sum(sizes) / len(sizes)
 
 
 def main() -> None:
