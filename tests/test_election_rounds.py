@@ -97,3 +97,6 @@ def test_a_failure_wakes_the_election_it_touches_and_the_others_go_back_to_rest(
     counted = Counter(name for _, name, _ in fed)
     assert rested_while_electing == set(OTHERS), rested_while_electing  # they rested before the default settled
     assert all(counted[name] < counted["default"] for name in OTHERS), counted
+    net.run_until(net.now_ns + 2 * SECOND)  # all resting: those that came to rest off the grid come onto it
+    for node in survivors:
+        assert len(set(node.elections._next.values())) == 1, node.elections._next  # one round for all of them
