@@ -86,7 +86,7 @@ def test_a_failure_wakes_the_election_it_touches_and_the_others_go_back_to_rest(
             break
         if any(r.state != "stable" or r.leader != 2 for r in default):
             rested_while_electing |= {name for node in survivors for name, m in node.elections.members()
-                                      if name in OTHERS and m.pace > 1}
+                                      if name in OTHERS and node.elections._pace_of(m) > 1}
     else:
         raise AssertionError("the survivors did not elect member 2 again and rest")
     for node in survivors:

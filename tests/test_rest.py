@@ -254,12 +254,13 @@ def test_an_overloaded_daemon_runs_the_elections_that_only_follow_at_their_rest(
     assert not c.following and elections.pace == 1  # a neighbour joined: never put off
 
 
-def test_while_one_election_of_a_daemon_elects_its_elections_that_only_follow_run_at_their_rest() -> None:
-    """A member's loss moves the estimates of every election it was in, and on a loaded machine the rounds of
-    those that only re-settle took the CPU from the one that elects, before any tick ran late: their members'
-    jittery rounds slowed its climb (benchmarks/failover.py, 10 elections). So while any election of a daemon
-    is not stable, one that is ``following`` ticks at its rest, loaded or not; once it is not following (its
-    leader's news stopped), it is at full pace again."""
+def test_of_several_elections_those_that_only_follow_run_at_their_rest() -> None:
+    """A member's loss moves the estimates of every election it was in, and the rounds of those that only
+    re-settle took the CPU from the one that elects, before any tick ran late: their members' jittery rounds
+    slowed its climb (benchmarks/failover.py, 10 elections). So in a daemon of several elections one that is
+    ``following`` ticks at its rest, whether another elects or not (on 16 members of 10 elections, also
+    where none elected yet, their re-settling kept the cores busy); once it is not following (its leader's
+    news stopped), it is at full pace again."""
     net = VirtualNet(11, Network(delay_min_ms=0.1, delay_max_ms=0.5))
     for member_id, other_id, endpoint, seeds in ((4, 7, A, ()), (9, 5, B, (A,)), (6, 8, C, (B,)), (12, 11, D, (C,))):
         net.add(MemberConfig(member_id, endpoint), seeds, elections={"other": MemberConfig(other_id, endpoint)})
@@ -287,20 +288,17 @@ def test_while_one_election_of_a_daemon_elects_its_elections_that_only_follow_ru
 
     follow()
     rounds(1)  # the round its rest had planned
-    follow()
-    assert rounds(2) == [1, 1]  # every election stable: it follows at once
-    while (elections.clock + 1) % REST == 0:  # so that it comes to rest off the rest's grid below
+    for _ in range(2):  # every election stable: it follows at its rest all the same
         follow()
-        assert rounds(1) == [1]
+        assert rounds(1) == [REST]
     elections.one(DEFAULT_ELECTION, SetId(2))  # the default election elects (our ID is now the lowest)
     assert default.readout.state != STABLE
     follow()
-    assert rounds(1) == [1]  # the round it had planned
-    assert elections.clock % REST  # off the grid: while the daemon's rounds come every tick, it rests from here
     elections.woken()  # claim news in the election that elects, as a handover brings every round
     start, steps = elections.clock, []
     while elections.clock < start + REST:  # the rounds of its rest (the default election's next is on its grid)
         steps += rounds(1)
     assert [step for step in steps if step] == [REST]  # once, at its rest: that news does not wake it
-    assert default.readout.state != STABLE and not other.following  # no news of its leader for a rest now
+    assert [step for step in rounds(REST) if step] == [REST]  # the rest it had planned then
+    assert default.readout.state != STABLE and not other.following  # no news of its leader for over a rest
     assert rounds(2) == [1, 1]

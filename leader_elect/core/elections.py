@@ -28,7 +28,7 @@ from .driver import Driver
 from .inputs import Input, Leave, Quorum, Receive, Start, Tick
 from .member import Member, woken_elapsed
 from .membership import Membership
-from .outputs import STABLE, Step
+from .outputs import Step
 from .protocol import (
     MAX_ELECTIONS,
     Advert,
@@ -73,8 +73,6 @@ class Elections:
         #: Set by the caller while it runs behind its ticks (its process waits for a CPU): an election awake
         #: only to follow moving estimates (``Member.following``) ticks at its rest meanwhile (``_pace_of``).
         self.overloaded = False
-        #: An election of ours was not stable at the last round: one that only follows ticks at its rest too.
-        self._electing = False
 
     def __contains__(self, name: str) -> bool:
         return name in self.drivers
@@ -106,12 +104,13 @@ class Elections:
 
     def _pace_of(self, member: Member) -> int:
         """An election's pace: its member's, or its rest while it only follows moving estimates and we are
-        overloaded or another of our elections elects (a member's loss moves the estimates of every election,
-        and on a loaded machine the rounds of those that only re-settle starved the one whose leader it was:
-        late, or only jittery, its neighbours' rounds slowed its climb). Claim news of another election does
+        overloaded or hold several elections. A member's loss moves the estimates of every election it was
+        in: on a loaded machine the rounds of those that only re-settle starved the one whose leader it was
+        (late, or only jittery, its neighbours' rounds slowed its climb), and on 16 members of 10 elections
+        their rounds kept the cores busy also where nothing elected yet. Claim news of another election does
         not wake it either (``woken``): in a handover that came every round, and undid the rest."""
         pace = member.pace
-        if pace == 1 and (self.overloaded or self._electing) and member.following:
+        if pace == 1 and (self.overloaded or len(self.drivers) > 1) and member.following:
             return member.config.rest
         return pace
 
@@ -187,7 +186,6 @@ class Elections:
             self._digest = membership.digest()
         self.clock = now = self.clock + value.elapsed  # type: ignore[attr-defined]
         last, next_ = self._last, self._next
-        self._electing = any(driver.member.readout.state != STABLE for driver in self.drivers.values())
         off_grid = []  # elections that rest from this round, off the rest's grid (``_align``)
         for name, driver in self.drivers.items():
             if next_[name] <= now:

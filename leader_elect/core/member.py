@@ -384,7 +384,7 @@ class Member(NewsReadout, Fencing):
         """Awake only to follow estimates that move (``awake_for`` settling), with its stable leader's news
         advanced within a rest and nothing else happened for REST_CALM_ROUNDS ticks (no event: nothing
         joined, left or expired, no readout or claim changed): what a daemon lets run at its rest while it is
-        overloaded or another of its elections elects (``Elections._pace_of``; docs/OPERATIONS.md, "Rest"). A
+        overloaded or holds several elections (``Elections._pace_of``; docs/OPERATIONS.md, "Rest"). A
         leader that died stops its news, so an election that must elect again is not one of these after a
         rest. A hint, as ``pace`` is: the rules never read it."""
         if self.awake_for != "settling" or self.readout.state != STABLE or \
